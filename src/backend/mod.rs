@@ -1,0 +1,314 @@
+//! Backends: the two primitive operations every search is built from.
+//!
+//! * [`Backend::score_batch`] — the scores (SPEC 1.4) of a given list of
+//!   placements;
+//! * [`Backend::best`] — the best placement (or the top k) of a
+//!   [`SearchSpace`], streamed: scores are never all held in memory.
+//!
+//! Greedy and exhaustive search ([`crate::search`]) are written once on top
+//! of these. Implementations: [`reference`] (f64 through faer, the oracle of
+//! the tests) and [`cpu`] (the fast multi-threaded path).
+
+pub mod cpu;
+pub mod reference;
+
+use crate::error::{Error, Result};
+use crate::problem::Problem;
+use crate::score::Scores;
+use serde::Serialize;
+use std::str::FromStr;
+
+/// The largest `k` a top-k request may ask for.
+pub const MAX_TOP_K: usize = 100_000;
+
+/// A set of placements: for each of the first `M'` sensors, the candidate
+/// indices it may take (sorted, distinct). Sensors after `M'` are absent from
+/// both score terms (as inside greedy search, SPEC 1.5).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SearchSpace {
+    /// `sensors[j]`: the allowed candidates of sensor `j`.
+    pub sensors: Vec<Vec<u32>>,
+}
+
+impl SearchSpace {
+    /// Every full placement of `problem` (exhaustive search).
+    pub fn full(problem: &Problem) -> SearchSpace {
+        SearchSpace { sensors: problem.candidate_counts().into_iter().map(|n| (0..n as u32).collect()).collect() }
+    }
+
+    /// Sensors `0..prefix.len()` fixed to `prefix`, sensor `prefix.len()`
+    /// free, later sensors absent: one stage of greedy search (eq. 24–31).
+    pub fn greedy_stage(problem: &Problem, prefix: &[u32]) -> SearchSpace {
+        let j = prefix.len();
+        let mut sensors: Vec<Vec<u32>> = prefix.iter().map(|&c| vec![c]).collect();
+        sensors.push((0..problem.sensor(j).candidates.len() as u32).collect());
+        SearchSpace { sensors }
+    }
+
+    /// Number of placements, or an error if it does not fit in a `u64`.
+    pub fn count(&self) -> Result<u64> {
+        self.sensors.iter().try_fold(1u64, |acc, s| acc.checked_mul(s.len() as u64)).ok_or_else(|| {
+            Error::SearchSpace(format!(
+                "{} placements overflow a 64-bit count",
+                self.sensors.iter().map(|s| s.len().to_string()).collect::<Vec<_>>().join(" × ")
+            ))
+        })
+    }
+
+    /// Checks the space against `problem`.
+    pub fn validate(&self, problem: &Problem) -> Result<()> {
+        if self.sensors.is_empty() || self.sensors.len() > problem.n_sensors() {
+            return Err(Error::SearchSpace(format!(
+                "covers {} sensors, expected 1 to {}",
+                self.sensors.len(),
+                problem.n_sensors()
+            )));
+        }
+        for (j, s) in self.sensors.iter().enumerate() {
+            let n = problem.sensor(j).candidates.len() as u32;
+            if s.is_empty() {
+                return Err(Error::SearchSpace(format!("sensor {j} has no candidate")));
+            }
+            if !s.windows(2).all(|w| w[0] < w[1]) || *s.last().unwrap() >= n {
+                return Err(Error::SearchSpace(format!(
+                    "sensor {j}: candidates must be sorted, distinct and below {n}"
+                )));
+            }
+        }
+        self.count().map(|_| ())
+    }
+
+    /// The placement with linear index `key` (mixed radix, last sensor
+    /// fastest). Keys order placements lexicographically by candidate index.
+    pub fn decode(&self, key: u64) -> Vec<u32> {
+        let mut out = vec![0; self.sensors.len()];
+        self.decode_into(key, &mut out);
+        out
+    }
+
+    /// [`SearchSpace::decode`] into a caller's buffer of length `M'`.
+    #[inline]
+    pub fn decode_into(&self, mut key: u64, out: &mut [u32]) {
+        for (j, s) in self.sensors.iter().enumerate().rev() {
+            let n = s.len() as u64;
+            out[j] = s[(key % n) as usize];
+            key /= n;
+        }
+    }
+}
+
+/// A flat batch of placements of equal width `M'` (`indices.len() = n · M'`).
+#[derive(Debug, Clone, Copy)]
+pub struct Batch<'a> {
+    /// Sensors per placement (the first `width` sensors).
+    pub width: usize,
+    /// Candidate indices, placement after placement.
+    pub indices: &'a [u32],
+}
+
+impl<'a> Batch<'a> {
+    /// Wraps `indices` as placements of `width` sensors.
+    pub fn new(width: usize, indices: &'a [u32]) -> Batch<'a> {
+        Batch { width, indices }
+    }
+
+    /// Number of placements.
+    pub fn len(&self) -> usize {
+        self.indices.len().checked_div(self.width).unwrap_or(0)
+    }
+
+    /// Whether the batch is empty.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Placement `k`.
+    pub fn get(&self, k: usize) -> &'a [u32] {
+        &self.indices[k * self.width..(k + 1) * self.width]
+    }
+
+    /// Checks shape and every index against `problem`.
+    pub fn validate(&self, problem: &Problem) -> Result<()> {
+        if self.width == 0 || self.width > problem.n_sensors() {
+            return Err(Error::Placement { index: 0, message: format!("width {} not in 1..={}", self.width, problem.n_sensors()) });
+        }
+        if self.indices.len() % self.width != 0 {
+            return Err(Error::Placement {
+                index: self.len(),
+                message: format!("{} indices do not split into placements of {}", self.indices.len(), self.width),
+            });
+        }
+        for k in 0..self.len() {
+            problem.check_placement(self.get(k)).map_err(|message| Error::Placement { index: k, message })?;
+        }
+        Ok(())
+    }
+}
+
+/// One ranked placement.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Ranked {
+    /// Candidate index of each included sensor.
+    pub placement: Vec<u32>,
+    /// Its f64 scores.
+    pub scores: Scores,
+}
+
+/// The result of [`Backend::best`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Best {
+    /// Best first; ties broken by the lexicographically smallest placement.
+    pub ranked: Vec<Ranked>,
+    /// Placements evaluated.
+    pub evaluated: u64,
+}
+
+/// Progress of a long search, in placements evaluated.
+pub trait Progress: Sync {
+    /// `n` more placements have been evaluated.
+    fn advance(&self, n: u64);
+}
+
+/// A [`Progress`] that ignores everything.
+pub struct NoProgress;
+
+impl Progress for NoProgress {
+    fn advance(&self, _: u64) {}
+}
+
+/// A scoring backend.
+pub trait Backend: Send + Sync {
+    /// Short name (`"cpu"`, `"reference"`, …).
+    fn name(&self) -> &'static str;
+
+    /// Human-readable description (threads, device, driver).
+    fn describe(&self) -> String {
+        self.name().to_string()
+    }
+
+    /// The f64 scores of every placement in `batch`.
+    fn score_batch(&self, problem: &Problem, batch: Batch<'_>) -> Result<Vec<Scores>>;
+
+    /// The `top_k` best placements of `space` (1 ≤ top_k ≤ [`MAX_TOP_K`]).
+    fn best(&self, problem: &Problem, space: &SearchSpace, top_k: usize, progress: &dyn Progress) -> Result<Best>;
+}
+
+/// Checks the arguments of [`Backend::best`]; returns the space's size.
+pub fn check_best_args(problem: &Problem, space: &SearchSpace, top_k: usize) -> Result<u64> {
+    space.validate(problem)?;
+    if top_k == 0 || top_k > MAX_TOP_K {
+        return Err(Error::SearchSpace(format!("top-k must be between 1 and {MAX_TOP_K}, got {top_k}")));
+    }
+    space.count()
+}
+
+/// The k best `(score, key)` pairs seen so far; "better" is a higher score,
+/// then a smaller key (the lexicographic tie rule of SPEC 1.5).
+#[derive(Debug, Clone)]
+pub struct TopK {
+    k: usize,
+    /// Sorted best first.
+    items: Vec<(f64, u64)>,
+}
+
+impl TopK {
+    /// An empty set keeping at most `k` entries.
+    pub fn new(k: usize) -> TopK {
+        TopK { k, items: Vec::with_capacity(k + 1) }
+    }
+
+    #[inline(always)]
+    fn better(a: (f64, u64), b: (f64, u64)) -> bool {
+        a.0 > b.0 || (a.0 == b.0 && a.1 < b.1)
+    }
+
+    /// The score an entry must beat to enter (−∞ while not full).
+    #[inline(always)]
+    pub fn threshold(&self) -> f64 {
+        if self.items.len() < self.k { f64::NEG_INFINITY } else { self.items[self.k - 1].0 }
+    }
+
+    /// Offers one entry.
+    #[inline]
+    pub fn offer(&mut self, score: f64, key: u64) {
+        let e = (score, key);
+        if self.items.len() == self.k && !Self::better(e, self.items[self.k - 1]) {
+            return;
+        }
+        let pos = self.items.partition_point(|&x| Self::better(x, e));
+        self.items.insert(pos, e);
+        self.items.truncate(self.k);
+    }
+
+    /// Merges another set into this one.
+    pub fn merge(mut self, other: TopK) -> TopK {
+        for (s, key) in other.items {
+            self.offer(s, key);
+        }
+        self
+    }
+
+    /// The entries, best first.
+    pub fn items(&self) -> &[(f64, u64)] {
+        &self.items
+    }
+}
+
+/// Which backend to use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BackendChoice {
+    /// The fastest available: `cpu` (until a GPU backend exists).
+    Auto,
+    /// The fast multi-threaded CPU path.
+    Cpu,
+    /// The f64 faer reference.
+    Reference,
+}
+
+impl FromStr for BackendChoice {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "auto" => Ok(BackendChoice::Auto),
+            "cpu" => Ok(BackendChoice::Cpu),
+            "reference" => Ok(BackendChoice::Reference),
+            other => Err(Error::invalid("backend", format!("unknown backend {other:?}; expected auto, cpu or reference"))),
+        }
+    }
+}
+
+/// Creates the chosen backend.
+pub fn create(choice: BackendChoice) -> Result<Box<dyn Backend>> {
+    Ok(match choice {
+        BackendChoice::Auto | BackendChoice::Cpu => Box::new(cpu::Cpu::default()),
+        BackendChoice::Reference => Box::new(reference::Reference),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn top_k_keeps_best_with_lexicographic_ties() {
+        let mut t = TopK::new(3);
+        for (s, k) in [(1.0, 5), (3.0, 9), (3.0, 2), (0.5, 0), (2.0, 7), (3.0, 4)] {
+            t.offer(s, k);
+        }
+        assert_eq!(t.items(), &[(3.0, 2), (3.0, 4), (3.0, 9)]);
+        let mut u = TopK::new(3);
+        u.offer(4.0, 100);
+        assert_eq!(t.merge(u).items(), &[(4.0, 100), (3.0, 2), (3.0, 4)]);
+    }
+
+    #[test]
+    fn decode_is_mixed_radix_last_fastest() {
+        let s = SearchSpace { sensors: vec![vec![0, 2, 5], vec![1, 3]] };
+        assert_eq!(s.count().unwrap(), 6);
+        let all: Vec<_> = (0..6).map(|k| s.decode(k)).collect();
+        assert_eq!(all, vec![vec![0, 1], vec![0, 3], vec![2, 1], vec![2, 3], vec![5, 1], vec![5, 3]]);
+        let huge = SearchSpace { sensors: vec![(0..729).collect(); 7] };
+        assert!(huge.count().unwrap_err().to_string().contains("overflow"));
+    }
+}

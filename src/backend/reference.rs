@@ -1,0 +1,135 @@
+//! The f64 reference backend: eq. 20 evaluated straight from the paper with
+//! faer, one placement at a time. It is the oracle the fast paths are tested
+//! against, so it shares nothing with them but the model and the scalar score
+//! definitions: observations are recomputed from the arm and camera models
+//! (not read from the stage-1 table), the prior information is inverted and
+//! the posterior information `J_i = P_i⁻¹ + Σ_j Hᵀ R⁻¹ H` (eq. 6, 23, 27) is
+//! factored as a full 4×4 matrix.
+
+use super::{Backend, Batch, Best, Progress, Ranked, SearchSpace, TopK, check_best_args};
+use crate::error::{Error, Result};
+use crate::model::arm::camera_pose;
+use crate::model::camera::observe;
+use crate::problem::Problem;
+use crate::score::{Scores, association_variance, inverse_min_distance, scores};
+use faer::linalg::solvers::DenseSolveCore;
+use faer::{Mat, Side};
+
+/// The f64 faer reference backend.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Reference;
+
+/// Per-problem quantities computed once per call: `P_i(t+1|t)` and its inverse.
+struct Priors {
+    cov: Vec<Mat<f64>>,
+    info: Vec<Mat<f64>>,
+}
+
+impl Priors {
+    fn new(problem: &Problem) -> Result<Priors> {
+        let cov: Vec<Mat<f64>> =
+            problem.objects().iter().map(|o| Mat::from_fn(4, 4, |r, c| o.cov[r][c])).collect();
+        let info = cov
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                p.llt(Side::Lower).map(|l| l.inverse()).map_err(|_| {
+                    Error::invalid(format!("objects[{i}].covariance"), "predicted covariance is not positive definite")
+                })
+            })
+            .collect::<Result<Vec<_>>>()?;
+        Ok(Priors { cov, info })
+    }
+}
+
+/// `ln det` of an SPD matrix through faer's Cholesky factor, `2 Σ ln L_kk`.
+fn ln_det(m: &Mat<f64>) -> Option<f64> {
+    let llt = m.llt(Side::Lower).ok()?;
+    let l = llt.L();
+    Some((0..m.nrows()).map(|k| 2.0 * l[(k, k)].ln()).sum())
+}
+
+impl Reference {
+    fn score_one(problem: &Problem, priors: &Priors, placement: &[u32]) -> Result<Scores> {
+        let scenario = problem.scenario();
+        let cfg = &scenario.score;
+        let n = problem.n_objects();
+        let mut info: Vec<Mat<f64>> = priors.info.clone();
+        let mut inv_d = Vec::with_capacity(placement.len());
+        let mut seen = Vec::with_capacity(n);
+        for (j, &c) in placement.iter().enumerate() {
+            let sensor = &scenario.sensors[j];
+            let pose = camera_pose(sensor, problem.sensor(j).candidates[c as usize].joints);
+            seen.clear();
+            for (i, obj) in problem.objects().iter().enumerate() {
+                let Some(obs) = observe(&sensor.camera, &pose, obj.position()) else { continue };
+                let h = Mat::from_fn(1, 4, |_, k| obs.jacobian()[k]);
+                // eq. 22: Hᵀ R⁻¹ H
+                let a = h.transpose() * &h * faer::Scale(1.0 / obs.variance);
+                info[i] += &a;
+                // eq. 14: S = H P Hᵀ (+ R)
+                let hph = (&h * &priors.cov[i] * h.transpose())[(0, 0)];
+                seen.push((obs.h, association_variance(hph, obs.variance, cfg.association_noise)));
+            }
+            inv_d.push(inverse_min_distance(&seen, cfg.d_floor));
+        }
+        let ln_det_j = info
+            .iter()
+            .map(|m| ln_det(m).ok_or_else(|| Error::Numerical(format!("posterior information of {placement:?} does not factor"))))
+            .collect::<Result<Vec<f64>>>()?;
+        Ok(scores(&ln_det_j, inv_d.into_iter(), cfg))
+    }
+
+    /// The f64 scores of one placement of the first `placement.len()` sensors.
+    ///
+    /// ```
+    /// use activesense::{backend::reference::Reference, Problem, Scenario};
+    /// let p = Problem::new(&Scenario::load("scenarios/paper_tracking.json").unwrap()).unwrap();
+    /// let s = Reference::score(&p, &[364, 364]).unwrap(); // both arms stay put
+    /// assert!(s.score.is_finite() && s.e_assoc <= 0.0);
+    /// ```
+    pub fn score(problem: &Problem, placement: &[u32]) -> Result<Scores> {
+        problem.check_placement(placement).map_err(|message| Error::Placement { index: 0, message })?;
+        Self::score_one(problem, &Priors::new(problem)?, placement)
+    }
+}
+
+impl Backend for Reference {
+    fn name(&self) -> &'static str {
+        "reference"
+    }
+
+    fn describe(&self) -> String {
+        "reference (f64, faer, single-threaded)".to_string()
+    }
+
+    fn score_batch(&self, problem: &Problem, batch: Batch<'_>) -> Result<Vec<Scores>> {
+        batch.validate(problem)?;
+        let priors = Priors::new(problem)?;
+        (0..batch.len()).map(|k| Self::score_one(problem, &priors, batch.get(k))).collect()
+    }
+
+    fn best(&self, problem: &Problem, space: &SearchSpace, top_k: usize, progress: &dyn Progress) -> Result<Best> {
+        let total = check_best_args(problem, space, top_k)?;
+        let priors = Priors::new(problem)?;
+        let mut top = TopK::new(top_k);
+        let step = (total / 100).max(1);
+        for key in 0..total {
+            let s = Self::score_one(problem, &priors, &space.decode(key))?;
+            top.offer(s.score, key);
+            if (key + 1) % step == 0 {
+                progress.advance(step);
+            }
+        }
+        progress.advance(total % step);
+        let ranked = top
+            .items()
+            .iter()
+            .map(|&(_, key)| {
+                let placement = space.decode(key);
+                Ok(Ranked { scores: Self::score_one(problem, &priors, &placement)?, placement })
+            })
+            .collect::<Result<Vec<_>>>()?;
+        Ok(Best { ranked, evaluated: total })
+    }
+}

@@ -1,0 +1,162 @@
+//! The library's front door: a scenario, prepared once, with a backend.
+
+use crate::backend::{self, Backend, BackendChoice, Batch, NoProgress, Progress, Ranked};
+use crate::error::{Error, Result};
+use crate::problem::Problem;
+use crate::scenario::Scenario;
+use crate::score::Scores;
+use crate::search::{self, Search};
+use serde::Serialize;
+use std::time::Instant;
+
+/// A prepared scenario and a backend to score it with.
+pub struct Engine {
+    problem: Problem,
+    backend: Box<dyn Backend>,
+}
+
+/// One sensor's part of a placement.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SensorChoice {
+    /// Sensor index.
+    pub sensor: usize,
+    /// Candidate index (SPEC 1.3).
+    pub candidate: u32,
+    /// The joint angles that candidate moves to.
+    pub joints: [f64; 3],
+}
+
+/// The result of [`Engine::plan`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Plan {
+    /// The strategy used.
+    pub search: Search,
+    /// The backend's name.
+    pub backend: &'static str,
+    /// The chosen placement, one entry per sensor.
+    pub placement: Vec<SensorChoice>,
+    /// Its f64 scores.
+    pub scores: Scores,
+    /// The best placements found, best first (length = requested top-k).
+    pub top: Vec<Ranked>,
+    /// Placements evaluated.
+    pub evaluated: u64,
+    /// Wall time of the search, seconds.
+    pub seconds: f64,
+}
+
+impl Plan {
+    /// The JSON object of `activesense plan --json`:
+    /// `{"search", "backend", "score", "ln_e_all", "e_assoc", "placement", "evaluated", "seconds"}`,
+    /// plus `"top"` when more than one placement was requested.
+    pub fn to_json(&self) -> serde_json::Value {
+        let mut v = serde_json::json!({
+            "search": self.search.name(),
+            "backend": self.backend,
+            "score": self.scores.score,
+            "ln_e_all": self.scores.ln_e_all,
+            "e_assoc": self.scores.e_assoc,
+            "placement": self.placement,
+            "evaluated": self.evaluated,
+            "seconds": self.seconds,
+        });
+        if self.top.len() > 1 {
+            v["top"] = serde_json::to_value(&self.top).expect("serialisable");
+        }
+        v
+    }
+}
+
+impl Engine {
+    /// Validates and prepares `scenario` for the chosen backend.
+    ///
+    /// ```
+    /// use activesense::{BackendChoice, Engine, Scenario, Search};
+    /// let scenario = Scenario::load("scenarios/paper_tracking.json")?;
+    /// let engine = Engine::new(&scenario, BackendChoice::Cpu)?;
+    /// let greedy = engine.plan(Search::Greedy)?;
+    /// let best = engine.plan(Search::Exhaustive)?;
+    /// assert!(best.scores.score >= greedy.scores.score);
+    /// assert_eq!(best.evaluated, 729 * 729);
+    /// # Ok::<(), activesense::Error>(())
+    /// ```
+    pub fn new(scenario: &Scenario, choice: BackendChoice) -> Result<Engine> {
+        Ok(Engine { problem: Problem::new(scenario)?, backend: backend::create(choice)? })
+    }
+
+    /// Prepares `scenario` for a backend of the caller's.
+    pub fn with_backend(scenario: &Scenario, backend: Box<dyn Backend>) -> Result<Engine> {
+        Ok(Engine { problem: Problem::new(scenario)?, backend })
+    }
+
+    /// The prepared problem.
+    pub fn problem(&self) -> &Problem {
+        &self.problem
+    }
+
+    /// The backend.
+    pub fn backend(&self) -> &dyn Backend {
+        self.backend.as_ref()
+    }
+
+    /// Scores a batch of placements, each a candidate index per sensor
+    /// (the first `len` sensors; all of them for full placements).
+    ///
+    /// ```
+    /// use activesense::{BackendChoice, Engine, Scenario};
+    /// let engine = Engine::new(&Scenario::load("scenarios/paper_tracking.json")?, BackendChoice::Cpu)?;
+    /// let scores = engine.score_batch(&[vec![364, 364], vec![0, 728]])?;
+    /// assert_eq!(scores.len(), 2);
+    /// assert!(scores.iter().all(|s| s.score.is_finite()));
+    /// # Ok::<(), activesense::Error>(())
+    /// ```
+    pub fn score_batch(&self, placements: &[Vec<u32>]) -> Result<Vec<Scores>> {
+        let Some(first) = placements.first() else { return Ok(Vec::new()) };
+        let width = first.len();
+        if let Some(k) = placements.iter().position(|p| p.len() != width) {
+            return Err(Error::Placement {
+                index: k,
+                message: format!("has {} entries but placements[0] has {width}", placements[k].len()),
+            });
+        }
+        let flat: Vec<u32> = placements.iter().flatten().copied().collect();
+        self.backend.score_batch(&self.problem, Batch::new(width, &flat))
+    }
+
+    /// Scores a flat batch (`indices.len() = n · width`) without copying.
+    pub fn score_flat(&self, width: usize, indices: &[u32]) -> Result<Vec<Scores>> {
+        self.backend.score_batch(&self.problem, Batch::new(width, indices))
+    }
+
+    /// Plans the next placement with `search`.
+    pub fn plan(&self, search: Search) -> Result<Plan> {
+        self.plan_with(search, 1, &NoProgress)
+    }
+
+    /// Plans with a top-k list and a progress sink.
+    pub fn plan_with(&self, search: Search, top_k: usize, progress: &dyn Progress) -> Result<Plan> {
+        let start = Instant::now();
+        let best = search::run(search, self.backend.as_ref(), &self.problem, top_k, progress)?;
+        let seconds = start.elapsed().as_secs_f64();
+        let first = &best.ranked[0];
+        let placement = first
+            .placement
+            .iter()
+            .enumerate()
+            .map(|(sensor, &candidate)| SensorChoice {
+                sensor,
+                candidate,
+                joints: self.problem.sensor(sensor).candidates[candidate as usize].joints,
+            })
+            .collect();
+        Ok(Plan {
+            search,
+            backend: self.backend.name(),
+            placement,
+            scores: first.scores,
+            top: best.ranked,
+            evaluated: best.evaluated,
+            seconds,
+        })
+    }
+}

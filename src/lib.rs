@@ -1,0 +1,21 @@
+#![doc = include_str!("../README.md")]
+#![warn(missing_docs)]
+
+pub mod backend;
+pub mod engine;
+pub mod error;
+pub mod generate;
+pub mod linalg;
+pub mod model;
+pub mod problem;
+pub mod scenario;
+pub mod score;
+pub mod search;
+
+pub use backend::{Backend, BackendChoice, SearchSpace};
+pub use engine::{Engine, Plan, SensorChoice};
+pub use error::{Error, Result};
+pub use problem::Problem;
+pub use scenario::{AssociationNoise, Camera, CandidateGrid, Motion, Object, Scenario, ScoreConfig, ScoreForm, Sensor};
+pub use score::Scores;
+pub use search::Search;

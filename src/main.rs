@@ -1,0 +1,160 @@
+//! The `activesense` command-line program.
+
+use activesense::backend::Progress;
+use activesense::{BackendChoice, Engine, Plan, Scenario, Search};
+use clap::{Parser, Subcommand, ValueEnum};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(name = "activesense", version, about = "Choose where to put sensors so that what they measure next is worth the most (Mukai & Ishikawa).")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum SearchArg {
+    Greedy,
+    Exhaustive,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum BackendArg {
+    Auto,
+    Cpu,
+    Reference,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Plan the next joint angles of every sensor for a scenario.
+    Plan {
+        /// Scenario file (JSON, version 1).
+        scenario: PathBuf,
+        /// Search strategy.
+        #[arg(long, value_enum, default_value = "greedy")]
+        search: SearchArg,
+        /// Scoring backend.
+        #[arg(long, value_enum, default_value = "auto")]
+        backend: BackendArg,
+        /// Also list the K best placements.
+        #[arg(long, default_value_t = 1, value_name = "K")]
+        top: usize,
+        /// Print one JSON object instead of a table.
+        #[arg(long)]
+        json: bool,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
+}
+
+/// A progress bar on stderr for long searches.
+struct Bar(ProgressBar);
+
+impl Progress for Bar {
+    fn advance(&self, n: u64) {
+        self.0.inc(n);
+    }
+}
+
+/// Searches with more placements than this get a progress bar.
+const PROGRESS_MIN_PLACEMENTS: u64 = 50_000_000;
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: Cli) -> activesense::Result<()> {
+    match cli.command {
+        Command::Plan { scenario, search, backend, top, json, quiet } => {
+            let scenario = Scenario::load(&scenario)?;
+            let backend = match backend {
+                BackendArg::Auto => BackendChoice::Auto,
+                BackendArg::Cpu => BackendChoice::Cpu,
+                BackendArg::Reference => BackendChoice::Reference,
+            };
+            let search = match search {
+                SearchArg::Greedy => Search::Greedy,
+                SearchArg::Exhaustive => Search::Exhaustive,
+            };
+            let engine = Engine::new(&scenario, backend)?;
+            let counts = engine.problem().candidate_counts();
+            let total = match search {
+                Search::Greedy => counts.iter().map(|&c| c as u64).sum(),
+                Search::Exhaustive => counts.iter().try_fold(1u64, |a, &c| a.checked_mul(c as u64)).unwrap_or(u64::MAX),
+            };
+            let bar = if !quiet && std::io::stderr().is_terminal() && total >= PROGRESS_MIN_PLACEMENTS {
+                let pb = ProgressBar::new(total);
+                pb.set_style(
+                    ProgressStyle::with_template("{spinner} {bar:40} {percent}% {human_pos}/{human_len} placements, eta {eta}")
+                        .expect("valid template"),
+                );
+                pb
+            } else {
+                ProgressBar::hidden()
+            };
+            let progress = Bar(bar);
+            let plan = engine.plan_with(search, top, &progress)?;
+            progress.0.finish_and_clear();
+            if json {
+                println!("{}", serde_json::to_string_pretty(&plan.to_json()).expect("serialisable"));
+            } else {
+                print_table(&engine, &plan);
+            }
+            Ok(())
+        }
+    }
+}
+
+fn print_table(engine: &Engine, plan: &Plan) {
+    let cfg = &engine.problem().scenario().score;
+    let form = match cfg.form {
+        activesense::ScoreForm::Paper => "E_all + λ E_a",
+        activesense::ScoreForm::Log => "ln E_all + λ E_a",
+    };
+    let rate = plan.evaluated as f64 / plan.seconds.max(1e-9);
+    println!("search     {} on {}", plan.search.name(), engine.backend().describe());
+    println!("score      {:.6e}   (I = {form}, λ = {})", plan.scores.score, cfg.lambda);
+    println!("ln E_all   {:.6}", plan.scores.ln_e_all);
+    println!("E_a        {:.6e}", plan.scores.e_assoc);
+    println!("evaluated  {} placements in {:.3} ms ({rate:.3e} placements/s)", plan.evaluated, plan.seconds * 1e3);
+    println!();
+    println!("sensor  candidate  pitches        joints [rad]");
+    for c in &plan.placement {
+        let steps = engine.problem().sensor(c.sensor).candidates[c.candidate as usize].steps;
+        println!(
+            "{:<6}  {:<9}  {:<13}  [{:+.4}, {:+.4}, {:+.4}]",
+            c.sensor,
+            c.candidate,
+            format!("{steps:?}"),
+            c.joints[0],
+            c.joints[1],
+            c.joints[2]
+        );
+    }
+    if plan.top.len() > 1 {
+        println!();
+        println!("rank  score           ln E_all      E_a           placement");
+        for (r, t) in plan.top.iter().enumerate() {
+            println!(
+                "{:<4}  {:<14.6e}  {:<12.6}  {:<12.6e}  {:?}",
+                r + 1,
+                t.scores.score,
+                t.scores.ln_e_all,
+                t.scores.e_assoc,
+                t.placement
+            );
+        }
+    }
+}

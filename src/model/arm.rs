@@ -1,0 +1,143 @@
+//! Planar 3-joint arm kinematics and the discretised joint-angle candidates
+//! of the next step (SPEC 1.2–1.3, paper Section IV).
+
+use crate::scenario::{CandidateGrid, Sensor};
+
+/// Where a hand-eye camera sits and where it looks.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CameraPose {
+    /// Camera position `p` (the arm tip).
+    pub position: [f64; 2],
+    /// Heading `θ3` of the last link, the optical axis.
+    pub heading: f64,
+}
+
+impl CameraPose {
+    /// Forward axis `e_f = (cos θ3, sin θ3)`.
+    pub fn forward(&self) -> [f64; 2] {
+        [self.heading.cos(), self.heading.sin()]
+    }
+}
+
+/// Forward kinematics (SPEC 1.2): `θ1 = β + q1`, `θ2 = θ1 + q2`, `θ3 = θ2 + q3`,
+/// `p = b + Σ l_k (cos θ_k, sin θ_k)`.
+///
+/// ```
+/// use activesense::model::arm::forward_kinematics;
+/// let pose = forward_kinematics([0.0, 0.0], std::f64::consts::FRAC_PI_2, [0.1, 0.2, 0.3], [0.0; 3]);
+/// assert!(pose.position[0].abs() < 1e-15 && (pose.position[1] - 0.6).abs() < 1e-15);
+/// ```
+pub fn forward_kinematics(base: [f64; 2], heading: f64, links: [f64; 3], q: [f64; 3]) -> CameraPose {
+    let mut theta = heading;
+    let mut p = base;
+    for k in 0..3 {
+        theta += q[k];
+        let (s, c) = theta.sin_cos();
+        p[0] += links[k] * c;
+        p[1] += links[k] * s;
+    }
+    CameraPose { position: p, heading: theta }
+}
+
+/// The pose of `sensor`'s camera at joint angles `q`.
+pub fn camera_pose(sensor: &Sensor, q: [f64; 3]) -> CameraPose {
+    forward_kinematics(sensor.base, sensor.base_heading, sensor.links, q)
+}
+
+/// One candidate of a sensor: pitch counts `k` per joint and the joint angles.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Candidate {
+    /// `k1, k2, k3 ∈ [−K, K]`.
+    pub steps: [i32; 3],
+    /// `q + k · pitch`.
+    pub joints: [f64; 3],
+}
+
+/// All candidates of `sensor` in index order (SPEC 1.3): lexicographic in
+/// `(k1, k2, k3)`, joint 1 slowest, with those outside `joint_limits`
+/// (inclusive) dropped.
+///
+/// ```
+/// use activesense::{model::arm::candidate_joints, Scenario};
+/// let s = Scenario::load("scenarios/paper_tracking.json").unwrap();
+/// let c = candidate_joints(&s.sensors[0], &s.candidates);
+/// assert_eq!(c.len(), 729);
+/// assert_eq!(c[0].steps, [-4, -4, -4]);
+/// assert_eq!(c[1].steps, [-4, -4, -3]);
+/// ```
+pub fn candidate_joints(sensor: &Sensor, grid: &CandidateGrid) -> Vec<Candidate> {
+    let kmax = grid.max_pitches as i32;
+    let pitch = grid.pitch_deg.to_radians();
+    let mut out = Vec::with_capacity(((2 * kmax + 1) as usize).pow(3));
+    for k1 in -kmax..=kmax {
+        for k2 in -kmax..=kmax {
+            for k3 in -kmax..=kmax {
+                let steps = [k1, k2, k3];
+                let joints = [0, 1, 2].map(|j| sensor.joints[j] + steps[j] as f64 * pitch);
+                let inside = match &sensor.joint_limits {
+                    None => true,
+                    Some(lim) => (0..3).all(|j| lim[j][0] <= joints[j] && joints[j] <= lim[j][1]),
+                };
+                if inside {
+                    out.push(Candidate { steps, joints });
+                }
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenario::Camera;
+
+    fn sensor(limits: Option<[[f64; 2]; 3]>) -> Sensor {
+        Sensor {
+            base: [0.0, 0.0],
+            base_heading: 0.0,
+            links: [1.0, 1.0, 1.0],
+            joints: [0.0, 0.0, 0.0],
+            joint_limits: limits,
+            camera: Camera { focal_length: 1.0, c1: 0.01, c2: 0.0, half_width: 1.0, min_depth: 1e-3 },
+        }
+    }
+
+    #[test]
+    fn kinematics_of_a_folded_arm() {
+        // q = (90°, -90°, 90°): up one link, right one link, up one link.
+        let h = std::f64::consts::FRAC_PI_2;
+        let p = forward_kinematics([1.0, 2.0], 0.0, [1.0, 2.0, 3.0], [h, -h, h]);
+        assert!((p.position[0] - 3.0).abs() < 1e-14);
+        assert!((p.position[1] - 6.0).abs() < 1e-14);
+        assert!((p.heading - h).abs() < 1e-15);
+    }
+
+    #[test]
+    fn candidate_order_and_index_formula() {
+        let grid = CandidateGrid { pitch_deg: 5.0, max_pitches: 4 };
+        let c = candidate_joints(&sensor(None), &grid);
+        assert_eq!(c.len(), 729);
+        for (idx, cand) in c.iter().enumerate() {
+            let k = cand.steps.map(|k| (k + 4) as usize);
+            assert_eq!(idx, (k[0] * 9 + k[1]) * 9 + k[2]);
+            for j in 0..3 {
+                assert!((cand.joints[j] - cand.steps[j] as f64 * 5f64.to_radians()).abs() < 1e-15);
+            }
+        }
+    }
+
+    #[test]
+    fn joint_limits_drop_candidates_inclusively() {
+        let grid = CandidateGrid { pitch_deg: 10.0, max_pitches: 2 };
+        // Joint 1 limited to [0, 10°] (inclusive: k1 ∈ {0, 1}), joint 3 to ≥ 0.
+        let lim = [[0.0, 10f64.to_radians()], [-1.0, 1.0], [0.0, 1.0]];
+        let c = candidate_joints(&sensor(Some(lim)), &grid);
+        assert_eq!(c.len(), 2 * 5 * 3);
+        assert!(c.iter().all(|c| (0..=1).contains(&c.steps[0]) && c.steps[2] >= 0));
+        // Still lexicographic.
+        assert!(c.windows(2).all(|w| w[0].steps < w[1].steps));
+        let none = candidate_joints(&sensor(Some([[2.0, 3.0], [-1.0, 1.0], [-1.0, 1.0]])), &grid);
+        assert!(none.is_empty());
+    }
+}

@@ -1,0 +1,176 @@
+//! Damped constant-velocity motion with wall reflection (eq. 3, 4, 10, 33; SPEC 1.1).
+
+use crate::linalg::Sym4;
+use crate::scenario::Motion;
+
+/// The transition matrix `F` of eq. 33 (SPEC 1.1).
+pub fn transition(dt: f64, damping: f64) -> [[f64; 4]; 4] {
+    [[1.0, 0.0, dt, 0.0], [0.0, 1.0, 0.0, dt], [0.0, 0.0, damping, 0.0], [0.0, 0.0, 0.0, damping]]
+}
+
+/// Mirrors a position coordinate back inside `[lo, hi]`, once (SPEC 1.1).
+/// Returns the new coordinate and whether it was mirrored.
+#[inline]
+pub fn reflect(x: f64, lo: f64, hi: f64) -> (f64, bool) {
+    if x < lo {
+        (2.0 * lo - x, true)
+    } else if x > hi {
+        (2.0 * hi - x, true)
+    } else {
+        (x, false)
+    }
+}
+
+/// Applies the wall reflection to a state and, when given, its covariance:
+/// each position coordinate outside `walls` is mirrored, that velocity
+/// component negated, and `P → J P Jᵀ` with the same sign flips.
+pub fn reflect_state(x: &mut [f64; 4], p: Option<&mut [[f64; 4]; 4]>, walls: &[f64; 4]) {
+    let mut sign = [1.0f64; 4];
+    for axis in 0..2 {
+        let (v, flipped) = reflect(x[axis], walls[axis], walls[axis + 2]);
+        if flipped {
+            x[axis] = v;
+            x[axis + 2] = -x[axis + 2];
+            sign[axis + 2] = -1.0;
+        }
+    }
+    if let Some(p) = p {
+        for r in 0..4 {
+            for c in 0..4 {
+                p[r][c] *= sign[r] * sign[c];
+            }
+        }
+    }
+}
+
+/// One prediction step, eq. 3–4: `x̂(t+1|t) = F x̂`, `P(t+1|t) = F P Fᵀ + G Q Gᵀ`,
+/// then the wall reflection of SPEC 1.1.
+///
+/// ```
+/// use activesense::model::motion::predict;
+/// use activesense::Motion;
+/// let p = [[1e-4, 0., 0., 0.], [0., 1e-4, 0., 0.], [0., 0., 1e-2, 0.], [0., 0., 0., 1e-2]];
+/// let (x, _) = predict(&[0.99, 0.5, 1.0, 0.0], &p, 0.05,
+///                      &Motion { damping: 0.98, velocity_noise: 0.05 }, &[0., 0., 1., 1.]);
+/// // 0.99 + 0.05 = 1.04 is past the wall at 1: mirrored to 0.96, velocity negated.
+/// assert!((x[0] - 0.96).abs() < 1e-12 && (x[2] + 0.98).abs() < 1e-12);
+/// ```
+pub fn predict(
+    mean: &[f64; 4],
+    cov: &[[f64; 4]; 4],
+    dt: f64,
+    motion: &Motion,
+    walls: &[f64; 4],
+) -> ([f64; 4], [[f64; 4]; 4]) {
+    let f = transition(dt, motion.damping);
+    let mut x = [0.0; 4];
+    for r in 0..4 {
+        x[r] = (0..4).map(|k| f[r][k] * mean[k]).sum();
+    }
+    let mut fp = [[0.0; 4]; 4];
+    for r in 0..4 {
+        for c in 0..4 {
+            fp[r][c] = (0..4).map(|k| f[r][k] * cov[k][c]).sum();
+        }
+    }
+    let mut p = [[0.0; 4]; 4];
+    for r in 0..4 {
+        for c in 0..4 {
+            p[r][c] = (0..4).map(|k| fp[r][k] * f[c][k]).sum();
+        }
+    }
+    // G Q Gᵀ adds q² to the velocity diagonal.
+    let q2 = motion.velocity_noise * motion.velocity_noise;
+    p[2][2] += q2;
+    p[3][3] += q2;
+    // Exact symmetry, so packed storage loses nothing.
+    for r in 0..4 {
+        for c in 0..r {
+            let m = 0.5 * (p[r][c] + p[c][r]);
+            p[r][c] = m;
+            p[c][r] = m;
+        }
+    }
+    reflect_state(&mut x, Some(&mut p), walls);
+    (x, p)
+}
+
+/// The predicted object of SPEC 1.1: `x̂(t+1|t)`, `P(t+1|t)` and the derived
+/// quantities every backend needs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Predicted {
+    /// `x̂(t+1|t)`.
+    pub mean: [f64; 4],
+    /// `P(t+1|t)`.
+    pub cov: [[f64; 4]; 4],
+    /// `P(t+1|t)⁻¹`, the prior information of eq. 23.
+    pub info: Sym4,
+    /// `ln det P(t+1|t)⁻¹`.
+    pub ln_det_info: f64,
+}
+
+impl Predicted {
+    /// Predicts from `x̂(t|t)`, `P(t|t)`; `None` if the predicted covariance
+    /// does not factor (impossible for a valid prior: it adds a PSD term).
+    pub fn new(mean: &[f64; 4], cov: &[[f64; 4]; 4], dt: f64, motion: &Motion, walls: &[f64; 4]) -> Option<Predicted> {
+        let (mean, cov) = predict(mean, cov, dt, motion, walls);
+        let p = Sym4::from_rows(&cov);
+        let info = p.inverse()?;
+        let ln_det_info = -p.ln_det()?;
+        Some(Predicted { mean, cov, info, ln_det_info })
+    }
+
+    /// The predicted position `o = (x, y)`.
+    pub fn position(&self) -> [f64; 2] {
+        [self.mean[0], self.mean[1]]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn prediction_matches_hand_computation() {
+        let motion = Motion { damping: 0.5, velocity_noise: 0.1 };
+        let p0 = [[1.0, 0.0, 0.0, 0.0], [0.0, 2.0, 0.0, 0.0], [0.0, 0.0, 3.0, 0.0], [0.0, 0.0, 0.0, 4.0]];
+        let (x, p) = predict(&[0.5, 0.5, 1.0, -2.0], &p0, 0.1, &motion, &[-10.0, -10.0, 10.0, 10.0]);
+        assert_eq!(x, [0.6, 0.3, 0.5, -1.0]);
+        // P = F P0 Fᵀ + diag(0, 0, q², q²)
+        assert!((p[0][0] - (1.0 + 0.01 * 3.0)).abs() < 1e-15);
+        assert!((p[1][1] - (2.0 + 0.01 * 4.0)).abs() < 1e-15);
+        assert!((p[0][2] - 0.1 * 0.5 * 3.0).abs() < 1e-15);
+        assert!((p[2][2] - (0.25 * 3.0 + 0.01)).abs() < 1e-15);
+        assert!((p[3][3] - (0.25 * 4.0 + 0.01)).abs() < 1e-15);
+        assert_eq!(p[0][1], 0.0);
+    }
+
+    #[test]
+    fn wall_reflection_flips_velocity_and_covariance() {
+        let mut x = [-0.1, 1.2, -1.0, 2.0];
+        let mut p = [[1.0, 0.1, 0.2, 0.3], [0.1, 1.0, 0.4, 0.5], [0.2, 0.4, 1.0, 0.6], [0.3, 0.5, 0.6, 1.0]];
+        reflect_state(&mut x, Some(&mut p), &[0.0, 0.0, 1.0, 1.0]);
+        assert!((x[0] - 0.1).abs() < 1e-15 && (x[1] - 0.8).abs() < 1e-15);
+        assert_eq!((x[2], x[3]), (1.0, -2.0));
+        // Rows/columns of both velocities flip sign; their product cell stays.
+        assert_eq!(p[0][2], -0.2);
+        assert_eq!(p[1][3], -0.5);
+        assert_eq!(p[2][3], 0.6);
+        assert_eq!(p[0][1], 0.1);
+    }
+
+    #[test]
+    fn predicted_information_is_inverse_covariance() {
+        let p0 = [[0.01, 0.002, 0.0, 0.0], [0.002, 0.02, 0.0, 0.001], [0.0, 0.0, 0.1, 0.0], [0.0, 0.001, 0.0, 0.1]];
+        let m = Motion { damping: 0.98, velocity_noise: 0.05 };
+        let pr = Predicted::new(&[0.5, 0.5, 0.1, 0.1], &p0, 0.05, &m, &[0.0, 0.0, 1.0, 1.0]).unwrap();
+        let info = pr.info.to_rows();
+        for r in 0..4 {
+            for c in 0..4 {
+                let s: f64 = (0..4).map(|k| pr.cov[r][k] * info[k][c]).sum();
+                assert!((s - if r == c { 1.0 } else { 0.0 }).abs() < 1e-12);
+            }
+        }
+        assert!((pr.ln_det_info - pr.info.ln_det().unwrap()).abs() < 1e-10);
+    }
+}

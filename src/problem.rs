@@ -1,0 +1,198 @@
+//! A scenario made ready for scoring: the predicted objects (SPEC 1.1), every
+//! sensor's candidates (SPEC 1.3), and the per-(sensor, candidate) table of
+//! what the camera would measure (SPEC 1.2–1.4) — "stage 1", which every
+//! fast backend consumes and the GPU recomputes on the device.
+
+use crate::error::{Error, Result};
+use crate::linalg::cholesky2;
+use crate::model::arm::{Candidate, camera_pose, candidate_joints};
+use crate::model::camera::{Observation, observe};
+use crate::model::motion::Predicted;
+use crate::scenario::{Scenario, ScoreForm};
+use crate::score::{association_variance, inverse_min_distance};
+
+/// Largest `ln E_all` for which the paper form `E_all + λ E_a` stays well
+/// inside the f64 range (e^700 ≈ 10^304).
+pub const MAX_PAPER_LN_E_ALL: f64 = 700.0;
+
+/// The stage-1 entry of one (sensor, candidate, object).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ObjectEntry {
+    /// The predicted measurement, `None` when the object is invisible.
+    pub obs: Option<Observation>,
+    /// The information `A_ij = Hᵀ H / R` of eq. 22 in whitened form:
+    /// with `P_pp = L Lᵀ` the position block of `P_i(t+1|t)` and
+    /// `w = Lᵀ ∂h/∂o / √R`, the packed `w wᵀ` = `[w0², w0 w1, w1²]`.
+    /// Zero when invisible. Then `det J_i = det P⁻¹ · det(I₂ + Σ_j w wᵀ)`
+    /// (Sylvester's determinant identity), which the fast paths use.
+    pub white: [f64; 3],
+}
+
+/// One sensor's candidates and their stage-1 table.
+#[derive(Debug, Clone)]
+pub struct SensorTable {
+    /// Candidates in index order (SPEC 1.3).
+    pub candidates: Vec<Candidate>,
+    /// `entries[c * N + i]`: candidate `c`, object `i`.
+    pub entries: Vec<ObjectEntry>,
+    /// `1/D_j` of each candidate (eq. 16, SPEC 1.4).
+    pub inv_d: Vec<f64>,
+}
+
+/// A validated scenario with its predictions and stage-1 tables.
+#[derive(Debug, Clone)]
+pub struct Problem {
+    scenario: Scenario,
+    objects: Vec<Predicted>,
+    sensors: Vec<SensorTable>,
+}
+
+impl Problem {
+    /// Validates `scenario`, predicts every object and tabulates every candidate.
+    ///
+    /// ```
+    /// let s = activesense::Scenario::load("scenarios/paper_tracking.json").unwrap();
+    /// let p = activesense::Problem::new(&s).unwrap();
+    /// assert_eq!(p.candidate_counts(), vec![729, 729]);
+    /// ```
+    pub fn new(scenario: &Scenario) -> Result<Problem> {
+        scenario.validate()?;
+        let objects = scenario
+            .objects
+            .iter()
+            .enumerate()
+            .map(|(i, o)| {
+                Predicted::new(&o.mean, &o.covariance, scenario.dt, &scenario.motion, &scenario.walls).ok_or_else(|| {
+                    Error::invalid(format!("objects[{i}].covariance"), "predicted covariance is not positive definite")
+                })
+            })
+            .collect::<Result<Vec<_>>>()?;
+        let whiteners = objects
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                cholesky2(p.cov[0][0], p.cov[0][1], p.cov[1][1]).ok_or_else(|| {
+                    Error::invalid(format!("objects[{i}].covariance"), "predicted position covariance is not positive definite")
+                })
+            })
+            .collect::<Result<Vec<_>>>()?;
+        let n = objects.len();
+        let cfg = scenario.score;
+        let sensors = scenario
+            .sensors
+            .iter()
+            .map(|sensor| {
+                let candidates = candidate_joints(sensor, &scenario.candidates);
+                let mut entries = Vec::with_capacity(candidates.len() * n);
+                let mut inv_d = Vec::with_capacity(candidates.len());
+                let mut seen = Vec::with_capacity(n);
+                for cand in &candidates {
+                    let pose = camera_pose(sensor, cand.joints);
+                    seen.clear();
+                    for (obj, l) in objects.iter().zip(&whiteners) {
+                        let obs = observe(&sensor.camera, &pose, obj.position());
+                        let mut white = [0.0; 3];
+                        if let Some(o) = obs {
+                            let s = 1.0 / o.variance.sqrt();
+                            // w = Lᵀ g / σ with L = [[l0, 0], [l1, l2]].
+                            let w0 = (l[0] * o.grad[0] + l[1] * o.grad[1]) * s;
+                            let w1 = l[2] * o.grad[1] * s;
+                            white = [w0 * w0, w0 * w1, w1 * w1];
+                            let var = association_variance(o.predicted_variance(&obj.cov), o.variance, cfg.association_noise);
+                            seen.push((o.h, var));
+                        }
+                        entries.push(ObjectEntry { obs, white });
+                    }
+                    inv_d.push(inverse_min_distance(&seen, cfg.d_floor));
+                }
+                SensorTable { candidates, entries, inv_d }
+            })
+            .collect::<Vec<_>>();
+        let problem = Problem { scenario: scenario.clone(), objects, sensors };
+        if cfg.form == ScoreForm::Paper {
+            let bound = problem.ln_e_all_upper_bound();
+            if bound > MAX_PAPER_LN_E_ALL {
+                return Err(Error::invalid(
+                    "score.form",
+                    format!(
+                        "the paper form needs E_all itself, which can reach e^{bound:.0} here, beyond f64; use \"log\""
+                    ),
+                ));
+            }
+        }
+        Ok(problem)
+    }
+
+    /// The scenario this problem was built from.
+    pub fn scenario(&self) -> &Scenario {
+        &self.scenario
+    }
+
+    /// Number of objects N.
+    pub fn n_objects(&self) -> usize {
+        self.objects.len()
+    }
+
+    /// Number of sensors M.
+    pub fn n_sensors(&self) -> usize {
+        self.sensors.len()
+    }
+
+    /// The predicted objects, `x̂(t+1|t)` and `P(t+1|t)` (SPEC 1.1).
+    pub fn objects(&self) -> &[Predicted] {
+        &self.objects
+    }
+
+    /// Stage-1 table of sensor `j`.
+    pub fn sensor(&self, j: usize) -> &SensorTable {
+        &self.sensors[j]
+    }
+
+    /// Candidate count of every sensor.
+    pub fn candidate_counts(&self) -> Vec<usize> {
+        self.sensors.iter().map(|s| s.candidates.len()).collect()
+    }
+
+    /// Stage-1 entry of (sensor `j`, candidate `c`, object `i`).
+    #[inline(always)]
+    pub fn entry(&self, j: usize, c: usize, i: usize) -> &ObjectEntry {
+        &self.sensors[j].entries[c * self.objects.len() + i]
+    }
+
+    /// An upper bound on `ln E_all` over every placement:
+    /// `ln E_all ≤ min_i ln det J_i` and, by AM–GM on the eigenvalues of the
+    /// whitened 2×2 block, `det(I + W) ≤ (1 + tr W / 2)²` with
+    /// `tr W ≤ Σ_j max_c |w|²`.
+    pub fn ln_e_all_upper_bound(&self) -> f64 {
+        (0..self.n_objects())
+            .map(|i| {
+                let tr: f64 = (0..self.n_sensors())
+                    .map(|j| {
+                        (0..self.sensors[j].candidates.len())
+                            .map(|c| {
+                                let w = self.entry(j, c, i).white;
+                                w[0] + w[2]
+                            })
+                            .fold(0.0, f64::max)
+                    })
+                    .sum();
+                self.objects[i].ln_det_info + 2.0 * (1.0 + 0.5 * tr).ln()
+            })
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    /// Checks that `placement` names a valid candidate of each of the first
+    /// `placement.len()` sensors (1 ≤ len ≤ M).
+    pub fn check_placement(&self, placement: &[u32]) -> std::result::Result<(), String> {
+        if placement.is_empty() || placement.len() > self.n_sensors() {
+            return Err(format!("has {} entries, expected 1 to {}", placement.len(), self.n_sensors()));
+        }
+        for (j, &c) in placement.iter().enumerate() {
+            let n = self.sensors[j].candidates.len();
+            if c as usize >= n {
+                return Err(format!("sensor {j}: candidate {c} out of range (sensor has {n})"));
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,299 @@
+//! The scenario file (SPEC 1.6, JSON version 1): objects with their current
+//! estimates, sensors on arms, the candidate grid and the score settings.
+//!
+//! [`Scenario::from_json`] parses and validates; every rejected value is an
+//! [`Error`] naming its field path. Unknown fields are rejected so that a typo
+//! never silently falls back to a default.
+
+use crate::error::{Error, Result};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// The most candidates one sensor may have (`(2K+1)^3` before joint limits).
+/// Far above the paper's 729; it bounds the candidate tables to a few hundred MiB.
+pub const MAX_CANDIDATES_PER_SENSOR: u64 = 1 << 22;
+
+/// A tracking scenario, SPEC 1.6.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Format version; must be 1.
+    pub version: u32,
+    /// Time step Δt of eq. 33.
+    pub dt: f64,
+    /// `[xmin, ymin, xmax, ymax]` of the box the objects bounce in.
+    pub walls: [f64; 4],
+    /// Motion model of every object.
+    pub motion: Motion,
+    /// The tracked objects (N ≥ 1).
+    pub objects: Vec<Object>,
+    /// The movable sensors (M ≥ 1).
+    pub sensors: Vec<Sensor>,
+    /// Discretisation of the next step's joint motion (SPEC 1.3).
+    pub candidates: CandidateGrid,
+    /// Score settings (SPEC 1.4); defaults as in the SPEC.
+    #[serde(default)]
+    pub score: ScoreConfig,
+}
+
+/// Damped constant-velocity motion (eq. 33).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Motion {
+    /// Velocity damping `a` (paper: 0.98).
+    pub damping: f64,
+    /// Standard deviation `q` of the velocity process noise, `Q = q² I₂`.
+    pub velocity_noise: f64,
+}
+
+/// One object: its current estimate `x̂(t|t)`, `P(t|t)` and optionally its true state.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Object {
+    /// `x̂(t|t) = [x, y, vx, vy]`.
+    pub mean: [f64; 4],
+    /// `P(t|t)`, symmetric positive definite.
+    pub covariance: [[f64; 4]; 4],
+    /// True state, for simulation only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub truth: Option<[f64; 4]>,
+}
+
+/// A camera on the tip of a planar 3-joint arm (SPEC 1.2).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Sensor {
+    /// Arm base position `b`.
+    pub base: [f64; 2],
+    /// Base heading `β`.
+    pub base_heading: f64,
+    /// Link lengths `l1, l2, l3` (> 0).
+    pub links: [f64; 3],
+    /// Current joint angles `q`.
+    pub joints: [f64; 3],
+    /// Optional inclusive `[lo, hi]` interval per joint.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub joint_limits: Option<[[f64; 2]; 3]>,
+    /// The camera at the tip.
+    pub camera: Camera,
+}
+
+/// The 1-D hand-eye camera of eq. 34.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Camera {
+    /// Focal length `f` (> 0).
+    pub focal_length: f64,
+    /// Noise constant `C1` (> 0): `σ = C1 + C2 h²`.
+    pub c1: f64,
+    /// Noise constant `C2` (≥ 0).
+    pub c2: f64,
+    /// Visible iff `|h| ≤ half_width` (> 0).
+    pub half_width: f64,
+    /// Visible iff depth `η > min_depth` (> 0).
+    pub min_depth: f64,
+}
+
+/// Candidate joint motions: each joint moves by `k · pitch`, `|k| ≤ max_pitches`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CandidateGrid {
+    /// Pitch in degrees (paper: 5).
+    pub pitch_deg: f64,
+    /// Maximum pitches per joint and step (paper: 4).
+    pub max_pitches: u32,
+}
+
+/// Which form of eq. 20 to maximise.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ScoreForm {
+    /// `I = E_all + λ E_a` (eq. 20, as in the paper).
+    Paper,
+    /// `I = ln E_all + λ E_a` (scale-free variant, not in the paper).
+    Log,
+}
+
+/// Which variance normalises the association distance (eq. 14–15).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum AssociationNoise {
+    /// `S = H P Hᵀ + R`, the innovation variance (default).
+    Innovation,
+    /// `S = H P Hᵀ`, eq. 14 as printed.
+    Prediction,
+}
+
+/// Score settings (SPEC 1.4).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ScoreConfig {
+    /// Form of eq. 20.
+    pub form: ScoreForm,
+    /// Weight λ of the association term (≥ 0).
+    pub lambda: f64,
+    /// The "small positive value" of eq. 16 and the floor of `D_j` (> 0).
+    pub d_floor: f64,
+    /// Variance used in the association distance.
+    pub association_noise: AssociationNoise,
+}
+
+impl Default for ScoreConfig {
+    fn default() -> Self {
+        ScoreConfig {
+            form: ScoreForm::Paper,
+            lambda: 1.0,
+            d_floor: 1e-3,
+            association_noise: AssociationNoise::Innovation,
+        }
+    }
+}
+
+impl Scenario {
+    /// Parses and validates a scenario from JSON text.
+    ///
+    /// ```
+    /// let text = std::fs::read_to_string("scenarios/paper_tracking.json").unwrap();
+    /// let scenario = activesense::Scenario::from_json(&text).unwrap();
+    /// assert_eq!(scenario.sensors.len(), 2);
+    ///
+    /// let bad = text.replacen("\"dt\": 0.05", "\"dt\": -1", 1);
+    /// let err = activesense::Scenario::from_json(&bad).unwrap_err();
+    /// assert_eq!(err.to_string(), "dt: must be positive, got -1");
+    /// ```
+    pub fn from_json(text: &str) -> Result<Scenario> {
+        let de = &mut serde_json::Deserializer::from_str(text);
+        let scenario: Scenario = serde_path_to_error::deserialize(de).map_err(|e| {
+            let path = e.path().to_string();
+            Error::Parse { field: path, message: e.into_inner().to_string() }
+        })?;
+        scenario.validate()?;
+        Ok(scenario)
+    }
+
+    /// Reads, parses and validates a scenario file.
+    pub fn load(path: impl AsRef<Path>) -> Result<Scenario> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path)
+            .map_err(|source| Error::Io { path: path.to_path_buf(), source })?;
+        Scenario::from_json(&text)
+    }
+
+    /// The scenario as pretty JSON (round-trips through [`Scenario::from_json`]).
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).expect("a scenario always serialises")
+    }
+
+    /// Checks every value against its domain (SPEC 1.6).
+    pub fn validate(&self) -> Result<()> {
+        if self.version != 1 {
+            return Err(Error::invalid("version", format!("unsupported version {}, expected 1", self.version)));
+        }
+        positive("dt", self.dt)?;
+        finite_all("walls", &self.walls)?;
+        let [xmin, ymin, xmax, ymax] = self.walls;
+        if xmin >= xmax || ymin >= ymax {
+            return Err(Error::invalid("walls", "need xmin < xmax and ymin < ymax"));
+        }
+        finite("motion.damping", self.motion.damping)?;
+        non_negative("motion.velocity_noise", self.motion.velocity_noise)?;
+        if self.objects.is_empty() {
+            return Err(Error::invalid("objects", "at least one object is required"));
+        }
+        for (i, o) in self.objects.iter().enumerate() {
+            finite_all(&format!("objects[{i}].mean"), &o.mean)?;
+            covariance(&format!("objects[{i}].covariance"), &o.covariance)?;
+            if let Some(t) = &o.truth {
+                finite_all(&format!("objects[{i}].truth"), t)?;
+            }
+        }
+        if self.sensors.is_empty() {
+            return Err(Error::invalid("sensors", "at least one sensor is required"));
+        }
+        positive("candidates.pitch_deg", self.candidates.pitch_deg)?;
+        let per_axis = 2 * self.candidates.max_pitches as u64 + 1;
+        if per_axis.pow(3) > MAX_CANDIDATES_PER_SENSOR {
+            return Err(Error::invalid(
+                "candidates.max_pitches",
+                format!(
+                    "{} gives {} candidates per sensor, more than the supported {}",
+                    self.candidates.max_pitches,
+                    per_axis.pow(3),
+                    MAX_CANDIDATES_PER_SENSOR
+                ),
+            ));
+        }
+        for (j, s) in self.sensors.iter().enumerate() {
+            let p = format!("sensors[{j}]");
+            finite_all(&format!("{p}.base"), &s.base)?;
+            finite(&format!("{p}.base_heading"), s.base_heading)?;
+            for (k, &l) in s.links.iter().enumerate() {
+                positive(&format!("{p}.links[{k}]"), l)?;
+            }
+            finite_all(&format!("{p}.joints"), &s.joints)?;
+            if let Some(limits) = &s.joint_limits {
+                for (k, lim) in limits.iter().enumerate() {
+                    finite_all(&format!("{p}.joint_limits[{k}]"), lim)?;
+                    if lim[0] > lim[1] {
+                        return Err(Error::invalid(format!("{p}.joint_limits[{k}]"), "lower limit above upper limit"));
+                    }
+                }
+            }
+            let c = &s.camera;
+            positive(&format!("{p}.camera.focal_length"), c.focal_length)?;
+            positive(&format!("{p}.camera.c1"), c.c1)?;
+            non_negative(&format!("{p}.camera.c2"), c.c2)?;
+            positive(&format!("{p}.camera.half_width"), c.half_width)?;
+            positive(&format!("{p}.camera.min_depth"), c.min_depth)?;
+            if crate::model::arm::candidate_joints(s, &self.candidates).is_empty() {
+                return Err(Error::invalid(
+                    format!("{p}.joint_limits"),
+                    "no candidate joint vector lies within the limits",
+                ));
+            }
+        }
+        non_negative("score.lambda", self.score.lambda)?;
+        positive("score.d_floor", self.score.d_floor)?;
+        Ok(())
+    }
+}
+
+fn finite(field: &str, v: f64) -> Result<()> {
+    if v.is_finite() { Ok(()) } else { Err(Error::invalid(field, format!("must be finite, got {v}"))) }
+}
+
+fn finite_all(field: &str, vs: &[f64]) -> Result<()> {
+    match vs.iter().position(|v| !v.is_finite()) {
+        None => Ok(()),
+        Some(k) => Err(Error::invalid(format!("{field}[{k}]"), format!("must be finite, got {}", vs[k]))),
+    }
+}
+
+fn positive(field: &str, v: f64) -> Result<()> {
+    finite(field, v)?;
+    if v > 0.0 { Ok(()) } else { Err(Error::invalid(field, format!("must be positive, got {v}"))) }
+}
+
+fn non_negative(field: &str, v: f64) -> Result<()> {
+    finite(field, v)?;
+    if v >= 0.0 { Ok(()) } else { Err(Error::invalid(field, format!("must not be negative, got {v}"))) }
+}
+
+/// Symmetric (to 1e-9 relative) and positive definite (Cholesky succeeds).
+fn covariance(field: &str, p: &[[f64; 4]; 4]) -> Result<()> {
+    for (r, row) in p.iter().enumerate() {
+        finite_all(&format!("{field}[{r}]"), row)?;
+    }
+    let scale = p.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
+    for r in 0..4 {
+        for c in 0..r {
+            if (p[r][c] - p[c][r]).abs() > 1e-9 * scale {
+                return Err(Error::invalid(field, format!("not symmetric ([{r}][{c}] = {} but [{c}][{r}] = {})", p[r][c], p[c][r])));
+            }
+        }
+    }
+    if crate::linalg::Sym4::from_rows(p).ln_det().is_none() {
+        return Err(Error::invalid(field, "not positive definite"));
+    }
+    Ok(())
+}

@@ -1,0 +1,159 @@
+//! Every class of rejected input gives an error naming the field, never a
+//! panic and never a NaN score.
+
+use activesense::backend::{Backend, Batch, NoProgress, SearchSpace, cpu::Cpu, reference::Reference};
+use activesense::{BackendChoice, Engine, Error, Problem, Scenario};
+use serde_json::{Value, json};
+
+fn paper() -> Value {
+    serde_json::from_str(&std::fs::read_to_string("scenarios/paper_tracking.json").unwrap()).unwrap()
+}
+
+/// The error text of a scenario edited by `edit`.
+fn rejected(edit: impl FnOnce(&mut Value)) -> String {
+    let mut v = paper();
+    edit(&mut v);
+    match Scenario::from_json(&v.to_string()) {
+        Ok(_) => panic!("scenario was accepted: {v}"),
+        Err(e) => e.to_string(),
+    }
+}
+
+#[test]
+fn shipped_scenarios_are_valid() {
+    for f in ["scenarios/paper_tracking.json", "scenarios/three_cameras.json"] {
+        let s = Scenario::load(f).unwrap();
+        assert_eq!(Scenario::from_json(&s.to_json()).unwrap(), s, "{f} round-trips");
+    }
+}
+
+#[test]
+fn syntax_errors_name_the_position() {
+    let e = Scenario::from_json("{\"version\": 1,").unwrap_err().to_string();
+    assert!(e.contains("line 1"), "{e}");
+    let e = Scenario::load("no/such/file.json").unwrap_err().to_string();
+    assert!(e.starts_with("cannot read no/such/file.json"), "{e}");
+}
+
+#[test]
+fn unknown_fields_are_rejected_with_their_path() {
+    let e = rejected(|v| v["sensors"][1]["camera"]["focal"] = json!(1.0));
+    assert!(e.starts_with("sensors[1].camera") && e.contains("unknown field `focal`"), "{e}");
+    let e = rejected(|v| v["score"]["lamda"] = json!(1.0));
+    assert!(e.starts_with("score") && e.contains("unknown field `lamda`"), "{e}");
+    let e = rejected(|v| v["extra"] = json!(0));
+    assert!(e.contains("unknown field `extra`"), "{e}");
+}
+
+#[test]
+fn wrong_shapes_and_missing_fields() {
+    let e = rejected(|v| v["objects"][0]["mean"] = json!([0.1, 0.2, 0.3]));
+    assert!(e.starts_with("objects[0].mean") && e.contains("invalid length 3"), "{e}");
+    let e = rejected(|v| v["objects"][1]["covariance"][2] = json!([0.0, 0.0, 0.01]));
+    assert!(e.starts_with("objects[1].covariance[2]"), "{e}");
+    let e = rejected(|v| {
+        v["sensors"][0].as_object_mut().unwrap().remove("links");
+    });
+    assert!(e.contains("missing field `links`"), "{e}");
+    let e = rejected(|v| v["score"]["form"] = json!("linear"));
+    assert!(e.starts_with("score.form") && e.contains("unknown variant `linear`"), "{e}");
+    let e = rejected(|v| v["dt"] = json!("fast"));
+    assert!(e.starts_with("dt: invalid type"), "{e}");
+}
+
+#[test]
+fn out_of_domain_values_name_the_field() {
+    let cases: Vec<(Box<dyn FnOnce(&mut Value)>, &str)> = vec![
+        (Box::new(|v| v["version"] = json!(2)), "version: unsupported version 2, expected 1"),
+        (Box::new(|v| v["dt"] = json!(0.0)), "dt: must be positive, got 0"),
+        (Box::new(|v| v["walls"] = json!([1.0, 0.0, 0.0, 1.0])), "walls: need xmin < xmax and ymin < ymax"),
+        (Box::new(|v| v["motion"]["velocity_noise"] = json!(-0.1)), "motion.velocity_noise: must not be negative, got -0.1"),
+        (Box::new(|v| v["objects"] = json!([])), "objects: at least one object is required"),
+        (Box::new(|v| v["sensors"] = json!([])), "sensors: at least one sensor is required"),
+        (Box::new(|v| v["objects"][1]["covariance"][0][0] = json!(-1.0)), "objects[1].covariance: not positive definite"),
+        (Box::new(|v| v["objects"][0]["covariance"][0][1] = json!(0.0001)), "objects[0].covariance: not symmetric ([1][0] = 0 but [0][1] = 0.0001)"),
+        (Box::new(|v| v["sensors"][0]["links"][1] = json!(0.0)), "sensors[0].links[1]: must be positive, got 0"),
+        (Box::new(|v| v["sensors"][1]["camera"]["focal_length"] = json!(-1.0)), "sensors[1].camera.focal_length: must be positive, got -1"),
+        (Box::new(|v| v["sensors"][0]["camera"]["c1"] = json!(0.0)), "sensors[0].camera.c1: must be positive, got 0"),
+        (Box::new(|v| v["sensors"][0]["camera"]["min_depth"] = json!(0.0)), "sensors[0].camera.min_depth: must be positive, got 0"),
+        (Box::new(|v| v["sensors"][0]["camera"]["half_width"] = json!(0.0)), "sensors[0].camera.half_width: must be positive, got 0"),
+        (Box::new(|v| v["candidates"]["pitch_deg"] = json!(0.0)), "candidates.pitch_deg: must be positive, got 0"),
+        (Box::new(|v| v["candidates"]["max_pitches"] = json!(200)), "candidates.max_pitches: 200 gives 64481201 candidates per sensor, more than the supported 4194304"),
+        (Box::new(|v| v["score"]["d_floor"] = json!(0.0)), "score.d_floor: must be positive, got 0"),
+        (Box::new(|v| v["score"]["lambda"] = json!(-1.0)), "score.lambda: must not be negative, got -1"),
+        (Box::new(|v| v["sensors"][1]["joint_limits"][0] = json!([1.0, 2.0])), "sensors[1].joint_limits: no candidate joint vector lies within the limits"),
+        (Box::new(|v| v["sensors"][1]["joint_limits"][2] = json!([1.0, -1.0])), "sensors[1].joint_limits[2]: lower limit above upper limit"),
+    ];
+    for (edit, want) in cases {
+        assert_eq!(rejected(edit), want);
+    }
+}
+
+#[test]
+fn non_finite_values_from_the_library_are_rejected() {
+    let mut s = Scenario::load("scenarios/paper_tracking.json").unwrap();
+    s.objects[0].mean[2] = f64::NAN;
+    assert_eq!(s.validate().unwrap_err().to_string(), "objects[0].mean[2]: must be finite, got NaN");
+    let mut s = Scenario::load("scenarios/paper_tracking.json").unwrap();
+    s.sensors[1].camera.c2 = f64::INFINITY;
+    assert_eq!(Problem::new(&s).unwrap_err().to_string(), "sensors[1].camera.c2: must be finite, got inf");
+    let mut s = Scenario::load("scenarios/paper_tracking.json").unwrap();
+    s.objects[1].covariance[3][2] = f64::NAN;
+    assert_eq!(Engine::new(&s, BackendChoice::Cpu).err().unwrap().to_string(), "objects[1].covariance[3][2]: must be finite, got NaN");
+    // JSON has no NaN; an out-of-range literal is a parse error, not infinity.
+    let e = Scenario::from_json(&std::fs::read_to_string("scenarios/paper_tracking.json").unwrap().replacen("0.05", "1e999", 1))
+        .unwrap_err()
+        .to_string();
+    assert!(e.starts_with("dt:"), "{e}");
+}
+
+#[test]
+fn paper_form_beyond_f64_is_an_error_and_log_form_is_fine() {
+    let mut s = Scenario::load("scenarios/paper_tracking.json").unwrap();
+    for o in &mut s.objects {
+        o.covariance = [[1e-80, 0.0, 0.0, 0.0], [0.0, 1e-80, 0.0, 0.0], [0.0, 0.0, 1e-80, 0.0], [0.0, 0.0, 0.0, 1e-80]];
+    }
+    s.motion.velocity_noise = 1e-40;
+    let e = Problem::new(&s).unwrap_err().to_string();
+    assert!(e.starts_with("score.form: the paper form needs E_all itself"), "{e}");
+    s.score.form = activesense::ScoreForm::Log;
+    let engine = Engine::new(&s, BackendChoice::Cpu).unwrap();
+    let plan = engine.plan(activesense::Search::Exhaustive).unwrap();
+    assert!(plan.scores.score.is_finite() && plan.scores.ln_e_all > 700.0);
+}
+
+#[test]
+fn bad_placements_and_search_spaces() {
+    let problem = Problem::new(&Scenario::load("scenarios/paper_tracking.json").unwrap()).unwrap();
+    for backend in [&Cpu::default() as &dyn Backend, &Reference] {
+        let e = backend.score_batch(&problem, Batch::new(2, &[0, 0, 5, 729])).unwrap_err();
+        assert_eq!(e.to_string(), "placements[1]: sensor 1: candidate 729 out of range (sensor has 729)");
+        let e = backend.score_batch(&problem, Batch::new(3, &[0, 0, 0])).unwrap_err();
+        assert_eq!(e.to_string(), "placements[0]: width 3 not in 1..=2");
+        let e = backend.score_batch(&problem, Batch::new(2, &[0, 0, 5])).unwrap_err();
+        assert!(e.to_string().contains("do not split"), "{e}");
+        let space = SearchSpace::full(&problem);
+        let e = backend.best(&problem, &space, 0, &NoProgress).unwrap_err();
+        assert_eq!(e.to_string(), "search space: top-k must be between 1 and 100000, got 0");
+        let e = backend.best(&problem, &SearchSpace { sensors: vec![vec![3, 1]] }, 1, &NoProgress).unwrap_err();
+        assert!(e.to_string().contains("sorted, distinct"), "{e}");
+        let e = backend.best(&problem, &SearchSpace { sensors: vec![vec![0], vec![]] }, 1, &NoProgress).unwrap_err();
+        assert_eq!(e.to_string(), "search space: sensor 1 has no candidate");
+    }
+    let engine = Engine::new(problem.scenario(), BackendChoice::Cpu).unwrap();
+    let e = engine.score_batch(&[vec![1, 2], vec![3]]).unwrap_err();
+    assert!(matches!(e, Error::Placement { index: 1, .. }), "{e}");
+    assert!(engine.score_batch(&[]).unwrap().is_empty());
+}
+
+#[test]
+fn search_space_too_large_is_an_error() {
+    let mut s = Scenario::load("scenarios/paper_tracking.json").unwrap();
+    let sensor = s.sensors[0].clone();
+    s.sensors = vec![sensor; 7]; // 729^7 ≈ 1.1e20 placements
+    let engine = Engine::new(&s, BackendChoice::Cpu).unwrap();
+    let e = engine.plan(activesense::Search::Exhaustive).unwrap_err().to_string();
+    assert!(e.starts_with("search space:") && e.contains("overflow"), "{e}");
+    // Greedy is linear in M and fine.
+    assert_eq!(engine.plan(activesense::Search::Greedy).unwrap().evaluated, 7 * 729);
+}
