@@ -48,8 +48,18 @@ pub fn random_scenario(seed: u64, spec: &RandomSpec) -> Scenario {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let objects = (0..spec.objects)
         .map(|_| {
-            let mean = [range(&mut rng, 0.1, 0.9), range(&mut rng, 0.1, 0.9), range(&mut rng, -0.5, 0.5), range(&mut rng, -0.5, 0.5)];
-            let scale = [range(&mut rng, 0.01, 0.1), range(&mut rng, 0.01, 0.1), range(&mut rng, 0.05, 0.5), range(&mut rng, 0.05, 0.5)];
+            let mean = [
+                range(&mut rng, 0.1, 0.9),
+                range(&mut rng, 0.1, 0.9),
+                range(&mut rng, -0.5, 0.5),
+                range(&mut rng, -0.5, 0.5),
+            ];
+            let scale = [
+                range(&mut rng, 0.01, 0.1),
+                range(&mut rng, 0.01, 0.1),
+                range(&mut rng, 0.05, 0.5),
+                range(&mut rng, 0.05, 0.5),
+            ];
             let mut b = [[0.0; 4]; 4];
             for r in 0..4 {
                 for c in 0..4 {
@@ -100,7 +110,11 @@ pub fn random_scenario(seed: u64, spec: &RandomSpec) -> Scenario {
             form: spec.form,
             lambda: range(&mut rng, 0.0, 2.0),
             d_floor: 1e-3,
-            association_noise: if uniform(&mut rng) < 0.5 { AssociationNoise::Innovation } else { AssociationNoise::Prediction },
+            association_noise: if uniform(&mut rng) < 0.5 {
+                AssociationNoise::Innovation
+            } else {
+                AssociationNoise::Prediction
+            },
         },
     }
 }

@@ -9,7 +9,11 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 #[derive(Parser)]
-#[command(name = "activesense", version, about = "Choose where to put sensors so that what they measure next is worth the most (Mukai & Ishikawa).")]
+#[command(
+    name = "activesense",
+    version,
+    about = "Choose where to put sensors so that what they measure next is worth the most (Mukai & Ishikawa)."
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -97,8 +101,10 @@ fn run(cli: Cli) -> activesense::Result<()> {
             let bar = if !quiet && std::io::stderr().is_terminal() && total >= PROGRESS_MIN_PLACEMENTS {
                 let pb = ProgressBar::new(total);
                 pb.set_style(
-                    ProgressStyle::with_template("{spinner} {bar:40} {percent}% {human_pos}/{human_len} placements, eta {eta}")
-                        .expect("valid template"),
+                    ProgressStyle::with_template(
+                        "{spinner} {bar:40} {percent}% {human_pos}/{human_len} placements, eta {eta}",
+                    )
+                    .expect("valid template"),
                 );
                 pb
             } else {

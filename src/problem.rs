@@ -45,6 +45,8 @@ pub struct Problem {
     scenario: Scenario,
     objects: Vec<Predicted>,
     sensors: Vec<SensorTable>,
+    /// [`Problem::ln_gain_upper_bound`] of each object.
+    ln_gain_bounds: Vec<f64>,
 }
 
 impl Problem {
@@ -62,9 +64,14 @@ impl Problem {
             .iter()
             .enumerate()
             .map(|(i, o)| {
-                Predicted::new(&o.mean, &o.covariance, scenario.dt, &scenario.motion, &scenario.walls).ok_or_else(|| {
-                    Error::invalid(format!("objects[{i}].covariance"), "predicted covariance is not positive definite")
-                })
+                Predicted::new(&o.mean, &o.covariance, scenario.dt, &scenario.motion, &scenario.walls).ok_or_else(
+                    || {
+                        Error::invalid(
+                            format!("objects[{i}].covariance"),
+                            "predicted covariance is not positive definite",
+                        )
+                    },
+                )
             })
             .collect::<Result<Vec<_>>>()?;
         let whiteners = objects
@@ -72,7 +79,10 @@ impl Problem {
             .enumerate()
             .map(|(i, p)| {
                 cholesky2(p.cov[0][0], p.cov[0][1], p.cov[1][1]).ok_or_else(|| {
-                    Error::invalid(format!("objects[{i}].covariance"), "predicted position covariance is not positive definite")
+                    Error::invalid(
+                        format!("objects[{i}].covariance"),
+                        "predicted position covariance is not positive definite",
+                    )
                 })
             })
             .collect::<Result<Vec<_>>>()?;
@@ -98,7 +108,8 @@ impl Problem {
                             let w0 = (l[0] * o.grad[0] + l[1] * o.grad[1]) * s;
                             let w1 = l[2] * o.grad[1] * s;
                             white = [w0 * w0, w0 * w1, w1 * w1];
-                            let var = association_variance(o.predicted_variance(&obj.cov), o.variance, cfg.association_noise);
+                            let var =
+                                association_variance(o.predicted_variance(&obj.cov), o.variance, cfg.association_noise);
                             seen.push((o.h, var));
                         }
                         entries.push(ObjectEntry { obs, white });
@@ -108,7 +119,8 @@ impl Problem {
                 SensorTable { candidates, entries, inv_d }
             })
             .collect::<Vec<_>>();
-        let problem = Problem { scenario: scenario.clone(), objects, sensors };
+        let ln_gain_bounds = (0..n).map(|i| ln_gain_bound(&sensors, n, i)).collect();
+        let problem = Problem { scenario: scenario.clone(), objects, sensors, ln_gain_bounds };
         if cfg.form == ScoreForm::Paper {
             let bound = problem.ln_e_all_upper_bound();
             if bound > MAX_PAPER_LN_E_ALL {
@@ -159,25 +171,19 @@ impl Problem {
         &self.sensors[j].entries[c * self.objects.len() + i]
     }
 
+    /// An upper bound on `ln det(I₂ + Σ_j w_ij w_ijᵀ)`, the log of the factor
+    /// by which any placement can multiply object `i`'s information: by AM–GM
+    /// on the eigenvalues, `det(I + W) ≤ (1 + tr W / 2)²`, and
+    /// `tr W ≤ Σ_j max_c |w_ij(c)|²`.
+    pub fn ln_gain_upper_bound(&self, i: usize) -> f64 {
+        self.ln_gain_bounds[i]
+    }
+
     /// An upper bound on `ln E_all` over every placement:
-    /// `ln E_all ≤ min_i ln det J_i` and, by AM–GM on the eigenvalues of the
-    /// whitened 2×2 block, `det(I + W) ≤ (1 + tr W / 2)²` with
-    /// `tr W ≤ Σ_j max_c |w|²`.
+    /// `ln E_all ≤ min_i ln det J_i ≤ min_i (ln det P_i⁻¹ + ln gain bound_i)`.
     pub fn ln_e_all_upper_bound(&self) -> f64 {
         (0..self.n_objects())
-            .map(|i| {
-                let tr: f64 = (0..self.n_sensors())
-                    .map(|j| {
-                        (0..self.sensors[j].candidates.len())
-                            .map(|c| {
-                                let w = self.entry(j, c, i).white;
-                                w[0] + w[2]
-                            })
-                            .fold(0.0, f64::max)
-                    })
-                    .sum();
-                self.objects[i].ln_det_info + 2.0 * (1.0 + 0.5 * tr).ln()
-            })
+            .map(|i| self.objects[i].ln_det_info + self.ln_gain_upper_bound(i))
             .fold(f64::INFINITY, f64::min)
     }
 
@@ -195,4 +201,13 @@ impl Problem {
         }
         Ok(())
     }
+}
+
+/// See [`Problem::ln_gain_upper_bound`].
+fn ln_gain_bound(sensors: &[SensorTable], n: usize, i: usize) -> f64 {
+    let tr: f64 = sensors
+        .iter()
+        .map(|t| t.entries.chunks(n).map(|e| e[i].white[0] + e[i].white[2]).fold(0.0, f64::max))
+        .sum();
+    2.0 * (1.0 + 0.5 * tr).ln()
 }

@@ -174,8 +174,7 @@ impl Scenario {
     /// Reads, parses and validates a scenario file.
     pub fn load(path: impl AsRef<Path>) -> Result<Scenario> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| Error::Io { path: path.to_path_buf(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| Error::Io { path: path.to_path_buf(), source })?;
         Scenario::from_json(&text)
     }
 
@@ -288,7 +287,10 @@ fn covariance(field: &str, p: &[[f64; 4]; 4]) -> Result<()> {
     for r in 0..4 {
         for c in 0..r {
             if (p[r][c] - p[c][r]).abs() > 1e-9 * scale {
-                return Err(Error::invalid(field, format!("not symmetric ([{r}][{c}] = {} but [{c}][{r}] = {})", p[r][c], p[c][r])));
+                return Err(Error::invalid(
+                    field,
+                    format!("not symmetric ([{r}][{c}] = {} but [{c}][{r}] = {})", p[r][c], p[c][r]),
+                ));
             }
         }
     }

@@ -111,8 +111,7 @@ mod tests {
 
     #[test]
     fn forms_and_single_object() {
-        let mut cfg = ScoreConfig::default();
-        cfg.lambda = 2.0;
+        let mut cfg = ScoreConfig { lambda: 2.0, ..ScoreConfig::default() };
         let s = scores(&[1.0, 1.0], [0.5, 0.25].into_iter(), &cfg);
         assert!((s.ln_e_all - (1.0 - 2f64.ln())).abs() < 1e-15);
         assert_eq!(s.e_assoc, -0.75);

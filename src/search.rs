@@ -35,7 +35,9 @@ impl FromStr for Search {
         match s {
             "greedy" => Ok(Search::Greedy),
             "exhaustive" => Ok(Search::Exhaustive),
-            other => Err(crate::Error::invalid("search", format!("unknown search {other:?}; expected greedy or exhaustive"))),
+            other => {
+                Err(crate::Error::invalid("search", format!("unknown search {other:?}; expected greedy or exhaustive")))
+            }
         }
     }
 }
@@ -65,7 +67,13 @@ pub fn greedy(backend: &dyn Backend, problem: &Problem, top_k: usize, progress: 
 }
 
 /// Runs `search`.
-pub fn run(search: Search, backend: &dyn Backend, problem: &Problem, top_k: usize, progress: &dyn Progress) -> Result<Best> {
+pub fn run(
+    search: Search,
+    backend: &dyn Backend,
+    problem: &Problem,
+    top_k: usize,
+    progress: &dyn Progress,
+) -> Result<Best> {
     match search {
         Search::Greedy => greedy(backend, problem, top_k, progress),
         Search::Exhaustive => exhaustive(backend, problem, top_k, progress),

@@ -61,7 +61,7 @@ proptest! {
     /// Exhaustive search: the CPU's choice is optimal by the reference's own
     /// scores, its top-5 matches, and exhaustive ≥ greedy.
     #[test]
-    fn exhaustive_agrees_and_dominates_greedy(seed in any::<u64>(), sensors in 1usize..=3, objects in 1usize..=3,
+    fn exhaustive_agrees_and_dominates_greedy(seed in any::<u64>(), sensors in 1usize..=3, objects in 1usize..=6,
                                                form in forms(), lambda in lambdas()) {
         let problem = Problem::new(&scenario(seed, sensors, objects, form, lambda)).unwrap();
         let want = search::exhaustive(&Reference, &problem, 5, &NoProgress).unwrap();

@@ -54,12 +54,19 @@ fn errors_go_to_stderr_with_failure_status() {
     let dir = std::env::temp_dir().join(format!("activesense-cli-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let bad = dir.join("bad.json");
-    let text = std::fs::read_to_string("scenarios/paper_tracking.json").unwrap().replacen("\"c1\": 0.005", "\"c1\": -0.005", 1);
+    let text = std::fs::read_to_string("scenarios/paper_tracking.json").unwrap().replacen(
+        "\"c1\": 0.005",
+        "\"c1\": -0.005",
+        1,
+    );
     std::fs::write(&bad, text).unwrap();
     let out = activesense(&["plan", bad.to_str().unwrap(), "--json"]);
     assert!(!out.status.success());
     assert!(out.stdout.is_empty());
-    assert_eq!(String::from_utf8_lossy(&out.stderr).trim(), "error: sensors[0].camera.c1: must be positive, got -0.005");
+    assert_eq!(
+        String::from_utf8_lossy(&out.stderr).trim(),
+        "error: sensors[0].camera.c1: must be positive, got -0.005"
+    );
     let out = activesense(&["plan", "scenarios/paper_tracking.json", "--search", "sideways"]);
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("invalid value 'sideways'"));

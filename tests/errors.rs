@@ -63,26 +63,54 @@ fn wrong_shapes_and_missing_fields() {
 
 #[test]
 fn out_of_domain_values_name_the_field() {
-    let cases: Vec<(Box<dyn FnOnce(&mut Value)>, &str)> = vec![
+    type Edit = Box<dyn FnOnce(&mut Value)>;
+    let cases: Vec<(Edit, &str)> = vec![
         (Box::new(|v| v["version"] = json!(2)), "version: unsupported version 2, expected 1"),
         (Box::new(|v| v["dt"] = json!(0.0)), "dt: must be positive, got 0"),
         (Box::new(|v| v["walls"] = json!([1.0, 0.0, 0.0, 1.0])), "walls: need xmin < xmax and ymin < ymax"),
-        (Box::new(|v| v["motion"]["velocity_noise"] = json!(-0.1)), "motion.velocity_noise: must not be negative, got -0.1"),
+        (
+            Box::new(|v| v["motion"]["velocity_noise"] = json!(-0.1)),
+            "motion.velocity_noise: must not be negative, got -0.1",
+        ),
         (Box::new(|v| v["objects"] = json!([])), "objects: at least one object is required"),
         (Box::new(|v| v["sensors"] = json!([])), "sensors: at least one sensor is required"),
-        (Box::new(|v| v["objects"][1]["covariance"][0][0] = json!(-1.0)), "objects[1].covariance: not positive definite"),
-        (Box::new(|v| v["objects"][0]["covariance"][0][1] = json!(0.0001)), "objects[0].covariance: not symmetric ([1][0] = 0 but [0][1] = 0.0001)"),
+        (
+            Box::new(|v| v["objects"][1]["covariance"][0][0] = json!(-1.0)),
+            "objects[1].covariance: not positive definite",
+        ),
+        (
+            Box::new(|v| v["objects"][0]["covariance"][0][1] = json!(0.0001)),
+            "objects[0].covariance: not symmetric ([1][0] = 0 but [0][1] = 0.0001)",
+        ),
         (Box::new(|v| v["sensors"][0]["links"][1] = json!(0.0)), "sensors[0].links[1]: must be positive, got 0"),
-        (Box::new(|v| v["sensors"][1]["camera"]["focal_length"] = json!(-1.0)), "sensors[1].camera.focal_length: must be positive, got -1"),
+        (
+            Box::new(|v| v["sensors"][1]["camera"]["focal_length"] = json!(-1.0)),
+            "sensors[1].camera.focal_length: must be positive, got -1",
+        ),
         (Box::new(|v| v["sensors"][0]["camera"]["c1"] = json!(0.0)), "sensors[0].camera.c1: must be positive, got 0"),
-        (Box::new(|v| v["sensors"][0]["camera"]["min_depth"] = json!(0.0)), "sensors[0].camera.min_depth: must be positive, got 0"),
-        (Box::new(|v| v["sensors"][0]["camera"]["half_width"] = json!(0.0)), "sensors[0].camera.half_width: must be positive, got 0"),
+        (
+            Box::new(|v| v["sensors"][0]["camera"]["min_depth"] = json!(0.0)),
+            "sensors[0].camera.min_depth: must be positive, got 0",
+        ),
+        (
+            Box::new(|v| v["sensors"][0]["camera"]["half_width"] = json!(0.0)),
+            "sensors[0].camera.half_width: must be positive, got 0",
+        ),
         (Box::new(|v| v["candidates"]["pitch_deg"] = json!(0.0)), "candidates.pitch_deg: must be positive, got 0"),
-        (Box::new(|v| v["candidates"]["max_pitches"] = json!(200)), "candidates.max_pitches: 200 gives 64481201 candidates per sensor, more than the supported 4194304"),
+        (
+            Box::new(|v| v["candidates"]["max_pitches"] = json!(200)),
+            "candidates.max_pitches: 200 gives 64481201 candidates per sensor, more than the supported 4194304",
+        ),
         (Box::new(|v| v["score"]["d_floor"] = json!(0.0)), "score.d_floor: must be positive, got 0"),
         (Box::new(|v| v["score"]["lambda"] = json!(-1.0)), "score.lambda: must not be negative, got -1"),
-        (Box::new(|v| v["sensors"][1]["joint_limits"][0] = json!([1.0, 2.0])), "sensors[1].joint_limits: no candidate joint vector lies within the limits"),
-        (Box::new(|v| v["sensors"][1]["joint_limits"][2] = json!([1.0, -1.0])), "sensors[1].joint_limits[2]: lower limit above upper limit"),
+        (
+            Box::new(|v| v["sensors"][1]["joint_limits"][0] = json!([1.0, 2.0])),
+            "sensors[1].joint_limits: no candidate joint vector lies within the limits",
+        ),
+        (
+            Box::new(|v| v["sensors"][1]["joint_limits"][2] = json!([1.0, -1.0])),
+            "sensors[1].joint_limits[2]: lower limit above upper limit",
+        ),
     ];
     for (edit, want) in cases {
         assert_eq!(rejected(edit), want);
@@ -99,11 +127,16 @@ fn non_finite_values_from_the_library_are_rejected() {
     assert_eq!(Problem::new(&s).unwrap_err().to_string(), "sensors[1].camera.c2: must be finite, got inf");
     let mut s = Scenario::load("scenarios/paper_tracking.json").unwrap();
     s.objects[1].covariance[3][2] = f64::NAN;
-    assert_eq!(Engine::new(&s, BackendChoice::Cpu).err().unwrap().to_string(), "objects[1].covariance[3][2]: must be finite, got NaN");
+    assert_eq!(
+        Engine::new(&s, BackendChoice::Cpu).err().unwrap().to_string(),
+        "objects[1].covariance[3][2]: must be finite, got NaN"
+    );
     // JSON has no NaN; an out-of-range literal is a parse error, not infinity.
-    let e = Scenario::from_json(&std::fs::read_to_string("scenarios/paper_tracking.json").unwrap().replacen("0.05", "1e999", 1))
-        .unwrap_err()
-        .to_string();
+    let e = Scenario::from_json(
+        &std::fs::read_to_string("scenarios/paper_tracking.json").unwrap().replacen("0.05", "1e999", 1),
+    )
+    .unwrap_err()
+    .to_string();
     assert!(e.starts_with("dt:"), "{e}");
 }
 

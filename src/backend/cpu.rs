@@ -59,31 +59,86 @@ impl Cpu {
 
     /// The f64 scores of one placement with the chosen kernel.
     pub fn score(&self, problem: &Problem, placement: &[u32]) -> Scores {
-        let n = problem.n_objects();
-        let mut ln_det = Vec::with_capacity(n);
-        for i in 0..n {
-            ln_det.push(match self.kernel {
-                Kernel::Lemma => {
-                    let mut w = [0.0; 3];
-                    for (j, &c) in placement.iter().enumerate() {
-                        let e = problem.entry(j, c as usize, i).white;
-                        w = [w[0] + e[0], w[1] + e[1], w[2] + e[2]];
-                    }
-                    problem.objects()[i].ln_det_info + ((1.0 + w[0]) * (1.0 + w[2]) - w[1] * w[1]).ln()
-                }
-                Kernel::Factor => {
-                    let mut j_i = problem.objects()[i].info;
-                    for (j, &c) in placement.iter().enumerate() {
-                        j_i = j_i.add(&information(problem, j, c as usize, i));
-                    }
-                    // A valid prior makes J_i positive definite (SPEC 1.4).
-                    j_i.ln_det().unwrap_or(f64::NEG_INFINITY)
-                }
-            });
+        match self.kernel {
+            Kernel::Lemma => lemma_scores(problem, &Prior::new(problem), placement),
+            Kernel::Factor => factor_scores(problem, placement),
         }
-        let inv_d = placement.iter().enumerate().map(|(j, &c)| problem.sensor(j).inv_d[c as usize]);
-        scores(&ln_det, inv_d, &problem.scenario().score)
     }
+
+    fn scorer<'a>(&self, problem: &'a Problem) -> impl Fn(&[u32]) -> Scores + Sync + 'a {
+        let kernel = self.kernel;
+        let prior = Prior::new(problem);
+        move |placement| match kernel {
+            Kernel::Lemma => lemma_scores(problem, &prior, placement),
+            Kernel::Factor => factor_scores(problem, placement),
+        }
+    }
+}
+
+/// The objects' prior information in shifted form: `shift = min_i ln det P_i⁻¹`
+/// and `weight_i = exp(shift − ln det P_i⁻¹) ∈ (0, 1]`, so that
+/// `1/E_all = e^−shift Σ_i weight_i / det(I + W_i)` never overflows.
+struct Prior {
+    shift: f64,
+    weight: Vec<f64>,
+}
+
+impl Prior {
+    fn new(problem: &Problem) -> Prior {
+        let shift = problem.objects().iter().map(|o| o.ln_det_info).fold(f64::INFINITY, f64::min);
+        Prior { shift, weight: problem.objects().iter().map(|o| (shift - o.ln_det_info).exp()).collect() }
+    }
+}
+
+/// Scores of one placement by the whitened 2×2 form (see the module docs):
+/// one `ln` per placement, no 4×4 algebra.
+fn lemma_scores(problem: &Problem, prior: &Prior, placement: &[u32]) -> Scores {
+    let mut inv = 0.0;
+    for (i, wt) in prior.weight.iter().enumerate() {
+        let mut w = [0.0; 3];
+        for (j, &c) in placement.iter().enumerate() {
+            let e = problem.entry(j, c as usize, i).white;
+            w = [w[0] + e[0], w[1] + e[1], w[2] + e[2]];
+        }
+        inv += wt / ((1.0 + w[0]) * (1.0 + w[2]) - w[1] * w[1]);
+    }
+    let cfg = &problem.scenario().score;
+    let e_assoc = if problem.n_objects() > 1 {
+        -placement.iter().enumerate().map(|(j, &c)| problem.sensor(j).inv_d[c as usize]).sum::<f64>()
+    } else {
+        0.0
+    };
+    let ln_e_all = prior.shift - inv.ln();
+    let score = match cfg.form {
+        ScoreForm::Paper => prior.shift.exp() / inv + cfg.lambda * e_assoc,
+        ScoreForm::Log => ln_e_all + cfg.lambda * e_assoc,
+    };
+    Scores { score, ln_e_all, e_assoc }
+}
+
+/// Scores of one placement by accumulating packed 4×4 information and
+/// factoring it (the generic path).
+fn factor_scores(problem: &Problem, placement: &[u32]) -> Scores {
+    let n = problem.n_objects();
+    // No allocation for the common small N.
+    let mut stack = [0.0; 16];
+    let mut heap = Vec::new();
+    let ln_det = if n <= stack.len() {
+        &mut stack[..n]
+    } else {
+        heap.resize(n, 0.0);
+        &mut heap[..]
+    };
+    for (i, out) in ln_det.iter_mut().enumerate() {
+        let mut j_i = problem.objects()[i].info;
+        for (j, &c) in placement.iter().enumerate() {
+            j_i = j_i.add(&information(problem, j, c as usize, i));
+        }
+        // A valid prior makes J_i positive definite (SPEC 1.4).
+        *out = j_i.ln_det().unwrap_or(f64::NEG_INFINITY);
+    }
+    let inv_d = placement.iter().enumerate().map(|(j, &c)| problem.sensor(j).inv_d[c as usize]);
+    scores(ln_det, inv_d, &problem.scenario().score)
 }
 
 /// Packed 4×4 `A_ij = Hᵀ H / R` of eq. 22 (zero when invisible).
@@ -168,11 +223,12 @@ struct LemmaKernel<'a> {
     c: Common<'a>,
     /// `[(i·3 + t)·len + k]`: packed `w wᵀ` of inner candidate `k`, object `i`.
     white: Vec<f64>,
-    /// `exp(−(ln det P_i⁻¹ − shift))`, with `shift = min_i ln det P_i⁻¹`.
-    weight: Vec<f64>,
-    shift: f64,
+    prior: Prior,
     /// Log form: `exp(λ (ea_k − max ea))` when its range is safe.
     exp_ea: Option<(Vec<f64>, f64)>,
+    /// Whether `Π_i det(I + W_i)` is sure to stay finite, so the fused
+    /// single-division loop may be used.
+    product_safe: bool,
 }
 
 impl<'a> LemmaKernel<'a> {
@@ -188,66 +244,117 @@ impl<'a> LemmaKernel<'a> {
                 }
             }
         }
-        let shift = problem.objects().iter().map(|o| o.ln_det_info).fold(f64::INFINITY, f64::min);
-        let weight = problem.objects().iter().map(|o| (shift - o.ln_det_info).exp()).collect();
         let exp_ea = match c.form {
             ScoreForm::Paper => None,
             ScoreForm::Log => {
                 let hi = c.ea.iter().fold(f64::NEG_INFINITY, |m, &v| m.max(v));
                 let lo = c.ea.iter().fold(f64::INFINITY, |m, &v| m.min(v));
                 // exp(λ (lo − hi)) must stay far from underflow for the proxy to be exact.
-                (c.lambda * (hi - lo) < 600.0).then(|| (c.ea.iter().map(|&v| (c.lambda * (v - hi)).exp()).collect(), hi))
+                (c.lambda * (hi - lo) < 600.0)
+                    .then(|| (c.ea.iter().map(|&v| (c.lambda * (v - hi)).exp()).collect(), hi))
             }
         };
-        LemmaKernel { c, white, weight, shift, exp_ea }
+        let product_safe =
+            n <= MAX_FUSED_OBJECTS && (0..n).map(|i| problem.ln_gain_upper_bound(i)).sum::<f64>() < 600.0;
+        LemmaKernel { c, white, prior: Prior::new(problem), exp_ea, product_safe }
     }
-}
 
-impl InnerKernel for LemmaKernel<'_> {
-    fn fill(&self, outer: &[u32], out: &mut [f64], _: &mut Vec<f64>) -> Proxy {
+    /// `det(I + W_i)` of the outer sensors as `(det M₀, adj coefficients)`.
+    #[inline(always)]
+    fn prefix(&self, outer: &[u32], i: usize) -> (f64, [f64; 3]) {
         let p = self.c.problem;
+        let mut w = [0.0; 3];
+        for (j, &c) in outer.iter().enumerate() {
+            let e = p.entry(j, c as usize, i).white;
+            w = [w[0] + e[0], w[1] + e[1], w[2] + e[2]];
+        }
+        let (m00, m01, m11) = (1.0 + w[0], w[1], 1.0 + w[2]);
+        (m00 * m11 - m01 * m01, [m11, -2.0 * m01, m00])
+    }
+
+    /// The fused loop for `N` objects: `out[k] = Π_i d_i / Σ_i wt_i Π_{l≠i} d_l
+    /// = e^shift / E_all⁻¹`, one division per placement, everything in registers.
+    #[inline(always)]
+    fn fused<const N: usize>(&self, outer: &[u32], out: &mut [f64]) {
         let len = out.len();
-        // out[k] accumulates Σ_i weight_i / det(I + W_i) = e^shift / E_all.
-        out.fill(0.0);
-        for i in 0..p.n_objects() {
-            let mut w = [0.0; 3];
-            for (j, &c) in outer.iter().enumerate() {
-                let e = p.entry(j, c as usize, i).white;
-                w = [w[0] + e[0], w[1] + e[1], w[2] + e[2]];
+        let mut det0 = [0.0; N];
+        let mut coef = [[0.0; 3]; N];
+        let mut wt = [0.0; N];
+        let mut a: [[&[f64]; 3]; N] = [[&[]; 3]; N];
+        for i in 0..N {
+            (det0[i], coef[i]) = self.prefix(outer, i);
+            wt[i] = self.prior.weight[i];
+            let base = i * 3 * len;
+            for t in 0..3 {
+                a[i][t] = &self.white[base + t * len..base + (t + 1) * len];
             }
-            let (m00, m01, m11) = (1.0 + w[0], w[1], 1.0 + w[2]);
-            let det0 = m00 * m11 - m01 * m01;
-            let (c0, c1, c2) = (m11, -2.0 * m01, m00);
-            let wt = self.weight[i];
+        }
+        for k in 0..len {
+            let (mut num, mut den) = (0.0, 1.0);
+            for i in 0..N {
+                // det(M₀ + w wᵀ) = det M₀ + wᵀ adj(M₀) w (determinant lemma)
+                let d = det0[i] + coef[i][0] * a[i][0][k] + coef[i][1] * a[i][1][k] + coef[i][2] * a[i][2][k];
+                num = num * d + wt[i] * den;
+                den *= d;
+            }
+            out[k] = den / num;
+        }
+    }
+
+    /// The general loop: `out[k] = 1 / Σ_i wt_i / d_i`, one division per object.
+    fn general(&self, outer: &[u32], out: &mut [f64]) {
+        let len = out.len();
+        out.fill(0.0);
+        for i in 0..self.c.problem.n_objects() {
+            let (det0, [c0, c1, c2]) = self.prefix(outer, i);
+            let wt = self.prior.weight[i];
             let base = i * 3 * len;
             let a0 = &self.white[base..base + len];
             let a1 = &self.white[base + len..base + 2 * len];
             let a2 = &self.white[base + 2 * len..base + 3 * len];
             for k in 0..len {
-                // det(M₀ + w wᵀ) = det M₀ + wᵀ adj(M₀) w
                 let det = det0 + c0 * a0[k] + c1 * a1[k] + c2 * a2[k];
                 out[k] += wt / det;
             }
+        }
+        for o in out.iter_mut() {
+            *o = 1.0 / *o;
+        }
+    }
+}
+
+/// Object counts with a fused, register-resident inner loop.
+const MAX_FUSED_OBJECTS: usize = 4;
+
+impl InnerKernel for LemmaKernel<'_> {
+    fn fill(&self, outer: &[u32], out: &mut [f64], _: &mut Vec<f64>) -> Proxy {
+        // out[k] = E_all · e^−shift, the shifted estimate term of eq. 19.
+        match (self.product_safe, self.c.problem.n_objects()) {
+            (true, 1) => self.fused::<1>(outer, out),
+            (true, 2) => self.fused::<2>(outer, out),
+            (true, 3) => self.fused::<3>(outer, out),
+            (true, 4) => self.fused::<4>(outer, out),
+            _ => self.general(outer, out),
         }
         let ea0 = self.c.prefix_assoc(outer);
         let lam = self.c.lambda;
         match (self.c.form, &self.exp_ea) {
             (ScoreForm::Paper, _) => {
-                let scale = self.shift.exp();
+                let scale = self.prior.shift.exp();
                 for (o, &ea) in out.iter_mut().zip(&self.c.ea) {
-                    *o = scale / *o + lam * (ea0 + ea);
+                    *o = scale * *o + lam * (ea0 + ea);
                 }
                 Proxy::Score
             }
             (ScoreForm::Log, Some((exp_ea, hi))) => {
                 for (o, &e) in out.iter_mut().zip(exp_ea) {
-                    *o = e / *o;
+                    *o *= e;
                 }
-                Proxy::LnPlus(self.shift + lam * (ea0 + hi))
+                Proxy::LnPlus(self.prior.shift + lam * (ea0 + hi))
             }
             (ScoreForm::Log, None) => {
                 for (o, &ea) in out.iter_mut().zip(&self.c.ea) {
-                    *o = self.shift - o.ln() + lam * (ea0 + ea);
+                    *o = self.prior.shift + o.ln() + lam * (ea0 + ea);
                 }
                 Proxy::Score
             }
@@ -306,7 +413,13 @@ impl InnerKernel for FactorKernel<'_> {
 }
 
 /// The streaming exhaustive enumeration shared by both kernels.
-fn enumerate<K: InnerKernel>(kernel: &K, space: &SearchSpace, top_k: usize, total: u64, progress: &dyn Progress) -> TopK {
+fn enumerate<K: InnerKernel>(
+    kernel: &K,
+    space: &SearchSpace,
+    top_k: usize,
+    total: u64,
+    progress: &dyn Progress,
+) -> TopK {
     let m = space.sensors.len();
     let inner_len = space.sensors[m - 1].len();
     let outer_space = SearchSpace { sensors: space.sensors[..m - 1].to_vec() };
@@ -361,7 +474,8 @@ impl Backend for Cpu {
 
     fn score_batch(&self, problem: &Problem, batch: Batch<'_>) -> Result<Vec<Scores>> {
         batch.validate(problem)?;
-        Ok((0..batch.len()).into_par_iter().with_min_len(4096).map(|k| self.score(problem, batch.get(k))).collect())
+        let score = self.scorer(problem);
+        Ok((0..batch.len()).into_par_iter().with_min_len(4096).map(|k| score(batch.get(k))).collect())
     }
 
     fn best(&self, problem: &Problem, space: &SearchSpace, top_k: usize, progress: &dyn Progress) -> Result<Best> {
@@ -370,14 +484,54 @@ impl Backend for Cpu {
             Kernel::Lemma => enumerate(&LemmaKernel::new(problem, space), space, top_k, total, progress),
             Kernel::Factor => enumerate(&FactorKernel::new(problem, space), space, top_k, total, progress),
         };
+        let score = self.scorer(problem);
         let ranked = top
             .items()
             .iter()
             .map(|&(_, key)| {
                 let placement = space.decode(key);
-                Ranked { scores: self.score(problem, &placement), placement }
+                Ranked { scores: score(&placement), placement }
             })
             .collect();
         Ok(Best { ranked, evaluated: total })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::generate::{RandomSpec, random_scenario};
+
+    /// The fused single-division loop and the general loop are the same function.
+    #[test]
+    fn fused_and_general_lemma_loops_agree() {
+        for objects in 1..=4 {
+            for seed in 0..20u64 {
+                let form = if seed % 2 == 0 { ScoreForm::Paper } else { ScoreForm::Log };
+                let s = random_scenario(
+                    seed * 7 + objects as u64,
+                    &RandomSpec { sensors: 2, objects, max_pitches: 2, form },
+                );
+                let p = Problem::new(&s).unwrap();
+                let space = SearchSpace::full(&p);
+                let k = LemmaKernel::new(&p, &space);
+                assert!(k.product_safe);
+                let len = space.sensors[1].len();
+                let (mut a, mut b) = (vec![0.0; len], vec![0.0; len]);
+                for outer in [0u32, 17, 124] {
+                    let outer = [outer];
+                    match objects {
+                        1 => k.fused::<1>(&outer, &mut a),
+                        2 => k.fused::<2>(&outer, &mut a),
+                        3 => k.fused::<3>(&outer, &mut a),
+                        _ => k.fused::<4>(&outer, &mut a),
+                    }
+                    k.general(&outer, &mut b);
+                    for (x, y) in a.iter().zip(&b) {
+                        assert!((x - y).abs() <= 1e-13 * y.abs(), "{x} vs {y}");
+                    }
+                }
+            }
+        }
     }
 }

@@ -130,9 +130,12 @@ impl<'a> Batch<'a> {
     /// Checks shape and every index against `problem`.
     pub fn validate(&self, problem: &Problem) -> Result<()> {
         if self.width == 0 || self.width > problem.n_sensors() {
-            return Err(Error::Placement { index: 0, message: format!("width {} not in 1..={}", self.width, problem.n_sensors()) });
+            return Err(Error::Placement {
+                index: 0,
+                message: format!("width {} not in 1..={}", self.width, problem.n_sensors()),
+            });
         }
-        if self.indices.len() % self.width != 0 {
+        if !self.indices.len().is_multiple_of(self.width) {
             return Err(Error::Placement {
                 index: self.len(),
                 message: format!("{} indices do not split into placements of {}", self.indices.len(), self.width),
@@ -273,7 +276,9 @@ impl FromStr for BackendChoice {
             "auto" => Ok(BackendChoice::Auto),
             "cpu" => Ok(BackendChoice::Cpu),
             "reference" => Ok(BackendChoice::Reference),
-            other => Err(Error::invalid("backend", format!("unknown backend {other:?}; expected auto, cpu or reference"))),
+            other => {
+                Err(Error::invalid("backend", format!("unknown backend {other:?}; expected auto, cpu or reference")))
+            }
         }
     }
 }

@@ -27,8 +27,7 @@ struct Priors {
 
 impl Priors {
     fn new(problem: &Problem) -> Result<Priors> {
-        let cov: Vec<Mat<f64>> =
-            problem.objects().iter().map(|o| Mat::from_fn(4, 4, |r, c| o.cov[r][c])).collect();
+        let cov: Vec<Mat<f64>> = problem.objects().iter().map(|o| Mat::from_fn(4, 4, |r, c| o.cov[r][c])).collect();
         let info = cov
             .iter()
             .enumerate()
@@ -75,7 +74,10 @@ impl Reference {
         }
         let ln_det_j = info
             .iter()
-            .map(|m| ln_det(m).ok_or_else(|| Error::Numerical(format!("posterior information of {placement:?} does not factor"))))
+            .map(|m| {
+                ln_det(m)
+                    .ok_or_else(|| Error::Numerical(format!("posterior information of {placement:?} does not factor")))
+            })
             .collect::<Result<Vec<f64>>>()?;
         Ok(scores(&ln_det_j, inv_d.into_iter(), cfg))
     }

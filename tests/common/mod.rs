@@ -20,9 +20,19 @@ pub fn fresh_seed(test: &str) -> u64 {
 /// Asserts that `got` agrees with the reference `want`.
 pub fn assert_scores_close(got: &Scores, want: &Scores, what: &str) {
     let tol = LN_TOL * want.ln_e_all.abs().max(1.0);
-    assert!((got.ln_e_all - want.ln_e_all).abs() <= tol, "{what}: ln_e_all {} vs reference {}", got.ln_e_all, want.ln_e_all);
+    assert!(
+        (got.ln_e_all - want.ln_e_all).abs() <= tol,
+        "{what}: ln_e_all {} vs reference {}",
+        got.ln_e_all,
+        want.ln_e_all
+    );
     let ea_tol = 1e-12 * want.e_assoc.abs().max(1e-300);
-    assert!((got.e_assoc - want.e_assoc).abs() <= ea_tol, "{what}: e_assoc {} vs reference {}", got.e_assoc, want.e_assoc);
+    assert!(
+        (got.e_assoc - want.e_assoc).abs() <= ea_tol,
+        "{what}: e_assoc {} vs reference {}",
+        got.e_assoc,
+        want.e_assoc
+    );
     assert!(got.score.is_finite(), "{what}: non-finite score {}", got.score);
     assert!(
         (got.score - want.score).abs() <= LN_TOL * want.score.abs().max(1.0),
