@@ -205,9 +205,7 @@ impl Problem {
 
 /// See [`Problem::ln_gain_upper_bound`].
 fn ln_gain_bound(sensors: &[SensorTable], n: usize, i: usize) -> f64 {
-    let tr: f64 = sensors
-        .iter()
-        .map(|t| t.entries.chunks(n).map(|e| e[i].white[0] + e[i].white[2]).fold(0.0, f64::max))
-        .sum();
+    let tr: f64 =
+        sensors.iter().map(|t| t.entries.chunks(n).map(|e| e[i].white[0] + e[i].white[2]).fold(0.0, f64::max)).sum();
     2.0 * (1.0 + 0.5 * tr).ln()
 }
