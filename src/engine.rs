@@ -13,6 +13,7 @@ use std::time::Instant;
 pub struct Engine {
     problem: Problem,
     backend: Box<dyn Backend>,
+    fallback: Option<String>,
 }
 
 /// One sensor's part of a placement.
@@ -81,12 +82,19 @@ impl Engine {
     /// # Ok::<(), activesense::Error>(())
     /// ```
     pub fn new(scenario: &Scenario, choice: BackendChoice) -> Result<Engine> {
-        Ok(Engine { problem: Problem::new(scenario)?, backend: backend::create(choice)? })
+        let problem = Problem::new(scenario)?;
+        let created = backend::create(choice)?;
+        Ok(Engine { problem, backend: created.backend, fallback: created.fallback })
     }
 
     /// Prepares `scenario` for a backend of the caller's.
     pub fn with_backend(scenario: &Scenario, backend: Box<dyn Backend>) -> Result<Engine> {
-        Ok(Engine { problem: Problem::new(scenario)?, backend })
+        Ok(Engine { problem: Problem::new(scenario)?, backend, fallback: None })
+    }
+
+    /// Why `auto` chose `cpu`, when it did (no usable GPU adapter).
+    pub fn fallback(&self) -> Option<&str> {
+        self.fallback.as_deref()
     }
 
     /// The prepared problem.

@@ -28,8 +28,20 @@ enum SearchArg {
 #[derive(Clone, Copy, ValueEnum)]
 enum BackendArg {
     Auto,
+    Gpu,
     Cpu,
     Reference,
+}
+
+impl From<BackendArg> for BackendChoice {
+    fn from(b: BackendArg) -> BackendChoice {
+        match b {
+            BackendArg::Auto => BackendChoice::Auto,
+            BackendArg::Gpu => BackendChoice::Gpu,
+            BackendArg::Cpu => BackendChoice::Cpu,
+            BackendArg::Reference => BackendChoice::Reference,
+        }
+    }
 }
 
 #[derive(Subcommand)]
@@ -53,6 +65,12 @@ enum Command {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
+    },
+    /// List the GPU adapters wgpu can see (honours WGPU_BACKEND).
+    Devices {
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
     },
 }
 
@@ -83,16 +101,14 @@ fn run(cli: Cli) -> activesense::Result<()> {
     match cli.command {
         Command::Plan { scenario, search, backend, top, json, quiet } => {
             let scenario = Scenario::load(&scenario)?;
-            let backend = match backend {
-                BackendArg::Auto => BackendChoice::Auto,
-                BackendArg::Cpu => BackendChoice::Cpu,
-                BackendArg::Reference => BackendChoice::Reference,
-            };
             let search = match search {
                 SearchArg::Greedy => Search::Greedy,
                 SearchArg::Exhaustive => Search::Exhaustive,
             };
-            let engine = Engine::new(&scenario, backend)?;
+            let engine = Engine::new(&scenario, backend.into())?;
+            if let Some(why) = engine.fallback() {
+                eprintln!("note: using the cpu backend ({why})");
+            }
             let counts = engine.problem().candidate_counts();
             let total = match search {
                 Search::Greedy => counts.iter().map(|&c| c as u64).sum(),
@@ -117,6 +133,20 @@ fn run(cli: Cli) -> activesense::Result<()> {
                 println!("{}", serde_json::to_string_pretty(&plan.to_json()).expect("serialisable"));
             } else {
                 print_table(&engine, &plan);
+            }
+            Ok(())
+        }
+        Command::Devices { json } => {
+            let adapters = activesense::backend::gpu::adapters();
+            if json {
+                println!("{}", serde_json::to_string_pretty(&adapters).expect("serialisable"));
+            } else if adapters.is_empty() {
+                println!("no GPU adapter found");
+            } else {
+                for a in &adapters {
+                    let kind = if a.software { "software" } else { "hardware" };
+                    println!("{} | {} | {} | {} ({kind}) ", a.name, a.backend, a.device_type, a.driver);
+                }
             }
             Ok(())
         }

@@ -47,7 +47,11 @@ pub struct Problem {
     sensors: Vec<SensorTable>,
     /// [`Problem::ln_gain_upper_bound`] of each object.
     ln_gain_bounds: Vec<f64>,
+    /// Identity for backends that cache device data per problem.
+    id: u64,
 }
+
+static NEXT_ID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
 
 impl Problem {
     /// Validates `scenario`, predicts every object and tabulates every candidate.
@@ -120,7 +124,8 @@ impl Problem {
             })
             .collect::<Vec<_>>();
         let ln_gain_bounds = (0..n).map(|i| ln_gain_bound(&sensors, n, i)).collect();
-        let problem = Problem { scenario: scenario.clone(), objects, sensors, ln_gain_bounds };
+        let id = NEXT_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let problem = Problem { scenario: scenario.clone(), objects, sensors, ln_gain_bounds, id };
         if cfg.form == ScoreForm::Paper {
             let bound = problem.ln_e_all_upper_bound();
             if bound > MAX_PAPER_LN_E_ALL {
@@ -133,6 +138,11 @@ impl Problem {
             }
         }
         Ok(problem)
+    }
+
+    /// A number unique to this problem (clones share it: they hold the same data).
+    pub fn id(&self) -> u64 {
+        self.id
     }
 
     /// The scenario this problem was built from.

@@ -7,9 +7,11 @@
 //!
 //! Greedy and exhaustive search ([`crate::search`]) are written once on top
 //! of these. Implementations: [`reference`] (f64 through faer, the oracle of
-//! the tests) and [`cpu`] (the fast multi-threaded path).
+//! the tests), [`cpu`] (the fast multi-threaded path) and [`gpu`] (WGSL
+//! compute shaders through wgpu).
 
 pub mod cpu;
+pub mod gpu;
 pub mod reference;
 
 use crate::error::{Error, Result};
@@ -261,8 +263,10 @@ impl TopK {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum BackendChoice {
-    /// The fastest available: `cpu` (until a GPU backend exists).
+    /// A hardware GPU adapter when one exists, otherwise `cpu`.
     Auto,
+    /// WGSL compute shaders on any adapter, software (lavapipe) included.
+    Gpu,
     /// The fast multi-threaded CPU path.
     Cpu,
     /// The f64 faer reference.
@@ -274,20 +278,39 @@ impl FromStr for BackendChoice {
     fn from_str(s: &str) -> Result<Self> {
         match s {
             "auto" => Ok(BackendChoice::Auto),
+            "gpu" => Ok(BackendChoice::Gpu),
             "cpu" => Ok(BackendChoice::Cpu),
             "reference" => Ok(BackendChoice::Reference),
-            other => {
-                Err(Error::invalid("backend", format!("unknown backend {other:?}; expected auto, cpu or reference")))
-            }
+            other => Err(Error::invalid(
+                "backend",
+                format!("unknown backend {other:?}; expected auto, gpu, cpu or reference"),
+            )),
         }
     }
 }
 
-/// Creates the chosen backend.
-pub fn create(choice: BackendChoice) -> Result<Box<dyn Backend>> {
+/// A created backend, and why `auto` fell back to `cpu` if it did.
+pub struct Created {
+    /// The backend.
+    pub backend: Box<dyn Backend>,
+    /// `Some(reason)` when `auto` found no usable GPU and chose `cpu`.
+    pub fallback: Option<String>,
+}
+
+/// Creates the chosen backend. `auto` takes a hardware GPU adapter when one
+/// exists and builds its pipelines, and otherwise falls back to `cpu` (saying
+/// why); software adapters such as lavapipe are only used when `gpu` is asked
+/// for, since on a machine without a GPU they are slower than `cpu`.
+pub fn create(choice: BackendChoice) -> Result<Created> {
+    let made = |backend: Box<dyn Backend>| Created { backend, fallback: None };
     Ok(match choice {
-        BackendChoice::Auto | BackendChoice::Cpu => Box::new(cpu::Cpu::default()),
-        BackendChoice::Reference => Box::new(reference::Reference),
+        BackendChoice::Cpu => made(Box::<cpu::Cpu>::default()),
+        BackendChoice::Reference => made(Box::new(reference::Reference)),
+        BackendChoice::Gpu => made(Box::new(gpu::Gpu::new(true)?)),
+        BackendChoice::Auto => match gpu::Gpu::new(false) {
+            Ok(g) => made(Box::new(g)),
+            Err(e) => Created { backend: Box::new(cpu::Cpu::default()), fallback: Some(e.to_string()) },
+        },
     })
 }
 

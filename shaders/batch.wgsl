@@ -1,0 +1,52 @@
+// Stage 2, batch: the scores of a given list of placements. Writes, per
+// placement, ln(E_all) − shift and E_a; the host adds the shift and combines
+// them into I in f64 (eq. 19–20).
+
+struct BatchParams {
+    n_objects: u32,
+    width: u32,       // sensors per placement
+    count: u32,       // placements in this chunk
+    with_assoc: u32,
+    row: u32,         // invocations per row of the 2-D grid
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
+}
+
+@group(0) @binding(0) var<uniform> B: BatchParams;
+@group(0) @binding(1) var<storage, read> wtab: array<vec2<f32>>;
+@group(0) @binding(2) var<storage, read> invd: array<f32>;
+@group(0) @binding(3) var<storage, read> offsets: array<u32>;    // first table row of each sensor
+@group(0) @binding(4) var<storage, read> weight: array<f32>;
+@group(0) @binding(5) var<storage, read> placements: array<u32>;
+@group(0) @binding(6) var<storage, read_write> out: array<vec2<f32>>;
+
+@compute @workgroup_size(256)
+fn batch(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let k = gid.x + gid.y * B.row;
+    if (k >= B.count) {
+        return;
+    }
+    let n = B.n_objects;
+    let m = B.width;
+    let first = k * m;
+    var inv = 0.0;
+    for (var i = 0u; i < n; i = i + 1u) {
+        var d = 1.0;
+        for (var j = 0u; j < m; j = j + 1u) {
+            let w = wtab[(offsets[j] + placements[first + j]) * n + i];
+            d = d + dot(w, w);
+            for (var l = 0u; l < j; l = l + 1u) {
+                d = d + lemma_term(w, wtab[(offsets[l] + placements[first + l]) * n + i]);
+            }
+        }
+        inv = inv + weight[i] / d;
+    }
+    var ea = 0.0;
+    if (B.with_assoc == 1u) {
+        for (var j = 0u; j < m; j = j + 1u) {
+            ea = ea - invd[offsets[j] + placements[first + j]];
+        }
+    }
+    out[k] = vec2<f32>(-log(inv), ea);
+}

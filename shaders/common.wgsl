@@ -1,0 +1,135 @@
+// Shared code of every activesense shader: prepended to each stage at load
+// time (src/backend/gpu.rs), so the small-matrix algebra and the top-k
+// reduction are written once.
+
+// The most objects a stage-1 invocation keeps in private memory.
+const N_MAX: u32 = 32u;
+// The most entries of an on-device top-k list.
+const K_MAX: u32 = 16u;
+// Threads per workgroup of the search, merge and batch passes.
+const WG: u32 = 256u;
+// "Minus infinity" for empty top-k slots (f32 lowest).
+const LOWEST: f32 = -3.4028235e38;
+
+// 2-D cross product (signed area).
+fn cross2(a: vec2<f32>, b: vec2<f32>) -> f32 {
+    return a.x * b.y - a.y * b.x;
+}
+
+// Rank-one determinant update in cancellation-free form. For the 2×2
+// whitened information W = Σ_j w_j w_jᵀ (see src/problem.rs),
+// Cauchy–Binet gives det(I + W) = 1 + Σ_j |w_j|² + Σ_{j<k} (w_j × w_k)²:
+// adding one more rank-one term w wᵀ to I + W (the matrix determinant lemma)
+// adds |w|² + Σ_j (w_j × w)². Every term is non-negative, so f32 loses no
+// digits to cancellation (the expanded det M + wᵀ adj(M) w would).
+fn lemma_term(w: vec2<f32>, wj: vec2<f32>) -> f32 {
+    let c = cross2(wj, w);
+    return c * c;
+}
+
+// sin and cos to about 1 ulp on any argument: WGSL only promises 2^-11
+// absolute error for the built-ins, too coarse for forward kinematics.
+// Cody–Waite reduction by π/2, then Taylor polynomials on [-π/4, π/4].
+fn sincos(x: f32) -> vec2<f32> {
+    let q = round(x * 0.63661977236758134);      // x / (π/2)
+    // π/2 = C1 + C2 + C3, C1 and C2 exact in f32.
+    var r = x - q * 1.5703125;
+    r = r - q * 4.8375129699707031e-4;
+    r = r - q * 7.5497899548918821e-8;
+    let r2 = r * r;
+    let s = r * (1.0 + r2 * (-1.6666667e-1 + r2 * (8.3333333e-3 + r2 * (-1.9841270e-4 + r2 * 2.7557319e-6))));
+    let c = 1.0 + r2 * (-0.5 + r2 * (4.1666667e-2 + r2 * (-1.3888889e-3 + r2 * (2.4801587e-5 - r2 * 2.7557319e-7))));
+    let quadrant = i32(q) & 3;
+    switch quadrant {
+        case 0: { return vec2<f32>(s, c); }
+        case 1: { return vec2<f32>(c, -s); }
+        case 2: { return vec2<f32>(-s, -c); }
+        default: { return vec2<f32>(-c, s); }
+    }
+}
+
+// ---- top-k lists -----------------------------------------------------------
+// An entry is (score, key) with key = (placement index within its chunk,
+// chunk number). "Better" is a higher score, then a smaller key (the
+// lexicographic tie rule of SPEC 1.5).
+
+fn better(sa: f32, ka: vec2<u32>, sb: f32, kb: vec2<u32>) -> bool {
+    if (sa != sb) {
+        return sa > sb;
+    }
+    if (ka.y != kb.y) {
+        return ka.y < kb.y;
+    }
+    return ka.x < kb.x;
+}
+
+struct TopK {
+    score: array<f32, K_MAX>,
+    key: array<vec2<u32>, K_MAX>,
+}
+
+fn topk_empty() -> TopK {
+    var t: TopK;
+    for (var i = 0u; i < K_MAX; i = i + 1u) {
+        t.score[i] = LOWEST;
+        t.key[i] = vec2<u32>(0xffffffffu, 0xffffffffu);
+    }
+    return t;
+}
+
+// Inserts (s, key) into the sorted list of length k.
+fn topk_offer(t: ptr<function, TopK>, k: u32, s: f32, key: vec2<u32>) {
+    if (!better(s, key, (*t).score[k - 1u], (*t).key[k - 1u])) {
+        return;
+    }
+    var pos = k - 1u;
+    loop {
+        if (pos == 0u) { break; }
+        if (!better(s, key, (*t).score[pos - 1u], (*t).key[pos - 1u])) { break; }
+        (*t).score[pos] = (*t).score[pos - 1u];
+        (*t).key[pos] = (*t).key[pos - 1u];
+        pos = pos - 1u;
+    }
+    (*t).score[pos] = s;
+    (*t).key[pos] = key;
+}
+
+var<workgroup> red_score: array<f32, WG>;
+var<workgroup> red_key: array<vec2<u32>, WG>;
+var<workgroup> red_lane: array<u32, WG>;
+var<workgroup> merged: array<vec4<u32>, K_MAX>;
+
+// Merges the workgroup's per-thread lists into `merged` (k rounds of a tree
+// argmax over the threads' current heads). Must be called by every thread.
+fn workgroup_merge(lid: u32, t: ptr<function, TopK>, k: u32) {
+    var head = 0u;
+    for (var r = 0u; r < k; r = r + 1u) {
+        if (head < k) {
+            red_score[lid] = (*t).score[head];
+            red_key[lid] = (*t).key[head];
+        } else {
+            red_score[lid] = LOWEST;
+            red_key[lid] = vec2<u32>(0xffffffffu, 0xffffffffu);
+        }
+        red_lane[lid] = lid;
+        workgroupBarrier();
+        for (var stride = WG / 2u; stride > 0u; stride = stride / 2u) {
+            if (lid < stride) {
+                let o = lid + stride;
+                if (better(red_score[o], red_key[o], red_score[lid], red_key[lid])) {
+                    red_score[lid] = red_score[o];
+                    red_key[lid] = red_key[o];
+                    red_lane[lid] = red_lane[o];
+                }
+            }
+            workgroupBarrier();
+        }
+        if (lid == 0u) {
+            merged[r] = vec4<u32>(bitcast<u32>(red_score[0]), red_key[0].x, red_key[0].y, 0u);
+        }
+        if (lid == red_lane[0]) {
+            head = head + 1u;
+        }
+        workgroupBarrier();
+    }
+}

@@ -1,0 +1,151 @@
+// Stage 2, search: scores a chunk of placements of a search space and keeps
+// the k best on the device. The last two sensors of the space (A, B) are
+// enumerated here; the earlier ("outer") sensors are fixed per prefix slot,
+// whose data the host writes in `prefix`. A placement's key inside the chunk
+// is `local`, its global mixed-radix index is chunk_start + local.
+
+struct SearchParams {
+    n_objects: u32,
+    n_outer: u32,     // outer sensors fixed per slot
+    has_a: u32,       // 1 when the space has ≥ 2 sensors
+    n_b: u32,         // candidates in list B
+    inner: u32,       // |A| · |B| (|B| without A)
+    k: u32,           // top-k, ≤ K_MAX
+    with_assoc: u32,  // N > 1
+    log_form: u32,    // 1: ln E_all + λ E_a, 0: E_all + λ E_a (both shifted, see below)
+    lambda: f32,      // λ (log form) or λ·e^−shift (paper form)
+    slot0: u32,       // slot of the chunk's first placement
+    rem0: u32,        // its index within the slot
+    count: u32,       // placements in this chunk
+    per_thread: u32,  // consecutive placements per invocation
+    slot_base: u32,   // slot of prefix[0]
+    stride: u32,      // floats per slot in `prefix`
+    n_groups: u32,    // workgroups of the search pass
+    chunk: u32,       // chunk number (second half of the key)
+    row: u32,         // workgroups per row of the 2-D grid
+    _pad0: u32,
+    _pad1: u32,
+}
+
+@group(0) @binding(0) var<uniform> S: SearchParams;
+@group(0) @binding(1) var<storage, read> wtab: array<vec2<f32>>;
+@group(0) @binding(2) var<storage, read> invd: array<f32>;
+@group(0) @binding(3) var<storage, read> list_a: array<u32>;
+@group(0) @binding(4) var<storage, read> list_b: array<u32>;
+@group(0) @binding(5) var<storage, read> weight: array<f32>;
+// Per slot: base_i = 1 + Σ|w|² + Σ cross² of the outer sensors (N floats),
+// then their E_a, then their w's (n_outer · N vec2, sensor-major).
+@group(0) @binding(6) var<storage, read> prefix: array<f32>;
+@group(0) @binding(7) var<storage, read_write> results: array<vec4<u32>>;
+@group(0) @binding(8) var<storage, read_write> acc: array<vec4<u32>>;
+
+// The shifted score of placement (slot, a_pos, b_pos): for the log form
+// ln E_all − shift + λ E_a, for the paper form (E_all + λ E_a)·e^−shift,
+// both monotone in I (the host adds the shift back in f64).
+fn shifted_score(slot: u32, a_pos: u32, b_pos: u32) -> f32 {
+    let n = S.n_objects;
+    let gb = list_b[b_pos];
+    var ga = 0u;
+    if (S.has_a == 1u) {
+        ga = list_a[a_pos];
+    }
+    let base = (slot - S.slot_base) * S.stride;
+    let wbase = base + n + 1u;
+    var inv = 0.0;
+    for (var i = 0u; i < n; i = i + 1u) {
+        let wb = wtab[gb * n + i];
+        // det(I + Σ_j w_j w_jᵀ), one rank-one term at a time (Cauchy–Binet).
+        var d = prefix[base + i] + dot(wb, wb);
+        var wa = vec2<f32>(0.0, 0.0);
+        if (S.has_a == 1u) {
+            wa = wtab[ga * n + i];
+            d = d + dot(wa, wa) + lemma_term(wb, wa);
+        }
+        for (var j = 0u; j < S.n_outer; j = j + 1u) {
+            let o = wbase + (j * n + i) * 2u;
+            let wj = vec2<f32>(prefix[o], prefix[o + 1u]);
+            d = d + lemma_term(wb, wj) + lemma_term(wa, wj);
+        }
+        inv = inv + weight[i] / d;
+    }
+    var ea = 0.0;
+    if (S.with_assoc == 1u) {
+        ea = prefix[base + n] - invd[gb];
+        if (S.has_a == 1u) {
+            ea = ea - invd[ga];
+        }
+    }
+    if (S.log_form == 1u) {
+        return -log(inv) + S.lambda * ea;
+    }
+    return 1.0 / inv + S.lambda * ea;
+}
+
+// Each thread scores a contiguous run of `per_thread` placements, walking the
+// mixed-radix index (slot, a, b) incrementally: no integer division in the loop.
+@compute @workgroup_size(256)
+fn search(@builtin(local_invocation_index) lid: u32, @builtin(workgroup_id) wid: vec3<u32>) {
+    let group = wid.x + wid.y * S.row;
+    var top = topk_empty();
+    if (group < S.n_groups) {
+        var local = (group * WG + lid) * S.per_thread;
+        let end = min(local + S.per_thread, S.count);
+        if (local < end) {
+            let r = S.rem0 + local;
+            var slot = S.slot0 + r / S.inner;
+            let rem = r % S.inner;
+            var a_pos = rem / S.n_b;
+            var b_pos = rem % S.n_b;
+            let n_a = S.inner / S.n_b;
+            var threshold = LOWEST;
+            loop {
+                let s = shifted_score(slot, a_pos, b_pos);
+                // `s == s`: a NaN can never win (and never occurs for valid input).
+                if (s >= threshold && s == s) {
+                    topk_offer(&top, S.k, s, vec2<u32>(local, S.chunk));
+                    threshold = top.score[S.k - 1u];
+                }
+                local = local + 1u;
+                if (local >= end) { break; }
+                b_pos = b_pos + 1u;
+                if (b_pos == S.n_b) {
+                    b_pos = 0u;
+                    a_pos = a_pos + 1u;
+                    if (a_pos == n_a) {
+                        a_pos = 0u;
+                        slot = slot + 1u;
+                    }
+                }
+            }
+        }
+    }
+    workgroup_merge(lid, &top, S.k);
+    if (lid == 0u && group < S.n_groups) {
+        for (var r = 0u; r < S.k; r = r + 1u) {
+            results[group * S.k + r] = merged[r];
+        }
+    }
+}
+
+// Merges the chunk's workgroup lists into the running top-k `acc`
+// (one workgroup; `acc` is read before the first barrier and written after).
+@compute @workgroup_size(256)
+fn merge(@builtin(local_invocation_index) lid: u32) {
+    var top = topk_empty();
+    let total = S.n_groups * S.k;
+    for (var e = lid; e < total; e = e + WG) {
+        let v = results[e];
+        topk_offer(&top, S.k, bitcast<f32>(v.x), v.yz);
+    }
+    if (lid < S.k) {
+        let v = acc[lid];
+        topk_offer(&top, S.k, bitcast<f32>(v.x), v.yz);
+    }
+    storageBarrier();
+    workgroup_merge(lid, &top, S.k);
+    if (lid == 0u) {
+        for (var r = 0u; r < S.k; r = r + 1u) {
+            acc[r] = merged[r];
+        }
+    }
+}

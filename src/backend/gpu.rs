@@ -1,0 +1,717 @@
+//! The GPU backend: WGSL compute shaders through wgpu (f32 on the device,
+//! f64 on the host for everything that needs it).
+//!
+//! * **Stage 1** (`shaders/stage1.wgsl`), one invocation per (sensor,
+//!   candidate): forward kinematics, camera frame, visibility, `h`, Jacobian,
+//!   noise, the whitened information `w = Lᵀ ∂h/∂o / σ` of every object and
+//!   `1/D_j`. The table stays on the device; run once per problem.
+//! * **Stage 2, search** (`shaders/search.wgsl`): the placements of a search
+//!   space in chunks; `det(I₂ + Σ w wᵀ)` in the cancellation-free
+//!   Cauchy–Binet form (see `shaders/common.wgsl`), the score, and a top-k
+//!   reduction per workgroup, then a merge pass into a running top-k, so only
+//!   k entries ever travel back. The host rescores those in f64.
+//! * **Stage 2, batch** (`shaders/batch.wgsl`): the scores of given placements.
+//!
+//! The device, queue and pipelines are created once per [`Gpu`]; waits on the
+//! device are bounded ([`DEVICE_TIMEOUT`]).
+
+use super::cpu::Cpu;
+use super::{Backend, Batch, Best, Progress, Ranked, SearchSpace, check_best_args};
+use crate::error::{Error, Result};
+use crate::linalg::cholesky2;
+use crate::problem::Problem;
+use crate::scenario::{AssociationNoise, ScoreForm};
+use crate::score::{Scores, combine};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+use wgpu::util::DeviceExt;
+
+/// The shared shader code, prepended to every stage.
+pub const COMMON_WGSL: &str = include_str!("../../shaders/common.wgsl");
+/// Stage 1: the per-candidate table.
+pub const STAGE1_WGSL: &str = include_str!("../../shaders/stage1.wgsl");
+/// Stage 2: search with on-device top-k.
+pub const SEARCH_WGSL: &str = include_str!("../../shaders/search.wgsl");
+/// Stage 2: batch scoring.
+pub const BATCH_WGSL: &str = include_str!("../../shaders/batch.wgsl");
+
+/// Every shader as `(name, full source)`, as the device compiles it.
+pub fn shader_sources() -> [(&'static str, String); 3] {
+    [
+        ("stage1", format!("{COMMON_WGSL}\n{STAGE1_WGSL}")),
+        ("search", format!("{COMMON_WGSL}\n{SEARCH_WGSL}")),
+        ("batch", format!("{COMMON_WGSL}\n{BATCH_WGSL}")),
+    ]
+}
+
+/// The most objects the GPU backend handles (private arrays of stage 1).
+pub const MAX_OBJECTS: usize = 32;
+/// The largest top-k the device reduction keeps.
+pub const MAX_TOP_K: usize = 16;
+/// The longest the host waits for the device before giving up.
+pub const DEVICE_TIMEOUT: Duration = Duration::from_secs(120);
+/// Default placements per search dispatch.
+pub const DEFAULT_CHUNK: u64 = 1 << 26;
+/// Workgroups of one search dispatch, at most (each thread loops over a run
+/// of placements): 1024 × 256 threads fill a datacentre GPU.
+const MAX_SEARCH_GROUPS: u32 = 1024;
+/// Placements per batch dispatch.
+const BATCH_CHUNK: usize = 1 << 22;
+
+/// What `activesense` knows about an adapter.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct AdapterReport {
+    /// Adapter name, e.g. "llvmpipe (LLVM 15.0.6, 256 bits)".
+    pub name: String,
+    /// Driver and driver info.
+    pub driver: String,
+    /// Graphics API, e.g. "Vulkan".
+    pub backend: String,
+    /// Discrete, integrated, virtual or CPU (software).
+    pub device_type: String,
+    /// Whether this is a software rasterizer (lavapipe, SwiftShader, WARP).
+    pub software: bool,
+}
+
+impl AdapterReport {
+    fn from_info(info: &wgpu::AdapterInfo) -> AdapterReport {
+        AdapterReport {
+            name: info.name.clone(),
+            driver: format!("{} {}", info.driver, info.driver_info).trim().to_string(),
+            backend: format!("{:?}", info.backend),
+            device_type: format!("{:?}", info.device_type),
+            software: info.device_type == wgpu::DeviceType::Cpu,
+        }
+    }
+}
+
+fn instance() -> wgpu::Instance {
+    let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+    if std::env::var_os("WGPU_BACKEND").is_none() {
+        // Vulkan, Metal, DX12: not GL, whose compute support is partial.
+        desc.backends = wgpu::Backends::PRIMARY;
+    }
+    wgpu::Instance::new(desc)
+}
+
+/// Every adapter wgpu can see (respecting `WGPU_BACKEND`).
+pub fn adapters() -> Vec<AdapterReport> {
+    let inst = instance();
+    pollster::block_on(inst.enumerate_adapters(wgpu::Backends::all()))
+        .iter()
+        .map(|a| AdapterReport::from_info(&a.get_info()))
+        .collect()
+}
+
+/// The compute pipelines, created once.
+struct Pipelines {
+    stage1: wgpu::ComputePipeline,
+    search: wgpu::ComputePipeline,
+    merge: wgpu::ComputePipeline,
+    batch: wgpu::ComputePipeline,
+}
+
+/// Device-resident data of one problem.
+struct Prepared {
+    problem_id: u64,
+    n_objects: usize,
+    /// First table row of each sensor.
+    offsets: Vec<u32>,
+    wtab: wgpu::Buffer,
+    invd: wgpu::Buffer,
+    weight: wgpu::Buffer,
+    offsets_buf: wgpu::Buffer,
+    /// Host copies of the device's stage-1 table (for the prefix data).
+    wtab_host: Vec<[f32; 2]>,
+    invd_host: Vec<f32>,
+    /// `min_i ln det P_i⁻¹`, and `weight_i = exp(shift − ln det P_i⁻¹)`.
+    shift: f64,
+}
+
+/// The device's stage-1 table, read back (for tests and inspection).
+#[derive(Debug, Clone)]
+pub struct Stage1Table {
+    /// `w[(row) * N + i]`, row = sensor offset + candidate; zero when invisible.
+    pub w: Vec<[f32; 2]>,
+    /// `1/D_j` per row.
+    pub inv_d: Vec<f32>,
+    /// First row of each sensor.
+    pub offsets: Vec<u32>,
+}
+
+/// The GPU backend.
+pub struct Gpu {
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    adapter: AdapterReport,
+    limits: wgpu::Limits,
+    pipelines: Pipelines,
+    chunk: u64,
+    prepared: Mutex<Option<Arc<Prepared>>>,
+    lost: Arc<AtomicBool>,
+    uncaptured: Arc<Mutex<Option<String>>>,
+    /// The f64 rescoring of the device's top-k.
+    host: Cpu,
+}
+
+fn backend_error(message: impl Into<String>) -> Error {
+    Error::Backend { backend: "gpu".into(), message: message.into() }
+}
+
+impl Gpu {
+    /// Opens the best adapter (discrete, then integrated, then virtual, then
+    /// software) and builds the pipelines. `allow_software: false` skips
+    /// software rasterizers such as lavapipe.
+    pub fn new(allow_software: bool) -> Result<Gpu> {
+        let inst = instance();
+        let mut candidates = pollster::block_on(inst.enumerate_adapters(wgpu::Backends::all()));
+        let rank = |t: wgpu::DeviceType| match t {
+            wgpu::DeviceType::DiscreteGpu => 0,
+            wgpu::DeviceType::IntegratedGpu => 1,
+            wgpu::DeviceType::VirtualGpu => 2,
+            wgpu::DeviceType::Other => 3,
+            wgpu::DeviceType::Cpu => 4,
+        };
+        candidates.retain(|a| allow_software || a.get_info().device_type != wgpu::DeviceType::Cpu);
+        candidates.sort_by_key(|a| (rank(a.get_info().device_type), a.get_info().backend != wgpu::Backend::Vulkan));
+        let adapter = candidates.into_iter().next().ok_or_else(|| {
+            backend_error(if allow_software {
+                "no GPU adapter found (on Debian, `apt-get install mesa-vulkan-drivers libvulkan1` provides lavapipe)"
+            } else {
+                "no hardware GPU adapter found"
+            })
+        })?;
+        Gpu::from_adapter(adapter)
+    }
+
+    fn from_adapter(adapter: wgpu::Adapter) -> Result<Gpu> {
+        let info = adapter.get_info();
+        let limits = adapter.limits();
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("activesense"),
+            required_features: wgpu::Features::empty(),
+            required_limits: limits.clone(),
+            ..Default::default()
+        }))
+        .map_err(|e| backend_error(format!("cannot open {}: {e}", info.name)))?;
+        let lost = Arc::new(AtomicBool::new(false));
+        let flag = lost.clone();
+        device.set_device_lost_callback(move |_, _| flag.store(true, Ordering::SeqCst));
+        let uncaptured = Arc::new(Mutex::new(None));
+        let sink = uncaptured.clone();
+        device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
+            let mut s = sink.lock().unwrap_or_else(|p| p.into_inner());
+            s.get_or_insert_with(|| e.to_string());
+        }));
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let [(_, stage1_src), (_, search_src), (_, batch_src)] = shader_sources();
+        let module = |label: &str, src: &str| {
+            device.create_shader_module(wgpu::ShaderModuleDescriptor {
+                label: Some(label),
+                source: wgpu::ShaderSource::Wgsl(std::borrow::Cow::Owned(src.to_string())),
+            })
+        };
+        let stage1_mod = module("stage1", &stage1_src);
+        let search_mod = module("search", &search_src);
+        let batch_mod = module("batch", &batch_src);
+        let pipeline = |m: &wgpu::ShaderModule, entry: &str| {
+            device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some(entry),
+                layout: None,
+                module: m,
+                entry_point: Some(entry),
+                compilation_options: wgpu::PipelineCompilationOptions {
+                    constants: &[],
+                    // No shader relies on zeroed workgroup memory.
+                    zero_initialize_workgroup_memory: false,
+                },
+                cache: None,
+            })
+        };
+        let pipelines = Pipelines {
+            stage1: pipeline(&stage1_mod, "stage1"),
+            search: pipeline(&search_mod, "search"),
+            merge: pipeline(&search_mod, "merge"),
+            batch: pipeline(&batch_mod, "batch"),
+        };
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(backend_error(format!("pipeline creation failed on {}: {e}", info.name)));
+        }
+        Ok(Gpu {
+            device,
+            queue,
+            adapter: AdapterReport::from_info(&info),
+            limits,
+            pipelines,
+            chunk: DEFAULT_CHUNK,
+            prepared: Mutex::new(None),
+            lost,
+            uncaptured,
+            host: Cpu::default(),
+        })
+    }
+
+    /// The same backend with at most `chunk` placements per search dispatch
+    /// (tests use small chunks to exercise the chunked path).
+    pub fn with_chunk(mut self, chunk: u64) -> Gpu {
+        self.chunk = chunk.clamp(1, DEFAULT_CHUNK);
+        self
+    }
+
+    /// The adapter in use.
+    pub fn adapter(&self) -> &AdapterReport {
+        &self.adapter
+    }
+
+    fn check_device(&self) -> Result<()> {
+        if self.lost.load(Ordering::SeqCst) {
+            return Err(backend_error(format!("device {} was lost", self.adapter.name)));
+        }
+        if let Some(e) = self.uncaptured.lock().unwrap_or_else(|p| p.into_inner()).take() {
+            return Err(backend_error(format!("device error on {}: {e}", self.adapter.name)));
+        }
+        Ok(())
+    }
+
+    fn wait(&self, submission: wgpu::SubmissionIndex) -> Result<()> {
+        self.device
+            .poll(wgpu::PollType::Wait { submission_index: Some(submission), timeout: Some(DEVICE_TIMEOUT) })
+            .map_err(|e| backend_error(format!("waiting for {}: {e}", self.adapter.name)))?;
+        self.check_device()
+    }
+
+    fn buffer(&self, label: &str, bytes: &[u8], usage: wgpu::BufferUsages) -> Result<wgpu::Buffer> {
+        if bytes.len() as u64 > self.limits.max_storage_buffer_binding_size {
+            return Err(backend_error(format!(
+                "{label}: {} bytes exceed the device's largest storage binding ({} bytes)",
+                bytes.len(),
+                self.limits.max_storage_buffer_binding_size
+            )));
+        }
+        // Zero-sized bindings are invalid: pad empty data.
+        let padded;
+        let contents = if bytes.is_empty() {
+            padded = [0u8; 16];
+            &padded[..]
+        } else {
+            bytes
+        };
+        Ok(self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents, usage }))
+    }
+
+    fn storage(&self, label: &str, bytes: &[u8]) -> Result<wgpu::Buffer> {
+        self.buffer(
+            label,
+            bytes,
+            wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
+        )
+    }
+
+    fn uniform(&self, label: &str, words: &[u32]) -> Result<wgpu::Buffer> {
+        self.buffer(label, bytemuck_words(words), wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST)
+    }
+
+    /// Copies `size` bytes of `src` back to the host (bounded wait).
+    fn read(&self, src: &wgpu::Buffer, size: u64) -> Result<Vec<u8>> {
+        let staging = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("readback"),
+            size: size.max(4),
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("readback") });
+        enc.copy_buffer_to_buffer(src, 0, &staging, 0, size);
+        let idx = self.queue.submit([enc.finish()]);
+        let status = Arc::new(Mutex::new(None));
+        let s = status.clone();
+        staging.slice(..size).map_async(wgpu::MapMode::Read, move |r| *s.lock().unwrap() = Some(r));
+        self.wait(idx)?;
+        // Another thread's poll may be the one that runs our callback: wait for it, bounded.
+        let start = std::time::Instant::now();
+        loop {
+            match status.lock().unwrap_or_else(|p| p.into_inner()).take() {
+                Some(Ok(())) => break,
+                Some(Err(e)) => return Err(backend_error(format!("mapping a result buffer failed: {e}"))),
+                None if start.elapsed() > DEVICE_TIMEOUT => {
+                    return Err(backend_error("result buffer was not mapped in time"));
+                }
+                None => {
+                    let _ = self.device.poll(wgpu::PollType::Wait {
+                        submission_index: None,
+                        timeout: Some(Duration::from_millis(10)),
+                    });
+                    std::thread::yield_now();
+                }
+            }
+        }
+        let bytes = staging
+            .slice(..size)
+            .get_mapped_range()
+            .map_err(|e| backend_error(format!("reading a result buffer failed: {e}")))?
+            .to_vec();
+        staging.unmap();
+        Ok(bytes)
+    }
+
+    fn dispatch_grid(&self, groups: u32) -> (u32, u32) {
+        let max = self.limits.max_compute_workgroups_per_dimension.max(1);
+        if groups <= max { (groups.max(1), 1) } else { (max, groups.div_ceil(max)) }
+    }
+
+    fn pass(
+        &self,
+        enc: &mut wgpu::CommandEncoder,
+        pipeline: &wgpu::ComputePipeline,
+        bind: &wgpu::BindGroup,
+        grid: (u32, u32),
+    ) {
+        let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: None, timestamp_writes: None });
+        pass.set_pipeline(pipeline);
+        pass.set_bind_group(0, bind, &[]);
+        pass.dispatch_workgroups(grid.0, grid.1, 1);
+    }
+
+    fn bind(&self, pipeline: &wgpu::ComputePipeline, buffers: &[(u32, &wgpu::Buffer)]) -> wgpu::BindGroup {
+        let entries: Vec<wgpu::BindGroupEntry> = buffers
+            .iter()
+            .map(|&(binding, b)| wgpu::BindGroupEntry { binding, resource: b.as_entire_binding() })
+            .collect();
+        self.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: None,
+            layout: &pipeline.get_bind_group_layout(0),
+            entries: &entries,
+        })
+    }
+
+    /// Runs stage 1 for `problem` (or returns the cached result).
+    fn prepare(&self, problem: &Problem) -> Result<Arc<Prepared>> {
+        let mut cache = self.prepared.lock().unwrap_or_else(|p| p.into_inner());
+        if let Some(p) = cache.as_ref().filter(|p| p.problem_id == problem.id()) {
+            return Ok(p.clone());
+        }
+        let n = problem.n_objects();
+        if n > MAX_OBJECTS {
+            return Err(backend_error(format!("{n} objects; the GPU backend handles at most {MAX_OBJECTS}")));
+        }
+        let scenario = problem.scenario();
+        let mut sensors = Vec::with_capacity(problem.n_sensors() * 12);
+        let mut cands: Vec<u32> = Vec::new();
+        let mut offsets = Vec::with_capacity(problem.n_sensors());
+        for (j, s) in scenario.sensors.iter().enumerate() {
+            let c = &s.camera;
+            // The same heading in [−π, π): f32 angles near 0 keep more digits.
+            let heading =
+                (s.base_heading + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+            sensors.extend(
+                [
+                    s.base[0],
+                    s.base[1],
+                    heading,
+                    s.links[0],
+                    s.links[1],
+                    s.links[2],
+                    c.focal_length,
+                    c.c1,
+                    c.c2,
+                    c.half_width,
+                    c.min_depth,
+                    0.0,
+                ]
+                .map(|v| v as f32),
+            );
+            offsets.push((cands.len() / 4) as u32);
+            for cand in &problem.sensor(j).candidates {
+                cands.extend(cand.joints.map(|q| (q as f32).to_bits()));
+                cands.push(j as u32);
+            }
+        }
+        let total = (cands.len() / 4) as u32;
+        let mut objects = Vec::with_capacity(n * 8);
+        for (i, o) in problem.objects().iter().enumerate() {
+            let l = cholesky2(o.cov[0][0], o.cov[0][1], o.cov[1][1]).ok_or_else(|| {
+                Error::invalid(
+                    format!("objects[{i}].covariance"),
+                    "predicted position covariance is not positive definite",
+                )
+            })?;
+            objects.extend(
+                [o.mean[0], o.mean[1], l[0], l[1], l[2], o.cov[0][0], o.cov[0][1], o.cov[1][1]].map(|v| v as f32),
+            );
+        }
+        let mut pairs = Vec::new();
+        for a in 0..n {
+            for b in a + 1..n {
+                let (oa, ob) = (problem.objects()[a].position(), problem.objects()[b].position());
+                pairs.extend([(ob[0] - oa[0]) as f32, (ob[1] - oa[1]) as f32]);
+            }
+        }
+        let groups = total.div_ceil(64);
+        let grid = self.dispatch_grid(groups);
+        let innovation = (scenario.score.association_noise == AssociationNoise::Innovation) as u32;
+        let params = self.uniform(
+            "stage1 params",
+            &[n as u32, total, innovation, grid.0 * 64, (scenario.score.d_floor as f32).to_bits(), 0, 0, 0],
+        )?;
+        let table_bytes = total as usize * n * 8;
+        let wtab = self.storage("wtab", &vec![0u8; table_bytes])?;
+        let invd = self.storage("invd", &vec![0u8; total as usize * 4])?;
+        let inputs = [
+            self.storage("sensors", bytemuck_f32(&sensors))?,
+            self.storage("objects", bytemuck_f32(&objects))?,
+            self.storage("cands", bytemuck_words(&cands))?,
+            self.storage("pairs", bytemuck_f32(&pairs))?,
+        ];
+        let bind = self.bind(
+            &self.pipelines.stage1,
+            &[(0, &params), (1, &inputs[0]), (2, &inputs[1]), (3, &inputs[2]), (4, &inputs[3]), (5, &wtab), (6, &invd)],
+        );
+        let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("stage1") });
+        self.pass(&mut enc, &self.pipelines.stage1, &bind, grid);
+        self.wait(self.queue.submit([enc.finish()]))?;
+        let w_bytes = self.read(&wtab, table_bytes as u64)?;
+        let d_bytes = self.read(&invd, total as u64 * 4)?;
+        let wtab_host = w_bytes.chunks_exact(8).map(|c| [f32_at(c, 0), f32_at(c, 4)]).collect();
+        let invd_host = d_bytes.chunks_exact(4).map(|c| f32_at(c, 0)).collect();
+        let shift = problem.objects().iter().map(|o| o.ln_det_info).fold(f64::INFINITY, f64::min);
+        let weights: Vec<f32> = problem.objects().iter().map(|o| (shift - o.ln_det_info).exp() as f32).collect();
+        let prepared = Arc::new(Prepared {
+            problem_id: problem.id(),
+            n_objects: n,
+            weight: self.storage("weight", bytemuck_f32(&weights))?,
+            offsets_buf: self.storage("offsets", bytemuck_words(&offsets))?,
+            offsets,
+            wtab,
+            invd,
+            wtab_host,
+            invd_host,
+            shift,
+        });
+        *cache = Some(prepared.clone());
+        Ok(prepared)
+    }
+
+    /// Runs stage 1 on the device and reads its table back.
+    pub fn stage1(&self, problem: &Problem) -> Result<Stage1Table> {
+        let p = self.prepare(problem)?;
+        Ok(Stage1Table { w: p.wtab_host.clone(), inv_d: p.invd_host.clone(), offsets: p.offsets.clone() })
+    }
+}
+
+fn f32_at(b: &[u8], at: usize) -> f32 {
+    f32::from_le_bytes([b[at], b[at + 1], b[at + 2], b[at + 3]])
+}
+
+fn bytemuck_words(w: &[u32]) -> &[u8] {
+    // SAFETY: u32 has no padding and any byte pattern is a valid u8.
+    unsafe { std::slice::from_raw_parts(w.as_ptr() as *const u8, std::mem::size_of_val(w)) }
+}
+
+fn bytemuck_f32(w: &[f32]) -> &[u8] {
+    // SAFETY: f32 has no padding and any byte pattern is a valid u8.
+    unsafe { std::slice::from_raw_parts(w.as_ptr() as *const u8, std::mem::size_of_val(w)) }
+}
+
+impl Backend for Gpu {
+    fn name(&self) -> &'static str {
+        "gpu"
+    }
+
+    fn describe(&self) -> String {
+        let a = &self.adapter;
+        format!("gpu ({}, {}, {}, {})", a.name, a.backend, a.device_type, a.driver)
+    }
+
+    fn score_batch(&self, problem: &Problem, batch: Batch<'_>) -> Result<Vec<Scores>> {
+        batch.validate(problem)?;
+        let p = self.prepare(problem)?;
+        let cfg = problem.scenario().score;
+        let with_assoc = p.n_objects > 1;
+        let mut out = Vec::with_capacity(batch.len());
+        for chunk in batch.indices.chunks(BATCH_CHUNK * batch.width) {
+            let count = (chunk.len() / batch.width) as u32;
+            let grid = self.dispatch_grid(count.div_ceil(256));
+            let params = self.uniform(
+                "batch params",
+                &[p.n_objects as u32, batch.width as u32, count, with_assoc as u32, grid.0 * 256, 0, 0, 0],
+            )?;
+            let placements = self.storage("placements", bytemuck_words(chunk))?;
+            let result = self.storage("batch out", &vec![0u8; count as usize * 8])?;
+            let bind = self.bind(
+                &self.pipelines.batch,
+                &[
+                    (0, &params),
+                    (1, &p.wtab),
+                    (2, &p.invd),
+                    (3, &p.offsets_buf),
+                    (4, &p.weight),
+                    (5, &placements),
+                    (6, &result),
+                ],
+            );
+            let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("batch") });
+            self.pass(&mut enc, &self.pipelines.batch, &bind, grid);
+            self.wait(self.queue.submit([enc.finish()]))?;
+            let bytes = self.read(&result, count as u64 * 8)?;
+            out.extend(bytes.chunks_exact(8).map(|c| {
+                let ln_e_all = p.shift + f32_at(c, 0) as f64;
+                let e_assoc = if with_assoc { f32_at(c, 4) as f64 } else { 0.0 };
+                Scores { score: combine(ln_e_all, e_assoc, &cfg), ln_e_all, e_assoc }
+            }));
+        }
+        Ok(out)
+    }
+
+    fn best(&self, problem: &Problem, space: &SearchSpace, top_k: usize, progress: &dyn Progress) -> Result<Best> {
+        let total = check_best_args(problem, space, top_k)?;
+        if top_k > MAX_TOP_K {
+            return Err(backend_error(format!("top-k of {top_k} exceeds the device reduction's {MAX_TOP_K}")));
+        }
+        let p = self.prepare(problem)?;
+        let n = p.n_objects;
+        let cfg = problem.scenario().score;
+        let with_assoc = n > 1;
+        let m = space.sensors.len();
+        let (b_sensor, a_sensor) = (m - 1, m.checked_sub(2));
+        let n_outer = m.saturating_sub(2);
+        let list = |j: usize| -> Vec<u32> { space.sensors[j].iter().map(|&c| p.offsets[j] + c).collect() };
+        let list_b = list(b_sensor);
+        let list_a = a_sensor.map(list).unwrap_or_else(|| vec![0]);
+        let inner = list_b.len() as u64 * a_sensor.map_or(1, |j| space.sensors[j].len() as u64);
+        // At most 2^16 prefix slots per chunk, so the prefix buffer stays small.
+        let chunk = self.chunk.min(inner << 16);
+        if inner + chunk >= u32::MAX as u64 {
+            return Err(backend_error(format!("{inner} placements per prefix exceed the device's 32-bit indexing")));
+        }
+        let outer_space = SearchSpace { sensors: space.sensors[..n_outer].to_vec() };
+        let stride = n + 1 + 2 * n_outer * n;
+        let max_slots = (chunk.div_ceil(inner) + 1).min(total / inner) as usize;
+        let lambda = match cfg.form {
+            ScoreForm::Log => cfg.lambda,
+            ScoreForm::Paper => cfg.lambda * (-p.shift).exp(),
+        } as f32;
+        let list_a_buf = self.storage("list a", bytemuck_words(&list_a))?;
+        let list_b_buf = self.storage("list b", bytemuck_words(&list_b))?;
+        let prefix_buf = self.storage("prefix", &vec![0u8; max_slots * stride * 4])?;
+        let results = self.storage("results", &vec![0u8; MAX_SEARCH_GROUPS as usize * MAX_TOP_K * 16])?;
+        let empty: Vec<u32> = (0..MAX_TOP_K).flat_map(|_| [f32::MIN.to_bits(), u32::MAX, u32::MAX, 0]).collect();
+        let acc = self.storage("acc", bytemuck_words(&empty))?;
+        let params = self.uniform("search params", &[0u32; 20])?;
+        let weight = &p.weight;
+        let search_bind = self.bind(
+            &self.pipelines.search,
+            &[
+                (0, &params),
+                (1, &p.wtab),
+                (2, &p.invd),
+                (3, &list_a_buf),
+                (4, &list_b_buf),
+                (5, weight),
+                (6, &prefix_buf),
+                (7, &results),
+            ],
+        );
+        let merge_bind = self.bind(&self.pipelines.merge, &[(0, &params), (7, &results), (8, &acc)]);
+        let n_chunks = total.div_ceil(chunk);
+        let mut outer = vec![0u32; n_outer];
+        let mut last = None;
+        for c in 0..n_chunks {
+            let start = c * chunk;
+            let count = chunk.min(total - start);
+            let (slot0, rem0) = (start / inner, start % inner);
+            let slot_end = (start + count - 1) / inner;
+            // Prefix data of the outer sensors, in f64 from the device's own table.
+            let mut prefix = Vec::with_capacity((slot_end - slot0 + 1) as usize * stride);
+            for slot in slot0..=slot_end {
+                outer_space.decode_into(slot, &mut outer);
+                let row =
+                    |j: usize, i: usize| p.wtab_host[(p.offsets[j] + outer[j]) as usize * n + i].map(|v| v as f64);
+                let mut base = vec![1.0f64; n];
+                for (i, b) in base.iter_mut().enumerate() {
+                    for j in 0..n_outer {
+                        let w = row(j, i);
+                        *b += w[0] * w[0] + w[1] * w[1];
+                        for l in 0..j {
+                            let v = row(l, i);
+                            let x = v[0] * w[1] - v[1] * w[0];
+                            *b += x * x;
+                        }
+                    }
+                }
+                prefix.extend(base.iter().map(|&v| v as f32));
+                let ea: f64 = if with_assoc {
+                    -(0..n_outer).map(|j| p.invd_host[(p.offsets[j] + outer[j]) as usize] as f64).sum::<f64>()
+                } else {
+                    0.0
+                };
+                prefix.push(ea as f32);
+                for j in 0..n_outer {
+                    for i in 0..n {
+                        prefix.extend(p.wtab_host[(p.offsets[j] + outer[j]) as usize * n + i]);
+                    }
+                }
+            }
+            if slot_end >= u32::MAX as u64 || c >= u32::MAX as u64 {
+                return Err(backend_error("search space too large for 32-bit chunk indexing"));
+            }
+            let per_thread = count.div_ceil(MAX_SEARCH_GROUPS as u64 * 256).max(1);
+            let groups = count.div_ceil(256 * per_thread) as u32;
+            let grid = self.dispatch_grid(groups);
+            let words: [u32; 20] = [
+                n as u32,
+                n_outer as u32,
+                a_sensor.is_some() as u32,
+                list_b.len() as u32,
+                inner as u32,
+                top_k as u32,
+                with_assoc as u32,
+                (cfg.form == ScoreForm::Log) as u32,
+                lambda.to_bits(),
+                slot0 as u32,
+                rem0 as u32,
+                count as u32,
+                per_thread as u32,
+                slot0 as u32,
+                stride as u32,
+                groups,
+                c as u32,
+                grid.0,
+                0,
+                0,
+            ];
+            self.queue.write_buffer(&params, 0, bytemuck_words(&words));
+            self.queue.write_buffer(&prefix_buf, 0, bytemuck_f32(&prefix));
+            let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("search") });
+            self.pass(&mut enc, &self.pipelines.search, &search_bind, grid);
+            self.pass(&mut enc, &self.pipelines.merge, &merge_bind, (1, 1));
+            let idx = self.queue.submit([enc.finish()]);
+            // Bound the staging memory of queued writes.
+            if c % 16 == 15 {
+                self.wait(idx)?;
+            } else {
+                last = Some(idx);
+            }
+            progress.advance(count);
+        }
+        if let Some(idx) = last {
+            self.wait(idx)?;
+        }
+        let bytes = self.read(&acc, top_k as u64 * 16)?;
+        let mut ranked = Vec::with_capacity(top_k);
+        for e in bytes.chunks_exact(16) {
+            let word = |k: usize| u32::from_le_bytes([e[k], e[k + 1], e[k + 2], e[k + 3]]);
+            let (local, c) = (word(4) as u64, word(8) as u64);
+            if word(8) == u32::MAX {
+                continue; // fewer placements than k
+            }
+            let placement = space.decode(c * chunk + local);
+            ranked.push(Ranked { scores: self.host.score(problem, &placement), placement });
+        }
+        // The device ranked in f32; report in f64 order (ties: smaller placement).
+        ranked.sort_by(|a, b| b.scores.score.total_cmp(&a.scores.score).then_with(|| a.placement.cmp(&b.placement)));
+        if ranked.is_empty() {
+            return Err(backend_error("the device returned no placement"));
+        }
+        Ok(Best { ranked, evaluated: total })
+    }
+}

@@ -1,0 +1,289 @@
+//! The GPU backend against the f64 reference: shader validation without a
+//! device, and stage-1 tables, batch scores, greedy and exhaustive search on
+//! an adapter (lavapipe in CI) over random scenarios drawn fresh every run.
+//!
+//! Without an adapter these tests print that they were skipped, unless
+//! `ACTIVESENSE_REQUIRE_GPU=1`, which makes a missing adapter a failure.
+
+mod common;
+
+use activesense::backend::gpu::{Gpu, shader_sources};
+use activesense::backend::reference::Reference;
+use activesense::backend::{Backend, Batch, NoProgress, SearchSpace};
+use activesense::generate::{RandomSpec, random_scenario, uniform};
+use activesense::model::{
+    arm::camera_pose,
+    camera::{camera_frame, observe},
+};
+use activesense::score::{association_variance, inverse_min_distance};
+use activesense::{Problem, Scenario, ScoreForm, Scores, search};
+use rand_chacha::ChaCha8Rng;
+use rand_core::SeedableRng;
+use std::sync::OnceLock;
+
+/// SPEC 3: `|Δ ln E_all| ≤ 1e-4 · max(1, |ref|)`.
+const GPU_TOL: f64 = 1e-4;
+
+fn gpu() -> Option<&'static Gpu> {
+    static GPU: OnceLock<Option<Gpu>> = OnceLock::new();
+    let g = GPU.get_or_init(|| match Gpu::new(true) {
+        Ok(g) => {
+            eprintln!("GPU tests run on: {}", g.describe());
+            Some(g)
+        }
+        Err(e) => {
+            if std::env::var("ACTIVESENSE_REQUIRE_GPU").as_deref() == Ok("1") {
+                panic!("ACTIVESENSE_REQUIRE_GPU=1 but no adapter is usable: {e}");
+            }
+            None
+        }
+    });
+    if g.is_none() {
+        eprintln!("SKIPPED: no GPU adapter (set ACTIVESENSE_REQUIRE_GPU=1 to make this a failure)");
+    }
+    g.as_ref()
+}
+
+/// Within `rel` of the f64 boundary of visibility (f32 may legitimately
+/// decide either way there).
+fn marginal(problem: &Problem, rel: f64) -> bool {
+    let s = problem.scenario();
+    for (j, sensor) in s.sensors.iter().enumerate() {
+        let cam = &sensor.camera;
+        for cand in &problem.sensor(j).candidates {
+            let pose = camera_pose(sensor, cand.joints);
+            for o in problem.objects() {
+                let (eta, xi) = camera_frame(&pose, o.position());
+                let h = -cam.focal_length * xi / eta;
+                if (eta - cam.min_depth).abs() < rel * eta.abs().max(1.0)
+                    || (eta > cam.min_depth && (h.abs() - cam.half_width).abs() < rel * cam.half_width)
+                {
+                    return true;
+                }
+            }
+        }
+    }
+    false
+}
+
+/// A random scenario whose visibility decisions are not marginal.
+fn scenario(seed: u64, sensors: usize, objects: usize, max_pitches: u32, form: ScoreForm) -> Problem {
+    for attempt in 0.. {
+        let mut s = random_scenario(seed.wrapping_add(attempt), &RandomSpec { sensors, objects, max_pitches, form });
+        if attempt % 3 == 1 {
+            // Joint limits that remove candidates.
+            for sensor in &mut s.sensors {
+                let q = sensor.joints;
+                sensor.joint_limits =
+                    Some([[q[0] - 0.05, q[0] + 1.0], [q[1] - 1.0, q[1] + 1.0], [q[2] - 1.0, q[2] + 0.05]]);
+            }
+        }
+        let p = Problem::new(&s).unwrap();
+        if !marginal(&p, 1e-4) {
+            return p;
+        }
+    }
+    unreachable!()
+}
+
+/// Whether sensor `j`'s `1/D_j` at candidate `c` is ill-conditioned for f32:
+/// moving the camera by 1e-7 (the rounding of f32 forward kinematics) changes
+/// it by more than 2e-5 relatively. This happens when two objects lie almost
+/// on one ray from the camera, so that their image coordinates nearly cancel;
+/// no f32 evaluation can meet SPEC 3's 1e-4 there, so E_a is compared only
+/// where it is well conditioned (ln E_all is compared everywhere).
+fn ill_conditioned(problem: &Problem, j: usize, c: usize) -> bool {
+    let s = problem.scenario();
+    let sensor = &s.sensors[j];
+    let inv_d = |pose: &activesense::model::arm::CameraPose| {
+        let seen: Vec<(f64, f64)> = problem
+            .objects()
+            .iter()
+            .filter_map(|o| {
+                observe(&sensor.camera, pose, o.position()).map(|ob| {
+                    (ob.h, association_variance(ob.predicted_variance(&o.cov), ob.variance, s.score.association_noise))
+                })
+            })
+            .collect();
+        inverse_min_distance(&seen, s.score.d_floor)
+    };
+    let pose = camera_pose(sensor, problem.sensor(j).candidates[c].joints);
+    let base = inv_d(&pose);
+    [[1e-7, 0.0], [0.0, 1e-7], [-1e-7, 0.0], [0.0, -1e-7]].iter().any(|d| {
+        let mut q = pose;
+        q.position = [pose.position[0] + d[0], pose.position[1] + d[1]];
+        (inv_d(&q) - base).abs() > 2e-5 * base
+    })
+}
+
+fn assert_gpu_close(got: &Scores, want: &Scores, what: &str) {
+    let tol = GPU_TOL * want.ln_e_all.abs().max(1.0);
+    assert!((got.ln_e_all - want.ln_e_all).abs() <= tol, "{what}: ln_e_all {} vs {}", got.ln_e_all, want.ln_e_all);
+    assert!(got.score.is_finite(), "{what}: non-finite score");
+}
+
+fn assert_assoc_close(got: &Scores, want: &Scores, what: &str) {
+    assert!(
+        (got.e_assoc - want.e_assoc).abs() <= GPU_TOL * want.e_assoc.abs(),
+        "{what}: e_assoc {} vs {}",
+        got.e_assoc,
+        want.e_assoc
+    );
+}
+
+fn within(got: f64, best: f64) -> bool {
+    got >= best - GPU_TOL * best.abs().max(1.0)
+}
+
+#[test]
+fn shaders_parse_and_validate_with_naga() {
+    for (name, src) in shader_sources() {
+        let module =
+            naga::front::wgsl::parse_str(&src).unwrap_or_else(|e| panic!("{name}: {}", e.emit_to_string(&src)));
+        naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::empty())
+            .validate(&module)
+            .unwrap_or_else(|e| panic!("{name}: {e:?}"));
+    }
+}
+
+#[test]
+fn stage1_table_matches_the_host_model() {
+    let Some(g) = gpu() else { return };
+    let seed = common::fresh_seed("stage1_table_matches_the_host_model");
+    let (mut checked, mut skipped) = (0, 0);
+    for (k, objects) in [1usize, 2, 5].into_iter().enumerate() {
+        let p = scenario(seed + k as u64 * 1000, 3, objects, 2, ScoreForm::Log);
+        let t = g.stage1(&p).unwrap();
+        for j in 0..p.n_sensors() {
+            for c in 0..p.sensor(j).candidates.len() {
+                let row = t.offsets[j] as usize + c;
+                for i in 0..objects {
+                    let host = p.entry(j, c, i);
+                    let w = t.w[row * objects + i].map(|v| v as f64);
+                    let dev = [w[0] * w[0], w[0] * w[1], w[1] * w[1]];
+                    let scale = host.white[0] + host.white[2];
+                    assert_eq!(host.obs.is_some(), scale > 0.0);
+                    for q in 0..3 {
+                        assert!(
+                            (dev[q] - host.white[q]).abs() <= 1e-4 * scale.max(1e-30),
+                            "sensor {j} candidate {c} object {i}: w wᵀ {dev:?} vs {:?}",
+                            host.white
+                        );
+                    }
+                }
+                let want = p.sensor(j).inv_d[c];
+                let got = t.inv_d[row] as f64;
+                if ill_conditioned(&p, j, c) {
+                    skipped += 1;
+                    continue;
+                }
+                checked += 1;
+                assert!((got - want).abs() <= 1e-4 * want, "sensor {j} candidate {c}: 1/D {got} vs {want}");
+            }
+        }
+    }
+    eprintln!("1/D_j compared on {checked} candidates, {skipped} ill-conditioned ones left out");
+    assert!(checked > 10 * skipped, "too few well-conditioned candidates: {checked} vs {skipped}");
+}
+
+#[test]
+fn batch_scores_match_the_reference() {
+    let Some(g) = gpu() else { return };
+    let seed = common::fresh_seed("batch_scores_match_the_reference");
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    for case in 0..12u64 {
+        let (sensors, objects) = [(1, 1), (2, 2), (3, 3), (2, 4), (3, 1), (4, 2)][case as usize % 6];
+        let form = if case % 2 == 0 { ScoreForm::Paper } else { ScoreForm::Log };
+        let p = scenario(seed ^ (case << 32), sensors, objects, 2, form);
+        let counts = p.candidate_counts();
+        for width in 1..=sensors {
+            let idx: Vec<u32> = (0..300)
+                .flat_map(|_| (0..width).map(|j| (uniform(&mut rng) * counts[j] as f64) as u32).collect::<Vec<_>>())
+                .collect();
+            let batch = Batch::new(width, &idx);
+            let want = Reference.score_batch(&p, batch).unwrap();
+            let got = g.score_batch(&p, batch).unwrap();
+            for k in 0..batch.len() {
+                let what = format!("case {case} placement {:?}", batch.get(k));
+                assert_gpu_close(&got[k], &want[k], &what);
+                if !batch.get(k).iter().enumerate().any(|(j, &c)| ill_conditioned(&p, j, c as usize)) {
+                    assert_assoc_close(&got[k], &want[k], &what);
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn searches_choose_f64_optimal_placements() {
+    let Some(g) = gpu() else { return };
+    let seed = common::fresh_seed("searches_choose_f64_optimal_placements");
+    let chunked = Gpu::new(true).unwrap().with_chunk(1000);
+    for case in 0..10u64 {
+        // 1 object, 3+ objects, 3 sensors (27³ placements), joint limits (in `scenario`).
+        let (sensors, objects, pitches) = [(2, 2, 2), (2, 1, 2), (3, 3, 1), (2, 4, 2), (3, 2, 1)][case as usize % 5];
+        let form = if case % 2 == 0 { ScoreForm::Paper } else { ScoreForm::Log };
+        let p = scenario(seed ^ (case << 40), sensors, objects, pitches, form);
+        let want = search::exhaustive(&Reference, &p, 5, &NoProgress).unwrap();
+        let best = want.ranked[0].scores.score;
+        for (name, b) in [("gpu", g), ("gpu chunked", &chunked)] {
+            let got = search::exhaustive(b, &p, 5, &NoProgress).unwrap();
+            assert_eq!(got.evaluated, want.evaluated);
+            assert_eq!(got.ranked.len(), 5);
+            let chosen = Reference::score(&p, &got.ranked[0].placement).unwrap();
+            assert!(within(chosen.score, best), "case {case} {name}: chose {} < optimum {best}", chosen.score);
+            for (r, (gr, wr)) in got.ranked.iter().zip(&want.ranked).enumerate() {
+                assert!(
+                    within(gr.scores.score, wr.scores.score),
+                    "case {case} {name}: rank {r} {} vs {}",
+                    gr.scores.score,
+                    wr.scores.score
+                );
+            }
+            // Greedy: every stage within tolerance of the reference's own stage optimum.
+            let gg = search::greedy(b, &p, 1, &NoProgress).unwrap();
+            let mut prefix = Vec::new();
+            for j in 0..p.n_sensors() {
+                let stage = Reference.best(&p, &SearchSpace::greedy_stage(&p, &prefix), 1, &NoProgress).unwrap();
+                let pick = gg.ranked[0].placement[j];
+                prefix.push(pick);
+                let mine = Reference::score(&p, &prefix).unwrap().score;
+                assert!(within(mine, stage.ranked[0].scores.score), "case {case} {name}: greedy stage {j}");
+            }
+        }
+    }
+}
+
+#[test]
+fn invisible_objects_and_the_paper_scenario() {
+    let Some(g) = gpu() else { return };
+    let mut s = Scenario::load("scenarios/paper_tracking.json").unwrap();
+    let p = Problem::new(&s).unwrap();
+    let got = search::exhaustive(g, &p, 1, &NoProgress).unwrap();
+    let want = search::exhaustive(&activesense::backend::cpu::Cpu::default(), &p, 1, &NoProgress).unwrap();
+    assert!(within(Reference::score(&p, &got.ranked[0].placement).unwrap().score, want.ranked[0].scores.score));
+    // Cameras looking away: every placement is the prior's, and finite.
+    for sensor in &mut s.sensors {
+        sensor.base_heading = -std::f64::consts::FRAC_PI_2;
+        sensor.joint_limits = None;
+        sensor.camera.half_width = 0.05;
+    }
+    s.candidates.max_pitches = 1;
+    let p = Problem::new(&s).unwrap();
+    let got = search::exhaustive(g, &p, 3, &NoProgress).unwrap();
+    let prior: Vec<f64> = p.objects().iter().map(|o| o.ln_det_info).collect();
+    for r in &got.ranked {
+        assert!(r.scores.score.is_finite());
+        assert!((r.scores.ln_e_all - activesense::score::ln_e_all(&prior)).abs() < 1e-9);
+    }
+    let batch = g.score_batch(&p, Batch::new(2, &[0, 0, 26, 26])).unwrap();
+    assert!(batch.iter().all(|b| b.score.is_finite()));
+}
+
+#[test]
+fn unsupported_requests_are_errors() {
+    let Some(g) = gpu() else { return };
+    let p = Problem::new(&Scenario::load("scenarios/paper_tracking.json").unwrap()).unwrap();
+    let e = g.best(&p, &SearchSpace::full(&p), 17, &NoProgress).unwrap_err().to_string();
+    assert_eq!(e, "backend gpu: top-k of 17 exceeds the device reduction's 16");
+}
