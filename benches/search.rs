@@ -2,6 +2,7 @@
 //! `cargo bench --bench search`. Throughput is in placements evaluated.
 
 use activesense::backend::cpu::{Cpu, Kernel};
+use activesense::backend::gpu::Gpu;
 use activesense::backend::reference::Reference;
 use activesense::backend::{Backend, Batch, NoProgress};
 use activesense::{Problem, Scenario, search};
@@ -13,12 +14,21 @@ fn problem(path: &str) -> Problem {
     Problem::new(&Scenario::load(path).unwrap()).unwrap()
 }
 
+/// Every backend this machine has; `gpu` when an adapter (lavapipe included) opens.
 fn backends() -> Vec<(&'static str, Box<dyn Backend>)> {
-    vec![
+    let mut b: Vec<(&'static str, Box<dyn Backend>)> = vec![
         ("cpu", Box::new(Cpu::with_kernel(Kernel::Lemma))),
         ("cpu-factor", Box::new(Cpu::with_kernel(Kernel::Factor))),
         ("reference", Box::new(Reference)),
-    ]
+    ];
+    match Gpu::new(true) {
+        Ok(g) => {
+            eprintln!("gpu benchmarks on {}", g.describe());
+            b.push(("gpu", Box::new(g)));
+        }
+        Err(e) => eprintln!("gpu benchmarks skipped: {e}"),
+    }
+    b
 }
 
 fn paper(c: &mut Criterion) {
@@ -51,8 +61,9 @@ fn three(c: &mut Criterion) {
     let mut g = c.benchmark_group("three_exhaustive_M3");
     g.throughput(Throughput::Elements(729 * 729 * 729));
     g.sample_size(10).measurement_time(Duration::from_secs(10));
-    // The reference would take hours (about 3·10^5 placements/s).
-    for (name, b) in backends().into_iter().filter(|(n, _)| *n == "cpu") {
+    // The reference would take hours (about 3·10^5 placements/s); lavapipe
+    // takes about 10 s per iteration.
+    for (name, b) in backends().into_iter().filter(|(n, _)| *n == "cpu" || *n == "gpu") {
         g.bench_function(BenchmarkId::from_parameter(name), |bch| {
             bch.iter(|| search::exhaustive(b.as_ref(), black_box(&p), 1, &NoProgress).unwrap())
         });

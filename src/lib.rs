@@ -5,6 +5,7 @@
 #![allow(clippy::needless_range_loop, clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod backend;
+pub mod bench;
 pub mod engine;
 pub mod error;
 pub mod generate;

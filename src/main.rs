@@ -66,6 +66,18 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// Run the fixed benchmark suite on every available backend.
+    Bench {
+        /// Print one JSON object instead of a table.
+        #[arg(long)]
+        json: bool,
+        /// Comma-separated backends to run.
+        #[arg(long, default_value = "cpu,gpu,reference", value_delimiter = ',')]
+        backends: Vec<String>,
+        /// Tiny problems and one run each (a smoke test, not a measurement).
+        #[arg(long)]
+        quick: bool,
+    },
     /// List the GPU adapters wgpu can see (honours WGPU_BACKEND).
     Devices {
         /// Print JSON instead of a table.
@@ -86,7 +98,28 @@ impl Progress for Bar {
 /// Searches with more placements than this get a progress bar.
 const PROGRESS_MIN_PLACEMENTS: u64 = 50_000_000;
 
+/// Mesa's Vulkan loader probes window systems and prints a bare
+/// "error: XDG_RUNTIME_DIR is invalid or not set" when it is missing, which
+/// reads like one of ours; compute needs no display, so give it a private dir.
+fn quiet_mesa() {
+    if std::env::var_os("XDG_RUNTIME_DIR").is_some() {
+        return;
+    }
+    let user = std::env::var("USER").unwrap_or_else(|_| "user".into());
+    let dir = std::env::temp_dir().join(format!("activesense-runtime-{user}"));
+    if std::fs::create_dir_all(&dir).is_ok() {
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            let _ = std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o700));
+        }
+        // SAFETY: called first thing in `main`, before any other thread exists.
+        unsafe { std::env::set_var("XDG_RUNTIME_DIR", &dir) };
+    }
+}
+
 fn main() -> ExitCode {
+    quiet_mesa();
     let cli = Cli::parse();
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
@@ -136,6 +169,20 @@ fn run(cli: Cli) -> activesense::Result<()> {
             }
             Ok(())
         }
+        Command::Bench { json, backends, quick } => {
+            let options = activesense::bench::Options { backends, quick, ..Default::default() };
+            let report = activesense::bench::run(&options, |what| {
+                if !json {
+                    eprintln!("running {what} …");
+                }
+            })?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&report).expect("serialisable"));
+            } else {
+                print_bench(&report, quick);
+            }
+            Ok(())
+        }
         Command::Devices { json } => {
             let adapters = activesense::backend::gpu::adapters();
             if json {
@@ -149,6 +196,41 @@ fn run(cli: Cli) -> activesense::Result<()> {
                 }
             }
             Ok(())
+        }
+    }
+}
+
+fn print_bench(report: &activesense::bench::Report, quick: bool) {
+    println!("machine  {}", report.machine);
+    match &report.device {
+        Some(d) => println!("device   {} ({}, {}, {})", d.name, d.backend, d.device_type, d.driver),
+        None => println!("device   none"),
+    }
+    if quick {
+        println!("(quick smoke run: tiny problems, one run each; not a measurement)");
+    }
+    println!();
+    println!(
+        "{:<32} {:<10} {:>12} {:>12} {:>16} {:>10}",
+        "benchmark", "backend", "placements", "seconds", "placements/s", "vs cpu"
+    );
+    for m in &report.results {
+        let cpu =
+            report.results.iter().find(|c| c.backend == "cpu" && c.benchmark == m.benchmark).and_then(|c| c.seconds);
+        match (m.seconds, &m.skipped) {
+            (Some(s), _) => {
+                let ratio = cpu.map(|c| format!("{:.2}×", c / s)).unwrap_or_default();
+                println!(
+                    "{:<32} {:<10} {:>12} {:>12.6} {:>16.4e} {:>10}",
+                    m.benchmark,
+                    m.backend,
+                    m.placements,
+                    s,
+                    m.placements_per_second.unwrap_or(0.0),
+                    ratio
+                );
+            }
+            (None, why) => println!("{:<32} {:<10} skipped: {}", m.benchmark, m.backend, why.as_deref().unwrap_or("")),
         }
     }
 }

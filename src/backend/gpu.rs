@@ -54,8 +54,11 @@ pub const DEVICE_TIMEOUT: Duration = Duration::from_secs(120);
 /// Default placements per search dispatch.
 pub const DEFAULT_CHUNK: u64 = 1 << 26;
 /// Workgroups of one search dispatch, at most (each thread loops over a run
-/// of placements): 1024 × 256 threads fill a datacentre GPU.
+/// of placements): 1024 × 256 threads fill a datacentre GPU, while a
+/// software rasterizer runs fastest with few long-running workgroups
+/// (measured on lavapipe: 64 groups 3–5× faster than 1024 on the paper scenario).
 const MAX_SEARCH_GROUPS: u32 = 1024;
+const MAX_SEARCH_GROUPS_SOFTWARE: u32 = 64;
 /// Placements per batch dispatch.
 const BATCH_CHUNK: usize = 1 << 22;
 
@@ -654,7 +657,8 @@ impl Backend for Gpu {
             if slot_end >= u32::MAX as u64 || c >= u32::MAX as u64 {
                 return Err(backend_error("search space too large for 32-bit chunk indexing"));
             }
-            let per_thread = count.div_ceil(MAX_SEARCH_GROUPS as u64 * 256).max(1);
+            let max_groups = if self.adapter.software { MAX_SEARCH_GROUPS_SOFTWARE } else { MAX_SEARCH_GROUPS };
+            let per_thread = count.div_ceil(max_groups as u64 * 256).max(1);
             let groups = count.div_ceil(256 * per_thread) as u32;
             let grid = self.dispatch_grid(groups);
             let words: [u32; 20] = [

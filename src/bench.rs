@@ -1,0 +1,193 @@
+//! The fixed benchmark suite of `activesense bench`: the paper scenario's
+//! exhaustive and greedy searches, a 3-sensor exhaustive search and batch
+//! scoring of 10⁶ placements, on every available backend, reported as
+//! placements per second. (Criterion benchmarks live in `benches/`.)
+
+use crate::backend::{Backend, Batch, NoProgress, cpu::Cpu, gpu::Gpu, reference::Reference};
+use crate::error::Result;
+use crate::problem::Problem;
+use crate::scenario::Scenario;
+use crate::search;
+use serde::Serialize;
+use std::time::{Duration, Instant};
+
+/// The paper's two-camera scenario, shipped with the crate.
+pub const PAPER_SCENARIO: &str = include_str!("../scenarios/paper_tracking.json");
+/// The three-camera scenario, shipped with the crate.
+pub const THREE_CAMERAS_SCENARIO: &str = include_str!("../scenarios/three_cameras.json");
+
+/// One measurement.
+#[derive(Debug, Clone, Serialize)]
+pub struct Measurement {
+    /// Benchmark name.
+    pub benchmark: &'static str,
+    /// Backend name.
+    pub backend: &'static str,
+    /// Placements evaluated per run.
+    pub placements: u64,
+    /// Median wall time of one run, seconds (`null` when skipped).
+    pub seconds: Option<f64>,
+    /// `placements / seconds`.
+    pub placements_per_second: Option<f64>,
+    /// Runs timed (after one warm-up run).
+    pub runs: usize,
+    /// Why it was skipped, if it was.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub skipped: Option<String>,
+}
+
+/// The whole report.
+#[derive(Debug, Clone, Serialize)]
+pub struct Report {
+    /// The host CPU and thread count.
+    pub machine: String,
+    /// The GPU adapter, when the `gpu` backend ran.
+    pub device: Option<crate::backend::gpu::AdapterReport>,
+    /// Every measurement.
+    pub results: Vec<Measurement>,
+}
+
+/// Options of the suite.
+#[derive(Debug, Clone)]
+pub struct Options {
+    /// Backends to run (`cpu`, `gpu`, `reference`).
+    pub backends: Vec<String>,
+    /// Smaller problems and one run each: a smoke test, not a measurement.
+    pub quick: bool,
+    /// Time budget per measurement (runs repeat until it is spent, at most 9).
+    pub budget: Duration,
+}
+
+impl Default for Options {
+    fn default() -> Options {
+        Options {
+            backends: vec!["cpu".into(), "gpu".into(), "reference".into()],
+            quick: false,
+            budget: Duration::from_secs(2),
+        }
+    }
+}
+
+fn host_description() -> String {
+    let model = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
+        })
+        .unwrap_or_else(|| std::env::consts::ARCH.to_string());
+    format!("{model}, {} threads", rayon::current_num_threads())
+}
+
+fn time(budget: Duration, max_runs: usize, mut f: impl FnMut() -> Result<()>) -> Result<(f64, usize)> {
+    f()?; // warm-up: pipeline JIT, caches, stage 1
+    let mut t = Vec::new();
+    let start = Instant::now();
+    while t.len() < max_runs && (t.is_empty() || start.elapsed() < budget) {
+        let s = Instant::now();
+        f()?;
+        t.push(s.elapsed().as_secs_f64());
+    }
+    t.sort_by(f64::total_cmp);
+    Ok((t[t.len() / 2], t.len()))
+}
+
+/// Runs the suite. `progress` is told the name of each measurement as it starts.
+pub fn run(options: &Options, mut progress: impl FnMut(&str)) -> Result<Report> {
+    let mut paper = Scenario::from_json(PAPER_SCENARIO)?;
+    let mut three = Scenario::from_json(THREE_CAMERAS_SCENARIO)?;
+    if options.quick {
+        paper.candidates.max_pitches = 2;
+        three.candidates.max_pitches = 1;
+    }
+    let paper = Problem::new(&paper)?;
+    let three = Problem::new(&three)?;
+    let batch_n: usize = if options.quick { 10_000 } else { 1_000_000 };
+    let counts = paper.candidate_counts();
+    let mut x = 0x9e3779b97f4a7c15u64;
+    let batch: Vec<u32> = (0..batch_n * 2)
+        .map(|k| {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x % counts[k % 2] as u64) as u32
+        })
+        .collect();
+
+    let mut device = None;
+    let mut backends: Vec<(&'static str, Box<dyn Backend>)> = Vec::new();
+    let mut results = Vec::new();
+    for name in &options.backends {
+        match name.as_str() {
+            "cpu" => backends.push(("cpu", Box::<Cpu>::default())),
+            "reference" => backends.push(("reference", Box::new(Reference))),
+            "gpu" => match Gpu::new(true) {
+                Ok(g) => {
+                    device = Some(g.adapter().clone());
+                    backends.push(("gpu", Box::new(g)));
+                }
+                Err(e) => results.push(Measurement {
+                    benchmark: "all",
+                    backend: "gpu",
+                    placements: 0,
+                    seconds: None,
+                    placements_per_second: None,
+                    runs: 0,
+                    skipped: Some(e.to_string()),
+                }),
+            },
+            other => {
+                return Err(crate::Error::invalid(
+                    "backends",
+                    format!("unknown backend {other:?}; expected cpu, gpu or reference"),
+                ));
+            }
+        }
+    }
+    let max_runs = if options.quick { 1 } else { 9 };
+    for (name, b) in &backends {
+        let b = b.as_ref();
+        let suite: [(&'static str, &Problem, u64); 4] = [
+            ("paper exhaustive (M=2)", &paper, paper.candidate_counts().iter().map(|&c| c as u64).product()),
+            ("paper greedy (M=2)", &paper, paper.candidate_counts().iter().map(|&c| c as u64).sum()),
+            ("three-camera exhaustive (M=3)", &three, three.candidate_counts().iter().map(|&c| c as u64).product()),
+            ("batch scoring", &paper, batch_n as u64),
+        ];
+        for (bench, problem, placements) in suite {
+            progress(&format!("{bench} on {name}"));
+            // The reference evaluates ~3·10⁵ placements/s: hours for 729³.
+            if *name == "reference" && bench.starts_with("three") && !options.quick {
+                results.push(Measurement {
+                    benchmark: bench,
+                    backend: name,
+                    placements,
+                    seconds: None,
+                    placements_per_second: None,
+                    runs: 0,
+                    skipped: Some("would take hours".into()),
+                });
+                continue;
+            }
+            let (seconds, runs) = time(options.budget, max_runs, || {
+                if bench.starts_with("batch") {
+                    b.score_batch(problem, Batch::new(2, &batch)).map(|_| ())
+                } else if bench.contains("greedy") {
+                    search::greedy(b, problem, 1, &NoProgress).map(|_| ())
+                } else {
+                    search::exhaustive(b, problem, 1, &NoProgress).map(|_| ())
+                }
+            })?;
+            results.push(Measurement {
+                benchmark: bench,
+                backend: name,
+                placements,
+                seconds: Some(seconds),
+                placements_per_second: Some(placements as f64 / seconds),
+                runs,
+                skipped: None,
+            });
+        }
+    }
+    Ok(Report { machine: host_description(), device, results })
+}
