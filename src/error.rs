@@ -34,6 +34,14 @@ pub enum Error {
         /// The operating system's reason.
         source: std::io::Error,
     },
+    /// An output file could not be written.
+    #[error("cannot write {}: {message}", path.display())]
+    Output {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        message: String,
+    },
     /// A placement passed to a scoring call does not fit the problem.
     #[error("placements[{index}]: {message}")]
     Placement {

@@ -11,10 +11,13 @@ pub mod error;
 pub mod generate;
 pub mod linalg;
 pub mod model;
+pub mod plot;
 pub mod problem;
 pub mod scenario;
 pub mod score;
 pub mod search;
+pub mod simulate;
+pub mod tracker;
 
 pub use backend::{Backend, BackendChoice, SearchSpace};
 pub use engine::{Engine, Plan, SensorChoice};

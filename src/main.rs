@@ -66,6 +66,35 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// Simulate the closed tracking loop (paper Section IV, Fig. 2).
+    Simulate {
+        /// Scenario file (JSON, version 1).
+        scenario: PathBuf,
+        /// Camera policy, or `all`.
+        #[arg(long, default_value = "all")]
+        policy: String,
+        /// Steps per run.
+        #[arg(long, default_value_t = 200)]
+        steps: usize,
+        /// Seed of the run's random streams.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Runs per policy.
+        #[arg(long, default_value_t = 1)]
+        runs: usize,
+        /// Scoring backend of the planner.
+        #[arg(long, value_enum, default_value = "auto")]
+        backend: BackendArg,
+        /// Output folder for trajectory.csv, fig2.png and scene.png.
+        #[arg(long)]
+        out: PathBuf,
+        /// Print one JSON object instead of a table.
+        #[arg(long)]
+        json: bool,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
     /// Run the fixed benchmark suite on every available backend.
     Bench {
         /// Print one JSON object instead of a table.
@@ -169,6 +198,9 @@ fn run(cli: Cli) -> activesense::Result<()> {
             }
             Ok(())
         }
+        Command::Simulate { scenario, policy, steps, seed, runs, backend, out, json, quiet } => {
+            simulate(&scenario, &policy, steps, seed, runs, backend, &out, json, quiet)
+        }
         Command::Bench { json, backends, quick } => {
             let options = activesense::bench::Options { backends, quick, ..Default::default() };
             let report = activesense::bench::run(&options, |what| {
@@ -198,6 +230,96 @@ fn run(cli: Cli) -> activesense::Result<()> {
             Ok(())
         }
     }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn simulate(
+    path: &std::path::Path,
+    policy: &str,
+    steps: usize,
+    seed: u64,
+    runs: usize,
+    backend: BackendArg,
+    out: &std::path::Path,
+    json: bool,
+    quiet: bool,
+) -> activesense::Result<()> {
+    use activesense::simulate::{self, Policy, Settings};
+    use rayon::prelude::*;
+    let scenario = Scenario::load(path)?;
+    let policies: Vec<Policy> = if policy == "all" { Policy::ALL.to_vec() } else { vec![policy.parse()?] };
+    if runs == 0 || steps == 0 {
+        return Err(activesense::Error::invalid(if runs == 0 { "runs" } else { "steps" }, "must be at least 1"));
+    }
+    std::fs::create_dir_all(out)
+        .map_err(|e| activesense::Error::Output { path: out.to_path_buf(), message: e.to_string() })?;
+    let created = activesense::backend::create(backend.into())?;
+    if let Some(why) = &created.fallback {
+        eprintln!("note: using the cpu backend ({why})");
+    }
+    let settings = Settings { steps, ..Settings::default() };
+    let total = (policies.len() * runs * steps) as u64;
+    let bar = if !quiet && std::io::stderr().is_terminal() {
+        let pb = ProgressBar::new(total);
+        pb.set_style(
+            ProgressStyle::with_template("{spinner} {bar:40} {percent}% {pos}/{len} steps, eta {eta}")
+                .expect("valid template"),
+        );
+        pb
+    } else {
+        ProgressBar::hidden()
+    };
+    let progress = Bar(bar);
+    let jobs: Vec<(Policy, usize)> = policies.iter().flat_map(|&p| (0..runs).map(move |r| (p, r))).collect();
+    let all: Vec<simulate::Run> = jobs
+        .par_iter()
+        .map(|&(p, r)| simulate::run(&scenario, p, r, seed, &settings, created.backend.as_ref(), &progress))
+        .collect::<activesense::Result<_>>()?;
+    progress.0.finish_and_clear();
+    let write = |name: &str, text: &str| {
+        let file = out.join(name);
+        std::fs::write(&file, text).map_err(|e| activesense::Error::Output { path: file, message: e.to_string() })
+    };
+    write("trajectory.csv", &simulate::to_csv(&all, scenario.objects.len(), scenario.sensors.len()))?;
+    let title = format!(
+        "tracking error d(t), {} ({} run{} of {steps} steps, seed {seed})",
+        path.file_name().and_then(|f| f.to_str()).unwrap_or("scenario"),
+        runs,
+        if runs == 1 { "" } else { "s" }
+    );
+    activesense::plot::fig2(&out.join("fig2.png"), &all, &title)?;
+    let shown = all.iter().find(|r| r.policy == Policy::Greedy && r.run == 0).unwrap_or(&all[0]);
+    activesense::plot::scene(&out.join("scene.png"), &scenario, shown)?;
+    let mut summary = serde_json::Map::new();
+    for &p in &policies {
+        let mine: Vec<&simulate::Run> = all.iter().filter(|r| r.policy == p).collect();
+        summary.insert(
+            p.name().into(),
+            serde_json::to_value(simulate::summarise(&mine, &settings)).expect("serialisable"),
+        );
+    }
+    if json {
+        let v = serde_json::json!({ "policies": summary, "steps": steps, "runs": runs, "seed": seed });
+        println!("{}", serde_json::to_string_pretty(&v).expect("serialisable"));
+    } else {
+        println!("{runs} run(s) × {steps} steps, seed {seed}, planner on {}", created.backend.describe());
+        println!("{:<11} {:>10} {:>10} {:>12} {:>11}", "policy", "mean d", "median d", "assoc. err.", "lost tracks");
+        for (name, s) in &summary {
+            println!(
+                "{:<11} {:>10.5} {:>10.5} {:>12} {:>11}",
+                name,
+                s["mean_d"].as_f64().unwrap_or(f64::NAN),
+                s["median_d"].as_f64().unwrap_or(f64::NAN),
+                s["association_errors"],
+                s["lost_tracks"]
+            );
+        }
+        println!(
+            "wrote {}",
+            ["trajectory.csv", "fig2.png", "scene.png"].map(|f| out.join(f).display().to_string()).join(", ")
+        );
+    }
+    Ok(())
 }
 
 fn print_bench(report: &activesense::bench::Report, quick: bool) {

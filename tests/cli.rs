@@ -71,3 +71,63 @@ fn errors_go_to_stderr_with_failure_status() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("invalid value 'sideways'"));
 }
+
+#[test]
+fn simulate_writes_csv_figures_and_json() {
+    let dir = std::env::temp_dir().join(format!("activesense-sim-{}", std::process::id()));
+    let out = activesense(&[
+        "simulate",
+        "scenarios/paper_tracking.json",
+        "--policy",
+        "all",
+        "--steps",
+        "12",
+        "--runs",
+        "2",
+        "--seed",
+        "5",
+        "--backend",
+        "cpu",
+        "--json",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!((v["steps"].as_u64(), v["runs"].as_u64(), v["seed"].as_u64()), (Some(12), Some(2), Some(5)));
+    for p in ["fixed", "random", "greedy", "exhaustive"] {
+        for k in ["mean_d", "median_d", "association_errors", "lost_tracks"] {
+            assert!(v["policies"][p][k].is_number(), "{p}.{k}");
+        }
+    }
+    let csv = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
+    // Header plus 4 policies × 2 runs × 13 rows (steps 0..=12).
+    assert_eq!(csv.lines().count(), 1 + 4 * 2 * 13);
+    assert!(csv.starts_with("run,policy,step,true_x0,true_y0,est_x0,est_y0"));
+    for f in ["fig2.png", "scene.png"] {
+        let bytes = std::fs::read(dir.join(f)).unwrap();
+        assert_eq!(&bytes[1..4], b"PNG", "{f}");
+    }
+    // Same seed, same CSV.
+    let again = dir.join("again");
+    let out = activesense(&[
+        "simulate",
+        "scenarios/paper_tracking.json",
+        "--policy",
+        "all",
+        "--steps",
+        "12",
+        "--runs",
+        "2",
+        "--seed",
+        "5",
+        "--backend",
+        "cpu",
+        "--quiet",
+        "--out",
+        again.to_str().unwrap(),
+    ]);
+    assert!(out.status.success());
+    assert_eq!(std::fs::read_to_string(again.join("trajectory.csv")).unwrap(), csv);
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -38,8 +38,27 @@ pub fn camera_frame(pose: &CameraPose, o: [f64; 2]) -> (f64, f64) {
     (eta, xi)
 }
 
-/// Projects `o`: `Some` iff visible (`η > min_depth` and `|h| ≤ half_width`),
-/// with `∂h/∂o = −(f/η²)(η e_l − ξ e_f)` (SPEC 1.2).
+/// Projects `o` whenever it is in front of the camera (`η > min_depth`),
+/// with `∂h/∂o = −(f/η²)(η e_l − ξ e_f)` (SPEC 1.2), whether or not `h` falls
+/// inside the image. The tracker linearises there; [`observe`] adds the
+/// field-of-view test.
+#[inline]
+pub fn project(camera: &Camera, pose: &CameraPose, o: [f64; 2]) -> Option<Observation> {
+    let (eta, xi) = camera_frame(pose, o);
+    if !(eta > camera.min_depth) {
+        return None;
+    }
+    let f = camera.focal_length;
+    let h = -f * xi / eta;
+    let (s, c) = pose.heading.sin_cos();
+    let (e_f, e_l) = ([c, s], [-s, c]);
+    let k = -f / (eta * eta);
+    let grad = [k * (eta * e_l[0] - xi * e_f[0]), k * (eta * e_l[1] - xi * e_f[1])];
+    let sigma = camera.c1 + camera.c2 * h * h;
+    Some(Observation { h, grad, variance: sigma * sigma })
+}
+
+/// Projects `o`: `Some` iff visible (`η > min_depth` and `|h| ≤ half_width`).
 ///
 /// ```
 /// use activesense::model::{arm::CameraPose, camera::observe};
@@ -52,21 +71,7 @@ pub fn camera_frame(pose: &CameraPose, o: [f64; 2]) -> (f64, f64) {
 /// ```
 #[inline]
 pub fn observe(camera: &Camera, pose: &CameraPose, o: [f64; 2]) -> Option<Observation> {
-    let (eta, xi) = camera_frame(pose, o);
-    if !(eta > camera.min_depth) {
-        return None;
-    }
-    let f = camera.focal_length;
-    let h = -f * xi / eta;
-    if !(h.abs() <= camera.half_width) {
-        return None;
-    }
-    let (s, c) = pose.heading.sin_cos();
-    let (e_f, e_l) = ([c, s], [-s, c]);
-    let k = -f / (eta * eta);
-    let grad = [k * (eta * e_l[0] - xi * e_f[0]), k * (eta * e_l[1] - xi * e_f[1])];
-    let sigma = camera.c1 + camera.c2 * h * h;
-    Some(Observation { h, grad, variance: sigma * sigma })
+    project(camera, pose, o).filter(|obs| obs.h.abs() <= camera.half_width)
 }
 
 #[cfg(test)]

@@ -1,0 +1,193 @@
+//! PNG figures of the tracking experiment: Fig. 2 of the paper (d(t) per
+//! policy) and a picture of the scene. Text uses the DejaVu Sans font shipped
+//! in `assets/fonts` (no system fonts needed).
+
+use crate::error::{Error, Result};
+use crate::model::arm::forward_kinematics;
+use crate::scenario::Scenario;
+use crate::simulate::{Policy, Run};
+use plotters::prelude::*;
+use std::path::Path;
+use std::sync::Once;
+
+static FONT: &[u8] = include_bytes!("../assets/fonts/DejaVuSans.ttf");
+
+fn fonts() {
+    static REGISTER: Once = Once::new();
+    REGISTER.call_once(|| {
+        // The font is valid: it ships with the crate.
+        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);
+    });
+}
+
+fn out_err(path: &Path, e: impl std::fmt::Display) -> Error {
+    Error::Output { path: path.to_path_buf(), message: e.to_string() }
+}
+
+fn color(p: Policy) -> RGBColor {
+    match p {
+        Policy::Fixed => RGBColor(200, 50, 50),
+        Policy::Random => RGBColor(150, 150, 150),
+        Policy::Greedy => RGBColor(40, 110, 200),
+        Policy::Exhaustive => RGBColor(30, 160, 80),
+    }
+}
+
+/// `d(t)` of eq. 35 per policy over time: the mean over runs, with the band
+/// between the 25th and 75th percentile when there are several runs.
+pub fn fig2(path: &Path, runs: &[Run], title: &str) -> Result<()> {
+    fonts();
+    let steps = runs.iter().map(|r| r.steps.len()).max().unwrap_or(1);
+    let policies: Vec<Policy> = Policy::ALL.into_iter().filter(|p| runs.iter().any(|r| r.policy == *p)).collect();
+    let mut curves = Vec::new();
+    let mut y_max: f64 = 0.0;
+    for &p in &policies {
+        let mine: Vec<&Run> = runs.iter().filter(|r| r.policy == p).collect();
+        let mut mean = Vec::with_capacity(steps);
+        let mut band = Vec::with_capacity(steps);
+        for t in 0..steps {
+            let mut v: Vec<f64> = mine.iter().filter_map(|r| r.steps.get(t).map(|s| s.d)).collect();
+            v.sort_by(f64::total_cmp);
+            let m = v.iter().sum::<f64>() / v.len().max(1) as f64;
+            let q = |f: f64| v[((v.len() - 1) as f64 * f).round() as usize];
+            mean.push((t as f64, m));
+            band.push((t as f64, q(0.25), q(0.75)));
+            y_max = y_max.max(if mine.len() > 1 { q(0.75) } else { m });
+        }
+        curves.push((p, mine.len(), mean, band));
+    }
+    let root = BitMapBackend::new(path, (1000, 600)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| out_err(path, e))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 24))
+        .margin(16)
+        .x_label_area_size(48)
+        .y_label_area_size(70)
+        .build_cartesian_2d(0f64..(steps - 1).max(1) as f64, 0f64..(y_max * 1.05).max(1e-6))
+        .map_err(|e| out_err(path, e))?;
+    chart
+        .configure_mesh()
+        .x_desc("time step t")
+        .y_desc("d(t) = Σ_i position error (eq. 35)")
+        .label_style(("sans-serif", 16))
+        .draw()
+        .map_err(|e| out_err(path, e))?;
+    for (p, count, mean, band) in &curves {
+        let c = color(*p);
+        if *count > 1 {
+            let mut poly: Vec<(f64, f64)> = band.iter().map(|&(t, lo, _)| (t, lo)).collect();
+            poly.extend(band.iter().rev().map(|&(t, _, hi)| (t, hi)));
+            chart.draw_series(std::iter::once(Polygon::new(poly, c.mix(0.18)))).map_err(|e| out_err(path, e))?;
+        }
+        let label = if *count > 1 {
+            format!("{} (mean of {count} runs, band 25–75%)", p.name())
+        } else {
+            p.name().to_string()
+        };
+        chart
+            .draw_series(LineSeries::new(mean.iter().copied(), c.stroke_width(2)))
+            .map_err(|e| out_err(path, e))?
+            .label(label)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], c.stroke_width(3)));
+    }
+    chart
+        .configure_series_labels()
+        .label_font(("sans-serif", 16))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .position(SeriesLabelPosition::UpperRight)
+        .draw()
+        .map_err(|e| out_err(path, e))?;
+    root.present().map_err(|e| out_err(path, e))
+}
+
+/// The scene of one run: the walls, the arm bases, the arms at a few
+/// instants, and the true (solid) and estimated (dotted) object paths.
+pub fn scene(path: &Path, scenario: &Scenario, run: &Run) -> Result<()> {
+    fonts();
+    let [xmin, ymin, xmax, ymax] = scenario.walls;
+    let mut lo = [xmin, ymin];
+    let mut hi = [xmax, ymax];
+    for s in &scenario.sensors {
+        let reach: f64 = s.links.iter().sum();
+        lo = [lo[0].min(s.base[0] - reach), lo[1].min(s.base[1] - reach)];
+        hi = [hi[0].max(s.base[0] + reach), hi[1].max(s.base[1] + reach)];
+    }
+    let pad = 0.05 * (hi[0] - lo[0]).max(hi[1] - lo[1]);
+    let (w, h) = (hi[0] - lo[0] + 2.0 * pad, hi[1] - lo[1] + 2.0 * pad);
+    let px = 800.0;
+    let size = ((px * (w / h).min(2.0)) as u32, px as u32);
+    let root = BitMapBackend::new(path, size).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| out_err(path, e))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(format!("scene: {} policy, run {}", run.policy.name(), run.run), ("sans-serif", 22))
+        .margin(12)
+        .x_label_area_size(36)
+        .y_label_area_size(48)
+        .build_cartesian_2d((lo[0] - pad)..(hi[0] + pad), (lo[1] - pad)..(hi[1] + pad))
+        .map_err(|e| out_err(path, e))?;
+    chart.configure_mesh().disable_mesh().label_style(("sans-serif", 14)).draw().map_err(|e| out_err(path, e))?;
+    let walls = vec![(xmin, ymin), (xmax, ymin), (xmax, ymax), (xmin, ymax), (xmin, ymin)];
+    chart.draw_series(std::iter::once(PathElement::new(walls, BLACK.stroke_width(2)))).map_err(|e| out_err(path, e))?;
+    let palette = [RGBColor(200, 50, 50), RGBColor(40, 110, 200), RGBColor(30, 160, 80), RGBColor(180, 120, 20)];
+    let n = run.steps.first().map_or(0, |s| s.truth.len());
+    for i in 0..n {
+        let c = palette[i % palette.len()];
+        let truth: Vec<(f64, f64)> = run.steps.iter().map(|s| (s.truth[i][0], s.truth[i][1])).collect();
+        let est: Vec<(f64, f64)> = run.steps.iter().map(|s| (s.estimate[i][0], s.estimate[i][1])).collect();
+        chart
+            .draw_series(std::iter::once(PathElement::new(truth, c.stroke_width(2))))
+            .map_err(|e| out_err(path, e))?
+            .label(format!("object {i}: true (line), estimated (dots)"))
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], c.stroke_width(3)));
+        chart
+            .draw_series(est.iter().step_by(2).map(|&p| Circle::new(p, 2, c.mix(0.6).filled())))
+            .map_err(|e| out_err(path, e))?;
+    }
+    // Arms at five instants, darker later.
+    let k = run.steps.len();
+    let instants: Vec<usize> = (0..5).map(|q| q * (k - 1) / 4).collect();
+    for (q, &t) in instants.iter().enumerate() {
+        let shade = 200 - (q as u8) * 40;
+        let c = RGBColor(shade, shade, shade);
+        for (j, s) in scenario.sensors.iter().enumerate() {
+            let joints = run.steps[t].joints[j];
+            let mut pts = vec![(s.base[0], s.base[1])];
+            let mut theta = s.base_heading;
+            let mut p = s.base;
+            for l in 0..3 {
+                theta += joints[l];
+                p = [p[0] + s.links[l] * theta.cos(), p[1] + s.links[l] * theta.sin()];
+                pts.push((p[0], p[1]));
+            }
+            let pose = forward_kinematics(s.base, s.base_heading, s.links, joints);
+            let f = pose.forward();
+            let view = vec![
+                (pose.position[0], pose.position[1]),
+                (pose.position[0] + 0.08 * f[0], pose.position[1] + 0.08 * f[1]),
+            ];
+            chart
+                .draw_series(std::iter::once(PathElement::new(pts, c.stroke_width(3))))
+                .map_err(|e| out_err(path, e))?;
+            chart
+                .draw_series(std::iter::once(PathElement::new(view, RGBColor(230, 150, 0).stroke_width(2))))
+                .map_err(|e| out_err(path, e))?;
+        }
+    }
+    chart
+        .draw_series(scenario.sensors.iter().map(|s| {
+            Rectangle::new([(s.base[0] - 0.02, s.base[1] - 0.02), (s.base[0] + 0.02, s.base[1] + 0.02)], BLACK.filled())
+        }))
+        .map_err(|e| out_err(path, e))?
+        .label("arm bases; arms at 5 instants (darker = later), camera axis in orange")
+        .legend(|(x, y)| Rectangle::new([(x, y - 4), (x + 8, y + 4)], BLACK.filled()));
+    chart
+        .configure_series_labels()
+        .label_font(("sans-serif", 14))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .position(SeriesLabelPosition::LowerRight)
+        .draw()
+        .map_err(|e| out_err(path, e))?;
+    root.present().map_err(|e| out_err(path, e))
+}

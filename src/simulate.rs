@@ -1,0 +1,396 @@
+//! The closed loop of paper Section IV: a truth simulator, the tracker and
+//! the planner, per step:
+//!
+//! 1. plan the next joint angles from `x̂(t|t)`, `P(t|t)` (SPEC 1.1–1.5);
+//! 2. move the truth (eq. 10 with process noise drawn from `Q`, reflected by
+//!    the walls: position mirrored inside, that velocity component negated);
+//! 3. move the arms to the planned joints;
+//! 4. measure: each camera sees each object whose *true* position is in view,
+//!    `z = h + σ v`, `σ = c1 + c2 h²` (eq. 34), detections unlabelled;
+//! 5. predict the tracks, associate (eq. 13, gated), update (eq. 32).
+//!
+//! Random draws come from two ChaCha8 streams per run, both derived from the
+//! seed: one for the truth and the measurement noise (drawn for every
+//! sensor–object pair every step, seen or not), one for the `random` policy.
+//! So every policy of a run sees the same object paths and noise, and the same
+//! seed gives the same run on every machine.
+
+use crate::backend::{Backend, NoProgress, Progress};
+use crate::error::{Error, Result};
+use crate::generate::uniform;
+use crate::linalg::Sym4;
+use crate::model::arm::camera_pose;
+use crate::model::camera::{observe, project};
+use crate::model::motion::{reflect_state, transition};
+use crate::problem::Problem;
+use crate::scenario::Scenario;
+use crate::search;
+use crate::tracker::{GATE_CHI2_99, Track, associate};
+use rand_chacha::ChaCha8Rng;
+use rand_core::SeedableRng;
+use serde::Serialize;
+use std::str::FromStr;
+
+/// How the cameras move.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Policy {
+    /// The joints never move.
+    Fixed,
+    /// A uniformly random candidate per sensor.
+    Random,
+    /// Greedy placement search (eq. 24–31).
+    Greedy,
+    /// Exhaustive placement search.
+    Exhaustive,
+}
+
+impl Policy {
+    /// Every policy, in report order.
+    pub const ALL: [Policy; 4] = [Policy::Fixed, Policy::Random, Policy::Greedy, Policy::Exhaustive];
+
+    /// The lowercase name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Policy::Fixed => "fixed",
+            Policy::Random => "random",
+            Policy::Greedy => "greedy",
+            Policy::Exhaustive => "exhaustive",
+        }
+    }
+}
+
+impl FromStr for Policy {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Policy> {
+        Policy::ALL.into_iter().find(|p| p.name() == s).ok_or_else(|| {
+            Error::invalid("policy", format!("unknown policy {s:?}; expected fixed, random, greedy or exhaustive"))
+        })
+    }
+}
+
+/// Settings of a simulation.
+#[derive(Debug, Clone, Copy)]
+pub struct Settings {
+    /// Steps per run.
+    pub steps: usize,
+    /// Association gate on μ of eq. 13 (default: χ²₁ 99%).
+    pub gate: f64,
+    /// An object counts as lost when its final position error exceeds this.
+    pub lost_distance: f64,
+}
+
+impl Default for Settings {
+    fn default() -> Settings {
+        Settings { steps: 200, gate: GATE_CHI2_99, lost_distance: 0.1 }
+    }
+}
+
+/// One step of one run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepRecord {
+    /// Step number, 1-based (0 is the initial state).
+    pub step: usize,
+    /// True states.
+    pub truth: Vec<[f64; 4]>,
+    /// Estimates `x̂(t|t)`.
+    pub estimate: Vec<[f64; 4]>,
+    /// `d(t)` of eq. 35: Σ_i of the position errors.
+    pub d: f64,
+    /// Joint angles of every sensor during the measurement.
+    pub joints: Vec<[f64; 3]>,
+    /// Which objects (true origin) each camera detected.
+    pub seen: Vec<Vec<usize>>,
+    /// Detections assigned to a track other than their origin.
+    pub association_errors: usize,
+}
+
+/// A whole run of one policy.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Run {
+    /// The policy.
+    pub policy: Policy,
+    /// Run number.
+    pub run: usize,
+    /// Steps 0..=steps.
+    pub steps: Vec<StepRecord>,
+}
+
+fn normal(rng: &mut ChaCha8Rng) -> f64 {
+    // Box–Muller; 1 − u keeps the logarithm finite.
+    let u = 1.0 - uniform(rng);
+    let v = uniform(rng);
+    (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
+}
+
+/// The streams of run `run`: (truth and noise, policy).
+fn streams(seed: u64, run: usize) -> (ChaCha8Rng, ChaCha8Rng) {
+    let mut a = ChaCha8Rng::seed_from_u64(seed);
+    a.set_stream(2 * run as u64);
+    let mut b = ChaCha8Rng::seed_from_u64(seed);
+    b.set_stream(2 * run as u64 + 1);
+    (a, b)
+}
+
+fn position_error(t: &[f64; 4], e: &[f64; 4]) -> f64 {
+    ((t[0] - e[0]).powi(2) + (t[1] - e[1]).powi(2)).sqrt()
+}
+
+/// Simulates one run of `policy`; `backend` scores the placements and
+/// `progress` is advanced by one per step.
+pub fn run(
+    scenario: &Scenario,
+    policy: Policy,
+    run: usize,
+    seed: u64,
+    settings: &Settings,
+    backend: &dyn Backend,
+    progress: &dyn Progress,
+) -> Result<Run> {
+    scenario.validate()?;
+    let (mut rng, mut policy_rng) = streams(seed, run);
+    let n = scenario.objects.len();
+    let m = scenario.sensors.len();
+    // Initial truth: given, or drawn from the estimate's distribution.
+    let mut truth: Vec<[f64; 4]> = Vec::with_capacity(n);
+    for o in &scenario.objects {
+        let z: [f64; 4] = std::array::from_fn(|_| normal(&mut rng));
+        truth.push(match o.truth {
+            Some(t) => t,
+            None => {
+                let l = Sym4::from_rows(&o.covariance).cholesky().expect("validated covariance");
+                let idx = crate::linalg::packed_index;
+                std::array::from_fn(|r| o.mean[r] + (0..=r).map(|c| l[idx(r, c)] * z[c]).sum::<f64>())
+            }
+        });
+    }
+    let mut tracks: Vec<Track> = scenario.objects.iter().map(|o| Track { mean: o.mean, cov: o.covariance }).collect();
+    let mut joints: Vec<[f64; 3]> = scenario.sensors.iter().map(|s| s.joints).collect();
+    let d0 = truth.iter().zip(&tracks).map(|(t, k)| position_error(t, &k.mean)).sum();
+    let mut steps = vec![StepRecord {
+        step: 0,
+        truth: truth.clone(),
+        estimate: tracks.iter().map(|t| t.mean).collect(),
+        d: d0,
+        joints: joints.clone(),
+        seen: vec![Vec::new(); m],
+        association_errors: 0,
+    }];
+    let f = transition(scenario.dt, scenario.motion.damping);
+    let q = scenario.motion.velocity_noise;
+    let mut current = scenario.clone();
+    for step in 1..=settings.steps {
+        // 1. Plan from x̂(t|t), P(t|t) and the current joints.
+        for (o, t) in current.objects.iter_mut().zip(&tracks) {
+            o.mean = t.mean;
+            o.covariance = t.cov;
+        }
+        for (s, q) in current.sensors.iter_mut().zip(&joints) {
+            s.joints = *q;
+        }
+        let problem = Problem::new(&current)?;
+        let planned: Vec<u32> = match policy {
+            Policy::Fixed => Vec::new(),
+            Policy::Random => (0..m)
+                .map(|j| {
+                    let n = problem.sensor(j).candidates.len();
+                    ((uniform(&mut policy_rng) * n as f64) as usize).min(n - 1) as u32
+                })
+                .collect(),
+            Policy::Greedy => search::greedy(backend, &problem, 1, &NoProgress)?.ranked[0].placement.clone(),
+            Policy::Exhaustive => search::exhaustive(backend, &problem, 1, &NoProgress)?.ranked[0].placement.clone(),
+        };
+        // 2. Move the truth (eq. 10), reflected by the walls.
+        for t in truth.iter_mut() {
+            let w = [normal(&mut rng) * q, normal(&mut rng) * q];
+            let mut x: [f64; 4] = std::array::from_fn(|r| (0..4).map(|c| f[r][c] * t[c]).sum());
+            x[2] += w[0];
+            x[3] += w[1];
+            reflect_state(&mut x, None, &scenario.walls);
+            *t = x;
+        }
+        // 3. Move the arms.
+        for (j, &c) in planned.iter().enumerate() {
+            joints[j] = problem.sensor(j).candidates[c as usize].joints;
+        }
+        // 4. Measure (visibility by the true position).
+        let mut detections: Vec<Vec<(f64, usize)>> = vec![Vec::new(); m];
+        for (j, sensor) in scenario.sensors.iter().enumerate() {
+            let pose = camera_pose(sensor, joints[j]);
+            for (i, t) in truth.iter().enumerate() {
+                let v = normal(&mut rng);
+                if let Some(o) = observe(&sensor.camera, &pose, [t[0], t[1]]) {
+                    detections[j].push((o.h + o.variance.sqrt() * v, i));
+                }
+            }
+            // Unlabelled: the tracker sees them sorted by value, not by origin.
+            detections[j].sort_by(|a, b| a.0.total_cmp(&b.0));
+        }
+        // 5. Predict, associate, update (eq. 32, linearised at the prediction).
+        for t in tracks.iter_mut() {
+            t.predict(scenario.dt, &scenario.motion, &scenario.walls);
+        }
+        let at: Vec<[f64; 4]> = tracks.iter().map(|t| t.mean).collect();
+        let mut errors = 0;
+        let mut seen = vec![Vec::new(); m];
+        for (j, sensor) in scenario.sensors.iter().enumerate() {
+            let pose = camera_pose(sensor, joints[j]);
+            let lin: Vec<_> = tracks.iter().map(|t| project(&sensor.camera, &pose, [t.mean[0], t.mean[1]])).collect();
+            let predicted: Vec<Option<(f64, f64)>> = lin
+                .iter()
+                .zip(&tracks)
+                .map(|(o, t)| o.map(|o| (o.h, o.predicted_variance(&t.cov) + o.variance)))
+                .collect();
+            let z: Vec<f64> = detections[j].iter().map(|d| d.0).collect();
+            seen[j] = detections[j].iter().map(|d| d.1).collect();
+            seen[j].sort_unstable();
+            for (k, a) in associate(&z, &predicted, settings.gate).into_iter().enumerate() {
+                let Some(i) = a else { continue };
+                if i != detections[j][k].1 {
+                    errors += 1;
+                }
+                let o = lin[i].expect("associated tracks are in front of the camera");
+                tracks[i].update_scalar(z[k], o.h, o.grad, o.variance, &at[i]);
+            }
+        }
+        for (i, t) in tracks.iter().enumerate() {
+            if t.mean.iter().chain(t.cov.iter().flatten()).any(|v| !v.is_finite()) {
+                return Err(Error::Numerical(format!("track {i} became non-finite at step {step}")));
+            }
+        }
+        let d = truth.iter().zip(&tracks).map(|(t, k)| position_error(t, &k.mean)).sum();
+        progress.advance(1);
+        steps.push(StepRecord {
+            step,
+            truth: truth.clone(),
+            estimate: tracks.iter().map(|t| t.mean).collect(),
+            d,
+            joints: joints.clone(),
+            seen,
+            association_errors: errors,
+        });
+    }
+    Ok(Run { policy, run, steps })
+}
+
+/// Summary of one policy over all runs.
+#[derive(Debug, Clone, Serialize)]
+pub struct PolicySummary {
+    /// Mean of `d(t)` over steps 1..=N and runs.
+    pub mean_d: f64,
+    /// Median of `d(t)` over steps 1..=N and runs.
+    pub median_d: f64,
+    /// Detections assigned to the wrong track, summed.
+    pub association_errors: usize,
+    /// Objects whose final position error exceeds the lost distance, summed over runs.
+    pub lost_tracks: usize,
+}
+
+/// Summarises the runs of one policy.
+pub fn summarise(runs: &[&Run], settings: &Settings) -> PolicySummary {
+    let mut d: Vec<f64> = runs.iter().flat_map(|r| r.steps[1..].iter().map(|s| s.d)).collect();
+    d.sort_by(f64::total_cmp);
+    let mean_d = d.iter().sum::<f64>() / d.len().max(1) as f64;
+    let median_d = if d.is_empty() { 0.0 } else { d[d.len() / 2] };
+    let association_errors = runs.iter().flat_map(|r| r.steps.iter()).map(|s| s.association_errors).sum();
+    let lost_tracks = runs
+        .iter()
+        .map(|r| {
+            let last = r.steps.last().expect("a run has its initial step");
+            last.truth.iter().zip(&last.estimate).filter(|(t, e)| position_error(t, e) > settings.lost_distance).count()
+        })
+        .sum();
+    PolicySummary { mean_d, median_d, association_errors, lost_tracks }
+}
+
+/// The CSV of every run, policy and step.
+pub fn to_csv(runs: &[Run], n_objects: usize, n_sensors: usize) -> String {
+    let mut out = String::from("run,policy,step");
+    for i in 0..n_objects {
+        out += &format!(",true_x{i},true_y{i},est_x{i},est_y{i}");
+    }
+    out += ",d";
+    for j in 0..n_sensors {
+        out += &format!(",q1_{j},q2_{j},q3_{j},seen_{j}");
+    }
+    out += ",association_errors\n";
+    for r in runs {
+        for s in &r.steps {
+            out += &format!("{},{},{}", r.run, r.policy.name(), s.step);
+            for (t, e) in s.truth.iter().zip(&s.estimate) {
+                out += &format!(",{},{},{},{}", t[0], t[1], e[0], e[1]);
+            }
+            out += &format!(",{}", s.d);
+            for (q, seen) in s.joints.iter().zip(&s.seen) {
+                let ids: Vec<String> = seen.iter().map(|i| i.to_string()).collect();
+                out += &format!(",{},{},{},{}", q[0], q[1], q[2], ids.join(";"));
+            }
+            out += &format!(",{}\n", s.association_errors);
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::backend::cpu::Cpu;
+
+    fn paper() -> Scenario {
+        Scenario::from_json(crate::bench::PAPER_SCENARIO).unwrap()
+    }
+
+    #[test]
+    fn same_seed_same_run_and_policies_share_the_truth() {
+        let s = paper();
+        let st = Settings { steps: 15, ..Settings::default() };
+        let a = run(&s, Policy::Greedy, 0, 42, &st, &Cpu::default(), &NoProgress).unwrap();
+        let b = run(&s, Policy::Greedy, 0, 42, &st, &Cpu::default(), &NoProgress).unwrap();
+        assert_eq!(to_csv(std::slice::from_ref(&a), 2, 2), to_csv(&[b], 2, 2));
+        let f = run(&s, Policy::Fixed, 0, 42, &st, &Cpu::default(), &NoProgress).unwrap();
+        let r = run(&s, Policy::Random, 0, 42, &st, &Cpu::default(), &NoProgress).unwrap();
+        for k in 0..=15 {
+            assert_eq!(a.steps[k].truth, f.steps[k].truth);
+            assert_eq!(a.steps[k].truth, r.steps[k].truth);
+        }
+        assert!(f.steps.iter().all(|st| st.joints == f.steps[0].joints));
+        let c = run(&s, Policy::Greedy, 1, 42, &st, &Cpu::default(), &NoProgress).unwrap();
+        assert_ne!(a.steps[15].truth, c.steps[15].truth, "runs use different streams");
+    }
+
+    #[test]
+    fn truth_stays_inside_the_walls() {
+        let mut s = paper();
+        for o in &mut s.objects {
+            o.truth = Some([0.95, 0.05, 3.0, -3.0]); // fast, heading out of the box
+        }
+        let r =
+            run(&s, Policy::Fixed, 0, 7, &Settings { steps: 50, ..Settings::default() }, &Cpu::default(), &NoProgress)
+                .unwrap();
+        for st in &r.steps {
+            for t in &st.truth {
+                assert!((0.0..=1.0).contains(&t[0]) && (0.0..=1.0).contains(&t[1]), "{t:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn objects_never_seen_keep_finite_estimates() {
+        let mut s = paper();
+        for sensor in &mut s.sensors {
+            sensor.camera.min_depth = 100.0; // nothing is ever far enough in front
+        }
+        let r = run(
+            &s,
+            Policy::Greedy,
+            0,
+            3,
+            &Settings { steps: 120, ..Settings::default() },
+            &Cpu::default(),
+            &NoProgress,
+        )
+        .unwrap();
+        assert!(r.steps.iter().all(|st| st.seen.iter().all(|v| v.is_empty())));
+        assert!(r.steps.iter().all(|st| st.d.is_finite() && st.estimate.iter().flatten().all(|v| v.is_finite())));
+    }
+}
