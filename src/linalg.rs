@@ -146,6 +146,37 @@ impl Sym4 {
     }
 }
 
+/// A row-major 4×4 matrix.
+pub type Mat4 = [[f64; 4]; 4];
+
+/// `A B Aᵀ` for row-major 4×4 matrices (covariance propagation).
+pub fn sandwich(a: &Mat4, b: &Mat4) -> Mat4 {
+    let mut ab = [[0.0; 4]; 4];
+    for r in 0..4 {
+        for c in 0..4 {
+            ab[r][c] = (0..4).map(|k| a[r][k] * b[k][c]).sum();
+        }
+    }
+    let mut out = [[0.0; 4]; 4];
+    for r in 0..4 {
+        for c in 0..4 {
+            out[r][c] = (0..4).map(|k| ab[r][k] * a[c][k]).sum();
+        }
+    }
+    out
+}
+
+/// Replaces `m` by `(m + mᵀ)/2`, exactly symmetric.
+pub fn symmetrise(m: &mut Mat4) {
+    for r in 0..4 {
+        for c in 0..r {
+            let v = 0.5 * (m[r][c] + m[c][r]);
+            m[r][c] = v;
+            m[c][r] = v;
+        }
+    }
+}
+
 /// Lower Cholesky factor `[l00, l10, l11]` of the 2×2 SPD matrix `[[a, b], [b, c]]`.
 #[inline(always)]
 pub fn cholesky2(a: f64, b: f64, c: f64) -> Option<[f64; 3]> {

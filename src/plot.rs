@@ -20,6 +20,26 @@ fn fonts() {
     });
 }
 
+/// Draws the legend of `chart` at `position`.
+fn legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    position: SeriesLabelPosition,
+    size: u32,
+    path: &Path,
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    chart
+        .configure_series_labels()
+        .label_font(("sans-serif", size))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .position(position)
+        .draw()
+        .map_err(|e| out_err(path, e))
+}
+
 fn out_err(path: &Path, e: impl std::fmt::Display) -> Error {
     Error::Output { path: path.to_path_buf(), message: e.to_string() }
 }
@@ -90,14 +110,7 @@ pub fn fig2(path: &Path, runs: &[Run], title: &str) -> Result<()> {
             .label(label)
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], c.stroke_width(3)));
     }
-    chart
-        .configure_series_labels()
-        .label_font(("sans-serif", 16))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .position(SeriesLabelPosition::UpperRight)
-        .draw()
-        .map_err(|e| out_err(path, e))?;
+    legend(&mut chart, SeriesLabelPosition::UpperRight, 16, path)?;
     root.present().map_err(|e| out_err(path, e))
 }
 
@@ -181,13 +194,6 @@ pub fn scene(path: &Path, scenario: &Scenario, run: &Run) -> Result<()> {
         .map_err(|e| out_err(path, e))?
         .label("arm bases; arms at 5 instants (darker = later), camera axis in orange")
         .legend(|(x, y)| Rectangle::new([(x, y - 4), (x + 8, y + 4)], BLACK.filled()));
-    chart
-        .configure_series_labels()
-        .label_font(("sans-serif", 14))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .position(SeriesLabelPosition::LowerRight)
-        .draw()
-        .map_err(|e| out_err(path, e))?;
+    legend(&mut chart, SeriesLabelPosition::LowerRight, 14, path)?;
     root.present().map_err(|e| out_err(path, e))
 }

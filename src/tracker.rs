@@ -4,6 +4,7 @@
 //! fused update of eq. 32 as sequential scalar updates linearised at the
 //! prediction (Joseph form, so the covariance stays symmetric positive definite).
 
+use crate::linalg::{sandwich, symmetrise};
 use crate::model::motion::predict;
 use crate::scenario::Motion;
 
@@ -49,25 +50,13 @@ impl Track {
                 a[i][j] = if i == j { 1.0 } else { 0.0 } - k[i] * hvec[j];
             }
         }
-        let mut ap = [[0.0; 4]; 4];
+        let mut out = sandwich(&a, p);
         for i in 0..4 {
             for j in 0..4 {
-                ap[i][j] = (0..4).map(|l| a[i][l] * p[l][j]).sum();
+                out[i][j] += k[i] * r * k[j];
             }
         }
-        let mut out = [[0.0; 4]; 4];
-        for i in 0..4 {
-            for j in 0..4 {
-                out[i][j] = (0..4).map(|l| ap[i][l] * a[j][l]).sum::<f64>() + k[i] * r * k[j];
-            }
-        }
-        for i in 0..4 {
-            for j in 0..i {
-                let m = 0.5 * (out[i][j] + out[j][i]);
-                out[i][j] = m;
-                out[j][i] = m;
-            }
-        }
+        symmetrise(&mut out);
         self.cov = out;
     }
 }

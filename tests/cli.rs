@@ -72,26 +72,18 @@ fn errors_go_to_stderr_with_failure_status() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("invalid value 'sideways'"));
 }
 
+/// `activesense simulate` on the paper scenario: all policies, 2 runs of 12 steps.
+fn simulate(out: &std::path::Path, extra: &[&str]) -> std::process::Output {
+    let mut args = vec!["simulate", "scenarios/paper_tracking.json", "--policy", "all", "--steps", "12", "--runs", "2"];
+    args.extend(["--seed", "5", "--backend", "cpu", "--out", out.to_str().unwrap()]);
+    args.extend(extra);
+    activesense(&args)
+}
+
 #[test]
 fn simulate_writes_csv_figures_and_json() {
     let dir = std::env::temp_dir().join(format!("activesense-sim-{}", std::process::id()));
-    let out = activesense(&[
-        "simulate",
-        "scenarios/paper_tracking.json",
-        "--policy",
-        "all",
-        "--steps",
-        "12",
-        "--runs",
-        "2",
-        "--seed",
-        "5",
-        "--backend",
-        "cpu",
-        "--json",
-        "--out",
-        dir.to_str().unwrap(),
-    ]);
+    let out = simulate(&dir, &["--json"]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!((v["steps"].as_u64(), v["runs"].as_u64(), v["seed"].as_u64()), (Some(12), Some(2), Some(5)));
@@ -110,24 +102,7 @@ fn simulate_writes_csv_figures_and_json() {
     }
     // Same seed, same CSV.
     let again = dir.join("again");
-    let out = activesense(&[
-        "simulate",
-        "scenarios/paper_tracking.json",
-        "--policy",
-        "all",
-        "--steps",
-        "12",
-        "--runs",
-        "2",
-        "--seed",
-        "5",
-        "--backend",
-        "cpu",
-        "--quiet",
-        "--out",
-        again.to_str().unwrap(),
-    ]);
-    assert!(out.status.success());
+    assert!(simulate(&again, &["--quiet"]).status.success());
     assert_eq!(std::fs::read_to_string(again.join("trajectory.csv")).unwrap(), csv);
     let _ = std::fs::remove_dir_all(&dir);
 }

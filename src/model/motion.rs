@@ -1,6 +1,6 @@
 //! Damped constant-velocity motion with wall reflection (eq. 3, 4, 10, 33; SPEC 1.1).
 
-use crate::linalg::Sym4;
+use crate::linalg::{Sym4, sandwich, symmetrise};
 use crate::scenario::Motion;
 
 /// The transition matrix `F` of eq. 33 (SPEC 1.1).
@@ -67,30 +67,13 @@ pub fn predict(
     for r in 0..4 {
         x[r] = (0..4).map(|k| f[r][k] * mean[k]).sum();
     }
-    let mut fp = [[0.0; 4]; 4];
-    for r in 0..4 {
-        for c in 0..4 {
-            fp[r][c] = (0..4).map(|k| f[r][k] * cov[k][c]).sum();
-        }
-    }
-    let mut p = [[0.0; 4]; 4];
-    for r in 0..4 {
-        for c in 0..4 {
-            p[r][c] = (0..4).map(|k| fp[r][k] * f[c][k]).sum();
-        }
-    }
+    let mut p = sandwich(&f, cov);
     // G Q Gᵀ adds q² to the velocity diagonal.
     let q2 = motion.velocity_noise * motion.velocity_noise;
     p[2][2] += q2;
     p[3][3] += q2;
     // Exact symmetry, so packed storage loses nothing.
-    for r in 0..4 {
-        for c in 0..r {
-            let m = 0.5 * (p[r][c] + p[c][r]);
-            p[r][c] = m;
-            p[c][r] = m;
-        }
-    }
+    symmetrise(&mut p);
     reflect_state(&mut x, Some(&mut p), walls);
     (x, p)
 }
