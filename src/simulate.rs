@@ -95,6 +95,8 @@ pub struct StepRecord {
     pub truth: Vec<[f64; 4]>,
     /// Estimates `x̂(t|t)`.
     pub estimate: Vec<[f64; 4]>,
+    /// Their covariances `P(t|t)`.
+    pub covariance: Vec<[[f64; 4]; 4]>,
     /// `d(t)` of eq. 35: Σ_i of the position errors.
     pub d: f64,
     /// Joint angles of every sensor during the measurement.
@@ -136,6 +138,20 @@ fn position_error(t: &[f64; 4], e: &[f64; 4]) -> f64 {
     ((t[0] - e[0]).powi(2) + (t[1] - e[1]).powi(2)).sqrt()
 }
 
+/// The scenario the planner sees after step `record`: its estimates and
+/// covariances as the objects' `x̂(t|t)`, `P(t|t)`, its joints as the current ones.
+pub fn planning_scenario(base: &Scenario, record: &StepRecord) -> Scenario {
+    let mut s = base.clone();
+    for ((o, m), p) in s.objects.iter_mut().zip(&record.estimate).zip(&record.covariance) {
+        o.mean = *m;
+        o.covariance = *p;
+    }
+    for (sensor, q) in s.sensors.iter_mut().zip(&record.joints) {
+        sensor.joints = *q;
+    }
+    s
+}
+
 /// Simulates one run of `policy`; `backend` scores the placements and
 /// `progress` is advanced by one per step.
 pub fn run(
@@ -171,6 +187,7 @@ pub fn run(
         step: 0,
         truth: truth.clone(),
         estimate: tracks.iter().map(|t| t.mean).collect(),
+        covariance: tracks.iter().map(|t| t.cov).collect(),
         d: d0,
         joints: joints.clone(),
         seen: vec![Vec::new(); m],
@@ -178,17 +195,9 @@ pub fn run(
     }];
     let f = transition(scenario.dt, scenario.motion.damping);
     let q = scenario.motion.velocity_noise;
-    let mut current = scenario.clone();
     for step in 1..=settings.steps {
         // 1. Plan from x̂(t|t), P(t|t) and the current joints.
-        for (o, t) in current.objects.iter_mut().zip(&tracks) {
-            o.mean = t.mean;
-            o.covariance = t.cov;
-        }
-        for (s, q) in current.sensors.iter_mut().zip(&joints) {
-            s.joints = *q;
-        }
-        let problem = Problem::new(&current)?;
+        let problem = Problem::new(&planning_scenario(scenario, steps.last().expect("step 0 is recorded")))?;
         let planned: Vec<u32> = match policy {
             Policy::Fixed => Vec::new(),
             Policy::Random => (0..m)
@@ -264,6 +273,7 @@ pub fn run(
             step,
             truth: truth.clone(),
             estimate: tracks.iter().map(|t| t.mean).collect(),
+            covariance: tracks.iter().map(|t| t.cov).collect(),
             d,
             joints: joints.clone(),
             seen,

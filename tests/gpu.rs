@@ -287,3 +287,26 @@ fn unsupported_requests_are_errors() {
     let e = g.best(&p, &SearchSpace::full(&p), 17, &NoProgress).unwrap_err().to_string();
     assert_eq!(e, "backend gpu: top-k of 17 exceeds the device reduction's 16");
 }
+
+/// The planner's backend must not change the closed loop beyond the f32 tie
+/// tolerance: along a real trajectory, at every step the GPU's greedy and
+/// exhaustive choices score (in f64) within tolerance of the CPU's.
+#[test]
+fn planning_along_a_trajectory_matches_the_cpu() {
+    let Some(g) = gpu() else { return };
+    use activesense::simulate::{Policy, Settings, planning_scenario, run};
+    let cpu = activesense::backend::cpu::Cpu::default();
+    let s = Scenario::load("scenarios/paper_tracking.json").unwrap();
+    let seed = common::fresh_seed("planning_along_a_trajectory_matches_the_cpu");
+    let r =
+        run(&s, Policy::Greedy, 0, seed, &Settings { steps: 12, ..Settings::default() }, &cpu, &NoProgress).unwrap();
+    for rec in &r.steps {
+        let p = Problem::new(&planning_scenario(&s, rec)).unwrap();
+        for search in [activesense::Search::Greedy, activesense::Search::Exhaustive] {
+            let want = search::run(search, &cpu, &p, 1, &NoProgress).unwrap().ranked[0].scores.score;
+            let got = search::run(search, g, &p, 1, &NoProgress).unwrap();
+            let got = Reference::score(&p, &got.ranked[0].placement).unwrap().score;
+            assert!(within(got, want), "step {} {search:?}: gpu {got} vs cpu {want}", rec.step);
+        }
+    }
+}
