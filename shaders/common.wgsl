@@ -133,3 +133,39 @@ fn workgroup_merge(lid: u32, t: ptr<function, TopK>, k: u32) {
         workgroupBarrier();
     }
 }
+
+// ---- packed symmetric matrices -------------------------------------------
+// Element (r, c), r ≥ c, of a symmetric matrix in packed lower-triangular
+// storage (the layout of src/linalg.rs). Order ≤ 6: 21 entries.
+
+fn packed(r: u32, c: u32) -> u32 {
+    return r * (r + 1u) / 2u + c;
+}
+
+// ln det of a symmetric positive definite matrix of order n ≤ 6 through its
+// Cholesky factor, 2 Σ ln L_kk; LOWEST when it is not positive definite.
+// The 4×4 posterior information of a tracked object and the 6×6 pose
+// information of the tactile application use it.
+fn chol_ln_det(a: ptr<function, array<f32, 21>>, n: u32) -> f32 {
+    var l: array<f32, 21>;
+    var ln_det = 0.0;
+    for (var r = 0u; r < n; r = r + 1u) {
+        for (var c = 0u; c <= r; c = c + 1u) {
+            var s = (*a)[packed(r, c)];
+            for (var k = 0u; k < c; k = k + 1u) {
+                s = s - l[packed(r, k)] * l[packed(c, k)];
+            }
+            if (r == c) {
+                if (!(s > 0.0)) {
+                    return LOWEST;
+                }
+                let d = sqrt(s);
+                l[packed(r, r)] = d;
+                ln_det = ln_det + 2.0 * log(d);
+            } else {
+                l[packed(r, c)] = s / l[packed(c, c)];
+            }
+        }
+    }
+    return ln_det;
+}

@@ -310,3 +310,52 @@ fn planning_along_a_trajectory_matches_the_cpu() {
         }
     }
 }
+
+/// The shared packed Cholesky log-determinant of `common.wgsl` against faer,
+/// for 4×4 and 6×6 SPD matrices of spread-out scales (Cholesky is invariant
+/// to that diagonal scaling), and a non-SPD one.
+#[test]
+fn shared_cholesky_log_det_matches_faer() {
+    let Some(g) = gpu() else { return };
+    let seed = common::fresh_seed("shared_cholesky_log_det_matches_faer");
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    for order in [4usize, 6] {
+        let mut mats = Vec::new();
+        let mut want = Vec::new();
+        for _ in 0..200 {
+            // A = B Bᵀ + δ I with B's rows scaled over three decades.
+            let b: Vec<Vec<f64>> = (0..order)
+                .map(|_| {
+                    let scale = 10f64.powf(3.0 * uniform(&mut rng) - 1.5);
+                    (0..order).map(|_| scale * (uniform(&mut rng) - 0.5)).collect()
+                })
+                .collect();
+            let a = faer::Mat::<f64>::from_fn(order, order, |r, c| {
+                (0..order).map(|k| b[r][k] * b[c][k]).sum::<f64>() + if r == c { 1e-3 } else { 0.0 }
+            });
+            let mut packed = [0f32; 21];
+            for r in 0..order {
+                for c in 0..=r {
+                    packed[r * (r + 1) / 2 + c] = a[(r, c)] as f32;
+                }
+            }
+            mats.push(packed);
+            // The device sees the f32-rounded matrix: compare with its exact ln det.
+            let rounded = faer::Mat::<f64>::from_fn(order, order, |r, c| {
+                let (r, c) = if r >= c { (r, c) } else { (c, r) };
+                packed[r * (r + 1) / 2 + c] as f64
+            });
+            want.push(rounded.determinant().ln());
+        }
+        let mut bad = [0f32; 21];
+        bad[0] = 1.0;
+        bad[2] = -1.0; // diag(1, −1, …): not positive definite
+        mats.push(bad);
+        let got = g.ln_det_packed(order as u32, &mats).unwrap();
+        for (k, w) in want.iter().enumerate() {
+            let gk = got[k] as f64;
+            assert!((gk - w).abs() <= 1e-4 * w.abs().max(1.0), "order {order} matrix {k}: {gk} vs {w}");
+        }
+        assert_eq!(got[want.len()], f32::MIN, "a non-SPD matrix gives LOWEST");
+    }
+}

@@ -35,13 +35,16 @@ pub const STAGE1_WGSL: &str = include_str!("../../shaders/stage1.wgsl");
 pub const SEARCH_WGSL: &str = include_str!("../../shaders/search.wgsl");
 /// Stage 2: batch scoring.
 pub const BATCH_WGSL: &str = include_str!("../../shaders/batch.wgsl");
+/// A check kernel for the shared small-matrix code.
+pub const LINALG_CHECK_WGSL: &str = include_str!("../../shaders/linalg_check.wgsl");
 
 /// Every shader as `(name, full source)`, as the device compiles it.
-pub fn shader_sources() -> [(&'static str, String); 3] {
+pub fn shader_sources() -> [(&'static str, String); 4] {
     [
         ("stage1", format!("{COMMON_WGSL}\n{STAGE1_WGSL}")),
         ("search", format!("{COMMON_WGSL}\n{SEARCH_WGSL}")),
         ("batch", format!("{COMMON_WGSL}\n{BATCH_WGSL}")),
+        ("linalg_check", format!("{COMMON_WGSL}\n{LINALG_CHECK_WGSL}")),
     ]
 }
 
@@ -154,6 +157,8 @@ pub struct Gpu {
     prepared: Mutex<Option<Arc<Prepared>>>,
     lost: Arc<AtomicBool>,
     uncaptured: Arc<Mutex<Option<String>>>,
+    /// The check pipeline of the shared matrix code, built on first use.
+    linalg_check: std::sync::OnceLock<wgpu::ComputePipeline>,
     /// The f64 rescoring of the device's top-k.
     host: Cpu,
 }
@@ -208,7 +213,7 @@ impl Gpu {
             s.get_or_insert_with(|| e.to_string());
         }));
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let [(_, stage1_src), (_, search_src), (_, batch_src)] = shader_sources();
+        let [(_, stage1_src), (_, search_src), (_, batch_src), _] = shader_sources();
         let module = |label: &str, src: &str| {
             device.create_shader_module(wgpu::ShaderModuleDescriptor {
                 label: Some(label),
@@ -251,6 +256,7 @@ impl Gpu {
             prepared: Mutex::new(None),
             lost,
             uncaptured,
+            linalg_check: std::sync::OnceLock::new(),
             host: Cpu::default(),
         })
     }
@@ -492,6 +498,44 @@ impl Gpu {
         });
         *cache = Some(prepared.clone());
         Ok(prepared)
+    }
+
+    /// `ln det` of packed symmetric matrices of order `order` ≤ 6 (21 floats
+    /// each, see `shaders/common.wgsl`), computed on the device by the shared
+    /// Cholesky code: a check of that code against the host.
+    pub fn ln_det_packed(&self, order: u32, mats: &[[f32; 21]]) -> Result<Vec<f32>> {
+        if !(1..=6).contains(&order) {
+            return Err(backend_error(format!("matrix order {order} not in 1..=6")));
+        }
+        let pipeline = self.linalg_check.get_or_init(|| {
+            let src = format!("{COMMON_WGSL}\n{LINALG_CHECK_WGSL}");
+            let module = self.device.create_shader_module(wgpu::ShaderModuleDescriptor {
+                label: Some("linalg_check"),
+                source: wgpu::ShaderSource::Wgsl(std::borrow::Cow::Owned(src)),
+            });
+            self.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some("ln_det_check"),
+                layout: None,
+                module: &module,
+                entry_point: Some("ln_det_check"),
+                compilation_options: wgpu::PipelineCompilationOptions {
+                    constants: &[],
+                    zero_initialize_workgroup_memory: false,
+                },
+                cache: None,
+            })
+        });
+        let count = mats.len() as u32;
+        let flat: Vec<f32> = mats.iter().flatten().copied().collect();
+        let params = self.uniform("check params", &[order, count, 0, 0])?;
+        let input = self.storage("mats", bytemuck_f32(&flat))?;
+        let output = self.storage("ln dets", &vec![0u8; mats.len() * 4])?;
+        let bind = self.bind(pipeline, &[(0, &params), (1, &input), (2, &output)]);
+        let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("check") });
+        self.pass(&mut enc, pipeline, &bind, self.dispatch_grid(count.div_ceil(64)));
+        self.wait(self.queue.submit([enc.finish()]))?;
+        let bytes = self.read(&output, mats.len() as u64 * 4)?;
+        Ok(bytes.chunks_exact(4).map(|c| f32_at(c, 0)).collect())
     }
 
     /// Runs stage 1 on the device and reads its table back.
