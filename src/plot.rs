@@ -3,7 +3,7 @@
 //! in `assets/fonts` (no system fonts needed).
 
 use crate::error::{Error, Result};
-use crate::model::arm::forward_kinematics;
+use crate::model::arm::joint_points;
 use crate::scenario::Scenario;
 use crate::simulate::{Policy, Run};
 use plotters::prelude::*;
@@ -164,21 +164,10 @@ pub fn scene(path: &Path, scenario: &Scenario, run: &Run) -> Result<()> {
         let shade = 200 - (q as u8) * 40;
         let c = RGBColor(shade, shade, shade);
         for (j, s) in scenario.sensors.iter().enumerate() {
-            let joints = run.steps[t].joints[j];
-            let mut pts = vec![(s.base[0], s.base[1])];
-            let mut theta = s.base_heading;
-            let mut p = s.base;
-            for l in 0..3 {
-                theta += joints[l];
-                p = [p[0] + s.links[l] * theta.cos(), p[1] + s.links[l] * theta.sin()];
-                pts.push((p[0], p[1]));
-            }
-            let pose = forward_kinematics(s.base, s.base_heading, s.links, joints);
-            let f = pose.forward();
-            let view = vec![
-                (pose.position[0], pose.position[1]),
-                (pose.position[0] + 0.08 * f[0], pose.position[1] + 0.08 * f[1]),
-            ];
+            let (points, heading) = joint_points(s.base, s.base_heading, s.links, run.steps[t].joints[j]);
+            let pts: Vec<(f64, f64)> = points.iter().map(|p| (p[0], p[1])).collect();
+            let tip = points[3];
+            let view = vec![(tip[0], tip[1]), (tip[0] + 0.08 * heading.cos(), tip[1] + 0.08 * heading.sin())];
             chart
                 .draw_series(std::iter::once(PathElement::new(pts, c.stroke_width(3))))
                 .map_err(|e| out_err(path, e))?;

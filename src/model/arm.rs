@@ -28,15 +28,21 @@ impl CameraPose {
 /// assert!(pose.position[0].abs() < 1e-15 && (pose.position[1] - 0.6).abs() < 1e-15);
 /// ```
 pub fn forward_kinematics(base: [f64; 2], heading: f64, links: [f64; 3], q: [f64; 3]) -> CameraPose {
+    let (points, heading) = joint_points(base, heading, links, q);
+    CameraPose { position: points[3], heading }
+}
+
+/// The base, the two elbows and the tip of the arm, and the last link's
+/// heading `θ3` (the kinematics of [`forward_kinematics`], for drawing).
+pub fn joint_points(base: [f64; 2], heading: f64, links: [f64; 3], q: [f64; 3]) -> ([[f64; 2]; 4], f64) {
     let mut theta = heading;
-    let mut p = base;
+    let mut points = [base; 4];
     for k in 0..3 {
         theta += q[k];
         let (s, c) = theta.sin_cos();
-        p[0] += links[k] * c;
-        p[1] += links[k] * s;
+        points[k + 1] = [points[k][0] + links[k] * c, points[k][1] + links[k] * s];
     }
-    CameraPose { position: p, heading: theta }
+    (points, theta)
 }
 
 /// The pose of `sensor`'s camera at joint angles `q`.
