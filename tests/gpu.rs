@@ -312,8 +312,8 @@ fn planning_along_a_trajectory_matches_the_cpu() {
 }
 
 /// The shared packed Cholesky log-determinant of `common.wgsl` against faer,
-/// for 4×4 and 6×6 SPD matrices of spread-out scales (Cholesky is invariant
-/// to that diagonal scaling), and a non-SPD one.
+/// for well-conditioned 4×4 and 6×6 SPD matrices of spread-out scales, and a
+/// non-SPD one.
 #[test]
 fn shared_cholesky_log_det_matches_faer() {
     let Some(g) = gpu() else { return };
@@ -323,15 +323,16 @@ fn shared_cholesky_log_det_matches_faer() {
         let mut mats = Vec::new();
         let mut want = Vec::new();
         for _ in 0..200 {
-            // A = B Bᵀ + δ I with B's rows scaled over three decades.
+            // A = D C D: C = B Bᵀ + I/2 is well conditioned (condition number
+            // below 3), D scales the rows over three decades. Cholesky is
+            // invariant to D, so f32 must do as well as on C.
             let b: Vec<Vec<f64>> = (0..order)
-                .map(|_| {
-                    let scale = 10f64.powf(3.0 * uniform(&mut rng) - 1.5);
-                    (0..order).map(|_| scale * (uniform(&mut rng) - 0.5)).collect()
-                })
+                .map(|_| (0..order).map(|_| (uniform(&mut rng) - 0.5) / (order as f64).sqrt()).collect())
                 .collect();
+            let d: Vec<f64> = (0..order).map(|_| 10f64.powf(3.0 * uniform(&mut rng) - 1.5)).collect();
             let a = faer::Mat::<f64>::from_fn(order, order, |r, c| {
-                (0..order).map(|k| b[r][k] * b[c][k]).sum::<f64>() + if r == c { 1e-3 } else { 0.0 }
+                let cc = (0..order).map(|k| b[r][k] * b[c][k]).sum::<f64>() + if r == c { 0.5 } else { 0.0 };
+                d[r] * cc * d[c]
             });
             let mut packed = [0f32; 21];
             for r in 0..order {
