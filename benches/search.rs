@@ -95,5 +95,43 @@ fn batch(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, paper, three, batch);
+/// Greedy, refine, exact (branch and bound) and exhaustive search on the
+/// `cpu` backend, for M = 2, 3 and 4 sensors of 729 candidates. The 4-sensor
+/// scenario is the study generator's (`study greedy-gap --sensors 4 --seed 1`,
+/// its second draw); brute force there (2.8·10¹¹ placements) is left out.
+fn strategies(c: &mut Criterion) {
+    let four = activesense::generate::random_scenario(
+        (1u64 << 32) + 1,
+        &activesense::generate::RandomSpec {
+            sensors: 4,
+            objects: 2,
+            max_pitches: 4,
+            form: activesense::ScoreForm::Paper,
+        },
+    );
+    let cases = [
+        ("paper_M2", problem("scenarios/paper_tracking.json")),
+        ("three_cameras_M3", problem("scenarios/three_cameras.json")),
+        ("random_M4", Problem::new(&four).unwrap()),
+    ];
+    let cpu = Cpu::default();
+    for (name, p) in &cases {
+        let mut g = c.benchmark_group(format!("strategies_{name}"));
+        g.sample_size(10).measurement_time(Duration::from_secs(5));
+        g.bench_function("greedy", |b| b.iter(|| search::greedy(&cpu, black_box(p), 1, &NoProgress).unwrap()));
+        g.bench_function("refine", |b| b.iter(|| search::refine(&cpu, black_box(p), 1, &NoProgress).unwrap()));
+        g.bench_function("upper_bound", |b| b.iter(|| activesense::bound::Bounder::new(black_box(p)).upper_bound()));
+        g.bench_function("exact", |b| {
+            b.iter(|| search::run(search::Search::Exact, &cpu, black_box(p), 1, &NoProgress).unwrap())
+        });
+        if p.n_sensors() <= 3 {
+            g.bench_function("exhaustive", |b| {
+                b.iter(|| search::exhaustive(&cpu, black_box(p), 1, &NoProgress).unwrap())
+            });
+        }
+        g.finish();
+    }
+}
+
+criterion_group!(benches, paper, three, batch, strategies);
 criterion_main!(benches);

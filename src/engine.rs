@@ -42,13 +42,18 @@ pub struct Plan {
     pub top: Vec<Ranked>,
     /// Placements evaluated.
     pub evaluated: u64,
-    /// Wall time of the search, seconds.
+    /// A certified upper bound on the best full placement's score
+    /// ([`crate::bound::Bounder::upper_bound`]): whatever the search, no
+    /// placement scores more, so `upper_bound − score` bounds what a better
+    /// search could still gain.
+    pub upper_bound: f64,
+    /// Wall time of the search, seconds (the bound not included).
     pub seconds: f64,
 }
 
 impl Plan {
     /// The JSON object of `activesense plan --json`:
-    /// `{"search", "backend", "score", "ln_e_all", "e_assoc", "placement", "evaluated", "seconds"}`,
+    /// `{"search", "backend", "score", "ln_e_all", "e_assoc", "upper_bound", "placement", "evaluated", "seconds"}`,
     /// plus `"top"` when more than one placement was requested.
     pub fn to_json(&self) -> serde_json::Value {
         let mut v = serde_json::json!({
@@ -57,6 +62,7 @@ impl Plan {
             "score": self.scores.score,
             "ln_e_all": self.scores.ln_e_all,
             "e_assoc": self.scores.e_assoc,
+            "upper_bound": self.upper_bound,
             "placement": self.placement,
             "evaluated": self.evaluated,
             "seconds": self.seconds,
@@ -146,6 +152,7 @@ impl Engine {
         let start = Instant::now();
         let best = search::run(search, self.backend.as_ref(), &self.problem, top_k, progress)?;
         let seconds = start.elapsed().as_secs_f64();
+        let upper_bound = crate::bound::Bounder::new(&self.problem).upper_bound();
         let first = &best.ranked[0];
         let placement = first
             .placement
@@ -164,6 +171,7 @@ impl Engine {
             scores: first.scores,
             top: best.ranked,
             evaluated: best.evaluated,
+            upper_bound,
             seconds,
         })
     }

@@ -6,6 +6,7 @@
 
 pub mod backend;
 pub mod bench;
+pub mod bound;
 pub mod engine;
 pub mod error;
 pub mod generate;
@@ -17,6 +18,7 @@ pub mod scenario;
 pub mod score;
 pub mod search;
 pub mod simulate;
+pub mod study;
 pub mod tracker;
 
 pub use backend::{Backend, BackendChoice, SearchSpace};

@@ -23,6 +23,8 @@ struct Cli {
 enum SearchArg {
     Greedy,
     Exhaustive,
+    Refine,
+    Exact,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -107,11 +109,54 @@ enum Command {
         #[arg(long)]
         quick: bool,
     },
+    /// Studies of the search methods.
+    Study {
+        #[command(subcommand)]
+        study: StudyCommand,
+    },
     /// List the GPU adapters wgpu can see (honours WGPU_BACKEND).
     Devices {
         /// Print JSON instead of a table.
         #[arg(long)]
         json: bool,
+    },
+}
+
+#[derive(Subcommand)]
+enum StudyCommand {
+    /// How far greedy (and refine) are from the optimum over random scenarios.
+    GreedyGap {
+        /// Number of random scenarios.
+        #[arg(long, default_value_t = 200)]
+        scenarios: usize,
+        /// Sensors per scenario.
+        #[arg(long, default_value_t = 2)]
+        sensors: usize,
+        /// Objects per scenario.
+        #[arg(long, default_value_t = 2)]
+        objects: usize,
+        /// Pitches per joint (4 gives the paper's 729 candidates).
+        #[arg(long, default_value_t = 4)]
+        max_pitches: u32,
+        /// Study seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Brute-force exhaustive search too (default: when M ≤ 3); the
+        /// optimum always comes from exact search and is checked against it.
+        #[arg(long)]
+        exhaustive: Option<bool>,
+        /// Scoring backend of greedy, refine and exhaustive.
+        #[arg(long, value_enum, default_value = "cpu")]
+        backend: BackendArg,
+        /// Output folder for greedy_gap.csv and greedy_gap.png.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Print one JSON object instead of a table.
+        #[arg(long)]
+        json: bool,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
     },
 }
 
@@ -166,6 +211,8 @@ fn run(cli: Cli) -> activesense::Result<()> {
             let search = match search {
                 SearchArg::Greedy => Search::Greedy,
                 SearchArg::Exhaustive => Search::Exhaustive,
+                SearchArg::Refine => Search::Refine,
+                SearchArg::Exact => Search::Exact,
             };
             let engine = Engine::new(&scenario, backend.into())?;
             if let Some(why) = engine.fallback() {
@@ -173,8 +220,11 @@ fn run(cli: Cli) -> activesense::Result<()> {
             }
             let counts = engine.problem().candidate_counts();
             let total = match search {
-                Search::Greedy => counts.iter().map(|&c| c as u64).sum(),
-                Search::Exhaustive => counts.iter().try_fold(1u64, |a, &c| a.checked_mul(c as u64)).unwrap_or(u64::MAX),
+                Search::Greedy | Search::Refine => counts.iter().map(|&c| c as u64).sum(),
+                // Exact search advances by the placements it has covered, pruned or scored.
+                Search::Exhaustive | Search::Exact => {
+                    counts.iter().try_fold(1u64, |a, &c| a.checked_mul(c as u64)).unwrap_or(u64::MAX)
+                }
             };
             let bar = if !quiet && std::io::stderr().is_terminal() && total >= PROGRESS_MIN_PLACEMENTS {
                 let pb = ProgressBar::new(total);
@@ -215,6 +265,31 @@ fn run(cli: Cli) -> activesense::Result<()> {
             }
             Ok(())
         }
+        Command::Study {
+            study:
+                StudyCommand::GreedyGap {
+                    scenarios,
+                    sensors,
+                    objects,
+                    max_pitches,
+                    seed,
+                    exhaustive,
+                    backend,
+                    out,
+                    json,
+                    quiet,
+                },
+        } => {
+            let settings = activesense::study::GapSettings {
+                scenarios,
+                sensors,
+                objects,
+                max_pitches,
+                seed,
+                exhaustive: exhaustive.unwrap_or(sensors <= 3),
+            };
+            greedy_gap(&settings, backend, out.as_deref(), json, quiet)
+        }
         Command::Devices { json } => {
             let adapters = activesense::backend::gpu::adapters();
             if json {
@@ -230,6 +305,93 @@ fn run(cli: Cli) -> activesense::Result<()> {
             Ok(())
         }
     }
+}
+
+fn greedy_gap(
+    settings: &activesense::study::GapSettings,
+    backend: BackendArg,
+    out: Option<&std::path::Path>,
+    json: bool,
+    quiet: bool,
+) -> activesense::Result<()> {
+    use activesense::study;
+    let created = activesense::backend::create(backend.into())?;
+    if let Some(why) = &created.fallback {
+        eprintln!("note: using the cpu backend ({why})");
+    }
+    if let Some(dir) = out {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| activesense::Error::Output { path: dir.to_path_buf(), message: e.to_string() })?;
+    }
+    let bar = if !quiet && std::io::stderr().is_terminal() {
+        ProgressBar::new(settings.scenarios as u64)
+    } else {
+        ProgressBar::hidden()
+    };
+    let (rows, skipped) = study::greedy_gap(settings, created.backend.as_ref(), &|k| bar.set_position(k as u64))?;
+    bar.finish_and_clear();
+    let summary = study::summarise(&rows, skipped, settings);
+    if let Some(dir) = out {
+        let csv = dir.join("greedy_gap.csv");
+        std::fs::write(&csv, study::to_csv(&rows))
+            .map_err(|e| activesense::Error::Output { path: csv.clone(), message: e.to_string() })?;
+        let png = dir.join("greedy_gap.png");
+        activesense::plot::histograms(
+            &png,
+            &format!(
+                "score / optimum, {} random scenarios, M = {}, N = {}, {} candidates per sensor",
+                rows.len(),
+                settings.sensors,
+                settings.objects,
+                summary.candidates
+            ),
+            "score(search) / score(optimum)",
+            &[
+                ("greedy", rows.iter().map(|r| r.greedy / r.optimum).collect()),
+                ("refine", rows.iter().map(|r| r.refine / r.optimum).collect()),
+            ],
+            40,
+        )?;
+        if !json {
+            eprintln!("wrote {} and {}", csv.display(), png.display());
+        }
+    }
+    if json {
+        println!("{}", serde_json::to_string_pretty(&summary).expect("serialisable"));
+        return Ok(());
+    }
+    let s = &summary;
+    println!(
+        "{} scenarios ({} skipped), M = {}, N = {}, {} candidates per sensor, paper form",
+        s.scenarios, s.skipped, s.sensors, s.objects, s.candidates
+    );
+    println!();
+    println!("                  mean      median    min       optimal");
+    for (name, r, opt) in [("greedy", &s.greedy_ratio, s.greedy_optimal), ("refine", &s.refine_ratio, s.refine_optimal)]
+    {
+        println!("{name:<8} ratio   {:<8.4}  {:<8.4}  {:<8.4}  {:.1} %", r.mean, r.median, r.min, 100.0 * opt);
+    }
+    println!(
+        "bound / optimum   {:<8.4}  {:<8.4}  max {:.4}",
+        s.bound_ratio.mean, s.bound_ratio.median, s.bound_ratio.max
+    );
+    println!(
+        "ln E_all gap      greedy mean {:.4}, refine mean {:.4}",
+        s.greedy_ln_e_all_gap.mean, s.refine_ln_e_all_gap.mean
+    );
+    println!();
+    let t = &s.seconds;
+    println!(
+        "mean time   greedy {:.3} ms, refine {:.3} ms ({:.1}× greedy), bound {:.3} ms, exact {:.3} ms (scored {:.3} % of placements), exhaustive {}",
+        t.greedy * 1e3,
+        t.refine * 1e3,
+        t.refine / t.greedy,
+        t.bound * 1e3,
+        t.exact * 1e3,
+        100.0 * s.exact_fraction_scored,
+        if t.exhaustive.is_nan() { "not run".to_string() } else { format!("{:.3} ms", t.exhaustive * 1e3) }
+    );
+    Ok(())
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -368,6 +530,11 @@ fn print_table(engine: &Engine, plan: &Plan) {
     println!("score      {:.6e}   (I = {form}, λ = {})", plan.scores.score, cfg.lambda);
     println!("ln E_all   {:.6}", plan.scores.ln_e_all);
     println!("E_a        {:.6e}", plan.scores.e_assoc);
+    println!(
+        "bound      {:.6e}   (no placement scores more; this one is within {:.3} % of it)",
+        plan.upper_bound,
+        100.0 * (plan.upper_bound - plan.scores.score) / plan.upper_bound.abs().max(f64::MIN_POSITIVE)
+    );
     println!("evaluated  {} placements in {:.3} ms ({rate:.3e} placements/s)", plan.evaluated, plan.seconds * 1e3);
     println!();
     println!("sensor  candidate  pitches        joints [rad]");

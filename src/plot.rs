@@ -186,3 +186,64 @@ pub fn scene(path: &Path, scenario: &Scenario, run: &Run) -> Result<()> {
     legend(&mut chart, SeriesLabelPosition::LowerRight, 14, path)?;
     root.present().map_err(|e| out_err(path, e))
 }
+
+/// Overlaid histograms of several named samples on shared bins (step
+/// outlines, so overlaps stay readable): the greedy-gap study and the
+/// tactile trials' error distributions.
+pub fn histograms(path: &Path, title: &str, x_label: &str, series: &[(&str, Vec<f64>)], bins: usize) -> Result<()> {
+    fonts();
+    let finite = || series.iter().flat_map(|(_, v)| v.iter().copied().filter(|x| x.is_finite()));
+    let lo = finite().fold(f64::INFINITY, f64::min);
+    let hi = finite().fold(f64::NEG_INFINITY, f64::max);
+    let (lo, hi) = if lo.is_finite() && hi > lo { (lo, hi) } else { (lo.min(0.0) - 0.5, lo.max(0.0) + 0.5) };
+    let bins = bins.max(1);
+    let width = (hi - lo) / bins as f64;
+    let counts: Vec<Vec<f64>> = series
+        .iter()
+        .map(|(_, v)| {
+            let mut c = vec![0.0; bins];
+            let n = v.iter().filter(|x| x.is_finite()).count().max(1) as f64;
+            for &x in v.iter().filter(|x| x.is_finite()) {
+                c[(((x - lo) / width) as usize).min(bins - 1)] += 1.0 / n;
+            }
+            c
+        })
+        .collect();
+    let y_max = counts.iter().flatten().fold(0.0f64, |m, &v| m.max(v));
+    let root = BitMapBackend::new(path, (1000, 600)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| out_err(path, e))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 24))
+        .margin(16)
+        .x_label_area_size(48)
+        .y_label_area_size(70)
+        .build_cartesian_2d(lo..hi, 0f64..(y_max * 1.1).max(1e-6))
+        .map_err(|e| out_err(path, e))?;
+    chart
+        .configure_mesh()
+        .x_desc(x_label)
+        .y_desc("fraction of samples")
+        .label_style(("sans-serif", 16))
+        .draw()
+        .map_err(|e| out_err(path, e))?;
+    let palette = [RGBColor(40, 110, 200), RGBColor(30, 160, 80), RGBColor(200, 50, 50), RGBColor(150, 150, 150)];
+    for (k, ((name, v), c)) in series.iter().zip(&counts).enumerate() {
+        let color = palette[k % palette.len()];
+        let mut outline = vec![(lo, 0.0)];
+        for (b, &h) in c.iter().enumerate() {
+            outline.push((lo + b as f64 * width, h));
+            outline.push((lo + (b + 1) as f64 * width, h));
+        }
+        outline.push((hi, 0.0));
+        chart
+            .draw_series(std::iter::once(Polygon::new(outline.clone(), color.mix(0.15))))
+            .map_err(|e| out_err(path, e))?;
+        chart
+            .draw_series(std::iter::once(PathElement::new(outline, color.stroke_width(2))))
+            .map_err(|e| out_err(path, e))?
+            .label(format!("{name} ({} samples)", v.len()))
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], color.stroke_width(3)));
+    }
+    legend(&mut chart, SeriesLabelPosition::UpperLeft, 16, path)?;
+    root.present().map_err(|e| out_err(path, e))
+}

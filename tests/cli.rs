@@ -14,7 +14,11 @@ fn plan_json_follows_the_contract() {
     let obj = v.as_object().unwrap();
     let mut keys: Vec<&str> = obj.keys().map(|k| k.as_str()).collect();
     keys.sort();
-    assert_eq!(keys, ["backend", "e_assoc", "evaluated", "ln_e_all", "placement", "score", "search", "seconds"]);
+    assert_eq!(
+        keys,
+        ["backend", "e_assoc", "evaluated", "ln_e_all", "placement", "score", "search", "seconds", "upper_bound"]
+    );
+    assert!(v["upper_bound"].as_f64().unwrap() >= v["score"].as_f64().unwrap());
     assert_eq!(v["search"], "exhaustive");
     assert_eq!(v["backend"], "cpu");
     assert_eq!(v["evaluated"], 729 * 729);
@@ -105,4 +109,52 @@ fn simulate_writes_csv_figures_and_json() {
     assert!(simulate(&again, &["--quiet"]).status.success());
     assert_eq!(std::fs::read_to_string(again.join("trajectory.csv")).unwrap(), csv);
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn exact_and_refine_plans_match_exhaustive_on_the_paper_scenario() {
+    let run = |search: &str| {
+        let out =
+            activesense(&["plan", "scenarios/paper_tracking.json", "--search", search, "--json", "--backend", "cpu"]);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        serde_json::from_slice::<serde_json::Value>(&out.stdout).unwrap()
+    };
+    let (brute, exact, refine) = (run("exhaustive"), run("exact"), run("refine"));
+    assert_eq!(exact["placement"], brute["placement"]);
+    assert_eq!(exact["score"], brute["score"]);
+    assert!(exact["evaluated"].as_u64().unwrap() < 729 * 729, "branch and bound pruned nothing");
+    assert!(refine["score"].as_f64().unwrap() <= brute["score"].as_f64().unwrap());
+    assert_eq!(refine["search"], "refine");
+}
+
+#[test]
+fn greedy_gap_study_writes_csv_png_and_json() {
+    let dir = std::env::temp_dir().join(format!("activesense-gap-{}", std::process::id()));
+    let out = activesense(&[
+        "study",
+        "greedy-gap",
+        "--scenarios",
+        "4",
+        "--sensors",
+        "3",
+        "--max-pitches",
+        "1",
+        "--seed",
+        "3",
+        "--json",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["scenarios"], 4);
+    let ratio = v["greedy_ratio"]["mean"].as_f64().unwrap();
+    assert!(ratio > 0.0 && ratio <= 1.0 + 1e-12, "greedy ratio {ratio}");
+    assert!(v["refine_ratio"]["mean"].as_f64().unwrap() >= ratio - 1e-12);
+    assert!(v["bound_ratio"]["min"].as_f64().unwrap() >= 1.0 - 1e-12);
+    let csv = std::fs::read_to_string(dir.join("greedy_gap.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 5);
+    let png = std::fs::read(dir.join("greedy_gap.png")).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+    std::fs::remove_dir_all(&dir).ok();
 }

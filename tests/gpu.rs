@@ -311,6 +311,30 @@ fn planning_along_a_trajectory_matches_the_cpu() {
     }
 }
 
+/// Refine on the GPU (coordinate ascent through device searches) reaches a
+/// local optimum at least as good as the CPU's greedy, and exact search with
+/// the GPU's refine result as incumbent returns the CPU's exhaustive choice.
+#[test]
+fn refine_and_exact_with_a_gpu_incumbent() {
+    let Some(g) = gpu() else { return };
+    let cpu = activesense::backend::cpu::Cpu::default();
+    let seed = common::fresh_seed("refine_and_exact_with_a_gpu_incumbent");
+    for k in 0..6u64 {
+        let spec = RandomSpec { sensors: 3, objects: 2, max_pitches: 1, form: ScoreForm::Log };
+        let p = Problem::new(&random_scenario(seed.wrapping_add(k), &spec)).unwrap();
+        if marginal(&p, 1e-4) {
+            continue;
+        }
+        let greedy = search::greedy(&cpu, &p, 1, &NoProgress).unwrap().ranked[0].scores.score;
+        let refine = search::refine(g, &p, 1, &NoProgress).unwrap();
+        let refined = Reference::score(&p, &refine.ranked[0].placement).unwrap().score;
+        assert!(within(refined, greedy) || refined >= greedy, "scenario {k}: gpu refine {refined} < cpu greedy {greedy}");
+        let (exact, _) = search::exact(&p, 1, refine.ranked[0].scores.score, &NoProgress).unwrap();
+        let brute = search::exhaustive(&cpu, &p, 1, &NoProgress).unwrap();
+        assert_eq!(exact.ranked[0].placement, brute.ranked[0].placement, "scenario {k}");
+    }
+}
+
 /// The shared packed Cholesky log-determinant of `common.wgsl` against faer,
 /// for well-conditioned 4×4 and 6×6 SPD matrices of spread-out scales, and a
 /// non-SPD one.

@@ -412,6 +412,32 @@ impl InnerKernel for FactorKernel<'_> {
     }
 }
 
+/// Scores every innermost candidate after the outer sensors `outer` and
+/// offers to `top` those that can enter it and reach `floor` (a score every
+/// placement worth keeping reaches; −∞ for none). `base_key` is the key of
+/// the first inner candidate.
+#[inline]
+#[allow(clippy::too_many_arguments)]
+fn offer_inner<K: InnerKernel>(
+    kernel: &K,
+    outer: &[u32],
+    base_key: u64,
+    top: &mut TopK,
+    top_k: usize,
+    floor: f64,
+    buf: &mut [f64],
+    scratch: &mut Vec<f64>,
+) {
+    let proxy = kernel.fill(outer, buf, scratch);
+    let need = if top.items().len() < top_k { floor } else { top.threshold().max(floor) };
+    let thr = if need == f64::NEG_INFINITY { f64::NEG_INFINITY } else { proxy.threshold(need) };
+    for (k, &v) in buf.iter().enumerate() {
+        if v >= thr {
+            top.offer(proxy.score(v), base_key + k as u64);
+        }
+    }
+}
+
 /// The streaming exhaustive enumeration shared by both kernels.
 fn enumerate<K: InnerKernel>(
     kernel: &K,
@@ -428,14 +454,7 @@ fn enumerate<K: InnerKernel>(
         let mut outer = vec![0u32; m - 1];
         for okey in range {
             outer_space.decode_into(okey, &mut outer);
-            let proxy = kernel.fill(&outer, buf, scratch);
-            let thr = if top.items().len() < top_k { f64::NEG_INFINITY } else { proxy.threshold(top.threshold()) };
-            let base_key = okey * inner_len as u64;
-            for (k, &v) in buf.iter().enumerate() {
-                if v >= thr {
-                    top.offer(proxy.score(v), base_key + k as u64);
-                }
-            }
+            offer_inner(kernel, &outer, okey * inner_len as u64, top, top_k, f64::NEG_INFINITY, buf, scratch);
         }
     };
     let fresh = || (TopK::new(top_k), vec![0.0; inner_len], Vec::new());
@@ -457,6 +476,51 @@ fn enumerate<K: InnerKernel>(
         })
         .map(|(top, _, _)| top)
         .reduce(|| TopK::new(top_k), TopK::merge)
+}
+
+/// The innermost loop of exhaustive search over every full placement, for
+/// searches that choose the outer prefixes themselves (branch and bound).
+pub(crate) struct Leaves<'a> {
+    kernel: LemmaKernel<'a>,
+    space: SearchSpace,
+    top_k: usize,
+}
+
+impl<'a> Leaves<'a> {
+    /// The last sensor's loop over all its candidates.
+    pub(crate) fn new(problem: &'a Problem, space: &'a SearchSpace, top_k: usize) -> Leaves<'a> {
+        Leaves { kernel: LemmaKernel::new(problem, space), space: space.clone(), top_k }
+    }
+
+    /// Candidates of the last sensor.
+    pub(crate) fn len(&self) -> usize {
+        self.kernel.c.inner.len()
+    }
+
+    /// Scores every last-sensor candidate after `outer` (all other sensors)
+    /// and offers those reaching `floor` to `top`. `outer_key` is the
+    /// mixed-radix key of `outer`.
+    pub(crate) fn offer(&self, outer: &[u32], outer_key: u64, top: &mut TopK, floor: f64, buf: &mut Vec<f64>) {
+        buf.resize(self.len(), 0.0);
+        let key = outer_key * self.len() as u64;
+        offer_inner(&self.kernel, outer, key, top, self.top_k, floor, buf, &mut Vec::new());
+    }
+
+    /// The ranked placements of `top`, rescored exactly.
+    pub(crate) fn ranked(&self, top: &TopK) -> Vec<Ranked> {
+        ranked(&self.space, top, Cpu::default().scorer(self.kernel.c.problem))
+    }
+}
+
+/// Decodes and rescores the keys of `top`.
+fn ranked(space: &SearchSpace, top: &TopK, score: impl Fn(&[u32]) -> Scores) -> Vec<Ranked> {
+    top.items()
+        .iter()
+        .map(|&(_, key)| {
+            let placement = space.decode(key);
+            Ranked { scores: score(&placement), placement }
+        })
+        .collect()
 }
 
 impl Backend for Cpu {
@@ -484,16 +548,7 @@ impl Backend for Cpu {
             Kernel::Lemma => enumerate(&LemmaKernel::new(problem, space), space, top_k, total, progress),
             Kernel::Factor => enumerate(&FactorKernel::new(problem, space), space, top_k, total, progress),
         };
-        let score = self.scorer(problem);
-        let ranked = top
-            .items()
-            .iter()
-            .map(|&(_, key)| {
-                let placement = space.decode(key);
-                Ranked { scores: score(&placement), placement }
-            })
-            .collect();
-        Ok(Best { ranked, evaluated: total })
+        Ok(Best { ranked: ranked(space, &top, self.scorer(problem)), evaluated: total })
     }
 }
 

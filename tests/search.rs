@@ -1,0 +1,129 @@
+//! The searches beyond the paper (`refine`, `exact`) and the certified
+//! upper bound, checked against brute force on random scenarios drawn fresh
+//! every run.
+
+mod common;
+
+use activesense::backend::cpu::Cpu;
+use activesense::backend::{Backend, Batch, NoProgress};
+use activesense::bound::Bounder;
+use activesense::generate::{RandomSpec, random_scenario};
+use activesense::{Problem, ScoreForm, search};
+use proptest::prelude::*;
+
+fn problem(seed: u64, sensors: usize, objects: usize, form: ScoreForm, max_pitches: u32) -> Option<Problem> {
+    // A paper-form draw can be out of the f64 range; such draws are rejected by Problem::new.
+    Problem::new(&random_scenario(seed, &RandomSpec { sensors, objects, max_pitches, form })).ok()
+}
+
+fn forms() -> impl Strategy<Value = ScoreForm> {
+    prop_oneof![Just(ScoreForm::Paper), Just(ScoreForm::Log)]
+}
+
+/// Every full placement's score, by brute force through the batch API.
+fn all_scores(p: &Problem) -> Vec<(Vec<u32>, f64)> {
+    let space = activesense::SearchSpace::full(p);
+    let n = space.count().unwrap();
+    let placements: Vec<Vec<u32>> = (0..n).map(|k| space.decode(k)).collect();
+    let flat: Vec<u32> = placements.iter().flatten().copied().collect();
+    let scores = Cpu::default().score_batch(p, Batch::new(p.n_sensors(), &flat)).unwrap();
+    placements.into_iter().zip(scores.into_iter().map(|s| s.score)).collect()
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+
+    /// The bound returned with every plan is never below the optimum.
+    #[test]
+    fn upper_bound_is_never_below_the_optimum(seed in any::<u64>(), sensors in 1usize..=3, objects in 1usize..=4,
+                                              form in forms()) {
+        let Some(p) = problem(seed, sensors, objects, form, if sensors == 3 { 1 } else { 2 }) else { return Ok(()) };
+        let best = all_scores(&p).into_iter().map(|(_, s)| s).fold(f64::NEG_INFINITY, f64::max);
+        let bound = Bounder::new(&p).upper_bound();
+        prop_assert!(bound >= best - 1e-9 * best.abs(), "bound {bound} < optimum {best}");
+        if sensors == 1 {
+            // One sensor: the bound is the exact maximum.
+            prop_assert!((bound - best).abs() <= 1e-9 * best.abs().max(1.0), "bound {bound} vs optimum {best}");
+        }
+    }
+
+    /// At every node of the branch-and-bound tree (a fixed prefix), every
+    /// child's bound is at least the best completion of that child.
+    #[test]
+    fn node_bounds_cover_every_completion(seed in any::<u64>(), objects in 1usize..=3, form in forms(),
+                                          thorough in any::<bool>(), pareto in any::<bool>()) {
+        let Some(p) = problem(seed, 3, objects, form, 1) else { return Ok(()) };
+        let all = all_scores(&p);
+        let b = Bounder::new(&p);
+        let mut buf = Vec::new();
+        for c0 in [0u32, 13, 26] {
+            let root = b.root();
+            for (node, prefix) in [(root.clone(), vec![]), (b.child(&root, c0), vec![c0])] {
+                let relax = b.relax(&node, thorough);
+                for c in 0..27u32 {
+                    let bound = b.child_bound(&node, &relax, c, f64::NEG_INFINITY, pareto, &mut buf);
+                    let mut fixed = prefix.clone();
+                    fixed.push(c);
+                    let best = all.iter().filter(|(pl, _)| pl.starts_with(&fixed)).map(|(_, s)| *s)
+                        .fold(f64::NEG_INFINITY, f64::max);
+                    prop_assert!(bound >= best - 1e-9 * best.abs(), "prefix {fixed:?}: bound {bound} < best {best}");
+                }
+            }
+        }
+    }
+
+    /// Exact search returns exhaustive search's placements (top-k too), scoring fewer.
+    #[test]
+    fn exact_search_is_exhaustive_search(seed in any::<u64>(), sensors in 1usize..=3, objects in 1usize..=3,
+                                         form in forms(), top_k in prop_oneof![Just(1usize), 2usize..5]) {
+        let Some(p) = problem(seed, sensors, objects, form, if sensors == 3 { 1 } else { 2 }) else { return Ok(()) };
+        let cpu = Cpu::default();
+        let brute = search::exhaustive(&cpu, &p, top_k, &NoProgress).unwrap();
+        let start = search::refine(&cpu, &p, 1, &NoProgress).unwrap().ranked[0].scores.score;
+        let incumbent = if top_k == 1 { start } else { f64::NEG_INFINITY };
+        let (exact, stats) = search::exact(&p, top_k, incumbent, &NoProgress).unwrap();
+        let placements = |b: &activesense::backend::Best| b.ranked.iter().map(|r| r.placement.clone()).collect::<Vec<_>>();
+        prop_assert_eq!(placements(&exact), placements(&brute));
+        prop_assert!(stats.evaluated <= brute.evaluated);
+        prop_assert!(stats.pruned <= stats.bounded);
+    }
+
+    /// Refine never loses to greedy and ends at a point no single sensor can improve.
+    #[test]
+    fn refine_is_a_coordinate_optimum_at_least_as_good_as_greedy(seed in any::<u64>(), sensors in 2usize..=3,
+                                                                 objects in 1usize..=3, form in forms()) {
+        let Some(p) = problem(seed, sensors, objects, form, 1) else { return Ok(()) };
+        let cpu = Cpu::default();
+        let greedy = search::greedy(&cpu, &p, 1, &NoProgress).unwrap().ranked[0].clone();
+        let refine = search::refine(&cpu, &p, 1, &NoProgress).unwrap().ranked[0].clone();
+        prop_assert!(refine.scores.score >= greedy.scores.score);
+        for (placement, score) in all_scores(&p) {
+            let differs = placement.iter().zip(&refine.placement).filter(|(a, b)| a != b).count();
+            if differs == 1 {
+                prop_assert!(score <= refine.scores.score, "{placement:?} ({score}) beats refine's {:?}", refine.placement);
+            }
+        }
+    }
+}
+
+#[test]
+fn exact_search_on_three_cameras_matches_brute_force_and_prunes() {
+    let s = activesense::Scenario::load("scenarios/three_cameras.json").unwrap();
+    let p = Problem::new(&s).unwrap();
+    let cpu = Cpu::default();
+    let brute = search::exhaustive(&cpu, &p, 1, &NoProgress).unwrap();
+    let start = search::refine(&cpu, &p, 1, &NoProgress).unwrap().ranked[0].scores.score;
+    let (exact, stats) = search::exact(&p, 1, start, &NoProgress).unwrap();
+    assert_eq!(exact.ranked[0].placement, brute.ranked[0].placement);
+    assert!(stats.evaluated < brute.evaluated / 4, "{stats:?}");
+    assert!(Bounder::new(&p).upper_bound() >= brute.ranked[0].scores.score);
+}
+
+#[test]
+fn a_wrong_incumbent_is_an_error_not_a_panic() {
+    let p = problem(5, 2, 2, ScoreForm::Log, 1).unwrap();
+    for bad in [f64::INFINITY, f64::NAN, 1e300] {
+        let e = search::exact(&p, 1, bad, &NoProgress).unwrap_err().to_string();
+        assert!(e.contains("incumbent"), "{bad}: {e}");
+    }
+}
