@@ -133,5 +133,11 @@ fn strategies(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, paper, three, batch, strategies);
+// No HTML plots: criterion's plotters backend needs system fonts, which a
+// fresh machine may lack.
+criterion_group! {
+    name = benches;
+    config = Criterion::default().without_plots();
+    targets = paper, three, batch, strategies
+}
 criterion_main!(benches);

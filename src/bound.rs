@@ -390,9 +390,20 @@ impl<'a> Bounder<'a> {
         let root = self.root();
         let relax = self.relax(&root, true);
         let mut buf = Vec::new();
-        (0..self.problem.sensor(0).candidates.len() as u32)
-            .map(|c| self.child_bound(&root, &relax, c, f64::NEG_INFINITY, true, &mut buf))
-            .fold(f64::NEG_INFINITY, f64::max)
+        // The cheap bounds first, best first; a child's Pareto bound is only
+        // worth computing while its cheap bound exceeds the maximum so far.
+        let mut cheap: Vec<(f64, u32)> = (0..self.problem.sensor(0).candidates.len() as u32)
+            .map(|c| (self.child_bound(&root, &relax, c, f64::NEG_INFINITY, false, &mut buf), c))
+            .collect();
+        cheap.sort_unstable_by(|a, b| b.0.total_cmp(&a.0));
+        let mut best = f64::NEG_INFINITY;
+        for (loose, c) in cheap {
+            if loose <= best {
+                break;
+            }
+            best = best.max(self.child_bound(&root, &relax, c, best, true, &mut buf));
+        }
+        best
     }
 
     /// The score form, for callers that need to know whether scores are

@@ -382,10 +382,11 @@ fn greedy_gap(
     println!();
     let t = &s.seconds;
     println!(
-        "mean time   greedy {:.3} ms, refine {:.3} ms ({:.1}× greedy), bound {:.3} ms, exact {:.3} ms (scored {:.3} % of placements), exhaustive {}",
+        "mean time   greedy {:.3} ms, refine {:.3} ms ({:.1}× greedy's time, {:.1}× its placements scored), bound {:.3} ms, exact {:.3} ms (scored {:.3} % of placements), exhaustive {}",
         t.greedy * 1e3,
         t.refine * 1e3,
-        t.refine / t.greedy,
+        s.refine_time_ratio,
+        s.refine_cost_ratio,
         t.bound * 1e3,
         t.exact * 1e3,
         100.0 * s.exact_fraction_scored,

@@ -37,6 +37,10 @@ pub struct SensorTable {
     pub entries: Vec<ObjectEntry>,
     /// `1/D_j` of each candidate (eq. 16, SPEC 1.4).
     pub inv_d: Vec<f64>,
+    /// The packed `w wᵀ` of every candidate in structure-of-arrays order,
+    /// `white_soa[(i·3 + t)·K + c]` (object `i`, component `t`), the layout
+    /// of the fast inner loops.
+    pub white_soa: Vec<f64>,
 }
 
 /// A validated scenario with its predictions and stage-1 tables.
@@ -120,7 +124,16 @@ impl Problem {
                     }
                     inv_d.push(inverse_min_distance(&seen, cfg.d_floor));
                 }
-                SensorTable { candidates, entries, inv_d }
+                let k = candidates.len();
+                let mut white_soa = vec![0.0; n * 3 * k];
+                for (c, e) in entries.chunks(n.max(1)).enumerate() {
+                    for (i, e) in e.iter().enumerate() {
+                        for t in 0..3 {
+                            white_soa[(i * 3 + t) * k + c] = e.white[t];
+                        }
+                    }
+                }
+                SensorTable { candidates, entries, inv_d, white_soa }
             })
             .collect::<Vec<_>>();
         let ln_gain_bounds = (0..n).map(|i| ln_gain_bound(&sensors, n, i)).collect();

@@ -108,7 +108,8 @@ pub const MAX_REFINE_SWEEPS: usize = 50;
 /// maximising the full placement's score with the others fixed, accepted
 /// only when it strictly improves the f64 score; repeated until a sweep
 /// changes nothing. Returns the local optimum, its score and the placements
-/// evaluated.
+/// evaluated. A greedy start's last sensor is already optimal given the
+/// others, so the first sweep skips it.
 pub fn coordinate_ascent(
     backend: &dyn Backend,
     problem: &Problem,
@@ -118,9 +119,10 @@ pub fn coordinate_ascent(
 ) -> Result<(Vec<u32>, f64, u64)> {
     let m = problem.n_sensors();
     let (mut current, mut score, mut evaluated) = (start, start_score, 0);
-    // The sensor whose move was last accepted: a sweep that comes back to
-    // it without another move is done.
-    let mut last_change = None;
+    // The sensor whose move was last accepted (or that is known optimal
+    // given the others): a sweep that comes back to it without another move
+    // is done.
+    let mut last_change = Some(m - 1);
     'sweeps: for _ in 0..MAX_REFINE_SWEEPS {
         for j in 0..m {
             if last_change == Some(j) {
@@ -135,9 +137,6 @@ pub fn coordinate_ascent(
                 current = top.placement.clone();
                 score = top.scores.score;
                 last_change = Some(j);
-            } else if last_change.is_none() && j + 1 == m {
-                // A first sweep without any move: already a local optimum.
-                break 'sweeps;
             }
         }
     }
@@ -189,6 +188,10 @@ pub fn refine(backend: &dyn Backend, problem: &Problem, top_k: usize, progress: 
     }
     if best == first.placement {
         return Ok(Best { ranked: g.ranked, evaluated });
+    }
+    if top_k == 1 {
+        let scores = backend.score_batch(problem, crate::backend::Batch::new(m, &best))?[0];
+        return Ok(Best { ranked: vec![crate::backend::Ranked { placement: best, scores }], evaluated: evaluated + 1 });
     }
     let mut sensors: Vec<Vec<u32>> = best.iter().map(|&c| vec![c]).collect();
     sensors[m - 1] = (0..problem.sensor(m - 1).candidates.len() as u32).collect();

@@ -66,6 +66,10 @@ pub struct GapRow {
     pub exhaustive_seconds: f64,
     /// Wall time of the upper bound.
     pub bound_seconds: f64,
+    /// Placements greedy scored.
+    pub greedy_evaluated: u64,
+    /// Placements refine scored.
+    pub refine_evaluated: u64,
     /// Placements exact search scored.
     pub exact_evaluated: u64,
     /// All placements.
@@ -129,6 +133,10 @@ pub struct GapSummary {
     pub seconds: Times,
     /// Mean fraction of all placements that exact search scored.
     pub exact_fraction_scored: f64,
+    /// Mean of `placements scored by refine / placements scored by greedy`.
+    pub refine_cost_ratio: f64,
+    /// Mean of `time(refine) / time(greedy)`.
+    pub refine_time_ratio: f64,
 }
 
 /// Mean wall times of each search.
@@ -221,6 +229,8 @@ fn study_one(problem: &Problem, seed: u64, exhaustive: bool, backend: &dyn Backe
         exact_seconds,
         exhaustive_seconds,
         bound_seconds,
+        greedy_evaluated: greedy.evaluated,
+        refine_evaluated: refine.evaluated,
         exact_evaluated: exact.1.evaluated,
         placements,
     })
@@ -253,6 +263,8 @@ pub fn summarise(rows: &[GapRow], skipped: usize, settings: &GapSettings) -> Gap
             bound: mean(|r| r.bound_seconds),
         },
         exact_fraction_scored: mean(|r| r.exact_evaluated as f64 / r.placements as f64),
+        refine_cost_ratio: mean(|r| r.refine_evaluated as f64 / r.greedy_evaluated as f64),
+        refine_time_ratio: mean(|r| r.refine_seconds / r.greedy_seconds),
     }
 }
 
@@ -260,11 +272,12 @@ pub fn summarise(rows: &[GapRow], skipped: usize, settings: &GapSettings) -> Gap
 pub fn to_csv(rows: &[GapRow]) -> String {
     let mut out = String::from(
         "seed,greedy,refine,optimum,upper_bound,greedy_ln_e_all,refine_ln_e_all,optimum_ln_e_all,\
-         greedy_seconds,refine_seconds,exact_seconds,exhaustive_seconds,bound_seconds,exact_evaluated,placements\n",
+         greedy_seconds,refine_seconds,exact_seconds,exhaustive_seconds,bound_seconds,greedy_evaluated,refine_evaluated,\
+         exact_evaluated,placements\n",
     );
     for r in rows {
         out.push_str(&format!(
-            "{},{:e},{:e},{:e},{:e},{},{},{},{:e},{:e},{:e},{:e},{:e},{},{}\n",
+            "{},{:e},{:e},{:e},{:e},{},{},{},{:e},{:e},{:e},{:e},{:e},{},{},{},{}\n",
             r.seed,
             r.greedy,
             r.refine,
@@ -278,6 +291,8 @@ pub fn to_csv(rows: &[GapRow]) -> String {
             r.exact_seconds,
             r.exhaustive_seconds,
             r.bound_seconds,
+            r.greedy_evaluated,
+            r.refine_evaluated,
             r.exact_evaluated,
             r.placements
         ));

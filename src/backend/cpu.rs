@@ -189,6 +189,8 @@ struct Common<'a> {
     problem: &'a Problem,
     /// Innermost sensor and its allowed candidates.
     inner_sensor: usize,
+    /// The sensor of each outer position.
+    outer_sensors: Vec<usize>,
     inner: &'a [u32],
     lambda: f64,
     form: ScoreForm,
@@ -198,14 +200,18 @@ struct Common<'a> {
 }
 
 impl<'a> Common<'a> {
-    fn new(problem: &'a Problem, space: &'a SearchSpace) -> Common<'a> {
-        let inner_sensor = space.sensors.len() - 1;
-        let inner = &space.sensors[inner_sensor][..];
+    /// `outer_sensors[p]` is the sensor of the space's position `p`, the last
+    /// position is the inner sensor (identity order: `None`).
+    fn new(problem: &'a Problem, space: &'a SearchSpace, order: Option<&[usize]>) -> Common<'a> {
+        let m = space.sensors.len();
+        let outer_sensors: Vec<usize> = order.map_or_else(|| (0..m - 1).collect(), |o| o[..m - 1].to_vec());
+        let inner_sensor = order.map_or(m - 1, |o| o[m - 1]);
+        let inner = &space.sensors[m - 1][..];
         let with_assoc = problem.n_objects() > 1;
         let table = problem.sensor(inner_sensor);
         let ea = inner.iter().map(|&c| if with_assoc { -table.inv_d[c as usize] } else { 0.0 }).collect();
         let cfg = &problem.scenario().score;
-        Common { problem, inner_sensor, inner, lambda: cfg.lambda, form: cfg.form, ea, with_assoc }
+        Common { problem, outer_sensors, inner_sensor, inner, lambda: cfg.lambda, form: cfg.form, ea, with_assoc }
     }
 
     /// `E_a` of the outer sensors.
@@ -214,7 +220,7 @@ impl<'a> Common<'a> {
         if !self.with_assoc {
             return 0.0;
         }
-        -outer.iter().enumerate().map(|(j, &c)| self.problem.sensor(j).inv_d[c as usize]).sum::<f64>()
+        -self.outer_sensors.iter().zip(outer).map(|(&j, &c)| self.problem.sensor(j).inv_d[c as usize]).sum::<f64>()
     }
 }
 
@@ -222,7 +228,7 @@ impl<'a> Common<'a> {
 struct LemmaKernel<'a> {
     c: Common<'a>,
     /// `[(i·3 + t)·len + k]`: packed `w wᵀ` of inner candidate `k`, object `i`.
-    white: Vec<f64>,
+    white: std::borrow::Cow<'a, [f64]>,
     prior: Prior,
     /// Log form: `exp(λ (ea_k − max ea))` when its range is safe.
     exp_ea: Option<(Vec<f64>, f64)>,
@@ -232,18 +238,26 @@ struct LemmaKernel<'a> {
 }
 
 impl<'a> LemmaKernel<'a> {
-    fn new(problem: &'a Problem, space: &'a SearchSpace) -> LemmaKernel<'a> {
-        let c = Common::new(problem, space);
+    fn new(problem: &'a Problem, space: &'a SearchSpace, order: Option<&[usize]>) -> LemmaKernel<'a> {
+        let c = Common::new(problem, space, order);
         let (n, len) = (problem.n_objects(), c.inner.len());
-        let mut white = vec![0.0; n * 3 * len];
-        for (k, &cand) in c.inner.iter().enumerate() {
-            for i in 0..n {
-                let w = problem.entry(c.inner_sensor, cand as usize, i).white;
-                for t in 0..3 {
-                    white[(i * 3 + t) * len + k] = w[t];
+        let table = problem.sensor(c.inner_sensor);
+        // The full candidate list (sorted and distinct, so of full length)
+        // borrows the problem's own table.
+        let white = if len == table.candidates.len() {
+            std::borrow::Cow::Borrowed(&table.white_soa[..])
+        } else {
+            let mut white = vec![0.0; n * 3 * len];
+            for (k, &cand) in c.inner.iter().enumerate() {
+                for i in 0..n {
+                    let w = problem.entry(c.inner_sensor, cand as usize, i).white;
+                    for t in 0..3 {
+                        white[(i * 3 + t) * len + k] = w[t];
+                    }
                 }
             }
-        }
+            std::borrow::Cow::Owned(white)
+        };
         let exp_ea = match c.form {
             ScoreForm::Paper => None,
             ScoreForm::Log => {
@@ -264,7 +278,7 @@ impl<'a> LemmaKernel<'a> {
     fn prefix(&self, outer: &[u32], i: usize) -> (f64, [f64; 3]) {
         let p = self.c.problem;
         let mut w = [0.0; 3];
-        for (j, &c) in outer.iter().enumerate() {
+        for (&j, &c) in self.c.outer_sensors.iter().zip(outer) {
             let e = p.entry(j, c as usize, i).white;
             w = [w[0] + e[0], w[1] + e[1], w[2] + e[2]];
         }
@@ -371,7 +385,7 @@ struct FactorKernel<'a> {
 
 impl<'a> FactorKernel<'a> {
     fn new(problem: &'a Problem, space: &'a SearchSpace) -> FactorKernel<'a> {
-        let c = Common::new(problem, space);
+        let c = Common::new(problem, space, None);
         let len = c.inner.len();
         let mut info = vec![Sym4::ZERO; problem.n_objects() * len];
         for i in 0..problem.n_objects() {
@@ -392,7 +406,7 @@ impl InnerKernel for FactorKernel<'_> {
         ln_det.resize(n * len, 0.0);
         for i in 0..n {
             let mut pre = p.objects()[i].info;
-            for (j, &c) in outer.iter().enumerate() {
+            for (&j, &c) in self.c.outer_sensors.iter().zip(outer) {
                 pre = pre.add(&information(p, j, c as usize, i));
             }
             for k in 0..len {
@@ -489,7 +503,7 @@ pub(crate) struct Leaves<'a> {
 impl<'a> Leaves<'a> {
     /// The last sensor's loop over all its candidates.
     pub(crate) fn new(problem: &'a Problem, space: &'a SearchSpace, top_k: usize) -> Leaves<'a> {
-        Leaves { kernel: LemmaKernel::new(problem, space), space: space.clone(), top_k }
+        Leaves { kernel: LemmaKernel::new(problem, space, None), space: space.clone(), top_k }
     }
 
     /// Candidates of the last sensor.
@@ -509,6 +523,17 @@ impl<'a> Leaves<'a> {
     /// The ranked placements of `top`, rescored exactly.
     pub(crate) fn ranked(&self, top: &TopK) -> Vec<Ranked> {
         ranked(&self.space, top, Cpu::default().scorer(self.kernel.c.problem))
+    }
+}
+
+/// The one sensor of `space` with several candidates, when every other has
+/// exactly one and it is not the last (then a key is its candidate's position).
+fn single_free_inner(space: &SearchSpace) -> Option<usize> {
+    let m = space.sensors.len();
+    let mut free = (0..m).filter(|&j| space.sensors[j].len() > 1);
+    match (free.next(), free.next()) {
+        (Some(j), None) if j + 1 < m => Some(j),
+        _ => None,
     }
 }
 
@@ -544,8 +569,19 @@ impl Backend for Cpu {
 
     fn best(&self, problem: &Problem, space: &SearchSpace, top_k: usize, progress: &dyn Progress) -> Result<Best> {
         let total = check_best_args(problem, space, top_k)?;
+        if let Some(j) = single_free_inner(space).filter(|_| self.kernel == Kernel::Lemma) {
+            // One free sensor that is not the innermost (coordinate ascent):
+            // make it the inner loop. With every other sensor fixed, the keys
+            // of both orders are the free candidate's position.
+            let m = space.sensors.len();
+            let order: Vec<usize> = (0..m).filter(|&l| l != j).chain(std::iter::once(j)).collect();
+            let permuted = SearchSpace { sensors: order.iter().map(|&l| space.sensors[l].clone()).collect() };
+            let kernel = LemmaKernel::new(problem, &permuted, Some(&order));
+            let top = enumerate(&kernel, &permuted, top_k, total, progress);
+            return Ok(Best { ranked: ranked(space, &top, self.scorer(problem)), evaluated: total });
+        }
         let top = match self.kernel {
-            Kernel::Lemma => enumerate(&LemmaKernel::new(problem, space), space, top_k, total, progress),
+            Kernel::Lemma => enumerate(&LemmaKernel::new(problem, space, None), space, top_k, total, progress),
             Kernel::Factor => enumerate(&FactorKernel::new(problem, space), space, top_k, total, progress),
         };
         Ok(Best { ranked: ranked(space, &top, self.scorer(problem)), evaluated: total })
@@ -569,7 +605,7 @@ mod tests {
                 );
                 let p = Problem::new(&s).unwrap();
                 let space = SearchSpace::full(&p);
-                let k = LemmaKernel::new(&p, &space);
+                let k = LemmaKernel::new(&p, &space, None);
                 assert!(k.product_safe);
                 let len = space.sensors[1].len();
                 let (mut a, mut b) = (vec![0.0; len], vec![0.0; len]);
