@@ -16,6 +16,15 @@ pub const PAPER_SCENARIO: &str = include_str!("../scenarios/paper_tracking.json"
 /// The three-camera scenario, shipped with the crate.
 pub const THREE_CAMERAS_SCENARIO: &str = include_str!("../scenarios/three_cameras.json");
 
+/// The box with 10 000 surface samples (tactile throughput), and its model.
+pub const TACTILE_DENSE_SCENARIO: &str = include_str!("../scenarios/tactile_box_dense.json");
+/// The box model.
+pub const BOX_MODEL: &str = include_str!("../scenarios/models/box.json");
+
+/// Both kinds of scoring, for the suite's backends.
+trait Scorer: Backend + crate::fusion::select::SubsetScorer {}
+impl<T: Backend + crate::fusion::select::SubsetScorer> Scorer for T {}
+
 /// One measurement.
 #[derive(Debug, Clone, Serialize)]
 pub struct Measurement {
@@ -23,7 +32,7 @@ pub struct Measurement {
     pub benchmark: &'static str,
     /// Backend name.
     pub backend: &'static str,
-    /// Placements evaluated per run.
+    /// Placements (tactile: site subsets) evaluated per run.
     pub placements: u64,
     /// Median wall time of one run, seconds (`null` when skipped).
     pub seconds: Option<f64>,
@@ -116,7 +125,7 @@ pub fn run(options: &Options, mut progress: impl FnMut(&str)) -> Result<Report> 
         .collect();
 
     let mut device = None;
-    let mut backends: Vec<(&'static str, Box<dyn Backend>)> = Vec::new();
+    let mut backends: Vec<(&'static str, Box<dyn Scorer>)> = Vec::new();
     let mut results = Vec::new();
     for name in &options.backends {
         match name.as_str() {
@@ -146,8 +155,9 @@ pub fn run(options: &Options, mut progress: impl FnMut(&str)) -> Result<Report> 
         }
     }
     let max_runs = if options.quick { 1 } else { 9 };
-    for (name, b) in &backends {
-        let b = b.as_ref();
+    let tactile = tactile_problem(options.quick)?;
+    for (name, scorer) in &backends {
+        let b: &dyn Backend = scorer.as_ref();
         let suite: [(&'static str, &Problem, u64); 4] = [
             ("paper exhaustive (M=2)", &paper, paper.candidate_counts().iter().map(|&c| c as u64).product()),
             ("paper greedy (M=2)", &paper, paper.candidate_counts().iter().map(|&c| c as u64).sum()),
@@ -188,6 +198,46 @@ pub fn run(options: &Options, mut progress: impl FnMut(&str)) -> Result<Report> 
                 skipped: None,
             });
         }
+        let n = tactile.len();
+        for (bench, k) in [("tactile sites scored (k=1)", 1usize), ("tactile pairs, exhaustive (k=2)", 2)] {
+            progress(&format!("{bench} on {name}"));
+            let subsets = crate::fusion::select::binomial(n, k);
+            if *name == "reference" && k == 2 && !options.quick {
+                results.push(Measurement {
+                    benchmark: bench,
+                    backend: name,
+                    placements: subsets,
+                    seconds: None,
+                    placements_per_second: None,
+                    runs: 0,
+                    skipped: Some("about a minute (faer at ~10⁶ subsets/s)".into()),
+                });
+                continue;
+            }
+            let (seconds, runs) = time(options.budget, max_runs, || scorer.best_subset(&tactile, &[], k).map(|_| ()))?;
+            results.push(Measurement {
+                benchmark: bench,
+                backend: name,
+                placements: subsets,
+                seconds: Some(seconds),
+                placements_per_second: Some(subsets as f64 / seconds),
+                runs,
+                skipped: None,
+            });
+        }
     }
     Ok(Report { machine: host_description(), device, results })
+}
+
+/// The contact-selection problem of the dense box (10 012 sites; 512 with
+/// `quick`) at its prior estimate.
+fn tactile_problem(quick: bool) -> Result<crate::fusion::sites::ContactProblem> {
+    use crate::fusion::{ekf::PoseEstimate, sites};
+    let (mut s, model) = crate::fusion::scenario::TactileScenario::from_parts(TACTILE_DENSE_SCENARIO, BOX_MODEL)?;
+    if quick {
+        s.sites.surface_samples = 500;
+    }
+    let prior = PoseEstimate::new(s.prior.mean, &s.prior.covariance)?;
+    let (list, _) = sites::candidate_sites(&s, &model, &prior.mean);
+    sites::ContactProblem::new(prior.info, list, &prior.mean, &s)
 }

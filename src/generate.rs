@@ -26,6 +26,24 @@ pub struct RandomSpec {
     pub form: ScoreForm,
 }
 
+/// A seed for a randomised check: `ACTIVESENSE_TEST_SEED` if set (to replay
+/// a failure), otherwise fresh from the clock, printed with `name` so that a
+/// failure names it.
+pub fn test_seed(name: &str) -> u64 {
+    let seed = std::env::var("ACTIVESENSE_TEST_SEED").ok().and_then(|s| s.parse().ok()).unwrap_or_else(|| {
+        std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(1, |d| d.as_nanos() as u64)
+    });
+    eprintln!("{name}: seed {seed} (replay with ACTIVESENSE_TEST_SEED={seed})");
+    seed
+}
+
+/// A standard normal `f64` (Box–Muller on two [`uniform`] draws).
+pub fn normal(rng: &mut ChaCha8Rng) -> f64 {
+    let u1 = 1.0 - uniform(rng);
+    let u2 = uniform(rng);
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
+
 /// A uniform `f64` in `[0, 1)` from 53 random bits.
 pub fn uniform(rng: &mut ChaCha8Rng) -> f64 {
     (rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)

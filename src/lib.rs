@@ -9,6 +9,7 @@ pub mod bench;
 pub mod bound;
 pub mod engine;
 pub mod error;
+pub mod fusion;
 pub mod generate;
 pub mod linalg;
 pub mod model;

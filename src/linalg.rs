@@ -192,6 +192,62 @@ pub fn cholesky2(a: f64, b: f64, c: f64) -> Option<[f64; 3]> {
     Some([l00, l10, d.sqrt()])
 }
 
+/// The Cholesky factor `L` (row-major `n × n`, lower triangular, `A = L Lᵀ`)
+/// of a dense symmetric matrix given row-major; `None` unless it is
+/// positive definite. For the small dense matrices of the tactile
+/// application (orders 2–6) and of input validation.
+pub fn cholesky(a: &[f64], n: usize) -> Option<Vec<f64>> {
+    let mut l = vec![0.0; n * n];
+    for r in 0..n {
+        for c in 0..=r {
+            let s = a[r * n + c] - (0..c).map(|k| l[r * n + k] * l[c * n + k]).sum::<f64>();
+            if r == c {
+                if !(s > 0.0) {
+                    return None;
+                }
+                l[r * n + r] = s.sqrt();
+            } else {
+                l[r * n + c] = s / l[c * n + c];
+            }
+        }
+    }
+    Some(l)
+}
+
+/// `ln det A = 2 Σ ln L_kk` from the factor of [`cholesky`].
+pub fn ln_det_cholesky(l: &[f64], n: usize) -> f64 {
+    2.0 * (0..n).map(|k| l[k * n + k].ln()).sum::<f64>()
+}
+
+/// `A⁻¹` (row-major, exactly symmetric) of a dense symmetric positive
+/// definite `A`, through its Cholesky factor; `None` unless positive definite.
+pub fn spd_inverse(a: &[f64], n: usize) -> Option<Vec<f64>> {
+    let li = lower_inverse(&cholesky(a, n)?, n);
+    // A⁻¹ = L⁻ᵀ L⁻¹.
+    let mut inv = vec![0.0; n * n];
+    for r in 0..n {
+        for c in 0..=r {
+            let v: f64 = (r..n).map(|k| li[k * n + r] * li[k * n + c]).sum();
+            inv[r * n + c] = v;
+            inv[c * n + r] = v;
+        }
+    }
+    Some(inv)
+}
+
+/// `L⁻¹` of a lower-triangular row-major `n × n` matrix with a non-zero
+/// diagonal, by forward substitution.
+pub fn lower_inverse(l: &[f64], n: usize) -> Vec<f64> {
+    let mut li = vec![0.0; n * n];
+    for c in 0..n {
+        for r in c..n {
+            let s = if r == c { 1.0 } else { 0.0 } - (c..r).map(|k| l[r * n + k] * li[k * n + c]).sum::<f64>();
+            li[r * n + c] = s / l[r * n + r];
+        }
+    }
+    li
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

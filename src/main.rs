@@ -109,6 +109,36 @@ enum Command {
         #[arg(long)]
         quick: bool,
     },
+    /// Visual and tactile pose estimation (paper Section V): camera pass, then
+    /// contact sites chosen by det P⁻¹ (eq. 60), over Monte-Carlo trials.
+    Tactile {
+        /// Tactile scenario file (JSON, version 1).
+        scenario: PathBuf,
+        /// Contacts per trial.
+        #[arg(long, default_value_t = 2)]
+        contacts: usize,
+        /// Contact selection strategy, or `all`.
+        #[arg(long, default_value = "all")]
+        strategy: String,
+        /// Monte-Carlo trials.
+        #[arg(long, default_value_t = 200)]
+        trials: usize,
+        /// Seed of the noise streams.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Contact-selection backend.
+        #[arg(long, value_enum, default_value = "auto")]
+        backend: BackendArg,
+        /// Print one JSON object instead of a table.
+        #[arg(long)]
+        json: bool,
+        /// Output folder for trials.csv, rotation_errors.png and position_errors.png.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
     /// Studies of the search methods.
     Study {
         #[command(subcommand)]
@@ -290,6 +320,9 @@ fn run(cli: Cli) -> activesense::Result<()> {
             };
             greedy_gap(&settings, backend, out.as_deref(), json, quiet)
         }
+        Command::Tactile { scenario, contacts, strategy, trials, seed, backend, json, out, quiet } => {
+            tactile(&scenario, contacts, &strategy, trials, seed, backend, json, out.as_deref(), quiet)
+        }
         Command::Devices { json } => {
             let adapters = activesense::backend::gpu::adapters();
             if json {
@@ -305,6 +338,141 @@ fn run(cli: Cli) -> activesense::Result<()> {
             Ok(())
         }
     }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn tactile(
+    path: &std::path::Path,
+    contacts: usize,
+    strategy: &str,
+    trials: usize,
+    seed: u64,
+    backend: BackendArg,
+    json: bool,
+    out: Option<&std::path::Path>,
+    quiet: bool,
+) -> activesense::Result<()> {
+    use activesense::fusion::{scenario::TactileScenario, select, sites, trial};
+    use rayon::prelude::*;
+    let (scenario, model) = TactileScenario::load(path)?;
+    let strategies: Vec<select::Strategy> =
+        if strategy == "all" { select::Strategy::ALL.to_vec() } else { vec![strategy.parse()?] };
+    if trials == 0 || contacts == 0 {
+        return Err(activesense::Error::invalid(if trials == 0 { "trials" } else { "contacts" }, "must be at least 1"));
+    }
+    let (scorer, fallback) = select::scorer(backend.into())?;
+    if let Some(why) = fallback {
+        eprintln!("note: using the cpu backend ({why})");
+    }
+    if let Some(dir) = out {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| activesense::Error::Output { path: dir.to_path_buf(), message: e.to_string() })?;
+    }
+    let (site_list, invalid) = sites::candidate_sites(&scenario, &model, &scenario.prior.mean);
+    if !json && !invalid.is_empty() {
+        eprintln!("note: {} edges are not candidate sites (SPEC 2):", invalid.len());
+        for s in &invalid {
+            eprintln!("  {}: {}", s.label, s.reason);
+        }
+    }
+    if contacts > site_list.len() {
+        return Err(activesense::Error::invalid(
+            "contacts",
+            format!("{contacts} contacts but the scenario has {} candidate sites", site_list.len()),
+        ));
+    }
+    let settings = trial::TrialSettings { contacts, strategies: strategies.clone(), trials, seed };
+    let bar =
+        if !quiet && std::io::stderr().is_terminal() { ProgressBar::new(trials as u64) } else { ProgressBar::hidden() };
+    let start = std::time::Instant::now();
+    let records: Vec<trial::TrialRecord> = (0..trials)
+        .into_par_iter()
+        .map(|t| {
+            let r = trial::run_trial(&scenario, &model, &settings, t, scorer.as_ref());
+            bar.inc(1);
+            r
+        })
+        .collect::<activesense::Result<Vec<_>>>()?
+        .into_iter()
+        .flatten()
+        .collect();
+    bar.finish_and_clear();
+    let seconds = start.elapsed().as_secs_f64();
+    let names: Vec<&'static str> = std::iter::once("camera").chain(strategies.iter().map(|s| s.name())).collect();
+    let summary: Vec<(&str, trial::StrategySummary)> = names
+        .iter()
+        .map(|&n| (n, trial::summarise(&records.iter().filter(|r| r.strategy == n).collect::<Vec<_>>())))
+        .collect();
+    if let Some(dir) = out {
+        let csv = dir.join("trials.csv");
+        std::fs::write(&csv, trial::to_csv(&records))
+            .map_err(|e| activesense::Error::Output { path: csv.clone(), message: e.to_string() })?;
+        for (file, what, label, f) in [
+            (
+                "rotation_errors.png",
+                "rotation error",
+                "rotation error [deg]",
+                (|r: &trial::TrialRecord| r.rotation_error_deg) as fn(&trial::TrialRecord) -> f64,
+            ),
+            ("position_errors.png", "position error", "position error [mm]", |r: &trial::TrialRecord| {
+                1e3 * r.position_error
+            }),
+        ] {
+            let series: Vec<(&str, Vec<f64>)> =
+                names.iter().map(|&n| (n, records.iter().filter(|r| r.strategy == n).map(f).collect())).collect();
+            activesense::plot::histograms(
+                &dir.join(file),
+                &format!("{what}, {} trials, {contacts} contacts, {}", trials, path.display()),
+                label,
+                &series,
+                40,
+            )?;
+        }
+        if !json {
+            eprintln!("wrote {}, rotation_errors.png and position_errors.png", csv.display());
+        }
+    }
+    if json {
+        let strategies: serde_json::Map<String, serde_json::Value> = summary
+            .iter()
+            .filter(|(n, _)| *n != "camera")
+            .map(|(n, s)| (n.to_string(), serde_json::to_value(s).expect("serialisable")))
+            .collect();
+        let v = serde_json::json!({
+            "strategies": strategies,
+            "camera": summary[0].1,
+            "trials": trials,
+            "contacts": contacts,
+            "sites": site_list.len(),
+            "invalid_sites": invalid.iter().map(|s| format!("{}: {}", s.label, s.reason)).collect::<Vec<_>>(),
+            "backend": scorer.name(),
+            "seconds": seconds,
+        });
+        println!("{}", serde_json::to_string_pretty(&v).expect("serialisable"));
+        return Ok(());
+    }
+    println!(
+        "{} ({} sites, {} not valid), {trials} trials, {contacts} contacts, backend {}, {:.2} s",
+        path.display(),
+        site_list.len(),
+        invalid.len(),
+        scorer.name(),
+        seconds
+    );
+    println!();
+    println!("strategy     position error [mm]    rotation error [deg]   ln det P⁻¹");
+    println!("             mean       median      mean       median      mean");
+    for (n, s) in &summary {
+        println!(
+            "{n:<11}  {:<9.3}  {:<10.3}  {:<9.3}  {:<10.3}  {:.2}",
+            1e3 * s.position_error_mean,
+            1e3 * s.position_error_median,
+            s.rotation_error_deg_mean,
+            s.rotation_error_deg_median,
+            s.ln_det_info_mean
+        );
+    }
+    Ok(())
 }
 
 fn greedy_gap(

@@ -257,34 +257,34 @@ impl Scenario {
     }
 }
 
-fn finite(field: &str, v: f64) -> Result<()> {
+pub(crate) fn finite(field: &str, v: f64) -> Result<()> {
     if v.is_finite() { Ok(()) } else { Err(Error::invalid(field, format!("must be finite, got {v}"))) }
 }
 
-fn finite_all(field: &str, vs: &[f64]) -> Result<()> {
+pub(crate) fn finite_all(field: &str, vs: &[f64]) -> Result<()> {
     match vs.iter().position(|v| !v.is_finite()) {
         None => Ok(()),
         Some(k) => Err(Error::invalid(format!("{field}[{k}]"), format!("must be finite, got {}", vs[k]))),
     }
 }
 
-fn positive(field: &str, v: f64) -> Result<()> {
+pub(crate) fn positive(field: &str, v: f64) -> Result<()> {
     finite(field, v)?;
     if v > 0.0 { Ok(()) } else { Err(Error::invalid(field, format!("must be positive, got {v}"))) }
 }
 
-fn non_negative(field: &str, v: f64) -> Result<()> {
+pub(crate) fn non_negative(field: &str, v: f64) -> Result<()> {
     finite(field, v)?;
     if v >= 0.0 { Ok(()) } else { Err(Error::invalid(field, format!("must not be negative, got {v}"))) }
 }
 
 /// Symmetric (to 1e-9 relative) and positive definite (Cholesky succeeds).
-fn covariance(field: &str, p: &[[f64; 4]; 4]) -> Result<()> {
+pub(crate) fn covariance<const N: usize>(field: &str, p: &[[f64; N]; N]) -> Result<()> {
     for (r, row) in p.iter().enumerate() {
         finite_all(&format!("{field}[{r}]"), row)?;
     }
     let scale = p.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
-    for r in 0..4 {
+    for r in 0..N {
         for c in 0..r {
             if (p[r][c] - p[c][r]).abs() > 1e-9 * scale {
                 return Err(Error::invalid(
@@ -294,7 +294,8 @@ fn covariance(field: &str, p: &[[f64; 4]; 4]) -> Result<()> {
             }
         }
     }
-    if crate::linalg::Sym4::from_rows(p).ln_det().is_none() {
+    let flat: Vec<f64> = p.iter().flatten().copied().collect();
+    if crate::linalg::cholesky(&flat, N).is_none() {
         return Err(Error::invalid(field, "not positive definite"));
     }
     Ok(())

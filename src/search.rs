@@ -5,7 +5,7 @@
 //! on the certified bound of [`crate::bound`]).
 
 use crate::backend::cpu::Leaves;
-use crate::backend::{Backend, Best, Progress, SearchSpace, TopK};
+use crate::backend::{Backend, Best, Progress, Ranked, SearchSpace, TopK};
 use crate::bound::Bounder;
 use crate::error::Result;
 use crate::problem::Problem;
@@ -83,9 +83,9 @@ fn greedy_from(
     let m = problem.n_sensors();
     let mut evaluated = 0;
     if prefix.len() == m {
-        let ranked = backend.score_batch(problem, crate::backend::Batch::new(m, &prefix))?;
-        let ranked = vec![crate::backend::Ranked { placement: prefix, scores: ranked[0] }];
-        return Ok(Best { ranked, evaluated: 1 });
+        // Through a search, so the scores are the backend's f64 ones.
+        let space = SearchSpace { sensors: prefix.iter().map(|&c| vec![c]).collect() };
+        return backend.best(problem, &space, 1, progress);
     }
     for j in prefix.len()..m {
         let k = if j + 1 == m { top_k } else { 1 };
@@ -107,18 +107,18 @@ pub const MAX_REFINE_SWEEPS: usize = 50;
 /// Coordinate ascent from `start`: for each sensor in turn, the candidate
 /// maximising the full placement's score with the others fixed, accepted
 /// only when it strictly improves the f64 score; repeated until a sweep
-/// changes nothing. Returns the local optimum, its score and the placements
-/// evaluated. A greedy start's last sensor is already optimal given the
-/// others, so the first sweep skips it.
+/// changes nothing. Returns the local optimum with the f64 scores the
+/// backend's search reported for it, and the placements evaluated. A greedy
+/// start's last sensor is already optimal given the others, so the first
+/// sweep skips it.
 pub fn coordinate_ascent(
     backend: &dyn Backend,
     problem: &Problem,
-    start: Vec<u32>,
-    start_score: f64,
+    start: Ranked,
     progress: &dyn Progress,
-) -> Result<(Vec<u32>, f64, u64)> {
+) -> Result<(Ranked, u64)> {
     let m = problem.n_sensors();
-    let (mut current, mut score, mut evaluated) = (start, start_score, 0);
+    let (mut current, mut evaluated) = (start, 0);
     // The sensor whose move was last accepted (or that is known optimal
     // given the others): a sweep that comes back to it without another move
     // is done.
@@ -128,19 +128,18 @@ pub fn coordinate_ascent(
             if last_change == Some(j) {
                 break 'sweeps;
             }
-            let mut sensors: Vec<Vec<u32>> = current.iter().map(|&c| vec![c]).collect();
+            let mut sensors: Vec<Vec<u32>> = current.placement.iter().map(|&c| vec![c]).collect();
             sensors[j] = (0..problem.sensor(j).candidates.len() as u32).collect();
-            let best = backend.best(problem, &SearchSpace { sensors }, 1, progress)?;
+            let mut best = backend.best(problem, &SearchSpace { sensors }, 1, progress)?;
             evaluated += best.evaluated;
-            let top = &best.ranked[0];
-            if top.scores.score > score {
-                current = top.placement.clone();
-                score = top.scores.score;
+            let top = best.ranked.swap_remove(0);
+            if top.scores.score > current.scores.score {
+                current = top;
                 last_change = Some(j);
             }
         }
     }
-    Ok((current, score, evaluated))
+    Ok((current, evaluated))
 }
 
 /// Greedy search followed by [`coordinate_ascent`], restarted from more
@@ -161,8 +160,7 @@ pub fn refine(backend: &dyn Backend, problem: &Problem, top_k: usize, progress: 
     }
     let first = &g.ranked[0];
     let mut evaluated = g.evaluated;
-    let (mut best, mut best_score, e) =
-        coordinate_ascent(backend, problem, first.placement.clone(), first.scores.score, progress)?;
+    let (mut best, e) = coordinate_ascent(backend, problem, first.clone(), progress)?;
     evaluated += e;
     let mut starts: Vec<u32> = Vec::new();
     for i in 0..problem.n_objects() {
@@ -179,21 +177,19 @@ pub fn refine(backend: &dyn Backend, problem: &Problem, top_k: usize, progress: 
     for c in starts {
         let start = greedy_from(backend, problem, vec![c], 1, progress)?;
         evaluated += start.evaluated;
-        let s = &start.ranked[0];
-        let (placement, score, e) = coordinate_ascent(backend, problem, s.placement.clone(), s.scores.score, progress)?;
+        let (local, e) = coordinate_ascent(backend, problem, start.ranked[0].clone(), progress)?;
         evaluated += e;
-        if score > best_score {
-            (best, best_score) = (placement, score);
+        if local.scores.score > best.scores.score {
+            best = local;
         }
     }
-    if best == first.placement {
+    if best.placement == first.placement {
         return Ok(Best { ranked: g.ranked, evaluated });
     }
     if top_k == 1 {
-        let scores = backend.score_batch(problem, crate::backend::Batch::new(m, &best))?[0];
-        return Ok(Best { ranked: vec![crate::backend::Ranked { placement: best, scores }], evaluated: evaluated + 1 });
+        return Ok(Best { ranked: vec![best], evaluated });
     }
-    let mut sensors: Vec<Vec<u32>> = best.iter().map(|&c| vec![c]).collect();
+    let mut sensors: Vec<Vec<u32>> = best.placement.iter().map(|&c| vec![c]).collect();
     sensors[m - 1] = (0..problem.sensor(m - 1).candidates.len() as u32).collect();
     let last = backend.best(problem, &SearchSpace { sensors }, top_k, progress)?;
     Ok(Best { ranked: last.ranked, evaluated: evaluated + last.evaluated })

@@ -17,7 +17,7 @@
 
 use crate::backend::{Backend, NoProgress, Progress};
 use crate::error::{Error, Result};
-use crate::generate::uniform;
+use crate::generate::{normal, uniform};
 use crate::linalg::Sym4;
 use crate::model::arm::camera_pose;
 use crate::model::camera::{observe, project};
@@ -116,13 +116,6 @@ pub struct Run {
     pub run: usize,
     /// Steps 0..=steps.
     pub steps: Vec<StepRecord>,
-}
-
-fn normal(rng: &mut ChaCha8Rng) -> f64 {
-    // Box–Muller; 1 − u keeps the logarithm finite.
-    let u = 1.0 - uniform(rng);
-    let v = uniform(rng);
-    (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
 }
 
 /// The streams of run `run`: (truth and noise, policy).

@@ -158,3 +158,44 @@ fn greedy_gap_study_writes_csv_png_and_json() {
     assert_eq!(&png[1..4], b"PNG");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn tactile_json_and_outputs() {
+    let dir = std::env::temp_dir().join(format!("activesense-tactile-cli-{}", std::process::id()));
+    let out = activesense(&[
+        "tactile",
+        "scenarios/tactile_bracket.json",
+        "--contacts",
+        "2",
+        "--trials",
+        "20",
+        "--seed",
+        "4",
+        "--backend",
+        "cpu",
+        "--json",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["trials"], 20);
+    assert_eq!(v["contacts"], 2);
+    for s in ["greedy", "exhaustive", "random"] {
+        for key in ["position_error_mean", "rotation_error_deg_mean", "ln_det_info_mean"] {
+            assert!(v["strategies"][s][key].as_f64().unwrap().is_finite(), "{s}.{key}");
+        }
+    }
+    let csv = std::fs::read_to_string(dir.join("trials.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + 20 * 4, "header + camera and 3 strategies per trial");
+    for png in ["rotation_errors.png", "position_errors.png"] {
+        assert_eq!(&std::fs::read(dir.join(png)).unwrap()[1..4], b"PNG");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+    // Bad requests are errors naming the field.
+    let bad = activesense(&["tactile", "scenarios/tactile_box.json", "--contacts", "99", "--backend", "cpu"]);
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("contacts"));
+    let bad = activesense(&["tactile", "scenarios/tactile_box.json", "--strategy", "best", "--backend", "cpu"]);
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("strategy"));
+}

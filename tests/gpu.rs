@@ -328,11 +328,51 @@ fn refine_and_exact_with_a_gpu_incumbent() {
         let greedy = search::greedy(&cpu, &p, 1, &NoProgress).unwrap().ranked[0].scores.score;
         let refine = search::refine(g, &p, 1, &NoProgress).unwrap();
         let refined = Reference::score(&p, &refine.ranked[0].placement).unwrap().score;
-        assert!(within(refined, greedy) || refined >= greedy, "scenario {k}: gpu refine {refined} < cpu greedy {greedy}");
+        assert!(
+            within(refined, greedy) || refined >= greedy,
+            "scenario {k}: gpu refine {refined} < cpu greedy {greedy}"
+        );
         let (exact, _) = search::exact(&p, 1, refine.ranked[0].scores.score, &NoProgress).unwrap();
         let brute = search::exhaustive(&cpu, &p, 1, &NoProgress).unwrap();
         assert_eq!(exact.ranked[0].placement, brute.ranked[0].placement, "scenario {k}");
     }
+}
+
+/// Contact selection on the device (eq. 60, `shaders/subsets.wgsl`): the
+/// chosen k-subset's f64 `ln det` is within SPEC 3's tolerance of the
+/// reference's best, for k = 1, 2, 3, with and without already chosen sites,
+/// on random problems; greedy and exhaustive selection through the device
+/// agree with the CPU's the same way.
+#[test]
+fn contact_subsets_match_the_reference() {
+    let Some(g) = gpu() else { return };
+    use activesense::fusion::select::{Strategy, SubsetScorer, ln_det_reference, select};
+    let seed = common::fresh_seed("contact_subsets_match_the_reference");
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    for t in 0..8u64 {
+        let p = common::random_contact_problem(seed.wrapping_add(t), 8 + t as usize, 6);
+        for k in 1..=3 {
+            for base in [vec![], vec![0]] {
+                let (want, _) = Reference.best_subset(&p, &base, k).unwrap();
+                let (got, count) = g.best_subset(&p, &base, k).unwrap();
+                assert_eq!(got.len(), k);
+                assert!(got.iter().all(|s| !base.contains(s)), "{got:?} repeats {base:?}");
+                assert_eq!(count, activesense::fusion::select::binomial(p.len() - base.len(), k));
+                let with = |s: &[usize]| ln_det_reference(&p, &[base.clone(), s.to_vec()].concat());
+                let (w, v) = (with(&want), with(&got));
+                assert!(within(v, w), "problem {t} k {k} base {base:?}: gpu {got:?} ({v}) vs reference {want:?} ({w})");
+            }
+        }
+        let cpu = activesense::backend::cpu::Cpu::default();
+        for strategy in [Strategy::Greedy, Strategy::Exhaustive] {
+            let a = select(strategy, g, &p, 2, &mut rng).unwrap();
+            let b = select(strategy, &cpu, &p, 2, &mut rng).unwrap();
+            assert!(within(a.ln_det, b.ln_det), "{strategy:?}: gpu {} vs cpu {}", a.ln_det, b.ln_det);
+        }
+    }
+    // Too large a k is an error, not a panic.
+    let p = common::random_contact_problem(seed, 8, 2);
+    assert!(g.best_subset(&p, &[], 4).unwrap_err().to_string().contains("up to 3"));
 }
 
 /// The shared packed Cholesky log-determinant of `common.wgsl` against faer,

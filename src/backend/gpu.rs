@@ -37,14 +37,17 @@ pub const SEARCH_WGSL: &str = include_str!("../../shaders/search.wgsl");
 pub const BATCH_WGSL: &str = include_str!("../../shaders/batch.wgsl");
 /// A check kernel for the shared small-matrix code.
 pub const LINALG_CHECK_WGSL: &str = include_str!("../../shaders/linalg_check.wgsl");
+/// Contact-subset enumeration of the tactile application (eq. 60).
+pub const SUBSETS_WGSL: &str = include_str!("../../shaders/subsets.wgsl");
 
 /// Every shader as `(name, full source)`, as the device compiles it.
-pub fn shader_sources() -> [(&'static str, String); 4] {
+pub fn shader_sources() -> [(&'static str, String); 5] {
     [
         ("stage1", format!("{COMMON_WGSL}\n{STAGE1_WGSL}")),
         ("search", format!("{COMMON_WGSL}\n{SEARCH_WGSL}")),
         ("batch", format!("{COMMON_WGSL}\n{BATCH_WGSL}")),
         ("linalg_check", format!("{COMMON_WGSL}\n{LINALG_CHECK_WGSL}")),
+        ("subsets", format!("{COMMON_WGSL}\n{SUBSETS_WGSL}")),
     ]
 }
 
@@ -159,6 +162,8 @@ pub struct Gpu {
     uncaptured: Arc<Mutex<Option<String>>>,
     /// The check pipeline of the shared matrix code, built on first use.
     linalg_check: std::sync::OnceLock<wgpu::ComputePipeline>,
+    /// The contact-subset pipelines (`subsets`, `reduce_partials`), built on first use.
+    subsets: std::sync::OnceLock<(wgpu::ComputePipeline, wgpu::ComputePipeline)>,
     /// The f64 rescoring of the device's top-k.
     host: Cpu,
 }
@@ -213,7 +218,7 @@ impl Gpu {
             s.get_or_insert_with(|| e.to_string());
         }));
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let [(_, stage1_src), (_, search_src), (_, batch_src), _] = shader_sources();
+        let [(_, stage1_src), (_, search_src), (_, batch_src), _, _] = shader_sources();
         let module = |label: &str, src: &str| {
             device.create_shader_module(wgpu::ShaderModuleDescriptor {
                 label: Some(label),
@@ -257,6 +262,7 @@ impl Gpu {
             lost,
             uncaptured,
             linalg_check: std::sync::OnceLock::new(),
+            subsets: std::sync::OnceLock::new(),
             host: Cpu::default(),
         })
     }
@@ -507,24 +513,9 @@ impl Gpu {
         if !(1..=6).contains(&order) {
             return Err(backend_error(format!("matrix order {order} not in 1..=6")));
         }
-        let pipeline = self.linalg_check.get_or_init(|| {
-            let src = format!("{COMMON_WGSL}\n{LINALG_CHECK_WGSL}");
-            let module = self.device.create_shader_module(wgpu::ShaderModuleDescriptor {
-                label: Some("linalg_check"),
-                source: wgpu::ShaderSource::Wgsl(std::borrow::Cow::Owned(src)),
-            });
-            self.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                label: Some("ln_det_check"),
-                layout: None,
-                module: &module,
-                entry_point: Some("ln_det_check"),
-                compilation_options: wgpu::PipelineCompilationOptions {
-                    constants: &[],
-                    zero_initialize_workgroup_memory: false,
-                },
-                cache: None,
-            })
-        });
+        let pipeline = self
+            .linalg_check
+            .get_or_init(|| self.lazy_pipeline("linalg_check", LINALG_CHECK_WGSL, &["ln_det_check"]).remove(0));
         let count = mats.len() as u32;
         let flat: Vec<f32> = mats.iter().flatten().copied().collect();
         let params = self.uniform("check params", &[order, count, 0, 0])?;
@@ -536,6 +527,31 @@ impl Gpu {
         self.wait(self.queue.submit([enc.finish()]))?;
         let bytes = self.read(&output, mats.len() as u64 * 4)?;
         Ok(bytes.chunks_exact(4).map(|c| f32_at(c, 0)).collect())
+    }
+
+    /// Compute pipelines of `entries` of one shader (with common.wgsl), for
+    /// the stages built on first use.
+    fn lazy_pipeline(&self, label: &str, source: &str, entries: &[&str]) -> Vec<wgpu::ComputePipeline> {
+        let module = self.device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some(label),
+            source: wgpu::ShaderSource::Wgsl(std::borrow::Cow::Owned(format!("{COMMON_WGSL}\n{source}"))),
+        });
+        entries
+            .iter()
+            .map(|entry| {
+                self.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                    label: Some(entry),
+                    layout: None,
+                    module: &module,
+                    entry_point: Some(entry),
+                    compilation_options: wgpu::PipelineCompilationOptions {
+                        constants: &[],
+                        zero_initialize_workgroup_memory: false,
+                    },
+                    cache: None,
+                })
+            })
+            .collect()
     }
 
     /// Runs stage 1 on the device and reads its table back.
@@ -761,5 +777,95 @@ impl Backend for Gpu {
             return Err(backend_error("the device returned no placement"));
         }
         Ok(Best { ranked, evaluated: total })
+    }
+}
+
+/// Outer items (sites, first sites or pairs) per subset dispatch.
+const SUBSET_CHUNK: u32 = 1 << 16;
+
+impl crate::fusion::select::SubsetScorer for Gpu {
+    fn name(&self) -> &'static str {
+        "gpu"
+    }
+
+    /// The k-subset enumeration and the 6×6 log-determinants in
+    /// `shaders/subsets.wgsl` (f32, Jacobi-scaled), the argmax reduced on the
+    /// device; the host merges the dispatches' winners and rescales nothing:
+    /// the subset is what the device chose.
+    fn best_subset(
+        &self,
+        problem: &crate::fusion::sites::ContactProblem,
+        base: &[usize],
+        k: usize,
+    ) -> Result<(Vec<usize>, u64)> {
+        use crate::fusion::select::{binomial, free_sites};
+        let free = free_sites(problem, base, k)?;
+        let n = free.len();
+        if k > 3 {
+            return Err(backend_error(format!(
+                "the gpu backend enumerates subsets of up to 3 sites, not {k}; use cpu"
+            )));
+        }
+        if n > 65_535 {
+            return Err(backend_error(format!("{n} free sites exceed the gpu backend's 65 535")));
+        }
+        let (pipeline, reduce) = self.subsets.get_or_init(|| {
+            let mut p = self.lazy_pipeline("subsets", SUBSETS_WGSL, &["subsets", "reduce_partials"]);
+            let reduce = p.pop().expect("two pipelines");
+            (p.pop().expect("two pipelines"), reduce)
+        });
+        // Jacobi scaling: D = sqrt(diag J_base), all matrices as D⁻¹ M D⁻¹.
+        let j = problem.information_with(base);
+        let d: Vec<f64> = (0..6).map(|r| j[r * 6 + r].sqrt()).collect();
+        let pack = |m: &[f64; 36]| {
+            let mut out = [0f32; 21];
+            for r in 0..6 {
+                for c in 0..=r {
+                    out[r * (r + 1) / 2 + c] = (m[r * 6 + c] / (d[r] * d[c])) as f32;
+                }
+            }
+            out
+        };
+        let base_buf = self.storage("base info", bytemuck_f32(&pack(&j)))?;
+        let sites: Vec<f32> = free.iter().flat_map(|&s| pack(&problem.site_information(s))).collect();
+        let site_buf = self.storage("site info", bytemuck_f32(&sites))?;
+        let outer = match k {
+            1 | 2 => n as u32,
+            _ => (n * (n - 1) / 2) as u32,
+        };
+        let mut best: Option<[u32; 4]> = None;
+        let better = |x: &[u32; 4], y: &[u32; 4]| {
+            let (sx, sy) = (f32::from_bits(x[0]), f32::from_bits(y[0]));
+            sx > sy || (sx == sy && x[1..] < y[1..])
+        };
+        let mut offset = 0u32;
+        while offset < outer {
+            let items = (outer - offset).min(SUBSET_CHUNK);
+            let groups = items.div_ceil(64);
+            let params = self.uniform("subset params", &[n as u32, k as u32, offset + items, offset])?;
+            let partials = self.storage("partials", &vec![0u8; groups as usize * 16])?;
+            let result = self.storage("result", &[0u8; 16])?;
+            let reduce_params = self.uniform("reduce params", &[n as u32, k as u32, groups, 0])?;
+            let bind = self.bind(pipeline, &[(0, &params), (1, &base_buf), (2, &site_buf), (3, &partials)]);
+            let bind_reduce = self.bind(reduce, &[(0, &reduce_params), (3, &partials), (4, &result)]);
+            let mut enc =
+                self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("subsets") });
+            self.pass(&mut enc, pipeline, &bind, self.dispatch_grid(groups));
+            self.pass(&mut enc, reduce, &bind_reduce, (1, 1));
+            self.wait(self.queue.submit([enc.finish()]))?;
+            let bytes = self.read(&result, 16)?;
+            let r: [u32; 4] =
+                [0, 4, 8, 12].map(|at| u32::from_le_bytes([bytes[at], bytes[at + 1], bytes[at + 2], bytes[at + 3]]));
+            if best.as_ref().is_none_or(|b| better(&r, b)) {
+                best = Some(r);
+            }
+            offset += items;
+        }
+        let r = best.expect("at least one dispatch");
+        if f32::from_bits(r[0]) == f32::MIN || r[1] == u32::MAX {
+            return Err(backend_error("no subset had a positive definite information matrix on the device"));
+        }
+        let positions: Vec<usize> = r[1..].iter().take(k).map(|&p| p as usize).collect();
+        Ok((positions.into_iter().map(|p| free[p]).collect(), binomial(n, k)))
     }
 }

@@ -1,4 +1,5 @@
 //! Shared helpers of the integration tests.
+#![allow(clippy::needless_range_loop)]
 #![allow(dead_code)]
 
 use activesense::Scores;
@@ -10,11 +11,7 @@ pub const LN_TOL: f64 = 1e-9;
 /// A seed for this run: `ACTIVESENSE_TEST_SEED` if set (to replay a
 /// failure), otherwise fresh from the clock. Printed so a failure names it.
 pub fn fresh_seed(test: &str) -> u64 {
-    let seed = std::env::var("ACTIVESENSE_TEST_SEED").ok().and_then(|s| s.parse().ok()).unwrap_or_else(|| {
-        std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().as_nanos() as u64
-    });
-    eprintln!("{test}: seed {seed} (replay with ACTIVESENSE_TEST_SEED={seed})");
-    seed
+    activesense::generate::test_seed(test)
 }
 
 /// Asserts that `got` agrees with the reference `want`.
@@ -46,4 +43,60 @@ pub fn assert_scores_close(got: &Scores, want: &Scores, what: &str) {
 /// reference scores): SPEC 1.5 lets a backend return any such placement.
 pub fn within_tie(got: f64, best: f64) -> bool {
     got >= best - LN_TOL * best.abs().max(1.0)
+}
+
+/// A random contact-selection problem: `points` random model points and
+/// random edges at a random pose, with a random SPD prior information
+/// (position σ 5–30 mm, angles 0.02–0.2 rad, random correlations).
+pub fn random_contact_problem(seed: u64, points: usize, edges: usize) -> activesense::fusion::sites::ContactProblem {
+    use activesense::fusion::scenario::*;
+    use activesense::generate::uniform;
+    use rand_chacha::ChaCha8Rng;
+    use rand_core::SeedableRng;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut u = |lo: f64, hi: f64| lo + (hi - lo) * uniform(&mut rng);
+    let vertices: Vec<[f64; 3]> =
+        (0..points.max(2)).map(|_| [u(-0.06, 0.06), u(-0.06, 0.06), u(-0.06, 0.06)]).collect();
+    let n = vertices.len();
+    let edge_list: Vec<[usize; 2]> = (0..edges).map(|k| [k % n, (k * 7 + 1) % n]).filter(|e| e[0] != e[1]).collect();
+    let pose = [u(-0.1, 0.1), u(-0.1, 0.1), u(0.4, 0.9), u(-1.0, 1.0), u(-1.0, 1.0), u(-3.0, 3.0)];
+    let sd = [u(0.005, 0.03), u(0.005, 0.03), u(0.005, 0.03), u(0.02, 0.2), u(0.02, 0.2), u(0.02, 0.2)];
+    let mut b = [[0.0; 6]; 6];
+    for r in 0..6 {
+        for c in 0..6 {
+            b[r][c] = sd[r] * if r == c { 1.0 } else { u(-0.4, 0.4) };
+        }
+    }
+    let mut cov = [[0.0; 6]; 6];
+    for r in 0..6 {
+        for c in 0..6 {
+            cov[r][c] = (0..6).map(|k| b[r][k] * b[c][k]).sum::<f64>() + if r == c { 1e-8 } else { 0.0 };
+        }
+    }
+    let diag = |d: &[f64]| {
+        let mut m = vec![vec![0.0; d.len()]; d.len()];
+        for k in 0..d.len() {
+            m[k][k] = d[k] * d[k];
+        }
+        m
+    };
+    let pt = diag(&[u(0.0005, 0.003), u(0.0005, 0.003), u(0.0005, 0.003)]);
+    let ed = diag(&[u(0.005, 0.02), u(0.005, 0.02), u(0.0005, 0.003), u(0.0005, 0.003)]);
+    let model = ObjectModel { name: "random".into(), vertices, edges: edge_list, faces: Vec::new() };
+    let scenario = TactileScenario {
+        version: 1,
+        model: ModelRef::Inline(model.clone()),
+        truth: pose,
+        prior: Prior { mean: pose, covariance: cov },
+        camera: FusionCamera { focal_length: 1.0, noise: [[1e-5, 0.0], [0.0, 1e-5]], points: vec![0] },
+        tactile: Tactile {
+            point_noise: [0, 1, 2].map(|r| [0, 1, 2].map(|c| pt[r][c])),
+            edge_noise: [0, 1, 2, 3].map(|r| [0, 1, 2, 3].map(|c| ed[r][c])),
+        },
+        sites: Sites::default(),
+    };
+    scenario.validate(&model).unwrap();
+    let prior = activesense::fusion::ekf::PoseEstimate::new(pose, &cov).unwrap();
+    let (sites, _) = activesense::fusion::sites::candidate_sites(&scenario, &model, &pose);
+    activesense::fusion::sites::ContactProblem::new(prior.info, sites, &pose, &scenario).unwrap()
 }

@@ -1,0 +1,141 @@
+// Contact selection (paper eq. 60) on the device: the best k-subset
+// (k ≤ 3) of candidate sites by ln det(J + Σ A_s), each 6×6 information in
+// packed form (21 floats, Jacobi-scaled on the host so that J has a unit
+// diagonal), the log-determinant by the shared chol_ln_det of common.wgsl,
+// and the argmax reduced on the device: per workgroup by `subsets`, then
+// over the workgroups by `reduce_partials`.
+//
+// Invocation o of a dispatch (o = offset + global index) handles:
+//   k = 1: the site o;
+//   k = 2: the pairs (o, c), c > o;
+//   k = 3: the pair (a, b) of colex rank o (o = b(b−1)/2 + a, a < b) and
+//          every triple (a, b, c), c > b.
+// A result is (score bits, a, b, c) with unused positions NONE; ties go to the
+// lexicographically smallest subset.
+
+struct SubsetParams {
+    n: u32,       // free sites
+    k: u32,       // subset size, 1..3
+    outer: u32,   // outer items in all (n, n, C(n, 2)); partial count for reduce_partials
+    offset: u32,  // first outer item of this dispatch
+}
+
+const SUB_WG: u32 = 64u;
+const NONE: u32 = 0xffffffffu;
+
+@group(0) @binding(0) var<uniform> S: SubsetParams;
+@group(0) @binding(1) var<storage, read> base_info: array<f32, 21>;
+@group(0) @binding(2) var<storage, read> site_info: array<f32>;
+@group(0) @binding(3) var<storage, read_write> partials: array<vec4<u32>>;
+@group(0) @binding(4) var<storage, read_write> result: array<vec4<u32>>;
+
+var<workgroup> sub_red: array<vec4<u32>, SUB_WG>;
+
+// Whether result x beats result y.
+fn subset_better(x: vec4<u32>, y: vec4<u32>) -> bool {
+    let sx = bitcast<f32>(x.x);
+    let sy = bitcast<f32>(y.x);
+    if (sx != sy) {
+        return sx > sy;
+    }
+    if (x.y != y.y) {
+        return x.y < y.y;
+    }
+    if (x.z != y.z) {
+        return x.z < y.z;
+    }
+    return x.w < y.w;
+}
+
+fn add_site(m: ptr<function, array<f32, 21>>, s: u32) {
+    for (var e = 0u; e < 21u; e = e + 1u) {
+        (*m)[e] = (*m)[e] + site_info[s * 21u + e];
+    }
+}
+
+// Tree argmax of sub_red; every thread must call it.
+fn reduce_workgroup(lid: u32) -> vec4<u32> {
+    workgroupBarrier();
+    for (var stride = SUB_WG / 2u; stride > 0u; stride = stride / 2u) {
+        if (lid < stride && subset_better(sub_red[lid + stride], sub_red[lid])) {
+            sub_red[lid] = sub_red[lid + stride];
+        }
+        workgroupBarrier();
+    }
+    return sub_red[0];
+}
+
+@compute @workgroup_size(64)
+fn subsets(
+    @builtin(local_invocation_id) lid3: vec3<u32>,
+    @builtin(workgroup_id) wg: vec3<u32>,
+    @builtin(num_workgroups) nwg: vec3<u32>,
+) {
+    let lid = lid3.x;
+    let group = wg.x + wg.y * nwg.x;
+    let o = S.offset + group * SUB_WG + lid;
+    var best = vec4<u32>(bitcast<u32>(LOWEST), NONE, NONE, NONE);
+    if (o < S.outer) {
+        var m: array<f32, 21>;
+        for (var e = 0u; e < 21u; e = e + 1u) {
+            m[e] = base_info[e];
+        }
+        if (S.k == 1u) {
+            add_site(&m, o);
+            best = vec4<u32>(bitcast<u32>(chol_ln_det(&m, 6u)), o, NONE, NONE);
+        } else {
+            var a = o;
+            var b = NONE;
+            var start = o + 1u;
+            if (S.k == 3u) {
+                // Colex pair rank: o = b(b−1)/2 + a.
+                var bb = u32((1.0 + sqrt(1.0 + 8.0 * f32(o))) * 0.5);
+                while (bb > 1u && bb * (bb - 1u) / 2u > o) {
+                    bb = bb - 1u;
+                }
+                while ((bb + 1u) * bb / 2u <= o) {
+                    bb = bb + 1u;
+                }
+                b = bb;
+                a = o - bb * (bb - 1u) / 2u;
+                add_site(&m, b);
+                start = b + 1u;
+            }
+            add_site(&m, a);
+            for (var c = start; c < S.n; c = c + 1u) {
+                var t = m;
+                add_site(&t, c);
+                let v = chol_ln_det(&t, 6u);
+                var cand = vec4<u32>(bitcast<u32>(v), a, c, NONE);
+                if (S.k == 3u) {
+                    cand = vec4<u32>(bitcast<u32>(v), a, b, c);
+                }
+                if (subset_better(cand, best)) {
+                    best = cand;
+                }
+            }
+        }
+    }
+    sub_red[lid] = best;
+    let r = reduce_workgroup(lid);
+    if (lid == 0u) {
+        partials[group] = r;
+    }
+}
+
+// One workgroup: the best of S.outer partial results into result[0].
+@compute @workgroup_size(64)
+fn reduce_partials(@builtin(local_invocation_id) lid3: vec3<u32>) {
+    let lid = lid3.x;
+    var best = vec4<u32>(bitcast<u32>(LOWEST), NONE, NONE, NONE);
+    for (var i = lid; i < S.outer; i = i + SUB_WG) {
+        if (subset_better(partials[i], best)) {
+            best = partials[i];
+        }
+    }
+    sub_red[lid] = best;
+    let r = reduce_workgroup(lid);
+    if (lid == 0u) {
+        result[0] = r;
+    }
+}

@@ -1,0 +1,221 @@
+//! Candidate contact sites (model points and edges) and the contact
+//! selection problem of eq. 60: the information `J = P_Y⁻¹` after the camera
+//! pass, and each site's information `A_s = H_sᵀ R_s⁻¹ H_s` (eq. 55, 58) at
+//! the current estimate, stored as a factor `U_s` (6×4, `A_s = U_s U_sᵀ`).
+
+use super::observe::{
+    EdgeDegeneracy, EdgeParams, Linearised, edge_params, edge_world_check, tactile_edge, tactile_point,
+};
+use super::pose::Pose;
+use super::scenario::{ObjectModel, TactileScenario};
+use crate::error::{Error, Result};
+use crate::generate::uniform;
+use rand_chacha::ChaCha8Rng;
+use rand_core::SeedableRng;
+use serde::Serialize;
+
+/// What a contact site is.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(tag = "kind", rename_all = "lowercase")]
+pub enum SiteKind {
+    /// A model point (a vertex or a surface sample), touched: eq. 40.
+    Point {
+        /// Model coordinates.
+        x_m: [f64; 3],
+    },
+    /// A model edge, touched: eq. 47.
+    Edge {
+        /// Its end vertices.
+        vertices: [usize; 2],
+        /// eq. 41 parameters in the model frame.
+        #[serde(skip)]
+        params: EdgeParams,
+    },
+}
+
+/// One candidate contact site.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Site {
+    /// `"vertex 3"`, `"surface 17"`, `"edge 0-4"`.
+    pub label: String,
+    /// The geometry.
+    #[serde(flatten)]
+    pub kind: SiteKind,
+}
+
+/// A site that is not a candidate, and why (SPEC 2: degenerate edges are
+/// reported, never scored).
+#[derive(Debug, Clone, PartialEq)]
+pub struct InvalidSite {
+    /// The site's label.
+    pub label: String,
+    /// The reason.
+    pub reason: EdgeDegeneracy,
+}
+
+/// Samples `count` points uniformly by area on the model's faces (each a
+/// planar convex polygon, fanned into triangles), with a ChaCha8 stream.
+pub fn surface_samples(model: &ObjectModel, count: usize, seed: u64) -> Vec<[f64; 3]> {
+    let mut tris = Vec::new();
+    for f in &model.faces {
+        for t in 1..f.len() - 1 {
+            let (a, b, c) = (model.vertices[f[0]], model.vertices[f[t]], model.vertices[f[t + 1]]);
+            let (u, v) = ([b[0] - a[0], b[1] - a[1], b[2] - a[2]], [c[0] - a[0], c[1] - a[1], c[2] - a[2]]);
+            let n = [u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]];
+            tris.push((a, u, v, 0.5 * (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt()));
+        }
+    }
+    let total: f64 = tris.iter().map(|t| t.3).sum();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    (0..count)
+        .map(|_| {
+            let mut pick = uniform(&mut rng) * total;
+            let tri = tris.iter().find(|t| {
+                pick -= t.3;
+                pick < 0.0
+            });
+            let (a, u, v, _) = *tri.unwrap_or(tris.last().expect("faces were validated"));
+            // Uniform on the triangle: fold the unit square.
+            let (mut s, mut t) = (uniform(&mut rng), uniform(&mut rng));
+            if s + t > 1.0 {
+                (s, t) = (1.0 - s, 1.0 - t);
+            }
+            [0, 1, 2].map(|k| a[k] + s * u[k] + t * v[k])
+        })
+        .collect()
+}
+
+/// The candidate sites of `scenario` at the pose estimate `estimate`, and
+/// the edges that are not candidates there.
+pub fn candidate_sites(
+    scenario: &TactileScenario,
+    model: &ObjectModel,
+    estimate: &Pose,
+) -> (Vec<Site>, Vec<InvalidSite>) {
+    let cfg = &scenario.sites;
+    let mut sites = Vec::new();
+    let mut invalid = Vec::new();
+    if cfg.vertices {
+        for (k, v) in model.vertices.iter().enumerate() {
+            sites.push(Site { label: format!("vertex {k}"), kind: SiteKind::Point { x_m: *v } });
+        }
+    }
+    for (k, x_m) in surface_samples(model, cfg.surface_samples, cfg.seed).into_iter().enumerate() {
+        sites.push(Site { label: format!("surface {k}"), kind: SiteKind::Point { x_m } });
+    }
+    if cfg.edges {
+        for &[a, b] in &model.edges {
+            let label = format!("edge {a}-{b}");
+            match edge_params(&model.vertices[a], &model.vertices[b], cfg.edge_min_cos)
+                .and_then(|p| edge_world_check(estimate, &p, cfg.edge_min_cos).map(|()| p))
+            {
+                Ok(params) => sites.push(Site { label, kind: SiteKind::Edge { vertices: [a, b], params } }),
+                Err(reason) => invalid.push(InvalidSite { label, reason }),
+            }
+        }
+    }
+    (sites, invalid)
+}
+
+/// The tactile observation of `site` at pose `y` (eq. 40 or 45–47).
+pub fn observe_site(site: &Site, y: &Pose, min_cos: f64) -> std::result::Result<Linearised, EdgeDegeneracy> {
+    match &site.kind {
+        SiteKind::Point { x_m } => Ok(tactile_point(y, x_m)),
+        SiteKind::Edge { params, .. } => tactile_edge(y, params, min_cos),
+    }
+}
+
+/// The contact selection problem of eq. 60 at one estimate.
+#[derive(Debug, Clone)]
+pub struct ContactProblem {
+    /// `J = P_Y⁻¹` before any contact (row-major 6×6).
+    pub info: [f64; 36],
+    /// The sites.
+    pub sites: Vec<Site>,
+    /// `U_s` of each site, row-major 6×4 (`A_s = U_s U_sᵀ`; points leave
+    /// the 4th column zero).
+    pub factors: Vec<[f64; 24]>,
+}
+
+/// `U = (L⁻¹ H)ᵀ` for `R = L Lᵀ`, so that `U Uᵀ = Hᵀ R⁻¹ H`, padded to 4
+/// columns.
+pub fn information_factor(lin: &Linearised, noise: &[f64]) -> [f64; 24] {
+    let d = lin.dim;
+    let l = crate::linalg::cholesky(noise, d).expect("noise covariances are validated");
+    let li = crate::linalg::lower_inverse(&l, d);
+    let mut u = [0.0; 24];
+    for r in 0..6 {
+        for c in 0..d {
+            u[r * 4 + c] = (0..d).map(|k| li[c * d + k] * lin.jacobian[k][r]).sum();
+        }
+    }
+    u
+}
+
+impl ContactProblem {
+    /// Linearises every site at `estimate` with the scenario's noises.
+    pub fn new(
+        info: [f64; 36],
+        sites: Vec<Site>,
+        estimate: &Pose,
+        scenario: &TactileScenario,
+    ) -> Result<ContactProblem> {
+        if sites.is_empty() {
+            return Err(Error::invalid("sites", "no valid candidate site at the estimate"));
+        }
+        let point: Vec<f64> = scenario.tactile.point_noise.iter().flatten().copied().collect();
+        let edge: Vec<f64> = scenario.tactile.edge_noise.iter().flatten().copied().collect();
+        let factors = sites
+            .iter()
+            .map(|s| {
+                let lin = observe_site(s, estimate, 0.0).map_err(|e| Error::Numerical(format!("{}: {e}", s.label)))?;
+                Ok(information_factor(&lin, if lin.dim == 3 { &point } else { &edge }))
+            })
+            .collect::<Result<Vec<_>>>()?;
+        Ok(ContactProblem { info, sites, factors })
+    }
+
+    /// Number of sites.
+    pub fn len(&self) -> usize {
+        self.sites.len()
+    }
+
+    /// Whether there is no site.
+    pub fn is_empty(&self) -> bool {
+        self.sites.is_empty()
+    }
+
+    /// `A_s = U_s U_sᵀ`, row-major 6×6.
+    pub fn site_information(&self, s: usize) -> [f64; 36] {
+        let u = &self.factors[s];
+        let mut a = [0.0; 36];
+        for r in 0..6 {
+            for c in 0..6 {
+                a[r * 6 + c] = (0..4).map(|k| u[r * 4 + k] * u[c * 4 + k]).sum();
+            }
+        }
+        a
+    }
+
+    /// `J + Σ_{s ∈ subset} A_s`.
+    pub fn information_with(&self, subset: &[usize]) -> [f64; 36] {
+        let mut j = self.info;
+        for &s in subset {
+            let a = self.site_information(s);
+            for (x, y) in j.iter_mut().zip(a) {
+                *x += y;
+            }
+        }
+        j
+    }
+
+    /// Checks a subset: distinct, in range.
+    pub fn check(&self, subset: &[usize]) -> Result<()> {
+        for (k, &s) in subset.iter().enumerate() {
+            if s >= self.len() || subset[..k].contains(&s) {
+                return Err(Error::invalid("contacts", format!("site {s} is out of range or repeated")));
+            }
+        }
+        Ok(())
+    }
+}
