@@ -44,6 +44,47 @@ fn out_err(path: &Path, e: impl std::fmt::Display) -> Error {
     Error::Output { path: path.to_path_buf(), message: e.to_string() }
 }
 
+/// A titled 1000×600 chart with labelled axes over `x` × `y`.
+struct Axes<'t> {
+    title: &'t str,
+    x: &'t str,
+    y: &'t str,
+}
+
+type Chart<'a> = ChartContext<
+    'a,
+    BitMapBackend<'a>,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
+
+impl Axes<'_> {
+    /// Clears `root` and draws the caption, mesh and axis labels.
+    fn draw<'a>(
+        &self,
+        root: &DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>,
+        path: &Path,
+        x: std::ops::Range<f64>,
+        y: std::ops::Range<f64>,
+    ) -> Result<Chart<'a>> {
+        root.fill(&WHITE).map_err(|e| out_err(path, e))?;
+        let mut chart = ChartBuilder::on(root)
+            .caption(self.title, ("sans-serif", 24))
+            .margin(16)
+            .x_label_area_size(48)
+            .y_label_area_size(70)
+            .build_cartesian_2d(x, y)
+            .map_err(|e| out_err(path, e))?;
+        chart
+            .configure_mesh()
+            .x_desc(self.x)
+            .y_desc(self.y)
+            .label_style(("sans-serif", 16))
+            .draw()
+            .map_err(|e| out_err(path, e))?;
+        Ok(chart)
+    }
+}
+
 fn color(p: Policy) -> RGBColor {
     match p {
         Policy::Fixed => RGBColor(200, 50, 50),
@@ -77,21 +118,8 @@ pub fn fig2(path: &Path, runs: &[Run], title: &str) -> Result<()> {
         curves.push((p, mine.len(), mean, band));
     }
     let root = BitMapBackend::new(path, (1000, 600)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| out_err(path, e))?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 24))
-        .margin(16)
-        .x_label_area_size(48)
-        .y_label_area_size(70)
-        .build_cartesian_2d(0f64..(steps - 1).max(1) as f64, 0f64..(y_max * 1.05).max(1e-6))
-        .map_err(|e| out_err(path, e))?;
-    chart
-        .configure_mesh()
-        .x_desc("time step t")
-        .y_desc("d(t) = Σ_i position error (eq. 35)")
-        .label_style(("sans-serif", 16))
-        .draw()
-        .map_err(|e| out_err(path, e))?;
+    let axes = Axes { title, x: "time step t", y: "d(t) = Σ_i position error (eq. 35)" };
+    let mut chart = axes.draw(&root, path, 0f64..(steps - 1).max(1) as f64, 0f64..(y_max * 1.05).max(1e-6))?;
     for (p, count, mean, band) in &curves {
         let c = color(*p);
         if *count > 1 {
@@ -211,21 +239,8 @@ pub fn histograms(path: &Path, title: &str, x_label: &str, series: &[(&str, Vec<
         .collect();
     let y_max = counts.iter().flatten().fold(0.0f64, |m, &v| m.max(v));
     let root = BitMapBackend::new(path, (1000, 600)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| out_err(path, e))?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 24))
-        .margin(16)
-        .x_label_area_size(48)
-        .y_label_area_size(70)
-        .build_cartesian_2d(lo..hi, 0f64..(y_max * 1.1).max(1e-6))
-        .map_err(|e| out_err(path, e))?;
-    chart
-        .configure_mesh()
-        .x_desc(x_label)
-        .y_desc("fraction of samples")
-        .label_style(("sans-serif", 16))
-        .draw()
-        .map_err(|e| out_err(path, e))?;
+    let axes = Axes { title, x: x_label, y: "fraction of samples" };
+    let mut chart = axes.draw(&root, path, lo..hi, 0f64..(y_max * 1.1).max(1e-6))?;
     let palette = [RGBColor(40, 110, 200), RGBColor(30, 160, 80), RGBColor(200, 50, 50), RGBColor(150, 150, 150)];
     for (k, ((name, v), c)) in series.iter().zip(&counts).enumerate() {
         let color = palette[k % palette.len()];
