@@ -117,18 +117,6 @@ fn soa(problem: &ContactProblem, free: &[usize]) -> Vec<f64> {
     u
 }
 
-/// `det` of a symmetric 4×4 matrix (upper triangle `g[a][b]`, a ≤ b) by the
-/// Laplace expansion along the first two rows: no division.
-#[inline(always)]
-fn det4(g: &[[f64; 4]; 4]) -> f64 {
-    let s = |a: usize, b: usize| if a <= b { g[a][b] } else { g[b][a] };
-    let m01 = |a: usize, b: usize| s(0, a) * s(1, b) - s(0, b) * s(1, a);
-    let m23 = |a: usize, b: usize| s(2, a) * s(3, b) - s(2, b) * s(3, a);
-    m01(0, 1) * m23(2, 3) - m01(0, 2) * m23(1, 3) + m01(0, 3) * m23(1, 2) + m01(1, 2) * m23(0, 3)
-        - m01(1, 3) * m23(0, 2)
-        + m01(2, 3) * m23(0, 1)
-}
-
 /// Lanes of the vectorised inner loop.
 const LANES: usize = 8;
 
@@ -140,15 +128,21 @@ const LANES: usize = 8;
 fn best_inner(l: &[f64; 36], inv: &[f64; 6], u: &[f64], n: usize, range: std::ops::Range<usize>) -> (f64, usize) {
     let mut best = (f64::NEG_INFINITY, usize::MAX);
     let mut c0 = range.start;
+    // v[r][col][lane] and the 10 entries of G; every block overwrites them all.
+    let mut v = [[[0.0f64; LANES]; 4]; 6];
+    let mut g = [[0.0f64; LANES]; 10];
     while c0 < range.end {
         let lanes = (range.end - c0).min(LANES);
-        // v[r][col][lane]
-        let mut v = [[[0.0f64; LANES]; 4]; 6];
         for r in 0..6 {
             for col in 0..4 {
                 let row = &u[(r * 4 + col) * n + c0..];
                 let mut acc = [0.0; LANES];
-                acc[..lanes].copy_from_slice(&row[..lanes]);
+                if lanes == LANES {
+                    // Fixed length: a register load, not a memmove call.
+                    acc = row[..LANES].try_into().expect("LANES entries");
+                } else {
+                    acc[..lanes].copy_from_slice(&row[..lanes]);
+                }
                 for k in 0..r {
                     let lrk = l[r * 6 + k];
                     for lane in 0..LANES {
@@ -160,21 +154,37 @@ fn best_inner(l: &[f64; 36], inv: &[f64; 6], u: &[f64], n: usize, range: std::op
                 }
             }
         }
-        for lane in 0..lanes {
-            // G = I + Vᵀ V (upper triangle).
-            let mut g = [[0.0; 4]; 4];
-            for a in 0..4 {
-                for b in a..4 {
-                    let mut s = if a == b { 1.0 } else { 0.0 };
-                    for r in 0..6 {
-                        s += v[r][a][lane] * v[r][b][lane];
+        // G = I + Vᵀ V (10 distinct entries) and its determinant, lane-wise
+        // so that the compiler vectorises across candidates.
+        let mut e = 0;
+        for a in 0..4 {
+            for b in a..4 {
+                let s = &mut g[e];
+                *s = [if a == b { 1.0 } else { 0.0 }; LANES];
+                for r in 0..6 {
+                    for lane in 0..LANES {
+                        s[lane] += v[r][a][lane] * v[r][b][lane];
                     }
-                    g[a][b] = s;
                 }
+                e += 1;
             }
-            let d = det4(&g);
-            if d > best.0 {
-                best = (d, c0 + lane);
+        }
+        // det G by the Laplace expansion along rows 0 and 1 (2×2 minors).
+        let [g00, g01, g02, g03, g11, g12, g13, g22, g23, g33] = &g;
+        let mut d = [0.0f64; LANES];
+        for lane in 0..LANES {
+            let (a00, a01, a02, a03, a11) = (g00[lane], g01[lane], g02[lane], g03[lane], g11[lane]);
+            let (a12, a13, a22, a23, a33) = (g12[lane], g13[lane], g22[lane], g23[lane], g33[lane]);
+            d[lane] = (a00 * a11 - a01 * a01) * (a22 * a33 - a23 * a23)
+                - (a00 * a12 - a02 * a01) * (a12 * a33 - a23 * a13)
+                + (a00 * a13 - a03 * a01) * (a12 * a23 - a22 * a13)
+                + (a01 * a12 - a02 * a11) * (a02 * a33 - a23 * a03)
+                - (a01 * a13 - a03 * a11) * (a02 * a23 - a22 * a03)
+                + (a02 * a13 - a03 * a12) * (a02 * a13 - a12 * a03);
+        }
+        for lane in 0..lanes {
+            if d[lane] > best.0 {
+                best = (d[lane], c0 + lane);
             }
         }
         c0 += lanes;
