@@ -7,64 +7,17 @@
 
 mod common;
 
+use common::{GPU_TOL, gpu, marginal, within_gpu as within};
+
 use activesense::backend::gpu::{Gpu, shader_sources};
 use activesense::backend::reference::Reference;
 use activesense::backend::{Backend, Batch, NoProgress, SearchSpace};
 use activesense::generate::{RandomSpec, random_scenario, uniform};
-use activesense::model::{
-    arm::camera_pose,
-    camera::{camera_frame, observe},
-};
+use activesense::model::{arm::camera_pose, camera::observe};
 use activesense::score::{association_variance, inverse_min_distance};
 use activesense::{Problem, Scenario, ScoreForm, Scores, search};
 use rand_chacha::ChaCha8Rng;
 use rand_core::SeedableRng;
-use std::sync::OnceLock;
-
-/// SPEC 3: `|Δ ln E_all| ≤ 1e-4 · max(1, |ref|)`.
-const GPU_TOL: f64 = 1e-4;
-
-fn gpu() -> Option<&'static Gpu> {
-    static GPU: OnceLock<Option<Gpu>> = OnceLock::new();
-    let g = GPU.get_or_init(|| match Gpu::new(true) {
-        Ok(g) => {
-            eprintln!("GPU tests run on: {}", g.describe());
-            Some(g)
-        }
-        Err(e) => {
-            if std::env::var("ACTIVESENSE_REQUIRE_GPU").as_deref() == Ok("1") {
-                panic!("ACTIVESENSE_REQUIRE_GPU=1 but no adapter is usable: {e}");
-            }
-            None
-        }
-    });
-    if g.is_none() {
-        eprintln!("SKIPPED: no GPU adapter (set ACTIVESENSE_REQUIRE_GPU=1 to make this a failure)");
-    }
-    g.as_ref()
-}
-
-/// Within `rel` of the f64 boundary of visibility (f32 may legitimately
-/// decide either way there).
-fn marginal(problem: &Problem, rel: f64) -> bool {
-    let s = problem.scenario();
-    for (j, sensor) in s.sensors.iter().enumerate() {
-        let cam = &sensor.camera;
-        for cand in &problem.sensor(j).candidates {
-            let pose = camera_pose(sensor, cand.joints);
-            for o in problem.objects() {
-                let (eta, xi) = camera_frame(&pose, o.position());
-                let h = -cam.focal_length * xi / eta;
-                if (eta - cam.min_depth).abs() < rel * eta.abs().max(1.0)
-                    || (eta > cam.min_depth && (h.abs() - cam.half_width).abs() < rel * cam.half_width)
-                {
-                    return true;
-                }
-            }
-        }
-    }
-    false
-}
 
 /// A random scenario whose visibility decisions are not marginal.
 fn scenario(seed: u64, sensors: usize, objects: usize, max_pitches: u32, form: ScoreForm) -> Problem {
@@ -129,10 +82,6 @@ fn assert_assoc_close(got: &Scores, want: &Scores, what: &str) {
         got.e_assoc,
         want.e_assoc
     );
-}
-
-fn within(got: f64, best: f64) -> bool {
-    got >= best - GPU_TOL * best.abs().max(1.0)
 }
 
 #[test]

@@ -21,9 +21,15 @@ pub fn reflect(x: f64, lo: f64, hi: f64) -> (f64, bool) {
     }
 }
 
-/// Applies the wall reflection to a state and, when given, its covariance:
-/// each position coordinate outside `walls` is mirrored, that velocity
-/// component negated, and `P → J P Jᵀ` with the same sign flips.
+/// Applies the wall reflection to a state and, when given, its covariance
+/// (SPEC 1.1): each position coordinate outside `walls` is mirrored, that
+/// velocity component negated, and `P → J P Jᵀ` with the mirror map's
+/// Jacobian `J = ∂x'/∂x = diag(s_x, s_y, s_x, s_y)`.
+///
+/// The mirror `x' = 2·xmax − x`, `vx' = −vx` negates the position error as
+/// well as the velocity error, so on a mirrored axis both its position and
+/// its velocity carry `s = −1`: `cov(x, vx)` keeps its sign, while every
+/// covariance between the mirrored axis and the other one changes sign.
 pub fn reflect_state(x: &mut [f64; 4], p: Option<&mut [[f64; 4]; 4]>, walls: &[f64; 4]) {
     let mut sign = [1.0f64; 4];
     for axis in 0..2 {
@@ -31,6 +37,7 @@ pub fn reflect_state(x: &mut [f64; 4], p: Option<&mut [[f64; 4]; 4]>, walls: &[f
         if flipped {
             x[axis] = v;
             x[axis + 2] = -x[axis + 2];
+            sign[axis] = -1.0;
             sign[axis + 2] = -1.0;
         }
     }
@@ -128,18 +135,69 @@ mod tests {
         assert_eq!(p[0][1], 0.0);
     }
 
+    /// A correlated SPD covariance with every off-diagonal entry non-zero, so
+    /// that every sign the mirror could get wrong is visible.
+    fn correlated() -> [[f64; 4]; 4] {
+        let b = [[0.02, 0.0, 0.0, 0.0], [0.011, 0.03, 0.0, 0.0], [0.04, -0.05, 0.2, 0.0], [-0.03, 0.06, 0.07, 0.25]];
+        std::array::from_fn(|r| std::array::from_fn(|c| (0..4).map(|k| b[r][k] * b[c][k]).sum()))
+    }
+
+    /// The mean map's Jacobian by central differences, `∂ predict(x)/∂x`:
+    /// past the wall the map is affine, so the differences are exact up to
+    /// rounding. Independent of how `reflect_state` signs the covariance.
+    fn numeric_jacobian(mean: &[f64; 4], dt: f64, motion: &Motion, walls: &[f64; 4]) -> [[f64; 4]; 4] {
+        let zero = [[0.0; 4]; 4];
+        let step = 1e-6;
+        let mut jac = [[0.0; 4]; 4];
+        for c in 0..4 {
+            let (mut up, mut down) = (*mean, *mean);
+            up[c] += step;
+            down[c] -= step;
+            let (xu, _) = predict(&up, &zero, dt, motion, walls);
+            let (xd, _) = predict(&down, &zero, dt, motion, walls);
+            for r in 0..4 {
+                jac[r][c] = (xu[r] - xd[r]) / (2.0 * step);
+            }
+        }
+        jac
+    }
+
+    /// SPEC 1.1: with no process noise, `P(t+1|t) = M P Mᵀ` for `M` the
+    /// Jacobian of the whole prediction map (`F`, then the mirror), taken by
+    /// central differences. Mirrors in x, in y, and in both at once.
     #[test]
-    fn wall_reflection_flips_velocity_and_covariance() {
+    fn wall_reflection_covariance_is_the_mirror_jacobian_sandwich() {
+        let motion = Motion { damping: 0.98, velocity_noise: 0.0 };
+        let walls = [0.0, 0.0, 1.0, 1.0];
+        let p0 = correlated();
+        // Positions 0.02–0.03 from a wall, moving out at speed 1: 0.07–0.08
+        // past it after dt = 0.1, so every mean perturbed by 1e-6 mirrors too.
+        let cases = [("x", [0.98, 0.5, 1.0, 0.2]), ("y", [0.5, 0.02, -0.3, -1.0]), ("both", [0.03, 0.97, -1.0, 1.0])];
+        for (axes, mean) in cases {
+            let (_, p) = predict(&mean, &p0, 0.1, &motion, &walls);
+            let m = numeric_jacobian(&mean, 0.1, &motion, &walls);
+            for r in 0..4 {
+                for c in 0..4 {
+                    let want: f64 = (0..4).map(|a| (0..4).map(|b| m[r][a] * p0[a][b] * m[c][b]).sum::<f64>()).sum();
+                    assert!(
+                        (p[r][c] - want).abs() <= 1e-8 * (p[r][r] * p[c][c]).sqrt(),
+                        "mirror in {axes}: P[{r}][{c}] = {} but the Jacobian gives {want}",
+                        p[r][c]
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn wall_reflection_mirrors_position_and_velocity() {
         let mut x = [-0.1, 1.2, -1.0, 2.0];
-        let mut p = [[1.0, 0.1, 0.2, 0.3], [0.1, 1.0, 0.4, 0.5], [0.2, 0.4, 1.0, 0.6], [0.3, 0.5, 0.6, 1.0]];
-        reflect_state(&mut x, Some(&mut p), &[0.0, 0.0, 1.0, 1.0]);
+        reflect_state(&mut x, None, &[0.0, 0.0, 1.0, 1.0]);
         assert!((x[0] - 0.1).abs() < 1e-15 && (x[1] - 0.8).abs() < 1e-15);
         assert_eq!((x[2], x[3]), (1.0, -2.0));
-        // Rows/columns of both velocities flip sign; their product cell stays.
-        assert_eq!(p[0][2], -0.2);
-        assert_eq!(p[1][3], -0.5);
-        assert_eq!(p[2][3], 0.6);
-        assert_eq!(p[0][1], 0.1);
+        let mut inside = [0.5, 0.5, -1.0, 2.0];
+        reflect_state(&mut inside, None, &[0.0, 0.0, 1.0, 1.0]);
+        assert_eq!(inside, [0.5, 0.5, -1.0, 2.0]);
     }
 
     #[test]

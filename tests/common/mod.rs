@@ -2,7 +2,11 @@
 #![allow(clippy::needless_range_loop)]
 #![allow(dead_code)]
 
-use activesense::Scores;
+use activesense::backend::Backend;
+use activesense::backend::gpu::Gpu;
+use activesense::model::{arm::camera_pose, camera::camera_frame};
+use activesense::{Problem, Scores};
+use std::sync::OnceLock;
 
 /// SPEC 3 tolerance on `ln E_all`, applied here to the f64 fast path, which
 /// must do far better than the f32 bound: `|Δ| ≤ tol · max(1, |ref|)`.
@@ -99,4 +103,55 @@ pub fn random_contact_problem(seed: u64, points: usize, edges: usize) -> actives
     let prior = activesense::fusion::ekf::PoseEstimate::new(pose, &cov).unwrap();
     let (sites, _) = activesense::fusion::sites::candidate_sites(&scenario, &model, &pose);
     activesense::fusion::sites::ContactProblem::new(prior.info, sites, &pose, &scenario).unwrap()
+}
+
+/// SPEC 3: `|Δ ln E_all| ≤ 1e-4 · max(1, |ref|)`.
+pub const GPU_TOL: f64 = 1e-4;
+
+pub fn gpu() -> Option<&'static Gpu> {
+    static GPU: OnceLock<Option<Gpu>> = OnceLock::new();
+    let g = GPU.get_or_init(|| match Gpu::new(true) {
+        Ok(g) => {
+            eprintln!("GPU tests run on: {}", g.describe());
+            Some(g)
+        }
+        Err(e) => {
+            if std::env::var("ACTIVESENSE_REQUIRE_GPU").as_deref() == Ok("1") {
+                panic!("ACTIVESENSE_REQUIRE_GPU=1 but no adapter is usable: {e}");
+            }
+            None
+        }
+    });
+    if g.is_none() {
+        eprintln!("SKIPPED: no GPU adapter (set ACTIVESENSE_REQUIRE_GPU=1 to make this a failure)");
+    }
+    g.as_ref()
+}
+
+/// Within `rel` of the f64 boundary of visibility (f32 may legitimately
+/// decide either way there).
+pub fn marginal(problem: &Problem, rel: f64) -> bool {
+    let s = problem.scenario();
+    for (j, sensor) in s.sensors.iter().enumerate() {
+        let cam = &sensor.camera;
+        for cand in &problem.sensor(j).candidates {
+            let pose = camera_pose(sensor, cand.joints);
+            for o in problem.objects() {
+                let (eta, xi) = camera_frame(&pose, o.position());
+                let h = -cam.focal_length * xi / eta;
+                if (eta - cam.min_depth).abs() < rel * eta.abs().max(1.0)
+                    || (eta > cam.min_depth && (h.abs() - cam.half_width).abs() < rel * cam.half_width)
+                {
+                    return true;
+                }
+            }
+        }
+    }
+    false
+}
+
+/// Whether an f32 search's choice `got` is within SPEC 3's tolerance of the
+/// f64 optimum `best`.
+pub fn within_gpu(got: f64, best: f64) -> bool {
+    got >= best - GPU_TOL * best.abs().max(1.0)
 }
