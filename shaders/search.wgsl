@@ -38,6 +38,18 @@ struct SearchParams {
 @group(0) @binding(6) var<storage, read> prefix: array<f32>;
 @group(0) @binding(7) var<storage, read_write> results: array<vec4<u32>>;
 @group(0) @binding(8) var<storage, read_write> acc: array<vec4<u32>>;
+// status[0] != 0: a loop of this pass ended early (see `loop_cut`).
+@group(0) @binding(9) var<storage, read_write> status: array<atomic<u32>>;
+
+// Some drivers end every loop of an invocation once it has taken a fixed
+// number of back-edges in all (Mesa's llvmpipe/lavapipe: 65 535, counted over
+// nested loops too), silently. The host sizes each invocation's run within
+// that budget (`LOOP_BUDGET` in src/backend/gpu.rs); a loop that still ends
+// before its own exit condition raises this flag, and the host turns it into
+// an error rather than return a score that lost some of its terms.
+fn loop_cut() {
+    atomicOr(&status[0], 1u);
+}
 
 // The shifted score of placement (slot, a_pos, b_pos): for the log form
 // ln E_all − shift + λ E_a, for the paper form (E_all + λ E_a)·e^−shift,
@@ -52,7 +64,8 @@ fn shifted_score(slot: u32, a_pos: u32, b_pos: u32) -> f32 {
     let base = (slot - S.slot_base) * S.stride;
     let wbase = base + n + 1u;
     var inv = 0.0;
-    for (var i = 0u; i < n; i = i + 1u) {
+    var i = 0u;
+    for (; i < n; i = i + 1u) {
         let wb = wtab[gb * n + i];
         // det(I + Σ_j w_j w_jᵀ), one rank-one term at a time (Cauchy–Binet).
         var d = prefix[base + i] + dot(wb, wb);
@@ -67,6 +80,9 @@ fn shifted_score(slot: u32, a_pos: u32, b_pos: u32) -> f32 {
             d = d + lemma_term(wb, wj) + lemma_term(wa, wj);
         }
         inv = inv + weight[i] / d;
+    }
+    if (i != n) {
+        loop_cut();
     }
     var ea = 0.0;
     if (S.with_assoc == 1u) {
@@ -83,6 +99,8 @@ fn shifted_score(slot: u32, a_pos: u32, b_pos: u32) -> f32 {
 
 // Each thread scores a contiguous run of `per_thread` placements, walking the
 // mixed-radix index (slot, a, b) incrementally: no integer division in the loop.
+// The run's loop trips (placements × (objects × outer sensors + …)) stay
+// within the driver's loop budget: the host chooses `per_thread` so.
 @compute @workgroup_size(256)
 fn search(@builtin(local_invocation_index) lid: u32, @builtin(workgroup_id) wid: vec3<u32>) {
     let group = wid.x + wid.y * S.row;
@@ -116,6 +134,9 @@ fn search(@builtin(local_invocation_index) lid: u32, @builtin(workgroup_id) wid:
                         slot = slot + 1u;
                     }
                 }
+            }
+            if (local != end) {
+                loop_cut();
             }
         }
     }

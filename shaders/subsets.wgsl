@@ -5,19 +5,27 @@
 // and the argmax reduced on the device: per workgroup by `subsets`, then
 // over the workgroups by `reduce_partials`.
 //
-// Invocation o of a dispatch (o = offset + global index) handles:
-//   k = 1: the site o;
+// Invocation g of a dispatch (g = offset + global index) handles outer item
+// o = g / blocks and the block q = g % blocks of last sites c ∈ [q·block,
+// (q+1)·block), so that its loop trips stay within the driver's loop budget
+// (`LOOP_BUDGET` in src/backend/gpu.rs; a loop that still ends early raises
+// `status`, and the host reports an error):
+//   k = 1: the site o (blocks = 1);
 //   k = 2: the pairs (o, c), c > o;
 //   k = 3: the pair (a, b) of colex rank o (o = b(b−1)/2 + a, a < b) and
-//          every triple (a, b, c), c > b.
+//          the triples (a, b, c), c > b.
 // A result is (score bits, a, b, c) with unused positions NONE; ties go to the
 // lexicographically smallest subset.
 
 struct SubsetParams {
     n: u32,       // free sites
     k: u32,       // subset size, 1..3
-    outer: u32,   // outer items in all (n, n, C(n, 2)); partial count for reduce_partials
-    offset: u32,  // first outer item of this dispatch
+    outer: u32,   // items in all (outer items · blocks); partial count for reduce_partials
+    offset: u32,  // first item of this dispatch
+    block: u32,   // last sites per invocation
+    blocks: u32,  // blocks per outer item
+    _pad0: u32,
+    _pad1: u32,
 }
 
 const SUB_WG: u32 = 64u;
@@ -28,6 +36,7 @@ const NONE: u32 = 0xffffffffu;
 @group(0) @binding(2) var<storage, read> site_info: array<f32>;
 @group(0) @binding(3) var<storage, read_write> partials: array<vec4<u32>>;
 @group(0) @binding(4) var<storage, read_write> result: array<vec4<u32>>;
+@group(0) @binding(5) var<storage, read_write> status: array<atomic<u32>>;
 
 var<workgroup> sub_red: array<vec4<u32>, SUB_WG>;
 
@@ -73,9 +82,11 @@ fn subsets(
 ) {
     let lid = lid3.x;
     let group = wg.x + wg.y * nwg.x;
-    let o = S.offset + group * SUB_WG + lid;
+    let item = S.offset + group * SUB_WG + lid;
+    let o = item / S.blocks;
+    let q = item % S.blocks;
     var best = vec4<u32>(bitcast<u32>(LOWEST), NONE, NONE, NONE);
-    if (o < S.outer) {
+    if (item < S.outer) {
         var m: array<f32, 21>;
         for (var e = 0u; e < 21u; e = e + 1u) {
             m[e] = base_info[e];
@@ -102,7 +113,9 @@ fn subsets(
                 start = b + 1u;
             }
             add_site(&m, a);
-            for (var c = start; c < S.n; c = c + 1u) {
+            let end = min(S.n, (q + 1u) * S.block);
+            var c = max(start, q * S.block);
+            for (; c < end; c = c + 1u) {
                 var t = m;
                 add_site(&t, c);
                 let v = chol_ln_det(&t, 6u);
@@ -113,6 +126,9 @@ fn subsets(
                 if (subset_better(cand, best)) {
                     best = cand;
                 }
+            }
+            if (c < end) {
+                atomicOr(&status[0], 1u);
             }
         }
     }

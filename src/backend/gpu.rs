@@ -59,6 +59,28 @@ pub const MAX_TOP_K: usize = 16;
 pub const DEVICE_TIMEOUT: Duration = Duration::from_secs(120);
 /// Default placements per search dispatch.
 pub const DEFAULT_CHUNK: u64 = 1 << 26;
+/// Loop back-edges one shader invocation may take in all, over every loop it
+/// runs, nested ones included. Mesa's llvmpipe (lavapipe) ends every loop of
+/// an invocation silently past 65 535 (gallivm's
+/// `LP_MAX_TGSI_LOOP_ITERATIONS`); a search thread scoring 1 638 placements
+/// of 12 objects there lost the later objects' terms of eq. 17 and returned a
+/// placement 22–72 % below the optimum. Every kernel's work per invocation
+/// is sized within this budget (less [`LOOP_MARGIN`] for the fixed loops of
+/// set-up and reduction), on every adapter: a hardware GPU runs short loops
+/// anyway. The kernels also flag any loop that still ends early, and the
+/// host reports that as an error.
+pub const LOOP_BUDGET: u64 = 65_535;
+/// Back-edges kept aside for an invocation's fixed loops (top-k set-up, the
+/// workgroup merge's k rounds of an 8-level tree, the matrix copies).
+const LOOP_MARGIN: u64 = 1_024;
+
+/// Loop back-edges of one placement in `search.wgsl`, counting each loop's
+/// exit test as a trip: the walk (1), the object loop (N + 1), each object's
+/// loop over the outer sensors (n_outer + 1), and a top-k insertion (k + 1).
+fn search_trips(n_objects: u64, n_outer: u64, top_k: u64) -> u64 {
+    1 + (n_objects + 1) + n_objects * (n_outer + 1) + (top_k + 1)
+}
+
 /// Workgroups of one search dispatch, at most (each thread loops over a run
 /// of placements): 1024 × 256 threads fill a datacentre GPU, while a
 /// software rasterizer runs fastest with few long-running workgroups
@@ -157,6 +179,13 @@ pub struct Gpu {
     limits: wgpu::Limits,
     pipelines: Pipelines,
     chunk: u64,
+    /// Loop back-edges per invocation ([`LOOP_BUDGET`]; smaller in tests).
+    loop_budget: u64,
+    /// The largest prefix table per dispatch: the device's storage binding
+    /// limit, or less in tests.
+    max_binding: u64,
+    /// Workgroups per search dispatch, when tests force it.
+    max_groups: Option<u32>,
     prepared: Mutex<Option<Arc<Prepared>>>,
     lost: Arc<AtomicBool>,
     uncaptured: Arc<Mutex<Option<String>>>,
@@ -255,9 +284,12 @@ impl Gpu {
             device,
             queue,
             adapter: AdapterReport::from_info(&info),
-            limits,
+            limits: limits.clone(),
             pipelines,
             chunk: DEFAULT_CHUNK,
+            loop_budget: LOOP_BUDGET,
+            max_binding: limits.max_storage_buffer_binding_size,
+            max_groups: None,
             prepared: Mutex::new(None),
             lost,
             uncaptured,
@@ -271,6 +303,29 @@ impl Gpu {
     /// (tests use small chunks to exercise the chunked path).
     pub fn with_chunk(mut self, chunk: u64) -> Gpu {
         self.chunk = chunk.clamp(1, DEFAULT_CHUNK);
+        self
+    }
+
+    /// The same backend with another loop budget per invocation (at least
+    /// [`LOOP_MARGIN`] + 1). Tests use a small one to force many short runs,
+    /// many workgroups and small chunks, and one above [`LOOP_BUDGET`] to
+    /// provoke a driver's loop limit and check that it is reported.
+    pub fn with_loop_budget(mut self, budget: u64) -> Gpu {
+        self.loop_budget = budget.max(LOOP_MARGIN + 1);
+        self
+    }
+
+    /// The same backend with a prefix table of at most `bytes` per search
+    /// dispatch (tests use it to force large tables past the binding limit).
+    pub fn with_max_binding(mut self, bytes: u64) -> Gpu {
+        self.max_binding = bytes.clamp(1 << 10, self.limits.max_storage_buffer_binding_size);
+        self
+    }
+
+    /// The same backend with at most `groups` workgroups per search dispatch
+    /// (tests use it to force long runs per thread).
+    pub fn with_max_groups(mut self, groups: u32) -> Gpu {
+        self.max_groups = Some(groups.clamp(1, MAX_SEARCH_GROUPS));
         self
     }
 
@@ -641,13 +696,36 @@ impl Backend for Gpu {
         let list_b = list(b_sensor);
         let list_a = a_sensor.map(list).unwrap_or_else(|| vec![0]);
         let inner = list_b.len() as u64 * a_sensor.map_or(1, |j| space.sensors[j].len() as u64);
-        // At most 2^16 prefix slots per chunk, so the prefix buffer stays small.
-        let chunk = self.chunk.min(inner << 16);
+        let outer_space = SearchSpace { sensors: space.sensors[..n_outer].to_vec() };
+        let stride = n + 1 + 2 * n_outer * n;
+        let max_groups = self.max_groups.unwrap_or(if self.adapter.software {
+            MAX_SEARCH_GROUPS_SOFTWARE
+        } else {
+            MAX_SEARCH_GROUPS
+        });
+        // A thread's run stays within the loop budget, so a chunk holds at
+        // most max_groups · 256 such runs.
+        let per_thread_max = (self.loop_budget - LOOP_MARGIN) / search_trips(n as u64, n_outer as u64, top_k as u64);
+        let per_thread_max = per_thread_max.min(u32::MAX as u64 / (256 * max_groups as u64));
+        if per_thread_max == 0 {
+            return Err(backend_error(format!(
+                "one placement of {n} objects and {m} sensors needs more shader loop trips than the budget of {}",
+                self.loop_budget
+            )));
+        }
+        // The chunk's prefix slots (at most chunk / inner + 2, as a chunk need
+        // not start on a slot) fit one storage binding, and at most 2^16.
+        let slots_cap = (self.max_binding / (stride as u64 * 4)).min((1 << 16) + 2);
+        if slots_cap < 3 {
+            return Err(backend_error(format!(
+                "a prefix slot of {stride} floats does not fit the device's storage binding of {} bytes",
+                self.max_binding
+            )));
+        }
+        let chunk = self.chunk.min(max_groups as u64 * 256 * per_thread_max).min(inner * (slots_cap - 2));
         if inner + chunk >= u32::MAX as u64 {
             return Err(backend_error(format!("{inner} placements per prefix exceed the device's 32-bit indexing")));
         }
-        let outer_space = SearchSpace { sensors: space.sensors[..n_outer].to_vec() };
-        let stride = n + 1 + 2 * n_outer * n;
         let max_slots = (chunk.div_ceil(inner) + 1).min(total / inner) as usize;
         let lambda = match cfg.form {
             ScoreForm::Log => cfg.lambda,
@@ -659,6 +737,7 @@ impl Backend for Gpu {
         let results = self.storage("results", &vec![0u8; MAX_SEARCH_GROUPS as usize * MAX_TOP_K * 16])?;
         let empty: Vec<u32> = (0..MAX_TOP_K).flat_map(|_| [f32::MIN.to_bits(), u32::MAX, u32::MAX, 0]).collect();
         let acc = self.storage("acc", bytemuck_words(&empty))?;
+        let status = self.storage("status", &[0u8; 16])?;
         let params = self.uniform("search params", &[0u32; 20])?;
         let weight = &p.weight;
         let search_bind = self.bind(
@@ -672,6 +751,7 @@ impl Backend for Gpu {
                 (5, weight),
                 (6, &prefix_buf),
                 (7, &results),
+                (9, &status),
             ],
         );
         let merge_bind = self.bind(&self.pipelines.merge, &[(0, &params), (7, &results), (8, &acc)]);
@@ -717,8 +797,8 @@ impl Backend for Gpu {
             if slot_end >= u32::MAX as u64 || c >= u32::MAX as u64 {
                 return Err(backend_error("search space too large for 32-bit chunk indexing"));
             }
-            let max_groups = if self.adapter.software { MAX_SEARCH_GROUPS_SOFTWARE } else { MAX_SEARCH_GROUPS };
             let per_thread = count.div_ceil(max_groups as u64 * 256).max(1);
+            debug_assert!(per_thread <= per_thread_max);
             let groups = count.div_ceil(256 * per_thread) as u32;
             let grid = self.dispatch_grid(groups);
             let words: [u32; 20] = [
@@ -760,6 +840,14 @@ impl Backend for Gpu {
         if let Some(idx) = last {
             self.wait(idx)?;
         }
+        let cut = self.read(&status, 4)?;
+        if cut != [0, 0, 0, 0] {
+            return Err(backend_error(format!(
+                "{} ended a search loop early (a driver limit on loop iterations per invocation); \
+                 the result would have been wrong, so none is returned: use --backend cpu",
+                self.adapter.name
+            )));
+        }
         let bytes = self.read(&acc, top_k as u64 * 16)?;
         let mut ranked = Vec::with_capacity(top_k);
         for e in bytes.chunks_exact(16) {
@@ -780,8 +868,11 @@ impl Backend for Gpu {
     }
 }
 
-/// Outer items (sites, first sites or pairs) per subset dispatch.
+/// Items (outer sites or pairs × blocks of last sites) per subset dispatch.
 const SUBSET_CHUNK: u32 = 1 << 16;
+/// Loop trips per last site in `subsets.wgsl`, rounded up: the site loop (1),
+/// adding the site (22), and `chol_ln_det` of order 6 (7 + 27 + 56).
+const SUBSET_TRIPS: u64 = 128;
 
 impl crate::fusion::select::SubsetScorer for Gpu {
     fn name(&self) -> &'static str {
@@ -829,10 +920,23 @@ impl crate::fusion::select::SubsetScorer for Gpu {
         let base_buf = self.storage("base info", bytemuck_f32(&pack(&j)))?;
         let sites: Vec<f32> = free.iter().flat_map(|&s| pack(&problem.site_information(s))).collect();
         let site_buf = self.storage("site info", bytemuck_f32(&sites))?;
-        let outer = match k {
-            1 | 2 => n as u32,
-            _ => (n * (n - 1) / 2) as u32,
+        let outer_items = match k {
+            1 | 2 => n as u64,
+            _ => (n * (n - 1) / 2) as u64,
         };
+        // Each invocation scores at most `block` last sites (a 6×6 Cholesky
+        // and a site addition each, SUBSET_TRIPS loop trips), within the loop budget.
+        let block = if k == 1 { 1 } else { ((self.loop_budget - LOOP_MARGIN) / SUBSET_TRIPS).clamp(1, n as u64) };
+        let blocks = if k == 1 { 1 } else { (n as u64).div_ceil(block) };
+        let items = outer_items * blocks;
+        if items >= u32::MAX as u64 {
+            return Err(backend_error(format!(
+                "{} subsets of {k} of {n} sites exceed the device's 32-bit indexing; use cpu",
+                binomial(n, k)
+            )));
+        }
+        let outer = items as u32;
+        let status = self.storage("status", &[0u8; 16])?;
         let mut best: Option<[u32; 4]> = None;
         let better = |x: &[u32; 4], y: &[u32; 4]| {
             let (sx, sy) = (f32::from_bits(x[0]), f32::from_bits(y[0]));
@@ -842,11 +946,13 @@ impl crate::fusion::select::SubsetScorer for Gpu {
         while offset < outer {
             let items = (outer - offset).min(SUBSET_CHUNK);
             let groups = items.div_ceil(64);
-            let params = self.uniform("subset params", &[n as u32, k as u32, offset + items, offset])?;
+            let words = [n as u32, k as u32, offset + items, offset, block as u32, blocks as u32, 0, 0];
+            let params = self.uniform("subset params", &words)?;
             let partials = self.storage("partials", &vec![0u8; groups as usize * 16])?;
             let result = self.storage("result", &[0u8; 16])?;
-            let reduce_params = self.uniform("reduce params", &[n as u32, k as u32, groups, 0])?;
-            let bind = self.bind(pipeline, &[(0, &params), (1, &base_buf), (2, &site_buf), (3, &partials)]);
+            let reduce_params = self.uniform("reduce params", &[n as u32, k as u32, groups, 0, 1, 1, 0, 0])?;
+            let bind =
+                self.bind(pipeline, &[(0, &params), (1, &base_buf), (2, &site_buf), (3, &partials), (5, &status)]);
             let bind_reduce = self.bind(reduce, &[(0, &reduce_params), (3, &partials), (4, &result)]);
             let mut enc =
                 self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("subsets") });
@@ -860,6 +966,13 @@ impl crate::fusion::select::SubsetScorer for Gpu {
                 best = Some(r);
             }
             offset += items;
+        }
+        if self.read(&status, 4)? != [0, 0, 0, 0] {
+            return Err(backend_error(format!(
+                "{} ended a subset loop early (a driver limit on loop iterations per invocation); \
+                 the result would have been wrong, so none is returned: use --backend cpu",
+                self.adapter.name
+            )));
         }
         let r = best.expect("at least one dispatch");
         if f32::from_bits(r[0]) == f32::MIN || r[1] == u32::MAX {
