@@ -15,6 +15,17 @@ use crate::score::{association_variance, inverse_min_distance};
 /// inside the f64 range (e^700 ≈ 10^304).
 pub const MAX_PAPER_LN_E_ALL: f64 = 700.0;
 
+/// The representable range of a scenario: the whitened information
+/// `|w|² = σ⁻² ∂h/∂o P_pp ∂h/∂oᵀ` (eq. 22 in the prior's own units: how many
+/// times more precisely, squared, one camera locates an object than its prior
+/// does) is at most this for every object and candidate. Inside it every
+/// backend factors `I + W` with room to spare (f64 rounds its pivots at
+/// `ε · |w|² ≈ 2·10⁻⁴` of 1 at the edge, and f32's Cauchy–Binet form has no
+/// cancellation at all); beyond it a determinant of eq. 17 overflows or loses
+/// every digit, so such input is rejected up front with the object and sensor
+/// named.
+pub const MAX_WHITENED_INFORMATION: f64 = 1e12;
+
 /// The stage-1 entry of one (sensor, candidate, object).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct ObjectEntry {
@@ -136,6 +147,23 @@ impl Problem {
                 SensorTable { candidates, entries, inv_d, white_soa }
             })
             .collect::<Vec<_>>();
+        for (j, table) in sensors.iter().enumerate() {
+            for (c, entries) in table.entries.chunks(n.max(1)).enumerate() {
+                for (i, e) in entries.iter().enumerate() {
+                    let w2 = e.white[0] + e.white[2];
+                    if !(w2 <= MAX_WHITENED_INFORMATION) {
+                        return Err(Error::invalid(
+                            format!("objects[{i}].covariance"),
+                            format!(
+                                "with sensors[{j}].camera at candidate {c}, the camera's information is {w2:.3e} \
+                                 times the prior's (its whitened |w|²), beyond the representable {MAX_WHITENED_INFORMATION:.0e}: \
+                                 the prior is too wide or the camera noise too small for these units"
+                            ),
+                        ));
+                    }
+                }
+            }
+        }
         let ln_gain_bounds = (0..n).map(|i| ln_gain_bound(&sensors, n, i)).collect();
         let id = NEXT_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let problem = Problem { scenario: scenario.clone(), objects, sensors, ln_gain_bounds, id };

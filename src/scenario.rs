@@ -149,6 +149,24 @@ impl Default for ScoreConfig {
     }
 }
 
+/// Parses one JSON document of a scenario or model file: errors carry the
+/// field path (under `prefix`, when the document sits inside another), and
+/// anything after the document (a second document, stray text) is an error
+/// too, rather than silently ignored.
+pub(crate) fn parse_json<T: serde::de::DeserializeOwned>(text: &str, prefix: &str) -> Result<T> {
+    let de = &mut serde_json::Deserializer::from_str(text);
+    let value = serde_path_to_error::deserialize(&mut *de).map_err(|e| {
+        let path = e.path().to_string();
+        let field = if prefix.is_empty() { path } else { format!("{prefix}.{path}") };
+        Error::Parse { field, message: e.into_inner().to_string() }
+    })?;
+    de.end().map_err(|e| Error::Parse {
+        field: if prefix.is_empty() { "(document)".into() } else { prefix.to_string() },
+        message: format!("content after the end of the JSON document ({e})"),
+    })?;
+    Ok(value)
+}
+
 impl Scenario {
     /// Parses and validates a scenario from JSON text.
     ///
@@ -162,11 +180,7 @@ impl Scenario {
     /// assert_eq!(err.to_string(), "dt: must be positive, got -1");
     /// ```
     pub fn from_json(text: &str) -> Result<Scenario> {
-        let de = &mut serde_json::Deserializer::from_str(text);
-        let scenario: Scenario = serde_path_to_error::deserialize(de).map_err(|e| {
-            let path = e.path().to_string();
-            Error::Parse { field: path, message: e.into_inner().to_string() }
-        })?;
+        let scenario: Scenario = parse_json(text, "")?;
         scenario.validate()?;
         Ok(scenario)
     }

@@ -190,3 +190,80 @@ fn search_space_too_large_is_an_error() {
     // Greedy is linear in M and fine.
     assert_eq!(engine.plan(activesense::Search::Greedy).unwrap().evaluated, 7 * 729);
 }
+
+/// Anything after the JSON document (a second document, stray text) is an
+/// error, in scenario and model files alike; whitespace is not.
+#[test]
+fn content_after_the_document_is_an_error() {
+    let text = std::fs::read_to_string("scenarios/paper_tracking.json").unwrap();
+    for tail in ["\n{}", " x", "\n{\"version\": 1}"] {
+        let e = Scenario::from_json(&format!("{text}{tail}")).unwrap_err().to_string();
+        assert!(e.starts_with("(document): content after the end of the JSON document"), "{tail:?}: {e}");
+    }
+    assert!(Scenario::from_json(&format!("{text}\n\n  ")).is_ok());
+    let model = std::fs::read_to_string("scenarios/models/box.json").unwrap();
+    let e = activesense::fusion::scenario::ObjectModel::from_json(&format!("{model}[]")).unwrap_err().to_string();
+    assert!(e.contains("content after the end of the JSON document"), "{e}");
+}
+
+/// A prior so wide (or a camera so precise) that one camera's information is
+/// more than 10¹² times the prior's is outside the representable range: an
+/// error naming the object and the sensor, before any search, never a panic
+/// or a NaN (diagonals of 10¹⁶⁰ used to panic in greedy and exhaustive search).
+#[test]
+fn priors_beyond_the_representable_range_are_rejected_before_any_search() {
+    for diag in [1e12, 1e100, 1e160, 1e300] {
+        let mut v = paper();
+        for o in v["objects"].as_array_mut().unwrap() {
+            for k in 0..4 {
+                o["covariance"][k][k] = json!(diag);
+            }
+        }
+        let s = Scenario::from_json(&v.to_string()).unwrap();
+        let e = Problem::new(&s).map(|_| ()).unwrap_err().to_string();
+        assert!(
+            e.starts_with("objects[") && e.contains(".covariance: with sensors[") && e.contains("representable"),
+            "{diag}: {e}"
+        );
+        for backend in [BackendChoice::Cpu, BackendChoice::Reference] {
+            assert!(Engine::new(&s, backend).is_err(), "{diag}: {backend:?} accepted it");
+        }
+    }
+}
+
+/// Just inside the range (the widest prior the range admits, with
+/// |w|² between 10¹¹ and 10¹²), every backend answers with finite scores,
+/// and the reference, which factors I + Lᵀ A L rather than the posterior
+/// information itself, agrees with the fast path.
+#[test]
+fn every_backend_answers_at_the_edge_of_the_range() {
+    let s = Scenario::load("scenarios/paper_tracking.json").unwrap();
+    let max_w2 = |s: &Scenario| {
+        let p = Problem::new(s).unwrap();
+        (0..p.n_sensors())
+            .flat_map(|j| p.sensor(j).entries.iter().map(|e| e.white[0] + e.white[2]).collect::<Vec<_>>())
+            .fold(0.0f64, f64::max)
+    };
+    let scale = 0.5e12 / max_w2(&s);
+    let mut wide = s.clone();
+    for o in &mut wide.objects {
+        o.covariance = o.covariance.map(|row| row.map(|x| x * scale));
+    }
+    let w2 = max_w2(&wide);
+    assert!((1e11..=1e12).contains(&w2), "{w2}");
+    let p = Problem::new(&wide).unwrap();
+    let want = activesense::search::exhaustive(&Reference, &p, 1, &NoProgress).unwrap();
+    let got = activesense::search::exhaustive(&Cpu::default(), &p, 1, &NoProgress).unwrap();
+    let (w, g) = (want.ranked[0].scores, Reference::score(&p, &got.ranked[0].placement).unwrap());
+    assert!(w.score.is_finite() && g.score.is_finite());
+    assert!(
+        (w.ln_e_all - got.ranked[0].scores.ln_e_all).abs() <= 1e-6 * w.ln_e_all.abs().max(1.0)
+            || g.score >= w.score - 1e-6 * w.score.abs()
+    );
+    assert!(
+        g.score >= w.score - 1e-6 * w.score.abs().max(1.0),
+        "cpu chose {} < reference optimum {}",
+        g.score,
+        w.score
+    );
+}

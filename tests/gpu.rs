@@ -422,7 +422,6 @@ fn lopsided(rng: &mut ChaCha8Rng, sensors: usize, objects: usize, min_total: f64
 #[test]
 fn exhaustive_agrees_with_cpu_on_lopsided_shapes_and_forced_limits() {
     let Some(g) = gpu() else { return };
-    use activesense::backend::gpu::LOOP_BUDGET;
     let seed = common::fresh_seed("exhaustive_agrees_with_cpu_on_lopsided_shapes_and_forced_limits");
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let cpu = activesense::backend::cpu::Cpu::default();
@@ -471,7 +470,6 @@ fn exhaustive_agrees_with_cpu_on_lopsided_shapes_and_forced_limits() {
             }
         }
     }
-    assert!(LOOP_BUDGET >= 65_535);
 }
 
 /// The loop-cut detector: runs longer than the driver allows (a budget far

@@ -12,32 +12,34 @@ use crate::model::arm::camera_pose;
 use crate::model::camera::observe;
 use crate::problem::Problem;
 use crate::score::{Scores, association_variance, inverse_min_distance, scores};
-use faer::linalg::solvers::DenseSolveCore;
 use faer::{Mat, Side};
 
 /// The f64 faer reference backend.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Reference;
 
-/// Per-problem quantities computed once per call: `P_i(t+1|t)` and its inverse.
+/// Per-problem quantities computed once per call: `P_i(t+1|t)`, its
+/// Cholesky factor `L_i` and `ln det P_i⁻¹`.
 struct Priors {
     cov: Vec<Mat<f64>>,
-    info: Vec<Mat<f64>>,
+    chol: Vec<Mat<f64>>,
+    ln_det_info: Vec<f64>,
 }
 
 impl Priors {
     fn new(problem: &Problem) -> Result<Priors> {
         let cov: Vec<Mat<f64>> = problem.objects().iter().map(|o| Mat::from_fn(4, 4, |r, c| o.cov[r][c])).collect();
-        let info = cov
+        let chol = cov
             .iter()
             .enumerate()
             .map(|(i, p)| {
-                p.llt(Side::Lower).map(|l| l.inverse()).map_err(|_| {
+                p.llt(Side::Lower).map(|l| l.L().to_owned()).map_err(|_| {
                     Error::invalid(format!("objects[{i}].covariance"), "predicted covariance is not positive definite")
                 })
             })
             .collect::<Result<Vec<_>>>()?;
-        Ok(Priors { cov, info })
+        let ln_det_info = chol.iter().map(|l| -(0..4).map(|k| 2.0 * l[(k, k)].ln()).sum::<f64>()).collect();
+        Ok(Priors { cov, chol, ln_det_info })
     }
 }
 
@@ -53,7 +55,8 @@ impl Reference {
         let scenario = problem.scenario();
         let cfg = &scenario.score;
         let n = problem.n_objects();
-        let mut info: Vec<Mat<f64>> = priors.info.clone();
+        // The camera information Σ_j A_ij of eq. 23, per object.
+        let mut info: Vec<Mat<f64>> = vec![Mat::zeros(4, 4); n];
         let mut inv_d = Vec::with_capacity(placement.len());
         let mut seen = Vec::with_capacity(n);
         for (j, &c) in placement.iter().enumerate() {
@@ -72,10 +75,18 @@ impl Reference {
             }
             inv_d.push(inverse_min_distance(&seen, cfg.d_floor));
         }
+        // ln det J = ln det (P⁻¹ + A) = ln det P⁻¹ + ln det (I + Lᵀ A L) with
+        // P = L Lᵀ: the same determinant, factored in the prior's own units,
+        // where I + Lᵀ A L ⪰ I stays well conditioned however confident the
+        // prior is (J itself can have a condition number past 1/ε).
         let ln_det_j = info
             .iter()
-            .map(|m| {
-                ln_det(m)
+            .enumerate()
+            .map(|(i, a)| {
+                let l = &priors.chol[i];
+                let whitened = Mat::<f64>::identity(4, 4) + l.transpose() * a * l;
+                ln_det(&whitened)
+                    .map(|g| priors.ln_det_info[i] + g)
                     .ok_or_else(|| Error::Numerical(format!("posterior information of {placement:?} does not factor")))
             })
             .collect::<Result<Vec<f64>>>()?;

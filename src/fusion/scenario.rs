@@ -141,14 +141,7 @@ pub struct TactileScenario {
     pub sites: Sites,
 }
 
-fn parse<T: serde::de::DeserializeOwned>(text: &str, prefix: &str) -> Result<T> {
-    let de = &mut serde_json::Deserializer::from_str(text);
-    serde_path_to_error::deserialize(de).map_err(|e| {
-        let path = e.path().to_string();
-        let field = if prefix.is_empty() { path } else { format!("{prefix}.{path}") };
-        Error::Parse { field, message: e.into_inner().to_string() }
-    })
-}
+use crate::scenario::parse_json as parse;
 
 impl ObjectModel {
     /// Parses and validates a model file's text.
