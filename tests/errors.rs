@@ -256,10 +256,9 @@ fn every_backend_answers_at_the_edge_of_the_range() {
     let got = activesense::search::exhaustive(&Cpu::default(), &p, 1, &NoProgress).unwrap();
     let (w, g) = (want.ranked[0].scores, Reference::score(&p, &got.ranked[0].placement).unwrap());
     assert!(w.score.is_finite() && g.score.is_finite());
-    assert!(
-        (w.ln_e_all - got.ranked[0].scores.ln_e_all).abs() <= 1e-6 * w.ln_e_all.abs().max(1.0)
-            || g.score >= w.score - 1e-6 * w.score.abs()
-    );
+    // The same placement, scored by both: the fast path against the reference.
+    let fast = got.ranked[0].scores.ln_e_all;
+    assert!((fast - g.ln_e_all).abs() <= 1e-6 * g.ln_e_all.abs().max(1.0), "cpu {fast} vs reference {}", g.ln_e_all);
     assert!(
         g.score >= w.score - 1e-6 * w.score.abs().max(1.0),
         "cpu chose {} < reference optimum {}",
