@@ -26,6 +26,43 @@ pub const MAX_PAPER_LN_E_ALL: f64 = 700.0;
 /// named.
 pub const MAX_WHITENED_INFORMATION: f64 = 1e12;
 
+/// The most memory the candidate tables of one problem may take (4 GiB): a
+/// small file (100 objects, `max_pitches` 80) would otherwise ask for tens
+/// of GB before any search starts.
+pub const MAX_TABLE_BYTES: u64 = 4 << 30;
+
+/// Bytes of the candidate tables of `objects` objects and sensors with
+/// `candidates` candidates each (upper bounds before joint limits): per
+/// (candidate, object) an [`ObjectEntry`] and its three structure-of-arrays
+/// copies, per candidate its joints and `1/D_j`. Saturates instead of
+/// overflowing.
+pub fn table_bytes(objects: u64, candidates: &[u64]) -> u64 {
+    let per_pair = (std::mem::size_of::<ObjectEntry>() + 3 * 8) as u64;
+    let per_candidate = (std::mem::size_of::<Candidate>() + 8) as u64;
+    candidates.iter().fold(0u64, |acc, &c| {
+        acc.saturating_add(c.saturating_mul(objects.saturating_mul(per_pair).saturating_add(per_candidate)))
+    })
+}
+
+/// Refuses a problem whose candidate tables would exceed [`MAX_TABLE_BYTES`].
+pub fn check_table_bytes(objects: u64, candidates: &[u64]) -> Result<()> {
+    let bytes = table_bytes(objects, candidates);
+    if bytes > MAX_TABLE_BYTES {
+        return Err(Error::invalid(
+            "candidates.max_pitches",
+            format!(
+                "{objects} objects and {} sensors with up to {} candidates each need {:.1} GiB of candidate tables, \
+                 more than the {} GiB allowed: lower max_pitches, add joint_limits or track fewer objects",
+                candidates.len(),
+                candidates.iter().max().unwrap_or(&0),
+                bytes as f64 / (1u64 << 30) as f64,
+                MAX_TABLE_BYTES >> 30
+            ),
+        ));
+    }
+    Ok(())
+}
+
 /// The stage-1 entry of one (sensor, candidate, object).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct ObjectEntry {
@@ -78,6 +115,8 @@ impl Problem {
     /// ```
     pub fn new(scenario: &Scenario) -> Result<Problem> {
         scenario.validate()?;
+        let per_sensor = (2 * scenario.candidates.max_pitches as u64 + 1).pow(3);
+        check_table_bytes(scenario.objects.len() as u64, &vec![per_sensor; scenario.sensors.len()])?;
         let objects = scenario
             .objects
             .iter()

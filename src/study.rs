@@ -162,13 +162,20 @@ pub fn greedy_gap(settings: &GapSettings, backend: &dyn Backend, tick: &dyn Fn(u
     if settings.sensors == 0 || settings.objects == 0 {
         return Err(Error::invalid(if settings.sensors == 0 { "sensors" } else { "objects" }, "must be at least 1"));
     }
+    // Before generating anything: the tables each scenario would need.
+    let per_sensor = (2 * settings.max_pitches as u64 + 1).pow(3);
+    crate::problem::check_table_bytes(settings.objects as u64, &vec![per_sensor; settings.sensors.min(1 << 16)])
+        .map_err(|e| match e {
+            Error::Invalid { message, .. } => Error::invalid("objects", message),
+            e => e,
+        })?;
     let spec = RandomSpec {
         sensors: settings.sensors,
         objects: settings.objects,
         max_pitches: settings.max_pitches,
         form: ScoreForm::Paper,
     };
-    let mut rows = Vec::with_capacity(settings.scenarios);
+    let mut rows = Vec::with_capacity(settings.scenarios.min(1 << 12));
     let mut skipped = 0;
     let mut k = 0u64;
     while rows.len() < settings.scenarios {

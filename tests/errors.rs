@@ -266,3 +266,37 @@ fn every_backend_answers_at_the_edge_of_the_range() {
         w.score
     );
 }
+
+/// Small inputs cannot ask for unbounded memory: the candidate tables, a
+/// study's scenarios and a tactile scenario's surface samples are sized
+/// before anything is allocated, and refused with the field and the size.
+#[test]
+fn small_files_cannot_ask_for_unbounded_memory() {
+    // 100 objects and max_pitches 80 (a 51 KB file) asked for 26.7 GB.
+    let mut v = paper();
+    let objects = v["objects"].as_array().unwrap().clone();
+    v["objects"] = json!((0..50).flat_map(|_| objects.clone()).collect::<Vec<_>>());
+    v["candidates"]["max_pitches"] = json!(80);
+    let s = Scenario::from_json(&v.to_string()).unwrap();
+    let e = Problem::new(&s).map(|_| ()).unwrap_err().to_string();
+    assert!(e.starts_with("candidates.max_pitches: 100 objects") && e.contains("GiB of candidate tables"), "{e}");
+
+    let settings = activesense::study::GapSettings {
+        scenarios: 2,
+        sensors: 2,
+        objects: 1_000_000_000,
+        max_pitches: 4,
+        seed: 1,
+        exhaustive: false,
+    };
+    let e = activesense::study::greedy_gap(&settings, &Cpu::default(), &|_| ()).map(|_| ()).unwrap_err().to_string();
+    assert!(e.starts_with("objects: 1000000000 objects") && e.contains("GiB"), "{e}");
+
+    let (tactile, model) = activesense::fusion::scenario::TactileScenario::load("scenarios/tactile_box.json").unwrap();
+    for samples in [usize::MAX, 1_000_000_000] {
+        let mut t = tactile.clone();
+        t.sites.surface_samples = samples;
+        let e = t.validate(&model).unwrap_err().to_string();
+        assert!(e.starts_with("sites.surface_samples") && e.contains("more than the 1000000 supported"), "{e}");
+    }
+}

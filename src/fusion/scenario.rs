@@ -141,6 +141,10 @@ pub struct TactileScenario {
     pub sites: Sites,
 }
 
+/// The most surface samples a tactile scenario may ask for (10⁶ sites take
+/// about 0.5 GB; the shipped dense box has 10⁴).
+pub const MAX_SURFACE_SAMPLES: usize = 1_000_000;
+
 use crate::scenario::parse_json as parse;
 
 impl ObjectModel {
@@ -246,6 +250,16 @@ impl TactileScenario {
         let c = self.sites.edge_min_cos;
         if !(c.is_finite() && c > 0.0 && c <= 1.0) {
             return Err(Error::invalid("sites.edge_min_cos", format!("must be in (0, 1], got {c}")));
+        }
+        if self.sites.surface_samples > MAX_SURFACE_SAMPLES {
+            return Err(Error::invalid(
+                "sites.surface_samples",
+                format!(
+                    "{} samples are more than the {MAX_SURFACE_SAMPLES} supported (each site holds a 6×6 information, \
+                     about 0.5 KiB with its Jacobian)",
+                    self.sites.surface_samples
+                ),
+            ));
         }
         if self.sites.surface_samples > 0 && model.faces.is_empty() {
             return Err(Error::invalid("sites.surface_samples", "the model has no faces to sample"));
