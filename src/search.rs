@@ -308,7 +308,7 @@ pub fn exact(problem: &Problem, top_k: usize, incumbent: f64, progress: &dyn Pro
         stats.bounded += w.stats.bounded;
         stats.pruned += w.stats.pruned;
     }
-    if top.items().is_empty() {
+    if top.is_empty() {
         // Unreachable with an incumbent that some placement reaches; kept
         // as an error rather than a panic should a caller pass a bad one.
         return Err(crate::Error::SearchSpace(format!(
@@ -321,7 +321,7 @@ pub fn exact(problem: &Problem, top_k: usize, incumbent: f64, progress: &dyn Pro
 /// The score a subtree must be able to reach to be worth visiting.
 #[inline]
 fn threshold(top: &TopK, top_k: usize, shared: &SharedMax) -> f64 {
-    let own = if top.items().len() < top_k { f64::NEG_INFINITY } else { top.threshold() };
+    let own = if top.len() < top_k { f64::NEG_INFINITY } else { top.threshold() };
     if top_k == 1 { own.max(shared.get()) } else { own }
 }
 
@@ -348,7 +348,7 @@ fn walk(
         w.stats.evaluated += below[m - 1];
         progress.advance(below[m - 1]);
         if top_k == 1
-            && let Some(&(s, _)) = w.top.items().first()
+            && let Some((s, _)) = w.top.best()
         {
             shared.raise(s);
         }

@@ -443,7 +443,7 @@ fn offer_inner<K: InnerKernel>(
     scratch: &mut Vec<f64>,
 ) {
     let proxy = kernel.fill(outer, buf, scratch);
-    let need = if top.items().len() < top_k { floor } else { top.threshold().max(floor) };
+    let need = if top.len() < top_k { floor } else { top.threshold().max(floor) };
     let thr = if need == f64::NEG_INFINITY { f64::NEG_INFINITY } else { proxy.threshold(need) };
     for (k, &v) in buf.iter().enumerate() {
         if v >= thr {
@@ -539,7 +539,7 @@ fn single_free_inner(space: &SearchSpace) -> Option<usize> {
 
 /// Decodes and rescores the keys of `top`.
 fn ranked(space: &SearchSpace, top: &TopK, score: impl Fn(&[u32]) -> Scores) -> Vec<Ranked> {
-    top.items()
+    top.sorted()
         .iter()
         .map(|&(_, key)| {
             let placement = space.decode(key);

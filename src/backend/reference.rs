@@ -136,7 +136,7 @@ impl Backend for Reference {
         }
         progress.advance(total % step);
         let ranked = top
-            .items()
+            .sorted()
             .iter()
             .map(|&(_, key)| {
                 let placement = space.decode(key);
