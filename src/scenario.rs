@@ -197,6 +197,43 @@ impl Scenario {
         serde_json::to_string_pretty(self).expect("a scenario always serialises")
     }
 
+    /// SPEC 1.1 mirrors a position at most once per axis and step, which
+    /// brings it back inside only from within one box width of the walls. So
+    /// a state's position, and where one step of its velocity takes it, must
+    /// lie within one box width outside the walls (an object 50 outside a
+    /// unit box would jump 50 → −48 → 48 and never return).
+    fn within_reach(&self, field: &str, state: &[f64; 4]) -> Result<()> {
+        for axis in 0..2 {
+            let (lo, hi) = (self.walls[axis], self.walls[axis + 2]);
+            let width = hi - lo;
+            let name = ["x", "y"][axis];
+            let outside = |v: f64| v < lo - width || v > hi + width;
+            if outside(state[axis]) {
+                return Err(Error::invalid(
+                    field,
+                    format!(
+                        "{name} = {} lies more than one box width ({width}) outside the walls [{lo}, {hi}]; \
+                         one reflection per step cannot bring it back",
+                        state[axis]
+                    ),
+                ));
+            }
+            let next = state[axis] + self.dt * state[axis + 2];
+            if outside(next) {
+                return Err(Error::invalid(
+                    field,
+                    format!(
+                        "the velocity v{name} = {} carries {name} to {next} in one step (dt = {}), more than one box \
+                         width ({width}) outside the walls [{lo}, {hi}]",
+                        state[axis + 2],
+                        self.dt
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+
     /// Checks every value against its domain (SPEC 1.6).
     pub fn validate(&self) -> Result<()> {
         if self.version != 1 {
@@ -215,9 +252,11 @@ impl Scenario {
         }
         for (i, o) in self.objects.iter().enumerate() {
             finite_all(&format!("objects[{i}].mean"), &o.mean)?;
+            self.within_reach(&format!("objects[{i}].mean"), &o.mean)?;
             covariance(&format!("objects[{i}].covariance"), &o.covariance)?;
             if let Some(t) = &o.truth {
                 finite_all(&format!("objects[{i}].truth"), t)?;
+                self.within_reach(&format!("objects[{i}].truth"), t)?;
             }
         }
         if self.sensors.is_empty() {

@@ -300,3 +300,41 @@ fn small_files_cannot_ask_for_unbounded_memory() {
         assert!(e.starts_with("sites.surface_samples") && e.contains("more than the 1000000 supported"), "{e}");
     }
 }
+
+/// An object more than one box width outside the walls, or carried there by
+/// one step of its velocity, cannot be brought back by SPEC 1.1's single
+/// mirror per step: an error naming the object, for its mean and its truth.
+#[test]
+fn objects_out_of_reach_of_the_walls_are_rejected() {
+    let e = rejected(|v| v["objects"][0]["mean"][0] = json!(50.0));
+    assert!(e.starts_with("objects[0].mean: x = 50 lies more than one box width"), "{e}");
+    let e = rejected(|v| v["objects"][1]["truth"][1] = json!(-1.5));
+    assert!(e.starts_with("objects[1].truth: y = -1.5 lies more than one box width"), "{e}");
+    let e = rejected(|v| v["objects"][0]["mean"][2] = json!(100.0));
+    assert!(e.starts_with("objects[0].mean: the velocity vx = 100 carries x"), "{e}");
+    let e = rejected(|v| v["objects"][0]["mean"][0] = json!(1e300));
+    assert!(e.starts_with("objects[0].mean: x = "), "{e}");
+    // Just outside (within one width) is fine: the mirror brings it back.
+    let mut v = paper();
+    v["objects"][0]["mean"][0] = json!(1.9);
+    v["objects"][0]["mean"][2] = json!(-1.0);
+    assert!(Scenario::from_json(&v.to_string()).is_ok());
+}
+
+/// A tactile truth or model vertex of 10²⁰⁰–10³⁰⁸ made NaN site information
+/// and then a panic in contact selection; now it is outside the
+/// representable range (±10⁶) and named.
+#[test]
+fn tactile_coordinates_beyond_the_range_are_rejected() {
+    let (tactile, model) = activesense::fusion::scenario::TactileScenario::load("scenarios/tactile_box.json").unwrap();
+    for x in [1e7, 1e200, 1e308] {
+        let mut t = tactile.clone();
+        t.truth[0] = x;
+        let e = t.validate(&model).unwrap_err().to_string();
+        assert!(e.starts_with("truth:") && e.contains("representable range"), "{e}");
+        let mut m = model.clone();
+        m.vertices[3][2] = -x;
+        let e = m.validate("model").unwrap_err().to_string();
+        assert!(e.starts_with("model.vertices[3]:") && e.contains("representable range"), "{e}");
+    }
+}

@@ -141,6 +141,23 @@ pub struct TactileScenario {
     pub sites: Sites,
 }
 
+/// The representable range of a tactile scenario's positions (model
+/// vertices, the pose's translation): |x| ≤ 10⁶ model units. Every
+/// measurement model squares and multiplies coordinates (eq. 38–47), so
+/// beyond about 10¹⁵⁰ the site information overflows to NaN; 10⁶ (a
+/// kilometre in metres) keeps every product far inside f64 and f32 alike.
+pub const MAX_COORDINATE: f64 = 1e6;
+/// The representable range of a pose's angles, |φ| ≤ 10³ rad (beyond that,
+/// f64 `sin`/`cos` lose their digits to argument reduction).
+pub const MAX_ANGLE: f64 = 1e3;
+
+fn within_range(field: &str, v: &[f64], max: f64) -> Result<()> {
+    match v.iter().find(|x| x.abs() > max) {
+        Some(x) => Err(Error::invalid(field, format!("{x:e} is outside the representable range ±{max:e}"))),
+        None => Ok(()),
+    }
+}
+
 /// The most surface samples a tactile scenario may ask for (10⁶ sites take
 /// about 0.5 GB; the shipped dense box has 10⁴).
 pub const MAX_SURFACE_SAMPLES: usize = 1_000_000;
@@ -163,6 +180,7 @@ impl ObjectModel {
         }
         for (k, v) in self.vertices.iter().enumerate() {
             finite_all(&at(format!("vertices[{k}]")), v)?;
+            within_range(&at(format!("vertices[{k}]")), v, MAX_COORDINATE)?;
         }
         let n = self.vertices.len();
         for (k, e) in self.edges.iter().enumerate() {
@@ -231,6 +249,10 @@ impl TactileScenario {
         }
         finite_all("truth", &self.truth)?;
         finite_all("prior.mean", &self.prior.mean)?;
+        within_range("truth", &self.truth[..3], MAX_COORDINATE)?;
+        within_range("prior.mean", &self.prior.mean[..3], MAX_COORDINATE)?;
+        within_range("truth", &self.truth[3..], MAX_ANGLE)?;
+        within_range("prior.mean", &self.prior.mean[3..], MAX_ANGLE)?;
         covariance("prior.covariance", &self.prior.covariance)?;
         positive("camera.focal_length", self.camera.focal_length)?;
         covariance("camera.noise", &self.camera.noise)?;

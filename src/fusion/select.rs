@@ -100,6 +100,12 @@ impl SubsetScorer for Reference {
                 best = (v, s.to_vec());
             }
         });
+        if best.1.is_empty() {
+            return Err(Error::Numerical(format!(
+                "no subset of {k} of the {} free sites has a finite ln det",
+                free.len()
+            )));
+        }
         Ok((best.1, count))
     }
 }
@@ -239,6 +245,10 @@ impl SubsetScorer for Cpu {
                 || (f64::NEG_INFINITY, usize::MAX),
                 |a, b| if b.0 > a.0 || (b.0 == a.0 && b.1 < a.1) { b } else { a },
             );
+            // No completion scored (every one non-finite): nothing to offer.
+            if pos == usize::MAX || !d.is_finite() {
+                return None;
+            }
             let mut s = prefix.to_vec();
             s.push(pos);
             Some((ln_det + d.ln(), s))
