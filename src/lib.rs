@@ -13,6 +13,7 @@ pub mod fusion;
 pub mod generate;
 pub mod linalg;
 pub mod model;
+pub mod output;
 pub mod plot;
 pub mod problem;
 pub mod scenario;

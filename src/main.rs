@@ -364,10 +364,7 @@ fn tactile(
     if let Some(why) = fallback {
         eprintln!("note: using the cpu backend ({why})");
     }
-    if let Some(dir) = out {
-        std::fs::create_dir_all(dir)
-            .map_err(|e| activesense::Error::Output { path: dir.to_path_buf(), message: e.to_string() })?;
-    }
+    let mut staged = out.map(activesense::output::Staged::new).transpose()?;
     let (site_list, invalid) = sites::candidate_sites(&scenario, &model, &scenario.prior.mean);
     if !json && !invalid.is_empty() {
         eprintln!("note: {} edges are not candidate sites (SPEC 2):", invalid.len());
@@ -403,10 +400,9 @@ fn tactile(
         .iter()
         .map(|&n| (n, trial::summarise(&records.iter().filter(|r| r.strategy == n).collect::<Vec<_>>())))
         .collect();
-    if let Some(dir) = out {
+    if let (Some(dir), Some(mut staged)) = (out, staged.take()) {
         let csv = dir.join("trials.csv");
-        std::fs::write(&csv, trial::to_csv(&records))
-            .map_err(|e| activesense::Error::Output { path: csv.clone(), message: e.to_string() })?;
+        staged.write("trials.csv", trial::to_csv(&records))?;
         for (file, what, label, f) in [
             (
                 "rotation_errors.png",
@@ -421,13 +417,14 @@ fn tactile(
             let series: Vec<(&str, Vec<f64>)> =
                 names.iter().map(|&n| (n, records.iter().filter(|r| r.strategy == n).map(f).collect())).collect();
             activesense::plot::histograms(
-                &dir.join(file),
+                &staged.path(file)?,
                 &format!("{what}, {} trials, {contacts} contacts, {}", trials, path.display()),
                 label,
                 &series,
                 40,
             )?;
         }
+        staged.commit()?;
         if !json {
             eprintln!("wrote {}, rotation_errors.png and position_errors.png", csv.display());
         }
@@ -487,10 +484,7 @@ fn greedy_gap(
     if let Some(why) = &created.fallback {
         eprintln!("note: using the cpu backend ({why})");
     }
-    if let Some(dir) = out {
-        std::fs::create_dir_all(dir)
-            .map_err(|e| activesense::Error::Output { path: dir.to_path_buf(), message: e.to_string() })?;
-    }
+    let mut staged = out.map(activesense::output::Staged::new).transpose()?;
     let bar = if !quiet && std::io::stderr().is_terminal() {
         ProgressBar::new(settings.scenarios as u64)
     } else {
@@ -499,13 +493,11 @@ fn greedy_gap(
     let (rows, skipped) = study::greedy_gap(settings, created.backend.as_ref(), &|k| bar.set_position(k as u64))?;
     bar.finish_and_clear();
     let summary = study::summarise(&rows, skipped, settings);
-    if let Some(dir) = out {
-        let csv = dir.join("greedy_gap.csv");
-        std::fs::write(&csv, study::to_csv(&rows))
-            .map_err(|e| activesense::Error::Output { path: csv.clone(), message: e.to_string() })?;
-        let png = dir.join("greedy_gap.png");
+    if let (Some(dir), Some(mut staged)) = (out, staged.take()) {
+        let (csv, png) = (dir.join("greedy_gap.csv"), dir.join("greedy_gap.png"));
+        staged.write("greedy_gap.csv", study::to_csv(&rows))?;
         activesense::plot::histograms(
-            &png,
+            &staged.path("greedy_gap.png")?,
             &format!(
                 "score / optimum, {} random scenarios, M = {}, N = {}, {} candidates per sensor",
                 rows.len(),
@@ -520,6 +512,7 @@ fn greedy_gap(
             ],
             40,
         )?;
+        staged.commit()?;
         if !json {
             eprintln!("wrote {} and {}", csv.display(), png.display());
         }
@@ -582,8 +575,9 @@ fn simulate(
     if runs == 0 || steps == 0 {
         return Err(activesense::Error::invalid(if runs == 0 { "runs" } else { "steps" }, "must be at least 1"));
     }
-    std::fs::create_dir_all(out)
-        .map_err(|e| activesense::Error::Output { path: out.to_path_buf(), message: e.to_string() })?;
+    let mut staged = activesense::output::Staged::new(out)?;
+    // Every target is checked before the runs, so a bad --out fails fast.
+    let (csv, fig2, scene) = (staged.path("trajectory.csv")?, staged.path("fig2.png")?, staged.path("scene.png")?);
     let created = activesense::backend::create(backend.into())?;
     if let Some(why) = &created.fallback {
         eprintln!("note: using the cpu backend ({why})");
@@ -607,20 +601,18 @@ fn simulate(
         .map(|&(p, r)| simulate::run(&scenario, p, r, seed, &settings, created.backend.as_ref(), &progress))
         .collect::<activesense::Result<_>>()?;
     progress.0.finish_and_clear();
-    let write = |name: &str, text: &str| {
-        let file = out.join(name);
-        std::fs::write(&file, text).map_err(|e| activesense::Error::Output { path: file, message: e.to_string() })
-    };
-    write("trajectory.csv", &simulate::to_csv(&all, scenario.objects.len(), scenario.sensors.len()))?;
+    std::fs::write(&csv, simulate::to_csv(&all, scenario.objects.len(), scenario.sensors.len()))
+        .map_err(|e| activesense::Error::Output { path: out.join("trajectory.csv"), message: e.to_string() })?;
     let title = format!(
         "tracking error d(t), {} ({} run{} of {steps} steps, seed {seed})",
         path.file_name().and_then(|f| f.to_str()).unwrap_or("scenario"),
         runs,
         if runs == 1 { "" } else { "s" }
     );
-    activesense::plot::fig2(&out.join("fig2.png"), &all, &title)?;
+    activesense::plot::fig2(&fig2, &all, &title)?;
     let shown = all.iter().find(|r| r.policy == Policy::Greedy && r.run == 0).unwrap_or(&all[0]);
-    activesense::plot::scene(&out.join("scene.png"), &scenario, shown)?;
+    activesense::plot::scene(&scene, &scenario, shown)?;
+    staged.commit()?;
     let mut summary = serde_json::Map::new();
     for &p in &policies {
         let mine: Vec<&simulate::Run> = all.iter().filter(|r| r.policy == p).collect();

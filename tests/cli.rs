@@ -199,3 +199,32 @@ fn tactile_json_and_outputs() {
     let bad = activesense(&["tactile", "scenarios/tactile_box.json", "--strategy", "best", "--backend", "cpu"]);
     assert!(String::from_utf8_lossy(&bad.stderr).contains("strategy"));
 }
+
+/// Outputs land all together or not at all: an `--out` that is a file is an
+/// error naming it, and a later output that cannot be written (a directory
+/// where `fig2.png` should go) fails the run before any file is replaced or
+/// added; no temporary file is left behind. The same for `study --out`.
+#[test]
+fn outputs_are_written_all_or_nothing() {
+    let dir = std::env::temp_dir().join(format!("activesense-cli-atomic-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(dir.join("fig2.png")).unwrap();
+    std::fs::write(dir.join("trajectory.csv"), "old").unwrap();
+    let out = simulate(&dir, &["--quiet"]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("fig2.png") && err.contains("is a directory"), "{err}");
+    assert_eq!(std::fs::read_to_string(dir.join("trajectory.csv")).unwrap(), "old");
+    let names: Vec<String> =
+        std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
+    assert_eq!(names.len(), 2, "{names:?}");
+
+    let file = dir.join("trajectory.csv");
+    let out = simulate(&file, &["--quiet"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("trajectory.csv") && err.contains("not a directory"), "{err}");
+    let out = activesense(&["study", "greedy-gap", "--scenarios", "1", "--out", file.to_str().unwrap(), "--quiet"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("not a directory"), "{err}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
