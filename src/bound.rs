@@ -403,7 +403,10 @@ impl<'a> Bounder<'a> {
             }
             best = best.max(self.child_bound(&root, &relax, c, best, true, &mut buf));
         }
-        best
+        // Rounded outward by the same margin branch and bound prunes with:
+        // the bound is evaluated in f64 and may sit a few ulps below the
+        // true optimum (2.3e-13 relative with every covariance at 1e-12·I).
+        best + PRUNE_MARGIN * best.abs().max(f64::MIN_POSITIVE)
     }
 
     /// The score form, for callers that need to know whether scores are

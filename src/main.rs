@@ -378,6 +378,17 @@ fn tactile(
             format!("{contacts} contacts but the scenario has {} candidate sites", site_list.len()),
         ));
     }
+    if strategies.contains(&select::Strategy::Exhaustive) && !quiet {
+        let subsets = select::binomial(site_list.len(), contacts);
+        if subsets > 100_000_000 {
+            eprintln!(
+                "note: exhaustive selection scores {subsets} subsets of {contacts} of {} sites per trial ({trials} \
+                 trials); at about 10^8 subsets/s on cpu that is {:.0} s per trial",
+                site_list.len(),
+                subsets as f64 / 1e8
+            );
+        }
+    }
     let settings = trial::TrialSettings { contacts, strategies: strategies.clone(), trials, seed };
     let bar =
         if !quiet && std::io::stderr().is_terminal() { ProgressBar::new(trials as u64) } else { ProgressBar::hidden() };

@@ -159,6 +159,17 @@ pub fn greedy_gap(settings: &GapSettings, backend: &dyn Backend, tick: &dyn Fn(u
     if settings.scenarios == 0 {
         return Err(Error::invalid("scenarios", "must be at least 1"));
     }
+    // Scenario k of study seed S is generated from S·2³² + k: one stream per
+    // (S, k) only while both stay below 2³² (S = 2³² + 1 would alias S = 1).
+    if settings.seed >= 1 << 32 {
+        return Err(Error::invalid(
+            "seed",
+            format!("must be below 2^32 = 4294967296, got {} (scenario k uses seed·2^32 + k)", settings.seed),
+        ));
+    }
+    if settings.scenarios as u64 >= 1 << 32 {
+        return Err(Error::invalid("scenarios", "must be below 2^32"));
+    }
     if settings.sensors == 0 || settings.objects == 0 {
         return Err(Error::invalid(if settings.sensors == 0 { "sensors" } else { "objects" }, "must be at least 1"));
     }
@@ -181,6 +192,9 @@ pub fn greedy_gap(settings: &GapSettings, backend: &dyn Backend, tick: &dyn Fn(u
     while rows.len() < settings.scenarios {
         let seed = (settings.seed << 32).wrapping_add(k);
         k += 1;
+        if k >= 1 << 32 {
+            return Err(Error::invalid("scenarios", "more than 2^32 draws were needed (too many skipped)"));
+        }
         let Ok(problem) = Problem::new(&random_scenario(seed, &spec)) else {
             skipped += 1;
             if skipped > 10 * settings.scenarios + 100 {

@@ -338,3 +338,41 @@ fn tactile_coordinates_beyond_the_range_are_rejected() {
         assert!(e.starts_with("model.vertices[3]:") && e.contains("representable range"), "{e}");
     }
 }
+
+/// `study --seed 4294967297` drew the same scenarios as `--seed 1` (seed·2³²
+/// wrapped); seeds that would alias are now an error.
+#[test]
+fn study_seeds_that_would_alias_are_rejected() {
+    let settings = |seed| activesense::study::GapSettings {
+        scenarios: 1,
+        sensors: 2,
+        objects: 2,
+        max_pitches: 1,
+        seed,
+        exhaustive: false,
+    };
+    let e = activesense::study::greedy_gap(&settings(4_294_967_297), &Cpu::default(), &|_| ()).map(|_| ());
+    assert!(e.unwrap_err().to_string().starts_with("seed: must be below 2^32"));
+    assert!(activesense::study::greedy_gap(&settings(4_294_967_295), &Cpu::default(), &|_| ()).is_ok());
+}
+
+/// The certified bound is rounded outward: with every covariance at
+/// 1e-12·I it sat 2.3e-13 (relative) below the optimum's score.
+#[test]
+fn the_bound_is_never_below_the_optimum_with_confident_priors() {
+    for form in ["paper", "log"] {
+        let mut v = paper();
+        for o in v["objects"].as_array_mut().unwrap() {
+            o["covariance"] = json!([[1e-12, 0, 0, 0], [0, 1e-12, 0, 0], [0, 0, 1e-12, 0], [0, 0, 0, 1e-12]]);
+        }
+        v["score"] = json!({ "form": form, "lambda": 1.0 });
+        let s = Scenario::from_json(&v.to_string()).unwrap();
+        let plan = Engine::new(&s, BackendChoice::Cpu).unwrap().plan(activesense::Search::Exhaustive).unwrap();
+        assert!(
+            plan.upper_bound >= plan.scores.score,
+            "{form}: bound {} < score {}",
+            plan.upper_bound,
+            plan.scores.score
+        );
+    }
+}

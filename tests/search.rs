@@ -42,8 +42,9 @@ proptest! {
         let bound = Bounder::new(&p).upper_bound();
         prop_assert!(bound >= best - 1e-9 * best.abs(), "bound {bound} < optimum {best}");
         if sensors == 1 {
-            // One sensor: the bound is the exact maximum.
-            prop_assert!((bound - best).abs() <= 1e-9 * best.abs().max(1.0), "bound {bound} vs optimum {best}");
+            // One sensor: the bound is the exact maximum, rounded outward by PRUNE_MARGIN.
+            let margin = activesense::bound::PRUNE_MARGIN;
+            prop_assert!(bound >= best && bound - best <= 2.0 * margin * best.abs().max(1.0), "bound {bound} vs optimum {best}");
         }
     }
 
