@@ -115,7 +115,7 @@ impl Problem {
     /// ```
     pub fn new(scenario: &Scenario) -> Result<Problem> {
         scenario.validate()?;
-        let per_sensor = (2 * scenario.candidates.max_pitches as u64 + 1).pow(3);
+        let per_sensor = (2 * scenario.candidates.max_pitches as u64 + 1).saturating_pow(3);
         check_table_bytes(scenario.objects.len() as u64, &vec![per_sensor; scenario.sensors.len()])?;
         let objects = scenario
             .objects

@@ -247,6 +247,23 @@ impl Scenario {
         }
         finite("motion.damping", self.motion.damping)?;
         non_negative("motion.velocity_noise", self.motion.velocity_noise)?;
+        // Beyond these the prediction's F P Fᵀ + G Q Gᵀ overflows, and the
+        // failure would surface as an object's covariance.
+        if !(0.0..=1.0).contains(&self.motion.damping) {
+            return Err(Error::invalid(
+                "motion.damping",
+                format!("must be in [0, 1] (the paper's a = 0.98), got {}", self.motion.damping),
+            ));
+        }
+        if self.dt > 1e6 {
+            return Err(Error::invalid("dt", format!("must be at most 1e6, got {}", self.dt)));
+        }
+        if self.motion.velocity_noise > 1e6 {
+            return Err(Error::invalid(
+                "motion.velocity_noise",
+                format!("must be at most 1e6, got {}", self.motion.velocity_noise),
+            ));
+        }
         if self.objects.is_empty() {
             return Err(Error::invalid("objects", "at least one object is required"));
         }
@@ -264,13 +281,13 @@ impl Scenario {
         }
         positive("candidates.pitch_deg", self.candidates.pitch_deg)?;
         let per_axis = 2 * self.candidates.max_pitches as u64 + 1;
-        if per_axis.pow(3) > MAX_CANDIDATES_PER_SENSOR {
+        if per_axis.saturating_pow(3) > MAX_CANDIDATES_PER_SENSOR {
             return Err(Error::invalid(
                 "candidates.max_pitches",
                 format!(
                     "{} gives {} candidates per sensor, more than the supported {}",
                     self.candidates.max_pitches,
-                    per_axis.pow(3),
+                    per_axis.saturating_pow(3),
                     MAX_CANDIDATES_PER_SENSOR
                 ),
             ));

@@ -173,8 +173,18 @@ pub fn greedy_gap(settings: &GapSettings, backend: &dyn Backend, tick: &dyn Fn(u
     if settings.sensors == 0 || settings.objects == 0 {
         return Err(Error::invalid(if settings.sensors == 0 { "sensors" } else { "objects" }, "must be at least 1"));
     }
-    // Before generating anything: the tables each scenario would need.
-    let per_sensor = (2 * settings.max_pitches as u64 + 1).pow(3);
+    // Before generating anything: the candidates and the tables each scenario would need.
+    let per_sensor = (2 * settings.max_pitches as u64 + 1).saturating_pow(3);
+    if per_sensor > crate::scenario::MAX_CANDIDATES_PER_SENSOR {
+        return Err(Error::invalid(
+            "max-pitches",
+            format!(
+                "{} gives {per_sensor} candidates per sensor, more than the supported {}",
+                settings.max_pitches,
+                crate::scenario::MAX_CANDIDATES_PER_SENSOR
+            ),
+        ));
+    }
     crate::problem::check_table_bytes(settings.objects as u64, &vec![per_sensor; settings.sensors.min(1 << 16)])
         .map_err(|e| match e {
             Error::Invalid { message, .. } => Error::invalid("objects", message),

@@ -376,3 +376,46 @@ fn the_bound_is_never_below_the_optimum_with_confident_priors() {
         );
     }
 }
+
+/// Errors name the real cause: motion parameters out of range are blamed on
+/// themselves (not on an object's covariance), a study's candidate count on
+/// `max-pitches`, an inline model's unknown field on the model (not on an
+/// "untagged enum"), and an unreadable model file by its path.
+#[test]
+fn errors_name_the_real_cause() {
+    let e = rejected(|v| v["motion"]["damping"] = json!(1e200));
+    assert!(e.starts_with("motion.damping: must be in [0, 1]"), "{e}");
+    let e = rejected(|v| v["dt"] = json!(1e300));
+    assert!(e.starts_with("dt: must be at most 1e6"), "{e}");
+    let e = rejected(|v| v["motion"]["velocity_noise"] = json!(1e300));
+    assert!(e.starts_with("motion.velocity_noise: must be at most 1e6"), "{e}");
+
+    let settings = activesense::study::GapSettings {
+        scenarios: 1,
+        sensors: 2,
+        objects: 2,
+        max_pitches: 100,
+        seed: 1,
+        exhaustive: false,
+    };
+    let e = activesense::study::greedy_gap(&settings, &Cpu::default(), &|_| ()).map(|_| ()).unwrap_err().to_string();
+    assert!(e.starts_with("max-pitches: 100 gives 8120601 candidates per sensor"), "{e}");
+
+    use activesense::fusion::scenario::TactileScenario;
+    let mut v: Value = serde_json::from_str(&std::fs::read_to_string("scenarios/tactile_box.json").unwrap()).unwrap();
+    let mut model: Value =
+        serde_json::from_str(&std::fs::read_to_string("scenarios/models/box.json").unwrap()).unwrap();
+    model["colour"] = json!("red");
+    v["model"] = model;
+    let e = TactileScenario::from_parts(&v.to_string(), "{}").unwrap_err().to_string();
+    assert!(e.starts_with("model:") && e.contains("unknown field `colour`") && !e.contains("untagged"), "{e}");
+
+    let dir = std::env::temp_dir().join(format!("activesense-model-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("bad.txt"), "solid box\nfacet normal 0 0 1\n").unwrap();
+    v["model"] = json!("bad.txt");
+    std::fs::write(dir.join("scenario.json"), v.to_string()).unwrap();
+    let e = TactileScenario::load(dir.join("scenario.json")).unwrap_err().to_string();
+    assert!(e.contains("model file") && e.contains("bad.txt"), "{e}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -111,13 +111,31 @@ impl Default for Sites {
 }
 
 /// The model field: a path (relative to the scenario file) or inline.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 #[serde(untagged)]
 pub enum ModelRef {
     /// A model file.
     Path(String),
     /// The model itself.
     Inline(ObjectModel),
+}
+
+// By hand rather than `untagged`, so that an inline model's own error (an
+// unknown field, a wrong shape) reaches the user instead of serde's "data
+// did not match any variant of untagged enum ModelRef".
+impl<'de> Deserialize<'de> for ModelRef {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        use serde::de::Error as _;
+        match serde_json::Value::deserialize(d)? {
+            serde_json::Value::String(p) => Ok(ModelRef::Path(p)),
+            v @ serde_json::Value::Object(_) => ObjectModel::deserialize(v)
+                .map(ModelRef::Inline)
+                .map_err(|e| D::Error::custom(format!("inline model: {e}"))),
+            other => {
+                Err(D::Error::custom(format!("expected a model file path or an inline model object, got {other}")))
+            }
+        }
+    }
 }
 
 /// A tactile scenario file (version 1).
@@ -220,7 +238,13 @@ impl TactileScenario {
             ModelRef::Path(p) => {
                 let file = path.parent().unwrap_or(Path::new(".")).join(p);
                 let text = std::fs::read_to_string(&file).map_err(|source| Error::Io { path: file.clone(), source })?;
-                let m: ObjectModel = parse(&text, "model")?;
+                let named = |e: Error| match e {
+                    Error::Parse { field, message } => {
+                        Error::Parse { field: format!("model file {}: {field}", file.display()), message }
+                    }
+                    e => e,
+                };
+                let m: ObjectModel = parse(&text, "").map_err(named)?;
                 m.validate("model")?;
                 m
             }
