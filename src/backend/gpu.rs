@@ -735,7 +735,10 @@ impl Backend for Gpu {
         let list_b_buf = self.storage("list b", bytemuck_words(&list_b))?;
         let prefix_buf = self.storage("prefix", &vec![0u8; max_slots * stride * 4])?;
         let results = self.storage("results", &vec![0u8; MAX_SEARCH_GROUPS as usize * MAX_TOP_K * 16])?;
-        let empty: Vec<u32> = (0..MAX_TOP_K).flat_map(|_| [f32::MIN.to_bits(), u32::MAX, u32::MAX, 0]).collect();
+        // The running top-k, then one entry that receives the status word
+        // (copied there after each chunk), so one readback brings both.
+        let empty: Vec<u32> =
+            (0..MAX_TOP_K).flat_map(|_| [f32::MIN.to_bits(), u32::MAX, u32::MAX, 0]).chain([0; 4]).collect();
         let acc = self.storage("acc", bytemuck_words(&empty))?;
         let status = self.storage("status", &[0u8; 16])?;
         let params = self.uniform("search params", &[0u32; 20])?;
@@ -828,6 +831,7 @@ impl Backend for Gpu {
             let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("search") });
             self.pass(&mut enc, &self.pipelines.search, &search_bind, grid);
             self.pass(&mut enc, &self.pipelines.merge, &merge_bind, (1, 1));
+            enc.copy_buffer_to_buffer(&status, 0, &acc, MAX_TOP_K as u64 * 16, 16);
             let idx = self.queue.submit([enc.finish()]);
             // Bound the staging memory of queued writes.
             if c % 16 == 15 {
@@ -840,17 +844,17 @@ impl Backend for Gpu {
         if let Some(idx) = last {
             self.wait(idx)?;
         }
-        let cut = self.read(&status, 4)?;
-        if cut != [0, 0, 0, 0] {
+        let bytes = self.read(&acc, (MAX_TOP_K as u64 + 1) * 16)?;
+        let (bytes, cut) = bytes.split_at(MAX_TOP_K * 16);
+        if cut[..4] != [0, 0, 0, 0] {
             return Err(backend_error(format!(
                 "{} ended a search loop early (a driver limit on loop iterations per invocation); \
                  the result would have been wrong, so none is returned: use --backend cpu",
                 self.adapter.name
             )));
         }
-        let bytes = self.read(&acc, top_k as u64 * 16)?;
         let mut ranked = Vec::with_capacity(top_k);
-        for e in bytes.chunks_exact(16) {
+        for e in bytes.chunks_exact(16).take(top_k) {
             let word = |k: usize| u32::from_le_bytes([e[k], e[k + 1], e[k + 2], e[k + 3]]);
             let (local, c) = (word(4) as u64, word(8) as u64);
             if word(8) == u32::MAX {
