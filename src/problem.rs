@@ -188,7 +188,27 @@ impl Problem {
             .collect::<Vec<_>>();
         for (j, table) in sensors.iter().enumerate() {
             for (c, entries) in table.entries.chunks(n.max(1)).enumerate() {
+                if !table.inv_d[c].is_finite() {
+                    return Err(Error::invalid(
+                        format!("sensors[{j}]"),
+                        format!(
+                            "candidate {c}: the association distance of eq. 16 is not finite; a number of this sensor \
+                             or of the objects is outside the representable range"
+                        ),
+                    ));
+                }
                 for (i, e) in entries.iter().enumerate() {
+                    if !e.white.iter().all(|x| x.is_finite())
+                        || e.obs.is_some_and(|o| !(o.h.is_finite() && o.variance.is_finite()))
+                    {
+                        return Err(Error::invalid(
+                            format!("sensors[{j}]"),
+                            format!(
+                                "candidate {c}: the measurement model of objects[{i}] (eq. 34) is not finite; a number \
+                                 of this sensor or of the object is outside the representable range"
+                            ),
+                        ));
+                    }
                     let w2 = e.white[0] + e.white[2];
                     if !(w2 <= MAX_WHITENED_INFORMATION) {
                         return Err(Error::invalid(

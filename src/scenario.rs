@@ -323,6 +323,16 @@ impl Scenario {
         }
         non_negative("score.lambda", self.score.lambda)?;
         positive("score.d_floor", self.score.d_floor)?;
+        // λ E_a with E_a ≥ −M / d_floor stays finite (and far from overflow).
+        if self.score.d_floor < 1e-100 {
+            return Err(Error::invalid(
+                "score.d_floor",
+                format!("must be at least 1e-100, got {:e}", self.score.d_floor),
+            ));
+        }
+        if self.score.lambda > 1e100 {
+            return Err(Error::invalid("score.lambda", format!("must be at most 1e100, got {:e}", self.score.lambda)));
+        }
         Ok(())
     }
 }
