@@ -1,9 +1,19 @@
 // Contact selection (paper eq. 60) on the device: the best k-subset
-// (k ≤ 3) of candidate sites by ln det(J + Σ A_s), each 6×6 information in
-// packed form (21 floats, Jacobi-scaled on the host so that J has a unit
-// diagonal), the log-determinant by the shared chol_ln_det of common.wgsl,
-// and the argmax reduced on the device: per workgroup by `subsets`, then
-// over the workgroups by `reduce_partials`.
+// (k ≤ 3) of candidate sites by ln det(J + Σ A_s), and the argmax reduced on
+// the device: per workgroup by `subsets`, then over the workgroups by
+// `reduce_partials`.
+//
+// Numerics. The host whitens every site by the base information
+// J = L Lᵀ (f64): V_s = L⁻¹ U_s (6×4, A_s = U_s U_sᵀ), so that
+// ln det(J + Σ A_s) = ln det J + ln det(I + Σ V_s V_sᵀ). The device never
+// forms I + Σ V_s V_sᵀ: rounded to f32, a site whose whitened information
+// reaches 10⁶ would bury the identity (the 1 in 1 + 10⁶ is below f32's
+// spacing there) and its Cholesky could fail outright. Instead it starts
+// from the factor I and applies each column v of each V_s as a rank-one
+// update of the Cholesky factor by Givens rotations of [Lᵀ; vᵀ]
+// (`chol_update`): orthogonal, so the rounding error is relative to the
+// factor, whose diagonal only grows from 1. The information stays positive
+// definite by construction and ln det = 2 Σ ln L_kk.
 //
 // Invocation g of a dispatch (g = offset + global index) handles outer item
 // o = g / blocks and the block q = g % blocks of last sites c ∈ [q·block,
@@ -32,8 +42,8 @@ const SUB_WG: u32 = 64u;
 const NONE: u32 = 0xffffffffu;
 
 @group(0) @binding(0) var<uniform> S: SubsetParams;
-@group(0) @binding(1) var<storage, read> base_info: array<f32, 21>;
-@group(0) @binding(2) var<storage, read> site_info: array<f32>;
+// V_s of each free site, row-major 6×4 (24 floats; points leave column 3 zero).
+@group(0) @binding(2) var<storage, read> site_factor: array<f32>;
 @group(0) @binding(3) var<storage, read_write> partials: array<vec4<u32>>;
 @group(0) @binding(4) var<storage, read_write> result: array<vec4<u32>>;
 @group(0) @binding(5) var<storage, read_write> status: array<atomic<u32>>;
@@ -56,10 +66,39 @@ fn subset_better(x: vec4<u32>, y: vec4<u32>) -> bool {
     return x.w < y.w;
 }
 
-fn add_site(m: ptr<function, array<f32, 21>>, s: u32) {
-    for (var e = 0u; e < 21u; e = e + 1u) {
-        (*m)[e] = (*m)[e] + site_info[s * 21u + e];
+// L ← chol(L Lᵀ + V_s V_sᵀ) for the packed lower factor L (index
+// r(r+1)/2 + c): for each column v of V_s, the Givens rotations that zero v
+// against the rows of Lᵀ, L_kk' = hypot(L_kk, v_k).
+fn chol_update(l: ptr<function, array<f32, 21>>, s: u32) {
+    for (var col = 0u; col < 4u; col = col + 1u) {
+        var v: array<f32, 6>;
+        for (var r = 0u; r < 6u; r = r + 1u) {
+            v[r] = site_factor[s * 24u + r * 4u + col];
+        }
+        for (var k = 0u; k < 6u; k = k + 1u) {
+            let kk = k * (k + 1u) / 2u + k;
+            let lkk = (*l)[kk];
+            let h = length(vec2<f32>(lkk, v[k]));
+            let cs = lkk / h;
+            let sn = v[k] / h;
+            (*l)[kk] = h;
+            for (var i = k + 1u; i < 6u; i = i + 1u) {
+                let ik = i * (i + 1u) / 2u + k;
+                let li = (*l)[ik];
+                (*l)[ik] = cs * li + sn * v[i];
+                v[i] = cs * v[i] - sn * li;
+            }
+        }
     }
+}
+
+// ln det(L Lᵀ) = 2 Σ ln L_kk.
+fn factor_ln_det(l: ptr<function, array<f32, 21>>) -> f32 {
+    var s = 0.0;
+    for (var k = 0u; k < 6u; k = k + 1u) {
+        s = s + log((*l)[k * (k + 1u) / 2u + k]);
+    }
+    return 2.0 * s;
 }
 
 // Tree argmax of sub_red; every thread must call it.
@@ -87,13 +126,14 @@ fn subsets(
     let q = item % S.blocks;
     var best = vec4<u32>(bitcast<u32>(LOWEST), NONE, NONE, NONE);
     if (item < S.outer) {
+        // The factor of the whitened base information: I.
         var m: array<f32, 21>;
-        for (var e = 0u; e < 21u; e = e + 1u) {
-            m[e] = base_info[e];
+        for (var k = 0u; k < 6u; k = k + 1u) {
+            m[k * (k + 1u) / 2u + k] = 1.0;
         }
         if (S.k == 1u) {
-            add_site(&m, o);
-            best = vec4<u32>(bitcast<u32>(chol_ln_det(&m, 6u)), o, NONE, NONE);
+            chol_update(&m, o);
+            best = vec4<u32>(bitcast<u32>(factor_ln_det(&m)), o, NONE, NONE);
         } else {
             var a = o;
             var b = NONE;
@@ -109,16 +149,16 @@ fn subsets(
                 }
                 b = bb;
                 a = o - bb * (bb - 1u) / 2u;
-                add_site(&m, b);
+                chol_update(&m, b);
                 start = b + 1u;
             }
-            add_site(&m, a);
+            chol_update(&m, a);
             let end = min(S.n, (q + 1u) * S.block);
             var c = max(start, q * S.block);
             for (; c < end; c = c + 1u) {
                 var t = m;
-                add_site(&t, c);
-                let v = chol_ln_det(&t, 6u);
+                chol_update(&t, c);
+                let v = factor_ln_det(&t);
                 var cand = vec4<u32>(bitcast<u32>(v), a, c, NONE);
                 if (S.k == 3u) {
                     cand = vec4<u32>(bitcast<u32>(v), a, b, c);

@@ -61,8 +61,11 @@ pub enum Error {
         /// Why it cannot be used.
         message: String,
     },
-    /// A numerical failure that valid input can never cause (a posterior
-    /// information matrix that does not factor). Seeing it is a bug.
+    /// A numerical failure (an information matrix that does not factor, a
+    /// filter that diverged). For placement scoring and contact selection
+    /// inside the representable range (README) seeing it is a bug; a tactile
+    /// trial whose own nonlinear filter diverges at a wild estimate reports
+    /// it as the reason that trial was skipped, and the run goes on.
     #[error("numerical failure: {0}")]
     Numerical(String),
 }

@@ -199,6 +199,10 @@ impl Progress for Bar {
     }
 }
 
+/// The most a run keeps in memory for its summary and plots (its records
+/// are streamed to the CSV).
+const MAX_KEPT_BYTES: u64 = 4 << 30;
+
 /// Searches with more placements than this get a progress bar.
 const PROGRESS_MIN_PLACEMENTS: u64 = 50_000_000;
 
@@ -353,7 +357,6 @@ fn tactile(
     quiet: bool,
 ) -> activesense::Result<()> {
     use activesense::fusion::{scenario::TactileScenario, select, sites, trial};
-    use rayon::prelude::*;
     let (scenario, model) = TactileScenario::load(path)?;
     let strategies: Vec<select::Strategy> =
         if strategy == "all" { select::Strategy::ALL.to_vec() } else { vec![strategy.parse()?] };
@@ -390,43 +393,72 @@ fn tactile(
         }
     }
     let settings = trial::TrialSettings { contacts, strategies: strategies.clone(), trials, seed };
-    let bar =
-        if !quiet && std::io::stderr().is_terminal() { ProgressBar::new(trials as u64) } else { ProgressBar::hidden() };
+    // The bar counts subsets scored (estimated at the prior mean's sites;
+    // a trial's own camera estimate may have a few more or fewer), so a long
+    // exhaustive selection moves it within a trial.
+    let per_trial: u64 = strategies.iter().map(|&s| select::subsets_scored(s, site_list.len(), contacts)).sum();
+    let bar = if !quiet && std::io::stderr().is_terminal() {
+        let pb = ProgressBar::new(per_trial.saturating_mul(trials as u64).max(1));
+        pb.set_style(
+            ProgressStyle::with_template("{spinner} {bar:40} {percent}% of the subsets, {msg}, eta {eta}")
+                .expect("valid template"),
+        );
+        pb
+    } else {
+        ProgressBar::hidden()
+    };
+    let progress = Bar(bar);
+    let mut csv = match staged.as_mut() {
+        Some(st) => {
+            let mut w = st.writer("trials.csv")?;
+            w.write(trial::CSV_HEADER)?;
+            Some(w)
+        }
+        None => None,
+    };
     let start = std::time::Instant::now();
-    let records: Vec<trial::TrialRecord> = (0..trials)
-        .into_par_iter()
-        .map(|t| {
-            let r = trial::run_trial(&scenario, &model, &settings, t, scorer.as_ref());
-            bar.inc(1);
-            r
-        })
-        .collect::<activesense::Result<Vec<_>>>()?
-        .into_iter()
-        .flatten()
-        .collect();
-    bar.finish_and_clear();
+    let mut done = 0usize;
+    let report = trial::run_trials(&scenario, &model, &settings, scorer.as_ref(), &progress, &mut |records| {
+        done += 1;
+        progress.0.set_message(format!("{done}/{trials} trials"));
+        match csv.as_mut() {
+            Some(w) => w.write(&trial::csv_lines(records)),
+            None => Ok(()),
+        }
+    })?;
+    progress.0.finish_and_clear();
     let seconds = start.elapsed().as_secs_f64();
-    let names: Vec<&'static str> = std::iter::once("camera").chain(strategies.iter().map(|s| s.name())).collect();
-    let summary: Vec<(&str, trial::StrategySummary)> = names
-        .iter()
-        .map(|&n| (n, trial::summarise(&records.iter().filter(|r| r.strategy == n).collect::<Vec<_>>())))
-        .collect();
-    if let (Some(dir), Some(mut staged)) = (out, staged.take()) {
+    let summary: Vec<(&str, trial::StrategySummary)> =
+        report.kept.iter().map(|(n, k)| (*n, trial::summarise_kept(k))).collect();
+    if !json {
+        if !report.skipped.is_empty() {
+            eprintln!("note: {} of {trials} trials skipped:", report.skipped.len());
+            for (t, why) in report.skipped.iter().take(10) {
+                eprintln!("  trial {t}: {why}");
+            }
+        }
+        if report.fewer_contacts > 0 {
+            eprintln!(
+                "note: {} trials made fewer than {contacts} contacts (fewer valid sites at their camera estimate)",
+                report.fewer_contacts
+            );
+        }
+    }
+    if let (Some(dir), Some(mut staged), Some(w)) = (out, staged.take(), csv.take()) {
+        w.finish()?;
         let csv = dir.join("trials.csv");
-        staged.write("trials.csv", trial::to_csv(&records))?;
         for (file, what, label, f) in [
             (
                 "rotation_errors.png",
                 "rotation error",
                 "rotation error [deg]",
-                (|r: &trial::TrialRecord| r.rotation_error_deg) as fn(&trial::TrialRecord) -> f64,
+                (|k: &trial::Kept| k.rotation_error_deg.clone()) as fn(&trial::Kept) -> Vec<f64>,
             ),
-            ("position_errors.png", "position error", "position error [mm]", |r: &trial::TrialRecord| {
-                1e3 * r.position_error
+            ("position_errors.png", "position error", "position error [mm]", |k: &trial::Kept| {
+                k.position_error.iter().map(|e| 1e3 * e).collect()
             }),
         ] {
-            let series: Vec<(&str, Vec<f64>)> =
-                names.iter().map(|&n| (n, records.iter().filter(|r| r.strategy == n).map(f).collect())).collect();
+            let series: Vec<(&str, Vec<f64>)> = report.kept.iter().map(|(n, k)| (*n, f(k))).collect();
             activesense::plot::histograms(
                 &staged.path(file)?,
                 &format!("{what}, {} trials, {contacts} contacts, {}", trials, path.display()),
@@ -450,6 +482,9 @@ fn tactile(
             "strategies": strategies,
             "camera": summary[0].1,
             "trials": trials,
+            "trials_run": trials - report.skipped.len(),
+            "trials_skipped": report.skipped.iter().map(|(t, why)| serde_json::json!({ "trial": t, "reason": why })).collect::<Vec<_>>(),
+            "trials_with_fewer_contacts": report.fewer_contacts,
             "contacts": contacts,
             "sites": site_list.len(),
             "invalid_sites": invalid.iter().map(|s| format!("{}: {}", s.label, s.reason)).collect::<Vec<_>>(),
@@ -460,10 +495,11 @@ fn tactile(
         return Ok(());
     }
     println!(
-        "{} ({} sites, {} not valid), {trials} trials, {contacts} contacts, backend {}, {:.2} s",
+        "{} ({} sites, {} not valid), {trials} trials ({} skipped), {contacts} contacts, backend {}, {:.2} s",
         path.display(),
         site_list.len(),
         invalid.len(),
+        report.skipped.len(),
         scorer.name(),
         seconds
     );
@@ -588,7 +624,9 @@ fn simulate(
     }
     let mut staged = activesense::output::Staged::new(out)?;
     // Every target is checked before the runs, so a bad --out fails fast.
-    let (csv, fig2, scene) = (staged.path("trajectory.csv")?, staged.path("fig2.png")?, staged.path("scene.png")?);
+    let mut csv = staged.writer("trajectory.csv")?;
+    csv.write(&simulate::csv_header(scenario.objects.len(), scenario.sensors.len()))?;
+    let (fig2, scene) = (staged.path("fig2.png")?, staged.path("scene.png")?);
     let created = activesense::backend::create(backend.into())?;
     if let Some(why) = &created.fallback {
         eprintln!("note: using the cpu backend ({why})");
@@ -607,30 +645,87 @@ fn simulate(
     };
     let progress = Bar(bar);
     let jobs: Vec<(Policy, usize)> = policies.iter().flat_map(|&p| (0..runs).map(move |r| (p, r))).collect();
-    let all: Vec<simulate::Run> = jobs
-        .par_iter()
-        .map(|&(p, r)| simulate::run(&scenario, p, r, seed, &settings, created.backend.as_ref(), &progress))
-        .collect::<activesense::Result<_>>()?;
+    // Memory: every run keeps d(t) (8 bytes a step) for Fig. 2 and the
+    // summary, and the run drawn in scene.png keeps its whole path; the CSV
+    // rows are streamed to one part file per run and joined in order.
+    let shown_job = jobs.iter().position(|&(p, r)| p == Policy::Greedy && r == 0).unwrap_or(0);
+    let kept = (jobs.len() as u64)
+        .saturating_mul(steps as u64 + 1)
+        .saturating_mul(simulate::TRACE_BYTES_PER_STEP)
+        .saturating_add(
+            (steps as u64 + 1)
+                .saturating_mul(simulate::step_record_bytes(scenario.objects.len(), scenario.sensors.len())),
+        );
+    if kept > MAX_KEPT_BYTES {
+        return Err(activesense::Error::invalid(
+            "steps",
+            format!(
+                "{} runs of {steps} steps keep {:.1} GiB for Fig. 2, the summary and the scene plot (the limit is \
+                 {} GiB); run fewer steps or runs",
+                jobs.len(),
+                kept as f64 / (1u64 << 30) as f64,
+                MAX_KEPT_BYTES >> 30
+            ),
+        ));
+    }
+    // Runs go in batches of a few per thread, each streaming its rows to a
+    // part file; a finished batch's parts are appended in run order.
+    let batch = (2 * rayon::current_num_threads()).max(1);
+    let parts: Vec<std::path::PathBuf> = (0..batch).map(|k| staged.scratch(&format!("trajectory.{k}"))).collect();
+    let mut results: Vec<(simulate::RunTrace, Option<simulate::Run>)> = Vec::with_capacity(jobs.len());
+    for (b, chunk) in jobs.chunks(batch).enumerate() {
+        let done: Vec<(simulate::RunTrace, Option<simulate::Run>)> = chunk
+            .par_iter()
+            .enumerate()
+            .map(|(k, &(p, r))| {
+                use std::io::Write;
+                let io = |e: std::io::Error| activesense::Error::Output {
+                    path: out.join("trajectory.csv"),
+                    message: e.to_string(),
+                };
+                let mut w = std::io::BufWriter::new(std::fs::File::create(&parts[k]).map_err(io)?);
+                let mut path = (b * batch + k == shown_job).then(Vec::new);
+                let trace = simulate::run_streamed(
+                    &scenario,
+                    p,
+                    r,
+                    seed,
+                    &settings,
+                    created.backend.as_ref(),
+                    &progress,
+                    &mut |s| {
+                        if let Some(path) = path.as_mut() {
+                            path.push(s.clone());
+                        }
+                        w.write_all(simulate::csv_line(r, p, s).as_bytes()).map_err(io)
+                    },
+                )?;
+                w.flush().map_err(io)?;
+                Ok((trace, path.map(|steps| simulate::Run { policy: p, run: r, steps })))
+            })
+            .collect::<activesense::Result<_>>()?;
+        for part in &parts[..chunk.len()] {
+            csv.copy_from(part)?;
+        }
+        results.extend(done);
+    }
     progress.0.finish_and_clear();
-    std::fs::write(&csv, simulate::to_csv(&all, scenario.objects.len(), scenario.sensors.len()))
-        .map_err(|e| activesense::Error::Output { path: out.join("trajectory.csv"), message: e.to_string() })?;
+    csv.finish()?;
+    let traces: Vec<simulate::RunTrace> = results.iter().map(|(t, _)| t.clone()).collect();
     let title = format!(
         "tracking error d(t), {} ({} run{} of {steps} steps, seed {seed})",
         path.file_name().and_then(|f| f.to_str()).unwrap_or("scenario"),
         runs,
         if runs == 1 { "" } else { "s" }
     );
-    activesense::plot::fig2(&fig2, &all, &title)?;
-    let shown = all.iter().find(|r| r.policy == Policy::Greedy && r.run == 0).unwrap_or(&all[0]);
+    activesense::plot::fig2(&fig2, &traces, &title)?;
+    let shown = results.iter().find_map(|(_, r)| r.as_ref()).expect("the shown run keeps its path");
     activesense::plot::scene(&scene, &scenario, shown)?;
     staged.commit()?;
     let mut summary = serde_json::Map::new();
     for &p in &policies {
-        let mine: Vec<&simulate::Run> = all.iter().filter(|r| r.policy == p).collect();
-        summary.insert(
-            p.name().into(),
-            serde_json::to_value(simulate::summarise(&mine, &settings)).expect("serialisable"),
-        );
+        let mine: Vec<&simulate::RunTrace> = traces.iter().filter(|r| r.policy == p).collect();
+        summary.insert(p.name().into(), serde_json::to_value(simulate::summarise(&mine)).expect("serialisable"));
     }
     if json {
         let v = serde_json::json!({ "policies": summary, "steps": steps, "runs": runs, "seed": seed });

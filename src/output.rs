@@ -13,6 +13,8 @@ pub struct Staged {
     dir: PathBuf,
     /// (temporary, final) pairs, in the order they were asked for.
     files: Vec<(PathBuf, PathBuf)>,
+    /// Working files that never become outputs, removed at the end.
+    scratch: Vec<PathBuf>,
     committed: bool,
 }
 
@@ -27,7 +29,7 @@ impl Staged {
             return Err(output_error(dir, "exists and is not a directory (--out names a directory)"));
         }
         std::fs::create_dir_all(dir).map_err(|e| output_error(dir, e.to_string()))?;
-        Ok(Staged { dir: dir.to_path_buf(), files: Vec::new(), committed: false })
+        Ok(Staged { dir: dir.to_path_buf(), files: Vec::new(), scratch: Vec::new(), committed: false })
     }
 
     /// The temporary path to write output `name` to (it keeps the
@@ -56,6 +58,23 @@ impl Staged {
         std::fs::write(&tmp, bytes).map_err(|e| output_error(&self.dir.join(name), e.to_string()))
     }
 
+    /// A buffered writer for output `name` (to its temporary file), for
+    /// records streamed as they are produced.
+    pub fn writer(&mut self, name: &str) -> Result<Writer> {
+        let tmp = self.path(name)?;
+        let target = self.dir.join(name);
+        let file = std::fs::File::create(&tmp).map_err(|e| output_error(&target, e.to_string()))?;
+        Ok(Writer { out: std::io::BufWriter::new(file), target })
+    }
+
+    /// A hidden working file in the output directory (parts of a streamed
+    /// output, assembled later), removed when the set is committed or dropped.
+    pub fn scratch(&mut self, name: &str) -> PathBuf {
+        let p = self.dir.join(format!(".{name}.scratch-{}", std::process::id()));
+        self.scratch.push(p.clone());
+        p
+    }
+
     /// Moves every output into place.
     pub fn commit(mut self) -> Result<Vec<PathBuf>> {
         for (tmp, target) in &self.files {
@@ -67,7 +86,39 @@ impl Staged {
             std::fs::rename(tmp, target).map_err(|e| output_error(target, e.to_string()))?;
         }
         self.committed = true;
+        for p in &self.scratch {
+            let _ = std::fs::remove_file(p);
+        }
         Ok(self.files.iter().map(|(_, t)| t.clone()).collect())
+    }
+}
+
+/// A streamed output of a [`Staged`] set; its errors name the final file.
+#[derive(Debug)]
+pub struct Writer {
+    out: std::io::BufWriter<std::fs::File>,
+    target: PathBuf,
+}
+
+impl Writer {
+    /// Appends `text`.
+    pub fn write(&mut self, text: &str) -> Result<()> {
+        use std::io::Write;
+        self.out.write_all(text.as_bytes()).map_err(|e| output_error(&self.target, e.to_string()))
+    }
+
+    /// Appends the contents of the file at `part`.
+    pub fn copy_from(&mut self, part: &Path) -> Result<()> {
+        let mut f = std::fs::File::open(part).map_err(|e| output_error(&self.target, e.to_string()))?;
+        std::io::copy(&mut f, &mut self.out).map_err(|e| output_error(&self.target, e.to_string()))?;
+        Ok(())
+    }
+
+    /// Flushes everything to the temporary file (before [`Staged::commit`]).
+    pub fn finish(mut self) -> Result<()> {
+        use std::io::Write;
+        self.out.flush().map_err(|e| output_error(&self.target, e.to_string()))?;
+        self.out.get_ref().sync_all().map_err(|e| output_error(&self.target, e.to_string()))
     }
 }
 
@@ -78,6 +129,9 @@ impl Drop for Staged {
             for (tmp, _) in &self.files {
                 let _ = std::fs::remove_file(tmp);
             }
+        }
+        for p in &self.scratch {
+            let _ = std::fs::remove_file(p);
         }
     }
 }

@@ -5,7 +5,7 @@
 use crate::error::{Error, Result};
 use crate::model::arm::joint_points;
 use crate::scenario::Scenario;
-use crate::simulate::{Policy, Run};
+use crate::simulate::{Policy, Run, RunTrace};
 use plotters::prelude::*;
 use std::path::Path;
 use std::sync::Once;
@@ -96,18 +96,18 @@ fn color(p: Policy) -> RGBColor {
 
 /// `d(t)` of eq. 35 per policy over time: the mean over runs, with the band
 /// between the 25th and 75th percentile when there are several runs.
-pub fn fig2(path: &Path, runs: &[Run], title: &str) -> Result<()> {
+pub fn fig2(path: &Path, runs: &[RunTrace], title: &str) -> Result<()> {
     fonts();
-    let steps = runs.iter().map(|r| r.steps.len()).max().unwrap_or(1);
+    let steps = runs.iter().map(|r| r.d.len()).max().unwrap_or(1);
     let policies: Vec<Policy> = Policy::ALL.into_iter().filter(|p| runs.iter().any(|r| r.policy == *p)).collect();
     let mut curves = Vec::new();
     let mut y_max: f64 = 0.0;
     for &p in &policies {
-        let mine: Vec<&Run> = runs.iter().filter(|r| r.policy == p).collect();
+        let mine: Vec<&RunTrace> = runs.iter().filter(|r| r.policy == p).collect();
         let mut mean = Vec::with_capacity(steps);
         let mut band = Vec::with_capacity(steps);
         for t in 0..steps {
-            let mut v: Vec<f64> = mine.iter().filter_map(|r| r.steps.get(t).map(|s| s.d)).collect();
+            let mut v: Vec<f64> = mine.iter().filter_map(|r| r.d.get(t).copied()).collect();
             v.sort_by(f64::total_cmp);
             let m = v.iter().sum::<f64>() / v.len().max(1) as f64;
             let q = |f: f64| v[((v.len() - 1) as f64 * f).round() as usize];

@@ -146,7 +146,8 @@ pub fn planning_scenario(base: &Scenario, record: &StepRecord) -> Scenario {
 }
 
 /// Simulates one run of `policy`; `backend` scores the placements and
-/// `progress` is advanced by one per step.
+/// `progress` is advanced by one per step. Holds every step in memory; see
+/// [`run_streamed`] for long runs.
 pub fn run(
     scenario: &Scenario,
     policy: Policy,
@@ -156,6 +157,76 @@ pub fn run(
     backend: &dyn Backend,
     progress: &dyn Progress,
 ) -> Result<Run> {
+    let mut steps = Vec::with_capacity(settings.steps.min(1 << 20) + 1);
+    run_streamed(scenario, policy, run, seed, settings, backend, progress, &mut |r| {
+        steps.push(r.clone());
+        Ok(())
+    })?;
+    Ok(Run { policy, run, steps })
+}
+
+/// What a run keeps of its steps for the summary and Fig. 2: `d(t)` of each
+/// (8 bytes a step), the association errors and the lost tracks.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunTrace {
+    /// The policy.
+    pub policy: Policy,
+    /// Run number.
+    pub run: usize,
+    /// `d(t)`, steps 0..=N.
+    pub d: Vec<f64>,
+    /// Detections assigned to the wrong track, summed over the steps.
+    pub association_errors: usize,
+    /// Objects whose final position error exceeds the lost distance.
+    pub lost_tracks: usize,
+}
+
+impl Run {
+    /// The run's [`RunTrace`].
+    pub fn trace(&self, settings: &Settings) -> RunTrace {
+        let mut t =
+            RunTrace { policy: self.policy, run: self.run, d: Vec::new(), association_errors: 0, lost_tracks: 0 };
+        for s in &self.steps {
+            t.push(s, settings);
+        }
+        t
+    }
+}
+
+impl RunTrace {
+    fn push(&mut self, s: &StepRecord, settings: &Settings) {
+        self.d.push(s.d);
+        self.association_errors += s.association_errors;
+        self.lost_tracks =
+            s.truth.iter().zip(&s.estimate).filter(|(t, e)| position_error(t, e) > settings.lost_distance).count();
+    }
+}
+
+/// Bytes a run keeps per step in its [`RunTrace`].
+pub const TRACE_BYTES_PER_STEP: u64 = 8;
+
+/// Bytes one [`StepRecord`] of `n_objects` and `n_sensors` holds (the
+/// objects' truth, estimate and covariance; the joints and detections).
+pub fn step_record_bytes(n_objects: usize, n_sensors: usize) -> u64 {
+    let per_object = (4 + 4 + 16) * 8 + 8 * n_sensors as u64;
+    let per_sensor = 24 + 24;
+    128 + n_objects as u64 * per_object + n_sensors as u64 * per_sensor
+}
+
+/// Simulates one run of `policy`, handing each step's record to `on_step`
+/// (step 0, the initial state, first) and keeping only its [`RunTrace`], so
+/// memory does not grow with the steps beyond 8 bytes each.
+#[allow(clippy::too_many_arguments)]
+pub fn run_streamed(
+    scenario: &Scenario,
+    policy: Policy,
+    run: usize,
+    seed: u64,
+    settings: &Settings,
+    backend: &dyn Backend,
+    progress: &dyn Progress,
+    on_step: &mut dyn FnMut(&StepRecord) -> Result<()>,
+) -> Result<RunTrace> {
     scenario.validate()?;
     let (mut rng, mut policy_rng) = streams(seed, run);
     let n = scenario.objects.len();
@@ -176,7 +247,8 @@ pub fn run(
     let mut tracks: Vec<Track> = scenario.objects.iter().map(|o| Track { mean: o.mean, cov: o.covariance }).collect();
     let mut joints: Vec<[f64; 3]> = scenario.sensors.iter().map(|s| s.joints).collect();
     let d0 = truth.iter().zip(&tracks).map(|(t, k)| position_error(t, &k.mean)).sum();
-    let mut steps = vec![StepRecord {
+    let mut trace = RunTrace { policy, run, d: Vec::new(), association_errors: 0, lost_tracks: 0 };
+    let mut last = StepRecord {
         step: 0,
         truth: truth.clone(),
         estimate: tracks.iter().map(|t| t.mean).collect(),
@@ -185,12 +257,14 @@ pub fn run(
         joints: joints.clone(),
         seen: vec![Vec::new(); m],
         association_errors: 0,
-    }];
+    };
+    trace.push(&last, settings);
+    on_step(&last)?;
     let f = transition(scenario.dt, scenario.motion.damping);
     let q = scenario.motion.velocity_noise;
     for step in 1..=settings.steps {
         // 1. Plan from x̂(t|t), P(t|t) and the current joints.
-        let problem = Problem::new(&planning_scenario(scenario, steps.last().expect("step 0 is recorded")))?;
+        let problem = Problem::new(&planning_scenario(scenario, &last))?;
         let planned: Vec<u32> = match policy {
             Policy::Fixed => Vec::new(),
             Policy::Random => (0..m)
@@ -262,7 +336,7 @@ pub fn run(
         }
         let d = truth.iter().zip(&tracks).map(|(t, k)| position_error(t, &k.mean)).sum();
         progress.advance(1);
-        steps.push(StepRecord {
+        last = StepRecord {
             step,
             truth: truth.clone(),
             estimate: tracks.iter().map(|t| t.mean).collect(),
@@ -271,9 +345,11 @@ pub fn run(
             joints: joints.clone(),
             seen,
             association_errors: errors,
-        });
+        };
+        trace.push(&last, settings);
+        on_step(&last)?;
     }
-    Ok(Run { policy, run, steps })
+    Ok(trace)
 }
 
 /// Summary of one policy over all runs.
@@ -290,24 +366,18 @@ pub struct PolicySummary {
 }
 
 /// Summarises the runs of one policy.
-pub fn summarise(runs: &[&Run], settings: &Settings) -> PolicySummary {
-    let mut d: Vec<f64> = runs.iter().flat_map(|r| r.steps[1..].iter().map(|s| s.d)).collect();
+pub fn summarise(runs: &[&RunTrace]) -> PolicySummary {
+    let mut d: Vec<f64> = runs.iter().flat_map(|r| r.d[1..].iter().copied()).collect();
     d.sort_by(f64::total_cmp);
     let mean_d = d.iter().sum::<f64>() / d.len().max(1) as f64;
     let median_d = if d.is_empty() { 0.0 } else { d[d.len() / 2] };
-    let association_errors = runs.iter().flat_map(|r| r.steps.iter()).map(|s| s.association_errors).sum();
-    let lost_tracks = runs
-        .iter()
-        .map(|r| {
-            let last = r.steps.last().expect("a run has its initial step");
-            last.truth.iter().zip(&last.estimate).filter(|(t, e)| position_error(t, e) > settings.lost_distance).count()
-        })
-        .sum();
+    let association_errors = runs.iter().map(|r| r.association_errors).sum();
+    let lost_tracks = runs.iter().map(|r| r.lost_tracks).sum();
     PolicySummary { mean_d, median_d, association_errors, lost_tracks }
 }
 
-/// The CSV of every run, policy and step.
-pub fn to_csv(runs: &[Run], n_objects: usize, n_sensors: usize) -> String {
+/// The header line of the trajectory CSV.
+pub fn csv_header(n_objects: usize, n_sensors: usize) -> String {
     let mut out = String::from("run,policy,step");
     for i in 0..n_objects {
         out += &format!(",true_x{i},true_y{i},est_x{i},est_y{i}");
@@ -317,18 +387,30 @@ pub fn to_csv(runs: &[Run], n_objects: usize, n_sensors: usize) -> String {
         out += &format!(",q1_{j},q2_{j},q3_{j},seen_{j}");
     }
     out += ",association_errors\n";
+    out
+}
+
+/// One step of one run as a CSV line.
+pub fn csv_line(run: usize, policy: Policy, s: &StepRecord) -> String {
+    let mut out = format!("{},{},{}", run, policy.name(), s.step);
+    for (t, e) in s.truth.iter().zip(&s.estimate) {
+        out += &format!(",{},{},{},{}", t[0], t[1], e[0], e[1]);
+    }
+    out += &format!(",{}", s.d);
+    for (q, seen) in s.joints.iter().zip(&s.seen) {
+        let ids: Vec<String> = seen.iter().map(|i| i.to_string()).collect();
+        out += &format!(",{},{},{},{}", q[0], q[1], q[2], ids.join(";"));
+    }
+    out += &format!(",{}\n", s.association_errors);
+    out
+}
+
+/// The CSV of every run, policy and step.
+pub fn to_csv(runs: &[Run], n_objects: usize, n_sensors: usize) -> String {
+    let mut out = csv_header(n_objects, n_sensors);
     for r in runs {
         for s in &r.steps {
-            out += &format!("{},{},{}", r.run, r.policy.name(), s.step);
-            for (t, e) in s.truth.iter().zip(&s.estimate) {
-                out += &format!(",{},{},{},{}", t[0], t[1], e[0], e[1]);
-            }
-            out += &format!(",{}", s.d);
-            for (q, seen) in s.joints.iter().zip(&s.seen) {
-                let ids: Vec<String> = seen.iter().map(|i| i.to_string()).collect();
-                out += &format!(",{},{},{},{}", q[0], q[1], q[2], ids.join(";"));
-            }
-            out += &format!(",{}\n", s.association_errors);
+            out += &csv_line(r.run, r.policy, s);
         }
     }
     out

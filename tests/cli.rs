@@ -104,6 +104,33 @@ fn simulate_writes_csv_figures_and_json() {
         let bytes = std::fs::read(dir.join(f)).unwrap();
         assert_eq!(&bytes[1..4], b"PNG", "{f}");
     }
+    // The streamed CSV (rows written per run as they are produced, joined
+    // in run order) and the summary are those of the in-memory library runs.
+    {
+        use activesense::simulate::{Policy, Settings, run, summarise, to_csv};
+        let s = activesense::Scenario::load("scenarios/paper_tracking.json").unwrap();
+        let settings = Settings { steps: 12, ..Settings::default() };
+        let cpu = activesense::backend::cpu::Cpu::default();
+        let runs: Vec<_> = Policy::ALL
+            .iter()
+            .flat_map(|&p| (0..2).map(move |r| (p, r)))
+            .map(|(p, r)| run(&s, p, r, 5, &settings, &cpu, &activesense::backend::NoProgress).unwrap())
+            .collect();
+        assert_eq!(to_csv(&runs, s.objects.len(), s.sensors.len()), csv, "streamed CSV differs from the library's");
+        for p in Policy::ALL {
+            let traces: Vec<_> = runs.iter().filter(|r| r.policy == p).map(|r| r.trace(&settings)).collect();
+            let want = summarise(&traces.iter().collect::<Vec<_>>());
+            assert_eq!(v["policies"][p.name()]["mean_d"].as_f64(), Some(want.mean_d), "{p:?}");
+            assert_eq!(v["policies"][p.name()]["lost_tracks"].as_u64(), Some(want.lost_tracks as u64), "{p:?}");
+        }
+    }
+    // No working files are left behind.
+    let hidden: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().starts_with('.'))
+        .collect();
+    assert!(hidden.is_empty(), "{hidden:?}");
     // Same seed, same CSV.
     let again = dir.join("again");
     assert!(simulate(&again, &["--quiet"]).status.success());
@@ -188,6 +215,19 @@ fn tactile_json_and_outputs() {
     }
     let csv = std::fs::read_to_string(dir.join("trials.csv")).unwrap();
     assert_eq!(csv.lines().count(), 1 + 20 * 4, "header + camera and 3 strategies per trial");
+    // The streamed CSV is the library's records of the same trials, in order.
+    {
+        use activesense::fusion::trial::{TrialSettings, run_trial, to_csv};
+        let (s, m) = activesense::fusion::scenario::TactileScenario::load("scenarios/tactile_bracket.json").unwrap();
+        let all = activesense::fusion::select::Strategy::ALL.to_vec();
+        let settings = TrialSettings { contacts: 2, strategies: all, trials: 20, seed: 4 };
+        let cpu = activesense::backend::cpu::Cpu::default();
+        let records: Vec<_> =
+            (0..20).flat_map(|t| run_trial(&s, &m, &settings, t, &cpu).unwrap().records().unwrap()).collect();
+        assert_eq!(to_csv(&records), csv, "streamed CSV differs from the library's");
+        assert_eq!(v["trials_run"], 20);
+        assert_eq!(v["trials_skipped"].as_array().map(|a| a.len()), Some(0));
+    }
     for png in ["rotation_errors.png", "position_errors.png"] {
         assert_eq!(&std::fs::read(dir.join(png)).unwrap()[1..4], b"PNG");
     }
@@ -227,4 +267,26 @@ fn outputs_are_written_all_or_nothing() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success() && err.contains("not a directory"), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// A simulation whose kept per-step values would pass the memory limit is
+/// refused up front, naming `steps` and the size, and writes nothing.
+#[test]
+fn a_simulation_too_long_to_keep_is_refused_up_front() {
+    let dir = std::env::temp_dir().join(format!("activesense-sim-long-{}", std::process::id()));
+    let out = activesense(&[
+        "simulate",
+        "scenarios/paper_tracking.json",
+        "--steps",
+        "1000000000",
+        "--backend",
+        "cpu",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(!out.status.success());
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(e.contains("steps:") && e.contains("GiB"), "{e}");
+    assert_eq!(std::fs::read_dir(&dir).map(|d| d.count()).unwrap_or(0), 0, "nothing written");
+    std::fs::remove_dir_all(&dir).ok();
 }

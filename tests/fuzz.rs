@@ -8,7 +8,7 @@
 use activesense::backend::cpu::Cpu;
 use activesense::fusion::scenario::TactileScenario;
 use activesense::fusion::select::Strategy as Selection;
-use activesense::fusion::trial::{TrialSettings, run_trial};
+use activesense::fusion::trial::{TrialOutcome, TrialSettings, run_trial};
 use activesense::{BackendChoice, Engine, Error, Scenario, Search};
 use proptest::prelude::*;
 use serde_json::{Value, json};
@@ -171,8 +171,14 @@ proptest! {
             Err(e) => prop_assert!(names_a_place(&e), "{e} for {t}"),
             Ok((s, m)) => {
                 let settings = TrialSettings { contacts: 1, strategies: vec![Selection::Greedy], trials: 1, seed: 1 };
-                if let Err(e) = run_trial(&s, &m, &settings, 0, &Cpu::default()) {
-                    prop_assert!(names_a_place(&e), "{e} for {t}");
+                match run_trial(&s, &m, &settings, 0, &Cpu::default()) {
+                    Err(e) => prop_assert!(names_a_place(&e), "{e} for {t}"),
+                    Ok(TrialOutcome::Skipped { reason, .. }) => prop_assert!(reason.contains(':'), "{reason} for {t}"),
+                    Ok(TrialOutcome::Done(records)) => {
+                        for r in records {
+                            prop_assert!(r.ln_det_info.is_finite() && r.position_error.is_finite(), "{r:?} for {t}");
+                        }
+                    }
                 }
             }
         }

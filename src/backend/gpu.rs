@@ -875,8 +875,12 @@ impl Backend for Gpu {
 /// Items (outer sites or pairs × blocks of last sites) per subset dispatch.
 const SUBSET_CHUNK: u32 = 1 << 16;
 /// Loop trips per last site in `subsets.wgsl`, rounded up: the site loop (1),
-/// adding the site (22), and `chol_ln_det` of order 6 (7 + 27 + 56).
-const SUBSET_TRIPS: u64 = 128;
+/// `chol_update` (4 columns × (6 loads + 6 pivots + 15 rotations) + 4 = 112)
+/// and `factor_ln_det` (6): 119. A test runs blocks at llvmpipe's real limit.
+pub const SUBSET_TRIPS: u64 = 128;
+/// The largest whitened site factor entry the device takes: its square,
+/// 10³⁶, stays below f32's largest, 3.4·10³⁸.
+const MAX_WHITENED_FACTOR: f64 = 1e18;
 
 impl crate::fusion::select::SubsetScorer for Gpu {
     fn name(&self) -> &'static str {
@@ -887,11 +891,12 @@ impl crate::fusion::select::SubsetScorer for Gpu {
     /// `shaders/subsets.wgsl` (f32, Jacobi-scaled), the argmax reduced on the
     /// device; the host merges the dispatches' winners and rescales nothing:
     /// the subset is what the device chose.
-    fn best_subset(
+    fn best_subset_with(
         &self,
         problem: &crate::fusion::sites::ContactProblem,
         base: &[usize],
         k: usize,
+        progress: &dyn Progress,
     ) -> Result<(Vec<usize>, u64)> {
         use crate::fusion::select::{binomial, free_sites};
         let free = free_sites(problem, base, k)?;
@@ -909,21 +914,41 @@ impl crate::fusion::select::SubsetScorer for Gpu {
             let reduce = p.pop().expect("two pipelines");
             (p.pop().expect("two pipelines"), reduce)
         });
-        // Jacobi scaling: D = sqrt(diag J_base), all matrices as D⁻¹ M D⁻¹.
+        // Whitening by the base information (f64, on the host): with
+        // J_base = L Lᵀ and V_s = L⁻¹ U_s, det(J_base + Σ A_s) =
+        // det J_base · det(I + Σ V_s V_sᵀ). The device updates the factor I
+        // by the columns of the V_s (`chol_update` in subsets.wgsl), so f32
+        // never has to hold I + Σ V_s V_sᵀ, whose identity part a strongly
+        // informative site buries: an edge whose whitened information
+        // reached 4·10⁶ made the f32 Cholesky of the summed matrix fail,
+        // and the best site was never offered.
         let j = problem.information_with(base);
-        let d: Vec<f64> = (0..6).map(|r| j[r * 6 + r].sqrt()).collect();
-        let pack = |m: &[f64; 36]| {
-            let mut out = [0f32; 21];
-            for r in 0..6 {
-                for c in 0..=r {
-                    out[r * (r + 1) / 2 + c] = (m[r * 6 + c] / (d[r] * d[c])) as f32;
+        let l = crate::linalg::cholesky(&j, 6)
+            .ok_or_else(|| Error::Numerical("the information before these contacts is not positive definite".into()))?;
+        let whiten = |s: usize| -> Result<[f32; 24]> {
+            let u = &problem.factors[s];
+            // V = L⁻¹ U by forward substitution, column by column.
+            let mut v = [0.0f64; 24];
+            for c in 0..4 {
+                for r in 0..6 {
+                    let sum: f64 = (0..r).map(|k| l[r * 6 + k] * v[k * 4 + c]).sum();
+                    v[r * 4 + c] = (u[r * 4 + c] - sum) / l[r * 6 + r];
                 }
             }
-            out
+            // Squares and hypotenuses of these must stay finite in f32.
+            if v.iter().any(|x| !(x.abs() <= MAX_WHITENED_FACTOR)) {
+                return Err(backend_error(format!(
+                    "contact site {} ({}) is more than 10³⁶ times as informative as the prior                      in some direction, beyond f32 on the device; use --backend cpu",
+                    s, problem.sites[s].label
+                )));
+            }
+            Ok(v.map(|x| x as f32))
         };
-        let base_buf = self.storage("base info", bytemuck_f32(&pack(&j)))?;
-        let sites: Vec<f32> = free.iter().flat_map(|&s| pack(&problem.site_information(s))).collect();
-        let site_buf = self.storage("site info", bytemuck_f32(&sites))?;
+        let mut sites: Vec<f32> = Vec::with_capacity(24 * n);
+        for &s in &free {
+            sites.extend_from_slice(&whiten(s)?);
+        }
+        let site_buf = self.storage("site factors", bytemuck_f32(&sites))?;
         let outer_items = match k {
             1 | 2 => n as u64,
             _ => (n * (n - 1) / 2) as u64,
@@ -955,8 +980,7 @@ impl crate::fusion::select::SubsetScorer for Gpu {
             let partials = self.storage("partials", &vec![0u8; groups as usize * 16])?;
             let result = self.storage("result", &[0u8; 16])?;
             let reduce_params = self.uniform("reduce params", &[n as u32, k as u32, groups, 0, 1, 1, 0, 0])?;
-            let bind =
-                self.bind(pipeline, &[(0, &params), (1, &base_buf), (2, &site_buf), (3, &partials), (5, &status)]);
+            let bind = self.bind(pipeline, &[(0, &params), (2, &site_buf), (3, &partials), (5, &status)]);
             let bind_reduce = self.bind(reduce, &[(0, &reduce_params), (3, &partials), (4, &result)]);
             let mut enc =
                 self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("subsets") });
@@ -970,6 +994,9 @@ impl crate::fusion::select::SubsetScorer for Gpu {
                 best = Some(r);
             }
             offset += items;
+            // The subsets of the items dispatched so far, pro rata.
+            let done = |o: u32| (binomial(n, k) as u128 * o as u128 / outer as u128) as u64;
+            progress.advance(done(offset) - done(offset - items));
         }
         if self.read(&status, 4)? != [0, 0, 0, 0] {
             return Err(backend_error(format!(
@@ -979,8 +1006,8 @@ impl crate::fusion::select::SubsetScorer for Gpu {
             )));
         }
         let r = best.expect("at least one dispatch");
-        if f32::from_bits(r[0]) == f32::MIN || r[1] == u32::MAX {
-            return Err(backend_error("no subset had a positive definite information matrix on the device"));
+        if !f32::from_bits(r[0]).is_finite() || f32::from_bits(r[0]) == f32::MIN || r[1] == u32::MAX {
+            return Err(backend_error("no subset had a finite ln det on the device"));
         }
         let positions: Vec<usize> = r[1..].iter().take(k).map(|&p| p as usize).collect();
         Ok((positions.into_iter().map(|p| free[p]).collect(), binomial(n, k)))

@@ -59,13 +59,24 @@ impl PoseEstimate {
                 self.info[c * 6 + r] = v;
             }
         }
-        let p = spd_inverse(&self.info, 6)
-            .ok_or_else(|| Error::Numerical("posterior information lost positive definiteness".into()))?;
+        // Inside the representable range (fusion::scenario) this factors;
+        // a linearisation far from the prior (a point nearly in the camera
+        // plane at a wild estimate) can still make one measurement swamp it.
+        let p = spd_inverse(&self.info, 6).ok_or_else(|| {
+            Error::Numerical(
+                "the information after a measurement does not factor: the measurement, linearised at this \
+                 estimate, is too precise in some direction for f64 to keep the estimate's own information"
+                    .into(),
+            )
+        })?;
         let innovation: Vec<f64> = (0..d).map(|k| z[k] - lin.value[k]).collect();
         // W (z − h) = P Hᵀ R⁻¹ (z − h)
         let v: Vec<f64> = (0..6).map(|r| (0..d).map(|k| ht_ri[r][k] * innovation[k]).sum()).collect();
         for r in 0..6 {
             self.mean[r] += (0..6).map(|c| p[r * 6 + c] * v[c]).sum::<f64>();
+        }
+        if self.mean.iter().any(|x| !x.is_finite()) {
+            return Err(Error::Numerical("the estimate became non-finite (the filter diverged)".into()));
         }
         Ok(())
     }

@@ -169,6 +169,41 @@ pub const MAX_COORDINATE: f64 = 1e6;
 /// f64 `sin`/`cos` lose their digits to argument reduction).
 pub const MAX_ANGLE: f64 = 1e3;
 
+/// The representable range of a tactile scenario's variances (the diagonals
+/// of `prior.covariance`, `camera.noise`, `tactile.point_noise` and
+/// `tactile.edge_noise`): 10⁻¹⁰⁰ to 10¹⁰⁰, so that informations, their
+/// products and their determinants stay far inside f64.
+pub const VARIANCE_RANGE: (f64, f64) = (1e-100, 1e100);
+/// The widest prior: position variances up to `MAX_COORDINATE²` (10¹²) and
+/// angle variances up to 10² rad² (a standard deviation of 10 rad, more than
+/// a full turn: a wider prior on an angle says nothing more, and the EKF's
+/// linearisation of eq. 36 at it means nothing).
+pub const MAX_PRIOR_VARIANCE: [f64; 6] = [1e12, 1e12, 1e12, 1e2, 1e2, 1e2];
+/// The representable range of the focal length: 10⁻⁶ to 10⁶ (in the units
+/// of the image coordinates per unit depth).
+pub const FOCAL_RANGE: (f64, f64) = (1e-6, 1e6);
+/// The representable range of one measurement's information relative to the
+/// prior: `‖L_Pᵀ U‖²_F` (an upper bound on the whitened information
+/// `λ_max(L_Pᵀ Hᵀ R⁻¹ H L_P)`, how many times more precisely, squared, one
+/// camera point or one contact locates the pose than the prior does) is at
+/// most this for every characteristic point and candidate site at the prior
+/// mean. Beyond it the information `P⁻¹ + Hᵀ R⁻¹ H` keeps fewer than 4 of the
+/// prior's digits in f64, and an EKF update could lose positive
+/// definiteness; the same limit as the tracking problem's
+/// (`crate::problem::MAX_WHITENED_INFORMATION`).
+pub const MAX_WHITENED_INFORMATION: f64 = crate::problem::MAX_WHITENED_INFORMATION;
+
+fn variances_within<const N: usize>(field: &str, p: &[[f64; N]; N]) -> Result<()> {
+    let (lo, hi) = VARIANCE_RANGE;
+    match (0..N).find(|&k| !(p[k][k] >= lo && p[k][k] <= hi)) {
+        Some(k) => Err(Error::invalid(
+            format!("{field}[{k}][{k}]"),
+            format!("variance {:e} is outside the representable range [{lo:e}, {hi:e}]", p[k][k]),
+        )),
+        None => Ok(()),
+    }
+}
+
 fn within_range(field: &str, v: &[f64], max: f64) -> Result<()> {
     match v.iter().find(|x| x.abs() > max) {
         Some(x) => Err(Error::invalid(field, format!("{x:e} is outside the representable range ±{max:e}"))),
@@ -219,9 +254,79 @@ impl ObjectModel {
                     format!("a face needs at least 3 vertex indices below {n}"),
                 ));
             }
+            check_face(&f.iter().map(|&i| self.vertices[i]).collect::<Vec<_>>(), f)
+                .map_err(|why| Error::invalid(at(format!("faces[{k}]")), why))?;
         }
         Ok(())
     }
+}
+
+/// Relative tolerance of the face checks (of the face's diameter).
+const FACE_TOLERANCE: f64 = 1e-6;
+
+/// A face is a planar convex polygon of non-zero area, its vertices in
+/// order around it (surface sampling fans it into triangles from its first
+/// vertex, which covers the face exactly only then). With Newell's normal
+/// `n = Σ p_i × p_(i+1)` (twice the vector area): the area is `|n|/2`; every
+/// vertex must lie within `FACE_TOLERANCE · diameter` of the plane through
+/// the centroid normal to `n`; every turn `(p_(i+1) − p_i) × (p_(i+2) −
+/// p_(i+1))` must point along `n` (or vanish), and the turning angles must
+/// add up to one full turn (a star polygon turns twice).
+fn check_face(p: &[[f64; 3]], indices: &[usize]) -> std::result::Result<(), String> {
+    let m = p.len();
+    let sub = |a: [f64; 3], b: [f64; 3]| [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+    let cross =
+        |a: [f64; 3], b: [f64; 3]| [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]];
+    let dot = |a: [f64; 3], b: [f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+    for i in 0..m {
+        if indices[i + 1..].contains(&indices[i]) {
+            return Err(format!("repeats vertex {}", indices[i]));
+        }
+    }
+    let diameter = (0..m)
+        .flat_map(|i| (0..m).map(move |j| (i, j)))
+        .map(|(i, j)| dot(sub(p[i], p[j]), sub(p[i], p[j])).sqrt())
+        .fold(0.0f64, f64::max);
+    let mut n = [0.0; 3];
+    for i in 0..m {
+        let c = cross(p[i], p[(i + 1) % m]);
+        (0..3).for_each(|k| n[k] += c[k]);
+    }
+    let spread = (1..m).flat_map(|i| (1..m).map(move |j| (i, j))).fold(0.0f64, |acc, (i, j)| {
+        let c = cross(sub(p[i], p[0]), sub(p[j], p[0]));
+        acc.max(dot(c, c).sqrt())
+    });
+    if !(spread > FACE_TOLERANCE * diameter * diameter) {
+        return Err(format!("has zero area (its vertices {indices:?} are collinear or coincide)"));
+    }
+    let norm = dot(n, n).sqrt();
+    if !(norm > FACE_TOLERANCE * diameter * diameter) {
+        return Err("is not convex: its outline crosses itself (its vertices are out of order)".into());
+    }
+    let unit = n.map(|x| x / norm);
+    let centroid = [0, 1, 2].map(|k| p.iter().map(|q| q[k]).sum::<f64>() / m as f64);
+    for (i, q) in p.iter().enumerate() {
+        let off = dot(sub(*q, centroid), unit);
+        if off.abs() > FACE_TOLERANCE * diameter {
+            return Err(format!("is not planar: vertex {} lies {off:.3e} off the face's plane", indices[i]));
+        }
+    }
+    let mut turning = 0.0;
+    for i in 0..m {
+        let (a, b) = (sub(p[(i + 1) % m], p[i]), sub(p[(i + 2) % m], p[(i + 1) % m]));
+        let t = dot(cross(a, b), unit);
+        if t < -FACE_TOLERANCE * diameter * diameter {
+            return Err(format!("is not convex (or its vertices are out of order) at vertex {}", indices[(i + 1) % m]));
+        }
+        turning += t.atan2(dot(a, b));
+    }
+    if (turning - std::f64::consts::TAU).abs() > 1e-6 {
+        return Err(format!(
+            "is not convex: it winds {:.1} times around (its vertices are out of order)",
+            turning / std::f64::consts::TAU
+        ));
+    }
+    Ok(())
 }
 
 impl TactileScenario {
@@ -293,6 +398,28 @@ impl TactileScenario {
         }
         covariance("tactile.point_noise", &self.tactile.point_noise)?;
         covariance("tactile.edge_noise", &self.tactile.edge_noise)?;
+        variances_within("prior.covariance", &self.prior.covariance)?;
+        if let Some(k) = (0..6).find(|&k| self.prior.covariance[k][k] > MAX_PRIOR_VARIANCE[k]) {
+            return Err(Error::invalid(
+                format!("prior.covariance[{k}][{k}]"),
+                format!(
+                    "variance {:e} is wider than the representable {:e} for {}",
+                    self.prior.covariance[k][k],
+                    MAX_PRIOR_VARIANCE[k],
+                    if k < 3 { "a position" } else { "an angle (a standard deviation of 10 rad)" }
+                ),
+            ));
+        }
+        variances_within("camera.noise", &self.camera.noise)?;
+        variances_within("tactile.point_noise", &self.tactile.point_noise)?;
+        variances_within("tactile.edge_noise", &self.tactile.edge_noise)?;
+        let (lo, hi) = FOCAL_RANGE;
+        if !(self.camera.focal_length >= lo && self.camera.focal_length <= hi) {
+            return Err(Error::invalid(
+                "camera.focal_length",
+                format!("{:e} is outside the representable range [{lo:e}, {hi:e}]", self.camera.focal_length),
+            ));
+        }
         let c = self.sites.edge_min_cos;
         if !(c.is_finite() && c > 0.0 && c <= 1.0) {
             return Err(Error::invalid("sites.edge_min_cos", format!("must be in (0, 1], got {c}")));
@@ -312,6 +439,62 @@ impl TactileScenario {
         }
         if !self.sites.vertices && !self.sites.edges && self.sites.surface_samples == 0 {
             return Err(Error::invalid("sites", "no candidate sites: enable vertices, edges or surface samples"));
+        }
+        self.check_whitened_information(model)
+    }
+
+    /// Every characteristic point and candidate site at the prior mean is
+    /// within [`MAX_WHITENED_INFORMATION`] of the prior.
+    fn check_whitened_information(&self, model: &ObjectModel) -> Result<()> {
+        use super::observe::camera_point;
+        use super::sites::{candidate_sites, information_factor, observe_site};
+        let flat: Vec<f64> = self.prior.covariance.iter().flatten().copied().collect();
+        let l = crate::linalg::cholesky(&flat, 6)
+            .ok_or_else(|| Error::invalid("prior.covariance", "not positive definite"))?;
+        // ‖Lᵀ U‖²_F for U with U Uᵀ = Hᵀ R⁻¹ H.
+        let whitened = |u: &[f64; 24]| -> f64 {
+            let mut sum = 0.0;
+            for c in 0..4 {
+                for r in 0..6 {
+                    let v: f64 = (r..6).map(|k| l[k * 6 + r] * u[k * 4 + c]).sum();
+                    sum += v * v;
+                }
+            }
+            sum
+        };
+        let too_much = |field: &str, what: String, w: f64| {
+            Error::invalid(
+                field,
+                format!(
+                    "{what} would locate the pose {w:.1e} times more precisely (squared, whitened by \
+                     prior.covariance) than the prior, beyond the representable {MAX_WHITENED_INFORMATION:.0e}: \
+                     the noise is too small or the prior too wide for f64 to keep the prior's digits"
+                ),
+            )
+        };
+        let camera: Vec<f64> = self.camera.noise.iter().flatten().copied().collect();
+        for (k, &i) in self.camera.points.iter().enumerate() {
+            if let Some(lin) = camera_point(&self.prior.mean, &model.vertices[i], self.camera.focal_length) {
+                let w = whitened(&information_factor(&lin, &camera));
+                if !(w <= MAX_WHITENED_INFORMATION) {
+                    return Err(too_much(
+                        "camera.noise",
+                        format!("characteristic point camera.points[{k}] (vertex {i})"),
+                        w,
+                    ));
+                }
+            }
+        }
+        let point: Vec<f64> = self.tactile.point_noise.iter().flatten().copied().collect();
+        let edge: Vec<f64> = self.tactile.edge_noise.iter().flatten().copied().collect();
+        for site in candidate_sites(self, model, &self.prior.mean).0 {
+            let Ok(lin) = observe_site(&site, &self.prior.mean, 0.0) else { continue };
+            let (field, noise) =
+                if lin.dim == 3 { ("tactile.point_noise", &point) } else { ("tactile.edge_noise", &edge) };
+            let w = whitened(&information_factor(&lin, noise));
+            if !(w <= MAX_WHITENED_INFORMATION) {
+                return Err(too_much(field, format!("contact site {}", site.label), w));
+            }
         }
         Ok(())
     }

@@ -7,6 +7,7 @@
 use super::sites::ContactProblem;
 use crate::backend::cpu::Cpu;
 use crate::backend::reference::Reference;
+use crate::backend::{NoProgress, Progress};
 use crate::error::{Error, Result};
 use crate::linalg::{cholesky, ln_det_cholesky};
 use rand_chacha::ChaCha8Rng;
@@ -34,7 +35,19 @@ pub trait SubsetScorer: Sync {
     /// lexicographically smallest subset (f64); an f32 backend may return any
     /// subset within SPEC 3's tolerance. Returns the subset (increasing) and
     /// the number of subsets scored.
-    fn best_subset(&self, problem: &ContactProblem, base: &[usize], k: usize) -> Result<(Vec<usize>, u64)>;
+    fn best_subset(&self, problem: &ContactProblem, base: &[usize], k: usize) -> Result<(Vec<usize>, u64)> {
+        self.best_subset_with(problem, base, k, &NoProgress)
+    }
+
+    /// [`SubsetScorer::best_subset`], advancing `progress` by the subsets
+    /// scored as they are scored (a long exhaustive selection shows a bar).
+    fn best_subset_with(
+        &self,
+        problem: &ContactProblem,
+        base: &[usize],
+        k: usize,
+        progress: &dyn Progress,
+    ) -> Result<(Vec<usize>, u64)>;
 }
 
 /// `C(n, k)`, saturating.
@@ -86,7 +99,13 @@ impl SubsetScorer for Reference {
         "reference"
     }
 
-    fn best_subset(&self, problem: &ContactProblem, base: &[usize], k: usize) -> Result<(Vec<usize>, u64)> {
+    fn best_subset_with(
+        &self,
+        problem: &ContactProblem,
+        base: &[usize],
+        k: usize,
+        progress: &dyn Progress,
+    ) -> Result<(Vec<usize>, u64)> {
         let free = free_sites(problem, base, k)?;
         let mut best = (f64::NEG_INFINITY, Vec::new());
         let mut count = 0u64;
@@ -96,10 +115,14 @@ impl SubsetScorer for Reference {
             all.extend_from_slice(s);
             let v = ln_det_reference(problem, &all);
             count += 1;
+            if count.is_multiple_of(4096) {
+                progress.advance(4096);
+            }
             if v > best.0 {
                 best = (v, s.to_vec());
             }
         });
+        progress.advance(count % 4096);
         if best.1.is_empty() {
             return Err(Error::Numerical(format!(
                 "no subset of {k} of the {} free sites has a finite ln det",
@@ -214,7 +237,13 @@ impl SubsetScorer for Cpu {
     /// Every `(k−1)`-prefix in lexicographic order is factored once; its
     /// completions are scored by the lemma in a vectorised loop. Prefixes
     /// run in parallel (rayon), their first element split across threads.
-    fn best_subset(&self, problem: &ContactProblem, base: &[usize], k: usize) -> Result<(Vec<usize>, u64)> {
+    fn best_subset_with(
+        &self,
+        problem: &ContactProblem,
+        base: &[usize],
+        k: usize,
+        progress: &dyn Progress,
+    ) -> Result<(Vec<usize>, u64)> {
         let free = free_sites(problem, base, k)?;
         let n = free.len();
         let u = soa(problem, &free);
@@ -231,11 +260,12 @@ impl SubsetScorer for Cpu {
             for &p in prefix {
                 add(&mut j, p);
             }
-            let (l, inv, ln_det) = factor6(&j)?;
             let start = prefix.last().map_or(0, |&p| p + 1);
             if start >= n {
                 return None;
             }
+            progress.advance((n - start) as u64);
+            let (l, inv, ln_det) = factor6(&j)?;
             let chunks: Vec<std::ops::Range<usize>> = if prefix.is_empty() {
                 (start..n).step_by(1024).map(|a| a..(a + 1024).min(n)).collect()
             } else {
@@ -360,13 +390,35 @@ pub fn select(
     k: usize,
     rng: &mut ChaCha8Rng,
 ) -> Result<Selection> {
+    select_with(strategy, backend, problem, k, rng, &NoProgress)
+}
+
+/// The subsets a selection of `k` of `n` sites scores: `C(n, k)` exhaustive,
+/// `n + (n − 1) + … + (n − k + 1)` greedy, none random (saturating).
+pub fn subsets_scored(strategy: Strategy, n: usize, k: usize) -> u64 {
+    match strategy {
+        Strategy::Exhaustive => binomial(n, k),
+        Strategy::Greedy => (0..k.min(n)).fold(0u64, |acc, i| acc.saturating_add((n - i) as u64)),
+        Strategy::Random => 0,
+    }
+}
+
+/// [`select`], advancing `progress` by the subsets scored.
+pub fn select_with(
+    strategy: Strategy,
+    backend: &dyn SubsetScorer,
+    problem: &ContactProblem,
+    k: usize,
+    rng: &mut ChaCha8Rng,
+    progress: &dyn Progress,
+) -> Result<Selection> {
     let (sites, evaluated) = match strategy {
-        Strategy::Exhaustive => backend.best_subset(problem, &[], k)?,
+        Strategy::Exhaustive => backend.best_subset_with(problem, &[], k, progress)?,
         Strategy::Greedy => {
             let mut chosen = Vec::with_capacity(k);
             let mut evaluated = 0;
             for _ in 0..k {
-                let (s, e) = backend.best_subset(problem, &chosen, 1)?;
+                let (s, e) = backend.best_subset_with(problem, &chosen, 1, progress)?;
                 chosen.push(s[0]);
                 evaluated += e;
             }

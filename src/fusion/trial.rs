@@ -14,9 +14,10 @@ use super::ekf::PoseEstimate;
 use super::observe::camera_point;
 use super::pose::{Pose, position_error, rotation_error};
 use super::scenario::{ObjectModel, TactileScenario};
-use super::select::{Selection, Strategy, SubsetScorer, select};
+use super::select::{Selection, Strategy, SubsetScorer, select_with};
 use super::sites::{ContactProblem, candidate_sites, observe_site};
-use crate::error::Result;
+use crate::backend::{NoProgress, Progress};
+use crate::error::{Error, Result};
 use crate::generate::normal;
 use rand_chacha::ChaCha8Rng;
 use rand_core::SeedableRng;
@@ -42,6 +43,9 @@ pub struct TrialRecord {
     pub trial: usize,
     /// The strategy (`"camera"` for the camera pass alone).
     pub strategy: &'static str,
+    /// Contacts made: the settings' count, or every valid site at the camera
+    /// estimate when there are fewer.
+    pub contacts: usize,
     /// The chosen sites' labels.
     pub sites: Vec<String>,
     /// `ln det P⁻¹` predicted by the selection (eq. 60) at the camera estimate.
@@ -86,6 +90,7 @@ fn record(trial: usize, strategy: &'static str, truth: &Pose, est: &PoseEstimate
     TrialRecord {
         trial,
         strategy,
+        contacts: 0,
         sites: Vec::new(),
         predicted_ln_det: f64::NAN,
         position_error: position_error(&est.mean, truth),
@@ -95,20 +100,85 @@ fn record(trial: usize, strategy: &'static str, truth: &Pose, est: &PoseEstimate
     }
 }
 
+/// What became of one trial.
+#[derive(Debug, Clone)]
+pub enum TrialOutcome {
+    /// The camera-only record followed by one per strategy.
+    Done(Vec<TrialRecord>),
+    /// The trial could not be run at its own camera estimate (no valid
+    /// contact site there, or its filter failed); the run goes on without it.
+    Skipped {
+        /// Trial index.
+        trial: usize,
+        /// Why.
+        reason: String,
+    },
+}
+
+impl TrialOutcome {
+    /// The records of a trial that ran.
+    pub fn records(self) -> Option<Vec<TrialRecord>> {
+        match self {
+            TrialOutcome::Done(r) => Some(r),
+            TrialOutcome::Skipped { .. } => None,
+        }
+    }
+}
+
 /// Runs one trial: the camera pass, then each strategy from the same camera
 /// estimate. Returns the camera-only record followed by one per strategy.
+///
+/// Edge validity (SPEC 2) is decided again at the trial's camera estimate,
+/// so a trial may have fewer valid sites than the scenario's prior mean: it
+/// then makes every valid contact (`TrialRecord::contacts` says how many),
+/// and a trial with none is [`TrialOutcome::Skipped`], as is one whose own
+/// filter fails numerically. A backend failure stops the run.
 pub fn run_trial(
     s: &TactileScenario,
     model: &ObjectModel,
     settings: &TrialSettings,
     trial: usize,
     backend: &dyn SubsetScorer,
+) -> Result<TrialOutcome> {
+    run_trial_with(s, model, settings, trial, backend, &NoProgress)
+}
+
+/// [`run_trial`], advancing `progress` by the subsets scored.
+pub fn run_trial_with(
+    s: &TactileScenario,
+    model: &ObjectModel,
+    settings: &TrialSettings,
+    trial: usize,
+    backend: &dyn SubsetScorer,
+    progress: &dyn Progress,
+) -> Result<TrialOutcome> {
+    match trial_records(s, model, settings, trial, backend, progress) {
+        Ok(records) => Ok(TrialOutcome::Done(records)),
+        Err(e @ (Error::Backend { .. } | Error::SearchSpace(_))) => Err(e),
+        Err(e) => Ok(TrialOutcome::Skipped { trial, reason: e.to_string() }),
+    }
+}
+
+fn trial_records(
+    s: &TactileScenario,
+    model: &ObjectModel,
+    settings: &TrialSettings,
+    trial: usize,
+    backend: &dyn SubsetScorer,
+    progress: &dyn Progress,
 ) -> Result<Vec<TrialRecord>> {
     let mut cam_rng = ChaCha8Rng::seed_from_u64(settings.seed);
     cam_rng.set_stream(2 * trial as u64);
     let camera = camera_pass(s, model, &mut cam_rng)?;
     let mut out = vec![record(trial, "camera", &s.truth, &camera)];
     let (sites, _) = candidate_sites(s, model, &camera.mean);
+    if sites.is_empty() {
+        return Err(Error::invalid(
+            "contacts",
+            "no edge or point is a valid contact site at this trial's camera estimate",
+        ));
+    }
+    let contacts = settings.contacts.min(sites.len());
     let problem = ContactProblem::new(camera.info, sites, &camera.mean, s)?;
     let mut pick_rng = ChaCha8Rng::seed_from_u64(settings.seed ^ 0x7261_6e64_6f6d);
     pick_rng.set_stream(trial as u64);
@@ -116,7 +186,7 @@ pub fn run_trial(
     let edge: Vec<f64> = s.tactile.edge_noise.iter().flatten().copied().collect();
     for &strategy in &settings.strategies {
         let Selection { sites: chosen, ln_det: predicted, .. } =
-            select(strategy, backend, &problem, settings.contacts, &mut pick_rng)?;
+            select_with(strategy, backend, &problem, contacts, &mut pick_rng, progress)?;
         let mut est = camera.clone();
         let mut skipped = 0;
         for &site in &chosen {
@@ -138,12 +208,119 @@ pub fn run_trial(
             }
         }
         let mut r = record(trial, strategy.name(), &s.truth, &est);
+        r.contacts = contacts;
         r.sites = chosen.iter().map(|&c| problem.sites[c].label.clone()).collect();
         r.predicted_ln_det = predicted;
         r.skipped = skipped;
         out.push(r);
     }
     Ok(out)
+}
+
+/// Bytes a run keeps per record for its summary and plots (four f64).
+const KEPT_BYTES_PER_RECORD: u64 = 32;
+/// The most a run keeps for its summary and plots.
+pub const MAX_KEPT_BYTES: u64 = 4 << 30;
+
+/// The per-record values a run keeps (its records themselves are streamed).
+#[derive(Debug, Clone, Default)]
+pub struct Kept {
+    /// `|X̂ − X|` of each record of this strategy, in trial order.
+    pub position_error: Vec<f64>,
+    /// Rotation error of each, degrees.
+    pub rotation_error_deg: Vec<f64>,
+    /// Final `ln det P_Y⁻¹` of each.
+    pub ln_det_info: Vec<f64>,
+    /// Predicted `ln det` of each.
+    pub predicted_ln_det: Vec<f64>,
+}
+
+/// The outcome of many trials.
+#[derive(Debug, Clone)]
+pub struct TrialsReport {
+    /// `"camera"` then the strategies, each with its kept values.
+    pub kept: Vec<(&'static str, Kept)>,
+    /// Trials skipped, with why (trial order).
+    pub skipped: Vec<(usize, String)>,
+    /// Trials that made fewer contacts than asked (fewer valid sites).
+    pub fewer_contacts: usize,
+}
+
+impl TrialsReport {
+    /// The summary of one strategy (or `"camera"`).
+    pub fn summary(&self, name: &str) -> Option<StrategySummary> {
+        self.kept.iter().find(|(n, _)| *n == name).map(|(_, k)| summarise_kept(k))
+    }
+}
+
+/// Trials `0..settings.trials` in parallel, in batches: each batch's records
+/// go to `sink` in trial order and are then dropped, so memory stays bounded
+/// whatever the trial count (the run keeps four numbers per record, checked
+/// against [`MAX_KEPT_BYTES`] before it starts). `progress` advances by the
+/// subsets scored.
+pub fn run_trials(
+    s: &TactileScenario,
+    model: &ObjectModel,
+    settings: &TrialSettings,
+    backend: &dyn SubsetScorer,
+    progress: &dyn Progress,
+    sink: &mut dyn FnMut(&[TrialRecord]) -> Result<()>,
+) -> Result<TrialsReport> {
+    use rayon::prelude::*;
+    if settings.trials == 0 || settings.contacts == 0 {
+        return Err(Error::invalid(if settings.trials == 0 { "trials" } else { "contacts" }, "must be at least 1"));
+    }
+    let per_trial = settings.strategies.len() as u64 + 1;
+    let kept = (settings.trials as u64).saturating_mul(per_trial).saturating_mul(KEPT_BYTES_PER_RECORD);
+    if kept > MAX_KEPT_BYTES {
+        return Err(Error::invalid(
+            "trials",
+            format!(
+                "{} trials of {} strategies keep {:.1} GiB of per-trial errors for the summary and plots \
+                 (the limit is {} GiB); run fewer trials per call",
+                settings.trials,
+                per_trial - 1,
+                kept as f64 / (1u64 << 30) as f64,
+                MAX_KEPT_BYTES >> 30
+            ),
+        ));
+    }
+    let names: Vec<&'static str> =
+        std::iter::once("camera").chain(settings.strategies.iter().map(|s| s.name())).collect();
+    let mut report = TrialsReport {
+        kept: names.iter().map(|&n| (n, Kept::default())).collect(),
+        skipped: Vec::new(),
+        fewer_contacts: 0,
+    };
+    let batch = (4 * rayon::current_num_threads()).max(1);
+    let mut start = 0;
+    while start < settings.trials {
+        let end = (start + batch).min(settings.trials);
+        let outcomes: Vec<TrialOutcome> = (start..end)
+            .into_par_iter()
+            .map(|t| run_trial_with(s, model, settings, t, backend, progress))
+            .collect::<Result<_>>()?;
+        for outcome in outcomes {
+            match outcome {
+                TrialOutcome::Done(records) => {
+                    if records.iter().any(|r| r.strategy != "camera" && r.contacts < settings.contacts) {
+                        report.fewer_contacts += 1;
+                    }
+                    for r in &records {
+                        let (_, k) = report.kept.iter_mut().find(|(n, _)| *n == r.strategy).expect("a known strategy");
+                        k.position_error.push(r.position_error);
+                        k.rotation_error_deg.push(r.rotation_error_deg);
+                        k.ln_det_info.push(r.ln_det_info);
+                        k.predicted_ln_det.push(r.predicted_ln_det);
+                    }
+                    sink(&records)?;
+                }
+                TrialOutcome::Skipped { trial, reason } => report.skipped.push((trial, reason)),
+            }
+        }
+        start = end;
+    }
+    Ok(report)
 }
 
 /// Summary of one strategy over the trials.
@@ -165,26 +342,41 @@ pub struct StrategySummary {
 
 /// Summarises the records of one strategy.
 pub fn summarise(records: &[&TrialRecord]) -> StrategySummary {
-    let stats = |f: fn(&TrialRecord) -> f64| crate::study::Stats::of(records.iter().map(|r| f(r)));
+    summarise_kept(&Kept {
+        position_error: records.iter().map(|r| r.position_error).collect(),
+        rotation_error_deg: records.iter().map(|r| r.rotation_error_deg).collect(),
+        ln_det_info: records.iter().map(|r| r.ln_det_info).collect(),
+        predicted_ln_det: records.iter().map(|r| r.predicted_ln_det).collect(),
+    })
+}
+
+/// Summarises the kept values of one strategy.
+pub fn summarise_kept(k: &Kept) -> StrategySummary {
+    let stats = |v: &[f64]| crate::study::Stats::of(v.iter().copied());
+    let (position, rotation) = (stats(&k.position_error), stats(&k.rotation_error_deg));
     StrategySummary {
-        position_error_mean: stats(|r| r.position_error).mean,
-        position_error_median: stats(|r| r.position_error).median,
-        rotation_error_deg_mean: stats(|r| r.rotation_error_deg).mean,
-        rotation_error_deg_median: stats(|r| r.rotation_error_deg).median,
-        ln_det_info_mean: stats(|r| r.ln_det_info).mean,
-        predicted_ln_det_mean: stats(|r| r.predicted_ln_det).mean,
+        position_error_mean: position.mean,
+        position_error_median: position.median,
+        rotation_error_deg_mean: rotation.mean,
+        rotation_error_deg_median: rotation.median,
+        ln_det_info_mean: stats(&k.ln_det_info).mean,
+        predicted_ln_det_mean: stats(&k.predicted_ln_det).mean,
     }
 }
 
-/// The records as CSV, one line per trial and strategy.
-pub fn to_csv(records: &[TrialRecord]) -> String {
-    let mut out =
-        String::from("trial,strategy,sites,predicted_ln_det,position_error,rotation_error_deg,ln_det_info,skipped\n");
+/// The header line of the trials CSV.
+pub const CSV_HEADER: &str =
+    "trial,strategy,contacts,sites,predicted_ln_det,position_error,rotation_error_deg,ln_det_info,skipped\n";
+
+/// The records as CSV lines (no header), one per trial and strategy.
+pub fn csv_lines(records: &[TrialRecord]) -> String {
+    let mut out = String::new();
     for r in records {
         out.push_str(&format!(
-            "{},{},{},{},{:e},{:e},{},{}\n",
+            "{},{},{},{},{},{:e},{:e},{},{}\n",
             r.trial,
             r.strategy,
+            r.contacts,
             r.sites.join(";"),
             r.predicted_ln_det,
             r.position_error,
@@ -194,4 +386,9 @@ pub fn to_csv(records: &[TrialRecord]) -> String {
         ));
     }
     out
+}
+
+/// The records as CSV with its header.
+pub fn to_csv(records: &[TrialRecord]) -> String {
+    format!("{CSV_HEADER}{}", csv_lines(records))
 }

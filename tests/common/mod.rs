@@ -155,3 +155,13 @@ pub fn marginal(problem: &Problem, rel: f64) -> bool {
 pub fn within_gpu(got: f64, best: f64) -> bool {
     got >= best - GPU_TOL * best.abs().max(1.0)
 }
+
+/// A [`activesense::backend::Progress`] that counts what it is told.
+#[derive(Default)]
+pub struct Counter(pub std::sync::atomic::AtomicU64);
+
+impl activesense::backend::Progress for Counter {
+    fn advance(&self, n: u64) {
+        self.0.fetch_add(n, std::sync::atomic::Ordering::Relaxed);
+    }
+}
