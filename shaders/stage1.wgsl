@@ -14,13 +14,47 @@ struct Stage1Params {
     _pad2: u32,
 }
 
+// A sensor's arm and camera (SPEC 1.2); the host twin is
+// `backend::gpu::layout::SensorRecord`, and likewise for the others.
+struct SensorRecord {
+    base_x: f32,
+    base_y: f32,
+    heading: f32,
+    l1: f32,
+    l2: f32,
+    l3: f32,
+    focal_length: f32,
+    c1: f32,
+    c2: f32,
+    half_width: f32,
+    min_depth: f32,
+    _pad: f32,
+}
+
+// An object's predicted position; L = chol(P_pp): l00, l10, l11; P_pp itself.
+struct ObjectRecord {
+    x: f32,
+    y: f32,
+    l00: f32,
+    l10: f32,
+    l11: f32,
+    p00: f32,
+    p01: f32,
+    p11: f32,
+}
+
+// A candidate: joint angles and its sensor.
+struct CandidateRecord {
+    q1: f32,
+    q2: f32,
+    q3: f32,
+    sensor: u32,
+}
+
 @group(0) @binding(0) var<uniform> P: Stage1Params;
-// Per sensor, 12 floats: base x, y, heading, l1, l2, l3, f, c1, c2, half_width, min_depth, 0.
-@group(0) @binding(1) var<storage, read> sensors: array<f32>;
-// Per object, 8 floats: o x, y; L = chol(P_pp): l00, l10, l11; then 3 unused.
-@group(0) @binding(2) var<storage, read> objects: array<f32>;
-// Per candidate: joint angles q1, q2, q3 and the sensor index (bit pattern).
-@group(0) @binding(3) var<storage, read> cands: array<vec4<f32>>;
+@group(0) @binding(1) var<storage, read> sensors: array<SensorRecord>;
+@group(0) @binding(2) var<storage, read> objects: array<ObjectRecord>;
+@group(0) @binding(3) var<storage, read> cands: array<CandidateRecord>;
 // Per object pair a < b (row-major): o_b − o_a, computed in f64 on the host.
 @group(0) @binding(4) var<storage, read> pair_delta: array<vec2<f32>>;
 @group(0) @binding(5) var<storage, read_write> wtab: array<vec2<f32>>;
@@ -33,26 +67,26 @@ fn stage1(@builtin(global_invocation_id) gid: vec3<u32>) {
         return;
     }
     let cand = cands[g];
-    let s = bitcast<u32>(cand.w) * 12u;
+    let sensor = sensors[cand.sensor];
     // Forward kinematics (SPEC 1.2).
-    var theta = sensors[s + 2u];
-    var p = vec2<f32>(sensors[s], sensors[s + 1u]);
-    theta = theta + cand.x;
+    var theta = sensor.heading;
+    var p = vec2<f32>(sensor.base_x, sensor.base_y);
+    theta = theta + cand.q1;
     var sc = sincos(theta);
-    p = p + sensors[s + 3u] * vec2<f32>(sc.y, sc.x);
-    theta = theta + cand.y;
+    p = p + sensor.l1 * vec2<f32>(sc.y, sc.x);
+    theta = theta + cand.q2;
     sc = sincos(theta);
-    p = p + sensors[s + 4u] * vec2<f32>(sc.y, sc.x);
-    theta = theta + cand.z;
+    p = p + sensor.l2 * vec2<f32>(sc.y, sc.x);
+    theta = theta + cand.q3;
     sc = sincos(theta);
-    p = p + sensors[s + 5u] * vec2<f32>(sc.y, sc.x);
+    p = p + sensor.l3 * vec2<f32>(sc.y, sc.x);
     let e_f = vec2<f32>(sc.y, sc.x);
     let e_l = vec2<f32>(-sc.x, sc.y);
-    let f = sensors[s + 6u];
-    let c1 = sensors[s + 7u];
-    let c2 = sensors[s + 8u];
-    let half_width = sensors[s + 9u];
-    let min_depth = sensors[s + 10u];
+    let f = sensor.focal_length;
+    let c1 = sensor.c1;
+    let c2 = sensor.c2;
+    let half_width = sensor.half_width;
+    let min_depth = sensor.min_depth;
 
     var vis: array<bool, N_MAX>;
     var eta: array<f32, N_MAX>;
@@ -60,8 +94,8 @@ fn stage1(@builtin(global_invocation_id) gid: vec3<u32>) {
     var var_s: array<f32, N_MAX>;
     let n = P.n_objects;
     for (var i = 0u; i < n; i = i + 1u) {
-        let ob = i * 8u;
-        let d = vec2<f32>(objects[ob], objects[ob + 1u]) - p;
+        let ob = objects[i];
+        let d = vec2<f32>(ob.x, ob.y) - p;
         let depth = dot(d, e_f);
         let xi = dot(d, e_l);
         let h = -f * xi / depth;
@@ -73,7 +107,7 @@ fn stage1(@builtin(global_invocation_id) gid: vec3<u32>) {
         if (visible) {
             let grad = (-f / (depth * depth)) * (depth * e_l - xi * e_f);
             let sigma = c1 + c2 * h * h;
-            w = vec2<f32>(objects[ob + 2u] * grad.x + objects[ob + 3u] * grad.y, objects[ob + 4u] * grad.y) / sigma;
+            w = vec2<f32>(ob.l00 * grad.x + ob.l10 * grad.y, ob.l11 * grad.y) / sigma;
             // H P Hᵀ = |Lᵀ ∂h/∂o|² = σ² |w|², free of the cancellation of the expanded form.
             var_s[i] = sigma * sigma * (dot(w, w) + select(0.0, 1.0, P.innovation == 1u));
         }

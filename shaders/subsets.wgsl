@@ -72,8 +72,14 @@ fn subset_better(x: vec4<u32>, y: vec4<u32>) -> bool {
 fn chol_update(l: ptr<function, array<f32, 21>>, s: u32) {
     for (var col = 0u; col < 4u; col = col + 1u) {
         var v: array<f32, 6>;
+        var nonzero = false;
         for (var r = 0u; r < 6u; r = r + 1u) {
             v[r] = site_factor[s * 24u + r * 4u + col];
+            nonzero = nonzero || v[r] != 0.0;
+        }
+        // A point's fourth column is zero: its rotations would be identities.
+        if (!nonzero) {
+            continue;
         }
         for (var k = 0u; k < 6u; k = k + 1u) {
             let kk = k * (k + 1u) / 2u + k;

@@ -1,5 +1,6 @@
 #![doc = include_str!("../README.md")]
 #![warn(missing_docs)]
+#![forbid(unsafe_code)]
 // Small fixed-size matrix code reads best with explicit indices, and `!(x > 0.0)`
 // is the NaN-rejecting comparison we mean.
 #![allow(clippy::needless_range_loop, clippy::neg_cmp_op_on_partial_ord)]

@@ -1,3 +1,4 @@
+#![forbid(unsafe_code)]
 //! The `activesense` command-line program.
 
 use activesense::backend::Progress;
@@ -208,7 +209,11 @@ const PROGRESS_MIN_PLACEMENTS: u64 = 50_000_000;
 
 /// Mesa's Vulkan loader probes window systems and prints a bare
 /// "error: XDG_RUNTIME_DIR is invalid or not set" when it is missing, which
-/// reads like one of ours; compute needs no display, so give it a private dir.
+/// reads like one of ours; compute needs no display, so give it a private
+/// dir. Setting a variable of our own process is `unsafe` (other threads
+/// could read the environment), so the program replaces itself, by `exec`,
+/// with the same arguments and the variable set: safe code, same process id,
+/// once at most (the new image finds the variable set).
 fn quiet_mesa() {
     if std::env::var_os("XDG_RUNTIME_DIR").is_some() {
         return;
@@ -219,10 +224,15 @@ fn quiet_mesa() {
         #[cfg(unix)]
         {
             use std::os::unix::fs::PermissionsExt;
+            use std::os::unix::process::CommandExt;
             let _ = std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o700));
+            if let Ok(me) = std::env::current_exe() {
+                // Returns only if the exec failed; then run on, unquieted.
+                let mut args = std::env::args_os();
+                let arg0 = args.next().unwrap_or_else(|| me.clone().into_os_string());
+                let _ = std::process::Command::new(&me).arg0(arg0).args(args).env("XDG_RUNTIME_DIR", &dir).exec();
+            }
         }
-        // SAFETY: called first thing in `main`, before any other thread exists.
-        unsafe { std::env::set_var("XDG_RUNTIME_DIR", &dir) };
     }
 }
 

@@ -95,6 +95,95 @@ fn shaders_parse_and_validate_with_naga() {
     }
 }
 
+/// Every host struct of `backend::gpu::layout` against its WGSL twin, as
+/// naga lays the shader out: the same size and, field by field in order,
+/// the same names and byte offsets. The top-k entries and subset results
+/// are `vec4<u32>` in WGSL: their host twins must match that array stride.
+#[test]
+fn host_structs_match_the_wgsl_layouts() {
+    use activesense::backend::gpu::layout::*;
+    use std::mem::{offset_of, size_of};
+    let modules: Vec<(String, naga::Module)> = shader_sources()
+        .into_iter()
+        .map(|(name, src)| (name.to_string(), naga::front::wgsl::parse_str(&src).unwrap()))
+        .collect();
+    // (size, [(field, offset)]) of a struct.
+    type Layout = (u32, Vec<(String, u32)>);
+    let wgsl = |shader: &str, name: &str| -> Layout {
+        let (_, m) = modules.iter().find(|(n, _)| n == shader).unwrap_or_else(|| panic!("no shader {shader}"));
+        let ty = m.types.iter().find(|(_, t)| t.name.as_deref() == Some(name)).unwrap_or_else(|| panic!("no {name}"));
+        match &ty.1.inner {
+            naga::TypeInner::Struct { members, span } => {
+                (*span, members.iter().map(|f| (f.name.clone().unwrap_or_default(), f.offset)).collect())
+            }
+            other => panic!("{name} is not a struct: {other:?}"),
+        }
+    };
+    macro_rules! host {
+        ($t:ty, $($f:ident),+) => {
+            (size_of::<$t>() as u32, vec![$((stringify!($f).to_string(), offset_of!($t, $f) as u32)),+])
+        };
+    }
+    let cases: Vec<(&str, &str, Layout)> = vec![
+        (
+            "stage1",
+            "Stage1Params",
+            host!(Stage1Params, n_objects, n_candidates, innovation, row, d_floor, _pad0, _pad1, _pad2),
+        ),
+        (
+            "stage1",
+            "SensorRecord",
+            host!(SensorRecord, base_x, base_y, heading, l1, l2, l3, focal_length, c1, c2, half_width, min_depth, _pad),
+        ),
+        ("stage1", "ObjectRecord", host!(ObjectRecord, x, y, l00, l10, l11, p00, p01, p11)),
+        ("stage1", "CandidateRecord", host!(CandidateRecord, q1, q2, q3, sensor)),
+        ("batch", "BatchParams", host!(BatchParams, n_objects, width, count, with_assoc, row, _pad0, _pad1, _pad2)),
+        (
+            "search",
+            "SearchParams",
+            host!(
+                SearchParams,
+                n_objects,
+                n_outer,
+                has_a,
+                n_b,
+                inner,
+                k,
+                with_assoc,
+                log_form,
+                lambda,
+                slot0,
+                rem0,
+                count,
+                per_thread,
+                slot_base,
+                stride,
+                n_groups,
+                chunk,
+                row,
+                _pad0,
+                _pad1
+            ),
+        ),
+        ("subsets", "SubsetParams", host!(SubsetParams, n, k, outer, offset, block, blocks, _pad0, _pad1)),
+        ("linalg_check", "CheckParams", host!(CheckParams, order, count, _pad0, _pad1)),
+    ];
+    for (shader, name, host) in cases {
+        assert_eq!(host, wgsl(shader, name), "{shader}.wgsl {name}: (size, fields) host vs WGSL");
+    }
+    let stride = |shader: &str, var: &str| -> u32 {
+        let (_, m) = modules.iter().find(|(n, _)| n == shader).unwrap();
+        let (_, g) = m.global_variables.iter().find(|(_, g)| g.name.as_deref() == Some(var)).unwrap();
+        match m.types[g.ty].inner {
+            naga::TypeInner::Array { stride, .. } => stride,
+            ref other => panic!("{var} is not an array: {other:?}"),
+        }
+    };
+    assert_eq!(size_of::<TopKEntry>() as u32, stride("search", "acc"));
+    assert_eq!(size_of::<TopKEntry>() as u32, stride("search", "results"));
+    assert_eq!(size_of::<SubsetResult>() as u32, stride("subsets", "result"));
+}
+
 #[test]
 fn stage1_table_matches_the_host_model() {
     let Some(g) = gpu() else { return };

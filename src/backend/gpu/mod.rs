@@ -15,6 +15,8 @@
 //! The device, queue and pipelines are created once per [`Gpu`]; waits on the
 //! device are bounded ([`DEVICE_TIMEOUT`]).
 
+pub mod layout;
+
 use super::cpu::Cpu;
 use super::{Backend, Batch, Best, Progress, Ranked, SearchSpace, check_best_args};
 use crate::error::{Error, Result};
@@ -22,23 +24,25 @@ use crate::linalg::cholesky2;
 use crate::problem::Problem;
 use crate::scenario::{AssociationNoise, ScoreForm};
 use crate::score::{Scores, combine};
+use bytemuck::{bytes_of, cast_slice, pod_collect_to_vec};
+use layout::*;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 use wgpu::util::DeviceExt;
 
 /// The shared shader code, prepended to every stage.
-pub const COMMON_WGSL: &str = include_str!("../../shaders/common.wgsl");
+pub const COMMON_WGSL: &str = include_str!("../../../shaders/common.wgsl");
 /// Stage 1: the per-candidate table.
-pub const STAGE1_WGSL: &str = include_str!("../../shaders/stage1.wgsl");
+pub const STAGE1_WGSL: &str = include_str!("../../../shaders/stage1.wgsl");
 /// Stage 2: search with on-device top-k.
-pub const SEARCH_WGSL: &str = include_str!("../../shaders/search.wgsl");
+pub const SEARCH_WGSL: &str = include_str!("../../../shaders/search.wgsl");
 /// Stage 2: batch scoring.
-pub const BATCH_WGSL: &str = include_str!("../../shaders/batch.wgsl");
+pub const BATCH_WGSL: &str = include_str!("../../../shaders/batch.wgsl");
 /// A check kernel for the shared small-matrix code.
-pub const LINALG_CHECK_WGSL: &str = include_str!("../../shaders/linalg_check.wgsl");
+pub const LINALG_CHECK_WGSL: &str = include_str!("../../../shaders/linalg_check.wgsl");
 /// Contact-subset enumeration of the tactile application (eq. 60).
-pub const SUBSETS_WGSL: &str = include_str!("../../shaders/subsets.wgsl");
+pub const SUBSETS_WGSL: &str = include_str!("../../../shaders/subsets.wgsl");
 
 /// Every shader as `(name, full source)`, as the device compiles it.
 pub fn shader_sources() -> [(&'static str, String); 5] {
@@ -378,8 +382,8 @@ impl Gpu {
         )
     }
 
-    fn uniform(&self, label: &str, words: &[u32]) -> Result<wgpu::Buffer> {
-        self.buffer(label, bytemuck_words(words), wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST)
+    fn uniform<T: bytemuck::Pod>(&self, label: &str, params: &T) -> Result<wgpu::Buffer> {
+        self.buffer(label, bytes_of(params), wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST)
     }
 
     /// Copies `size` bytes of `src` back to the host (bounded wait).
@@ -465,39 +469,36 @@ impl Gpu {
             return Err(backend_error(format!("{n} objects; the GPU backend handles at most {MAX_OBJECTS}")));
         }
         let scenario = problem.scenario();
-        let mut sensors = Vec::with_capacity(problem.n_sensors() * 12);
-        let mut cands: Vec<u32> = Vec::new();
+        let mut sensors = Vec::with_capacity(problem.n_sensors());
+        let mut cands: Vec<CandidateRecord> = Vec::new();
         let mut offsets = Vec::with_capacity(problem.n_sensors());
         for (j, s) in scenario.sensors.iter().enumerate() {
             let c = &s.camera;
             // The same heading in [−π, π): f32 angles near 0 keep more digits.
             let heading =
                 (s.base_heading + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
-            sensors.extend(
-                [
-                    s.base[0],
-                    s.base[1],
-                    heading,
-                    s.links[0],
-                    s.links[1],
-                    s.links[2],
-                    c.focal_length,
-                    c.c1,
-                    c.c2,
-                    c.half_width,
-                    c.min_depth,
-                    0.0,
-                ]
-                .map(|v| v as f32),
-            );
-            offsets.push((cands.len() / 4) as u32);
+            sensors.push(SensorRecord {
+                base_x: s.base[0] as f32,
+                base_y: s.base[1] as f32,
+                heading: heading as f32,
+                l1: s.links[0] as f32,
+                l2: s.links[1] as f32,
+                l3: s.links[2] as f32,
+                focal_length: c.focal_length as f32,
+                c1: c.c1 as f32,
+                c2: c.c2 as f32,
+                half_width: c.half_width as f32,
+                min_depth: c.min_depth as f32,
+                _pad: 0.0,
+            });
+            offsets.push(cands.len() as u32);
             for cand in &problem.sensor(j).candidates {
-                cands.extend(cand.joints.map(|q| (q as f32).to_bits()));
-                cands.push(j as u32);
+                let [q1, q2, q3] = cand.joints.map(|q| q as f32);
+                cands.push(CandidateRecord { q1, q2, q3, sensor: j as u32 });
             }
         }
-        let total = (cands.len() / 4) as u32;
-        let mut objects = Vec::with_capacity(n * 8);
+        let total = cands.len() as u32;
+        let mut objects = Vec::with_capacity(n);
         for (i, o) in problem.objects().iter().enumerate() {
             let l = cholesky2(o.cov[0][0], o.cov[0][1], o.cov[1][1]).ok_or_else(|| {
                 Error::invalid(
@@ -505,9 +506,9 @@ impl Gpu {
                     "predicted position covariance is not positive definite",
                 )
             })?;
-            objects.extend(
-                [o.mean[0], o.mean[1], l[0], l[1], l[2], o.cov[0][0], o.cov[0][1], o.cov[1][1]].map(|v| v as f32),
-            );
+            let [x, y, l00, l10, l11, p00, p01, p11] =
+                [o.mean[0], o.mean[1], l[0], l[1], l[2], o.cov[0][0], o.cov[0][1], o.cov[1][1]].map(|v| v as f32);
+            objects.push(ObjectRecord { x, y, l00, l10, l11, p00, p01, p11 });
         }
         let mut pairs = Vec::new();
         for a in 0..n {
@@ -521,16 +522,23 @@ impl Gpu {
         let innovation = (scenario.score.association_noise == AssociationNoise::Innovation) as u32;
         let params = self.uniform(
             "stage1 params",
-            &[n as u32, total, innovation, grid.0 * 64, (scenario.score.d_floor as f32).to_bits(), 0, 0, 0],
+            &Stage1Params {
+                n_objects: n as u32,
+                n_candidates: total,
+                innovation,
+                row: grid.0 * 64,
+                d_floor: scenario.score.d_floor as f32,
+                ..Default::default()
+            },
         )?;
         let table_bytes = total as usize * n * 8;
         let wtab = self.storage("wtab", &vec![0u8; table_bytes])?;
         let invd = self.storage("invd", &vec![0u8; total as usize * 4])?;
         let inputs = [
-            self.storage("sensors", bytemuck_f32(&sensors))?,
-            self.storage("objects", bytemuck_f32(&objects))?,
-            self.storage("cands", bytemuck_words(&cands))?,
-            self.storage("pairs", bytemuck_f32(&pairs))?,
+            self.storage("sensors", cast_slice(&sensors))?,
+            self.storage("objects", cast_slice(&objects))?,
+            self.storage("cands", cast_slice(&cands))?,
+            self.storage("pairs", cast_slice(&pairs))?,
         ];
         let bind = self.bind(
             &self.pipelines.stage1,
@@ -541,15 +549,15 @@ impl Gpu {
         self.wait(self.queue.submit([enc.finish()]))?;
         let w_bytes = self.read(&wtab, table_bytes as u64)?;
         let d_bytes = self.read(&invd, total as u64 * 4)?;
-        let wtab_host = w_bytes.chunks_exact(8).map(|c| [f32_at(c, 0), f32_at(c, 4)]).collect();
-        let invd_host = d_bytes.chunks_exact(4).map(|c| f32_at(c, 0)).collect();
+        let wtab_host = pod_collect_to_vec::<u8, [f32; 2]>(&w_bytes);
+        let invd_host = pod_collect_to_vec::<u8, f32>(&d_bytes);
         let shift = problem.objects().iter().map(|o| o.ln_det_info).fold(f64::INFINITY, f64::min);
         let weights: Vec<f32> = problem.objects().iter().map(|o| (shift - o.ln_det_info).exp() as f32).collect();
         let prepared = Arc::new(Prepared {
             problem_id: problem.id(),
             n_objects: n,
-            weight: self.storage("weight", bytemuck_f32(&weights))?,
-            offsets_buf: self.storage("offsets", bytemuck_words(&offsets))?,
+            weight: self.storage("weight", cast_slice(&weights))?,
+            offsets_buf: self.storage("offsets", cast_slice(&offsets))?,
             offsets,
             wtab,
             invd,
@@ -573,15 +581,15 @@ impl Gpu {
             .get_or_init(|| self.lazy_pipeline("linalg_check", LINALG_CHECK_WGSL, &["ln_det_check"]).remove(0));
         let count = mats.len() as u32;
         let flat: Vec<f32> = mats.iter().flatten().copied().collect();
-        let params = self.uniform("check params", &[order, count, 0, 0])?;
-        let input = self.storage("mats", bytemuck_f32(&flat))?;
+        let params = self.uniform("check params", &CheckParams { order, count, ..Default::default() })?;
+        let input = self.storage("mats", cast_slice(&flat))?;
         let output = self.storage("ln dets", &vec![0u8; mats.len() * 4])?;
         let bind = self.bind(pipeline, &[(0, &params), (1, &input), (2, &output)]);
         let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("check") });
         self.pass(&mut enc, pipeline, &bind, self.dispatch_grid(count.div_ceil(64)));
         self.wait(self.queue.submit([enc.finish()]))?;
         let bytes = self.read(&output, mats.len() as u64 * 4)?;
-        Ok(bytes.chunks_exact(4).map(|c| f32_at(c, 0)).collect())
+        Ok(pod_collect_to_vec::<u8, f32>(&bytes))
     }
 
     /// Compute pipelines of `entries` of one shader (with common.wgsl), for
@@ -616,20 +624,6 @@ impl Gpu {
     }
 }
 
-fn f32_at(b: &[u8], at: usize) -> f32 {
-    f32::from_le_bytes([b[at], b[at + 1], b[at + 2], b[at + 3]])
-}
-
-fn bytemuck_words(w: &[u32]) -> &[u8] {
-    // SAFETY: u32 has no padding and any byte pattern is a valid u8.
-    unsafe { std::slice::from_raw_parts(w.as_ptr() as *const u8, std::mem::size_of_val(w)) }
-}
-
-fn bytemuck_f32(w: &[f32]) -> &[u8] {
-    // SAFETY: f32 has no padding and any byte pattern is a valid u8.
-    unsafe { std::slice::from_raw_parts(w.as_ptr() as *const u8, std::mem::size_of_val(w)) }
-}
-
 impl Backend for Gpu {
     fn name(&self) -> &'static str {
         "gpu"
@@ -651,9 +645,16 @@ impl Backend for Gpu {
             let grid = self.dispatch_grid(count.div_ceil(256));
             let params = self.uniform(
                 "batch params",
-                &[p.n_objects as u32, batch.width as u32, count, with_assoc as u32, grid.0 * 256, 0, 0, 0],
+                &BatchParams {
+                    n_objects: p.n_objects as u32,
+                    width: batch.width as u32,
+                    count,
+                    with_assoc: with_assoc as u32,
+                    row: grid.0 * 256,
+                    ..Default::default()
+                },
             )?;
-            let placements = self.storage("placements", bytemuck_words(chunk))?;
+            let placements = self.storage("placements", cast_slice(chunk))?;
             let result = self.storage("batch out", &vec![0u8; count as usize * 8])?;
             let bind = self.bind(
                 &self.pipelines.batch,
@@ -671,9 +672,9 @@ impl Backend for Gpu {
             self.pass(&mut enc, &self.pipelines.batch, &bind, grid);
             self.wait(self.queue.submit([enc.finish()]))?;
             let bytes = self.read(&result, count as u64 * 8)?;
-            out.extend(bytes.chunks_exact(8).map(|c| {
-                let ln_e_all = p.shift + f32_at(c, 0) as f64;
-                let e_assoc = if with_assoc { f32_at(c, 4) as f64 } else { 0.0 };
+            out.extend(pod_collect_to_vec::<u8, [f32; 2]>(&bytes).into_iter().map(|[ln, ea]| {
+                let ln_e_all = p.shift + ln as f64;
+                let e_assoc = if with_assoc { ea as f64 } else { 0.0 };
                 Scores { score: combine(ln_e_all, e_assoc, &cfg), ln_e_all, e_assoc }
             }));
         }
@@ -731,17 +732,19 @@ impl Backend for Gpu {
             ScoreForm::Log => cfg.lambda,
             ScoreForm::Paper => cfg.lambda * (-p.shift).exp(),
         } as f32;
-        let list_a_buf = self.storage("list a", bytemuck_words(&list_a))?;
-        let list_b_buf = self.storage("list b", bytemuck_words(&list_b))?;
+        let list_a_buf = self.storage("list a", cast_slice(&list_a))?;
+        let list_b_buf = self.storage("list b", cast_slice(&list_b))?;
         let prefix_buf = self.storage("prefix", &vec![0u8; max_slots * stride * 4])?;
         let results = self.storage("results", &vec![0u8; MAX_SEARCH_GROUPS as usize * MAX_TOP_K * 16])?;
         // The running top-k, then one entry that receives the status word
         // (copied there after each chunk), so one readback brings both.
-        let empty: Vec<u32> =
-            (0..MAX_TOP_K).flat_map(|_| [f32::MIN.to_bits(), u32::MAX, u32::MAX, 0]).chain([0; 4]).collect();
-        let acc = self.storage("acc", bytemuck_words(&empty))?;
+        let empty: Vec<TopKEntry> = (0..MAX_TOP_K)
+            .map(|_| TopKEntry { score: f32::MIN, local: u32::MAX, chunk: u32::MAX, status: 0 })
+            .chain([TopKEntry::default()])
+            .collect();
+        let acc = self.storage("acc", cast_slice(&empty))?;
         let status = self.storage("status", &[0u8; 16])?;
-        let params = self.uniform("search params", &[0u32; 20])?;
+        let params = self.uniform("search params", &SearchParams::default())?;
         let weight = &p.weight;
         let search_bind = self.bind(
             &self.pipelines.search,
@@ -804,30 +807,29 @@ impl Backend for Gpu {
             debug_assert!(per_thread <= per_thread_max);
             let groups = count.div_ceil(256 * per_thread) as u32;
             let grid = self.dispatch_grid(groups);
-            let words: [u32; 20] = [
-                n as u32,
-                n_outer as u32,
-                a_sensor.is_some() as u32,
-                list_b.len() as u32,
-                inner as u32,
-                top_k as u32,
-                with_assoc as u32,
-                (cfg.form == ScoreForm::Log) as u32,
-                lambda.to_bits(),
-                slot0 as u32,
-                rem0 as u32,
-                count as u32,
-                per_thread as u32,
-                slot0 as u32,
-                stride as u32,
-                groups,
-                c as u32,
-                grid.0,
-                0,
-                0,
-            ];
-            self.queue.write_buffer(&params, 0, bytemuck_words(&words));
-            self.queue.write_buffer(&prefix_buf, 0, bytemuck_f32(&prefix));
+            let params_now = SearchParams {
+                n_objects: n as u32,
+                n_outer: n_outer as u32,
+                has_a: a_sensor.is_some() as u32,
+                n_b: list_b.len() as u32,
+                inner: inner as u32,
+                k: top_k as u32,
+                with_assoc: with_assoc as u32,
+                log_form: (cfg.form == ScoreForm::Log) as u32,
+                lambda,
+                slot0: slot0 as u32,
+                rem0: rem0 as u32,
+                count: count as u32,
+                per_thread: per_thread as u32,
+                slot_base: slot0 as u32,
+                stride: stride as u32,
+                n_groups: groups,
+                chunk: c as u32,
+                row: grid.0,
+                ..Default::default()
+            };
+            self.queue.write_buffer(&params, 0, bytes_of(&params_now));
+            self.queue.write_buffer(&prefix_buf, 0, cast_slice(&prefix));
             let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("search") });
             self.pass(&mut enc, &self.pipelines.search, &search_bind, grid);
             self.pass(&mut enc, &self.pipelines.merge, &merge_bind, (1, 1));
@@ -844,9 +846,10 @@ impl Backend for Gpu {
         if let Some(idx) = last {
             self.wait(idx)?;
         }
-        let bytes = self.read(&acc, (MAX_TOP_K as u64 + 1) * 16)?;
-        let (bytes, cut) = bytes.split_at(MAX_TOP_K * 16);
-        if cut[..4] != [0, 0, 0, 0] {
+        let entries = pod_collect_to_vec::<u8, TopKEntry>(&self.read(&acc, (MAX_TOP_K as u64 + 1) * 16)?);
+        let (entries, cut) = entries.split_at(MAX_TOP_K);
+        // The status word rides in the slot after the list.
+        if cut[0].score.to_bits() != 0 {
             return Err(backend_error(format!(
                 "{} ended a search loop early (a driver limit on loop iterations per invocation); \
                  the result would have been wrong, so none is returned: use --backend cpu",
@@ -854,12 +857,11 @@ impl Backend for Gpu {
             )));
         }
         let mut ranked = Vec::with_capacity(top_k);
-        for e in bytes.chunks_exact(16).take(top_k) {
-            let word = |k: usize| u32::from_le_bytes([e[k], e[k + 1], e[k + 2], e[k + 3]]);
-            let (local, c) = (word(4) as u64, word(8) as u64);
-            if word(8) == u32::MAX {
+        for e in entries.iter().take(top_k) {
+            if e.chunk == u32::MAX {
                 continue; // fewer placements than k
             }
+            let (local, c) = (e.local as u64, e.chunk as u64);
             let placement = space.decode(c * chunk + local);
             ranked.push(Ranked { scores: self.host.score(problem, &placement), placement });
         }
@@ -948,7 +950,7 @@ impl crate::fusion::select::SubsetScorer for Gpu {
         for &s in &free {
             sites.extend_from_slice(&whiten(s)?);
         }
-        let site_buf = self.storage("site factors", bytemuck_f32(&sites))?;
+        let site_buf = self.storage("site factors", cast_slice(&sites))?;
         let outer_items = match k {
             1 | 2 => n as u64,
             _ => (n * (n - 1) / 2) as u64,
@@ -966,20 +968,39 @@ impl crate::fusion::select::SubsetScorer for Gpu {
         }
         let outer = items as u32;
         let status = self.storage("status", &[0u8; 16])?;
-        let mut best: Option<[u32; 4]> = None;
-        let better = |x: &[u32; 4], y: &[u32; 4]| {
-            let (sx, sy) = (f32::from_bits(x[0]), f32::from_bits(y[0]));
-            sx > sy || (sx == sy && x[1..] < y[1..])
-        };
+        let mut best: Option<SubsetResult> = None;
+        let better =
+            |x: &SubsetResult, y: &SubsetResult| x.score > y.score || (x.score == y.score && x.sites < y.sites);
         let mut offset = 0u32;
         while offset < outer {
             let items = (outer - offset).min(SUBSET_CHUNK);
             let groups = items.div_ceil(64);
-            let words = [n as u32, k as u32, offset + items, offset, block as u32, blocks as u32, 0, 0];
-            let params = self.uniform("subset params", &words)?;
+            let params = self.uniform(
+                "subset params",
+                &SubsetParams {
+                    n: n as u32,
+                    k: k as u32,
+                    outer: offset + items,
+                    offset,
+                    block: block as u32,
+                    blocks: blocks as u32,
+                    ..Default::default()
+                },
+            )?;
             let partials = self.storage("partials", &vec![0u8; groups as usize * 16])?;
             let result = self.storage("result", &[0u8; 16])?;
-            let reduce_params = self.uniform("reduce params", &[n as u32, k as u32, groups, 0, 1, 1, 0, 0])?;
+            let reduce_params = self.uniform(
+                "reduce params",
+                &SubsetParams {
+                    n: n as u32,
+                    k: k as u32,
+                    outer: groups,
+                    offset: 0,
+                    block: 1,
+                    blocks: 1,
+                    ..Default::default()
+                },
+            )?;
             let bind = self.bind(pipeline, &[(0, &params), (2, &site_buf), (3, &partials), (5, &status)]);
             let bind_reduce = self.bind(reduce, &[(0, &reduce_params), (3, &partials), (4, &result)]);
             let mut enc =
@@ -987,9 +1008,7 @@ impl crate::fusion::select::SubsetScorer for Gpu {
             self.pass(&mut enc, pipeline, &bind, self.dispatch_grid(groups));
             self.pass(&mut enc, reduce, &bind_reduce, (1, 1));
             self.wait(self.queue.submit([enc.finish()]))?;
-            let bytes = self.read(&result, 16)?;
-            let r: [u32; 4] =
-                [0, 4, 8, 12].map(|at| u32::from_le_bytes([bytes[at], bytes[at + 1], bytes[at + 2], bytes[at + 3]]));
+            let r: SubsetResult = pod_collect_to_vec::<u8, SubsetResult>(&self.read(&result, 16)?)[0];
             if best.as_ref().is_none_or(|b| better(&r, b)) {
                 best = Some(r);
             }
@@ -1006,10 +1025,10 @@ impl crate::fusion::select::SubsetScorer for Gpu {
             )));
         }
         let r = best.expect("at least one dispatch");
-        if !f32::from_bits(r[0]).is_finite() || f32::from_bits(r[0]) == f32::MIN || r[1] == u32::MAX {
+        if !r.score.is_finite() || r.score == f32::MIN || r.sites[0] == u32::MAX {
             return Err(backend_error("no subset had a finite ln det on the device"));
         }
-        let positions: Vec<usize> = r[1..].iter().take(k).map(|&p| p as usize).collect();
+        let positions: Vec<usize> = r.sites.iter().take(k).map(|&p| p as usize).collect();
         Ok((positions.into_iter().map(|p| free[p]).collect(), binomial(n, k)))
     }
 }
