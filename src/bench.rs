@@ -3,7 +3,7 @@
 //! scoring of 10⁶ placements, on every available backend, reported as
 //! placements per second. (Criterion benchmarks live in `benches/`.)
 
-use crate::backend::{Backend, Batch, NoProgress, cpu::Cpu, gpu::Gpu, reference::Reference};
+use crate::backend::{Backend, Batch, NoProgress, cpu::Cpu, open_gpu, reference::Reference};
 use crate::error::Result;
 use crate::problem::Problem;
 use crate::scenario::Scenario;
@@ -51,7 +51,7 @@ pub struct Report {
     /// The host CPU and thread count.
     pub machine: String,
     /// The GPU adapter, when the `gpu` backend ran.
-    pub device: Option<crate::backend::gpu::AdapterReport>,
+    pub device: Option<crate::backend::AdapterReport>,
     /// Every measurement.
     pub results: Vec<Measurement>,
 }
@@ -131,10 +131,10 @@ pub fn run(options: &Options, mut progress: impl FnMut(&str)) -> Result<Report> 
         match name.as_str() {
             "cpu" => backends.push(("cpu", Box::<Cpu>::default())),
             "reference" => backends.push(("reference", Box::new(Reference))),
-            "gpu" => match Gpu::new(true) {
+            "gpu" => match open_gpu(true) {
                 Ok(g) => {
-                    device = Some(g.adapter().clone());
-                    backends.push(("gpu", Box::new(g)));
+                    device = gpu_adapter(g.as_ref());
+                    backends.push(("gpu", g));
                 }
                 Err(e) => results.push(Measurement {
                     benchmark: "all",
@@ -240,4 +240,14 @@ fn tactile_problem(quick: bool) -> Result<crate::fusion::sites::ContactProblem> 
     let prior = PoseEstimate::new(s.prior.mean, &s.prior.covariance)?;
     let (list, _) = sites::candidate_sites(&s, &model, &prior.mean);
     sites::ContactProblem::new(prior.info, list, &prior.mean, &s)
+}
+
+#[cfg(feature = "gpu")]
+fn gpu_adapter(g: &crate::backend::gpu::Gpu) -> Option<crate::backend::AdapterReport> {
+    Some(g.adapter().clone())
+}
+
+#[cfg(not(feature = "gpu"))]
+fn gpu_adapter(_: &Cpu) -> Option<crate::backend::AdapterReport> {
+    None
 }

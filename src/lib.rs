@@ -15,6 +15,7 @@ pub mod generate;
 pub mod linalg;
 pub mod model;
 pub mod output;
+#[cfg(feature = "plot")]
 pub mod plot;
 pub mod problem;
 pub mod scenario;

@@ -3,7 +3,7 @@
 
 use activesense::backend::Progress;
 use activesense::{BackendChoice, Engine, Plan, Scenario, Search};
-use clap::{Parser, Subcommand, ValueEnum};
+use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -20,33 +20,6 @@ struct Cli {
     command: Command,
 }
 
-#[derive(Clone, Copy, ValueEnum)]
-enum SearchArg {
-    Greedy,
-    Exhaustive,
-    Refine,
-    Exact,
-}
-
-#[derive(Clone, Copy, ValueEnum)]
-enum BackendArg {
-    Auto,
-    Gpu,
-    Cpu,
-    Reference,
-}
-
-impl From<BackendArg> for BackendChoice {
-    fn from(b: BackendArg) -> BackendChoice {
-        match b {
-            BackendArg::Auto => BackendChoice::Auto,
-            BackendArg::Gpu => BackendChoice::Gpu,
-            BackendArg::Cpu => BackendChoice::Cpu,
-            BackendArg::Reference => BackendChoice::Reference,
-        }
-    }
-}
-
 #[derive(Subcommand)]
 enum Command {
     /// Plan the next joint angles of every sensor for a scenario.
@@ -55,10 +28,10 @@ enum Command {
         scenario: PathBuf,
         /// Search strategy.
         #[arg(long, value_enum, default_value = "greedy")]
-        search: SearchArg,
+        search: Search,
         /// Scoring backend.
         #[arg(long, value_enum, default_value = "auto")]
-        backend: BackendArg,
+        backend: BackendChoice,
         /// Also list the K best placements.
         #[arg(long, default_value_t = 1, value_name = "K")]
         top: usize,
@@ -87,7 +60,7 @@ enum Command {
         runs: usize,
         /// Scoring backend of the planner.
         #[arg(long, value_enum, default_value = "auto")]
-        backend: BackendArg,
+        backend: BackendChoice,
         /// Output folder for trajectory.csv, fig2.png and scene.png.
         #[arg(long)]
         out: PathBuf,
@@ -129,7 +102,7 @@ enum Command {
         seed: u64,
         /// Contact-selection backend.
         #[arg(long, value_enum, default_value = "auto")]
-        backend: BackendArg,
+        backend: BackendChoice,
         /// Print one JSON object instead of a table.
         #[arg(long)]
         json: bool,
@@ -178,7 +151,7 @@ enum StudyCommand {
         exhaustive: Option<bool>,
         /// Scoring backend of greedy, refine and exhaustive.
         #[arg(long, value_enum, default_value = "cpu")]
-        backend: BackendArg,
+        backend: BackendChoice,
         /// Output folder for greedy_gap.csv and greedy_gap.png.
         #[arg(long)]
         out: Option<PathBuf>,
@@ -252,13 +225,7 @@ fn run(cli: Cli) -> activesense::Result<()> {
     match cli.command {
         Command::Plan { scenario, search, backend, top, json, quiet } => {
             let scenario = Scenario::load(&scenario)?;
-            let search = match search {
-                SearchArg::Greedy => Search::Greedy,
-                SearchArg::Exhaustive => Search::Exhaustive,
-                SearchArg::Refine => Search::Refine,
-                SearchArg::Exact => Search::Exact,
-            };
-            let engine = Engine::new(&scenario, backend.into())?;
+            let engine = Engine::new(&scenario, backend)?;
             if let Some(why) = engine.fallback() {
                 eprintln!("note: using the cpu backend ({why})");
             }
@@ -361,7 +328,7 @@ fn tactile(
     strategy: &str,
     trials: usize,
     seed: u64,
-    backend: BackendArg,
+    backend: BackendChoice,
     json: bool,
     out: Option<&std::path::Path>,
     quiet: bool,
@@ -373,7 +340,7 @@ fn tactile(
     if trials == 0 || contacts == 0 {
         return Err(activesense::Error::invalid(if trials == 0 { "trials" } else { "contacts" }, "must be at least 1"));
     }
-    let (scorer, fallback) = select::scorer(backend.into())?;
+    let (scorer, fallback) = select::scorer(backend)?;
     if let Some(why) = fallback {
         eprintln!("note: using the cpu backend ({why})");
     }
@@ -531,13 +498,13 @@ fn tactile(
 
 fn greedy_gap(
     settings: &activesense::study::GapSettings,
-    backend: BackendArg,
+    backend: BackendChoice,
     out: Option<&std::path::Path>,
     json: bool,
     quiet: bool,
 ) -> activesense::Result<()> {
     use activesense::study;
-    let created = activesense::backend::create(backend.into())?;
+    let created = activesense::backend::create(backend)?;
     if let Some(why) = &created.fallback {
         eprintln!("note: using the cpu backend ({why})");
     }
@@ -620,7 +587,7 @@ fn simulate(
     steps: usize,
     seed: u64,
     runs: usize,
-    backend: BackendArg,
+    backend: BackendChoice,
     out: &std::path::Path,
     json: bool,
     quiet: bool,
@@ -637,7 +604,7 @@ fn simulate(
     let mut csv = staged.writer("trajectory.csv")?;
     csv.write(&simulate::csv_header(scenario.objects.len(), scenario.sensors.len()))?;
     let (fig2, scene) = (staged.path("fig2.png")?, staged.path("scene.png")?);
-    let created = activesense::backend::create(backend.into())?;
+    let created = activesense::backend::create(backend)?;
     if let Some(why) = &created.fallback {
         eprintln!("note: using the cpu backend ({why})");
     }

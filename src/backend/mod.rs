@@ -11,6 +11,7 @@
 //! compute shaders through wgpu).
 
 pub mod cpu;
+#[cfg(feature = "gpu")]
 pub mod gpu;
 pub mod reference;
 
@@ -351,6 +352,7 @@ mod topk_tests {
 
 /// Which backend to use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum BackendChoice {
     /// A hardware GPU adapter when one exists, otherwise `cpu`.
@@ -396,12 +398,42 @@ pub fn create(choice: BackendChoice) -> Result<Created> {
     Ok(match choice {
         BackendChoice::Cpu => made(Box::<cpu::Cpu>::default()),
         BackendChoice::Reference => made(Box::new(reference::Reference)),
-        BackendChoice::Gpu => made(Box::new(gpu::Gpu::new(true)?)),
-        BackendChoice::Auto => match gpu::Gpu::new(false) {
-            Ok(g) => made(Box::new(g)),
+        BackendChoice::Gpu => made(open_gpu(true)?),
+        BackendChoice::Auto => match open_gpu(false) {
+            Ok(g) => made(g),
             Err(e) => Created { backend: Box::new(cpu::Cpu::default()), fallback: Some(e.to_string()) },
         },
     })
+}
+
+/// The GPU backend (`software`: lavapipe and the like are accepted).
+#[cfg(feature = "gpu")]
+pub fn open_gpu(software: bool) -> Result<Box<gpu::Gpu>> {
+    Ok(Box::new(gpu::Gpu::new(software)?))
+}
+
+/// The GPU backend: this build has none.
+#[cfg(not(feature = "gpu"))]
+pub fn open_gpu(_software: bool) -> Result<Box<cpu::Cpu>> {
+    Err(Error::Backend {
+        backend: "gpu".into(),
+        message: "this build has no GPU backend (built without the `gpu` feature)".into(),
+    })
+}
+
+/// What `activesense` knows about a GPU adapter.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct AdapterReport {
+    /// Adapter name, e.g. "llvmpipe (LLVM 15.0.6, 256 bits)".
+    pub name: String,
+    /// Driver and driver info.
+    pub driver: String,
+    /// Graphics API, e.g. "Vulkan".
+    pub backend: String,
+    /// Discrete, integrated, virtual or CPU (software).
+    pub device_type: String,
+    /// Whether this is a software rasterizer (lavapipe, SwiftShader, WARP).
+    pub software: bool,
 }
 
 #[cfg(test)]

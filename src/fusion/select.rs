@@ -2,7 +2,7 @@
 //! `ln det(J + Σ_{s∈S} A_s)`, greedily (one site at a time, re-scoring with
 //! the chosen ones included) or exhaustively over every `k`-subset, on any
 //! [`SubsetScorer`] backend: [`Reference`] (faer), [`Cpu`] (fast, rayon) or
-//! [`crate::backend::gpu::Gpu`] (WGSL).
+//! the WGSL backend `crate::backend::gpu::Gpu` (feature `gpu`).
 
 use super::sites::ContactProblem;
 use crate::backend::cpu::Cpu;
@@ -333,9 +333,9 @@ pub fn scorer(choice: crate::BackendChoice) -> Result<(Box<dyn SubsetScorer>, Op
     Ok(match choice {
         Cpu => (Box::new(crate::backend::cpu::Cpu::default()), None),
         Reference => (Box::new(crate::backend::reference::Reference), None),
-        Gpu => (Box::new(crate::backend::gpu::Gpu::new(true)?), None),
-        Auto => match crate::backend::gpu::Gpu::new(false) {
-            Ok(g) => (Box::new(g), None),
+        Gpu => (crate::backend::open_gpu(true)?, None),
+        Auto => match crate::backend::open_gpu(false) {
+            Ok(g) => (g, None),
             Err(e) => (Box::new(crate::backend::cpu::Cpu::default()), Some(e.to_string())),
         },
     })

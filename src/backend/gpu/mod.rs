@@ -94,20 +94,7 @@ const MAX_SEARCH_GROUPS_SOFTWARE: u32 = 64;
 /// Placements per batch dispatch.
 const BATCH_CHUNK: usize = 1 << 22;
 
-/// What `activesense` knows about an adapter.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
-pub struct AdapterReport {
-    /// Adapter name, e.g. "llvmpipe (LLVM 15.0.6, 256 bits)".
-    pub name: String,
-    /// Driver and driver info.
-    pub driver: String,
-    /// Graphics API, e.g. "Vulkan".
-    pub backend: String,
-    /// Discrete, integrated, virtual or CPU (software).
-    pub device_type: String,
-    /// Whether this is a software rasterizer (lavapipe, SwiftShader, WARP).
-    pub software: bool,
-}
+pub use super::AdapterReport;
 
 impl AdapterReport {
     fn from_info(info: &wgpu::AdapterInfo) -> AdapterReport {
