@@ -1,0 +1,402 @@
+//! The tracking application on the GPU backend (paper Sections II–IV):
+//! stage 1 (`shaders/stage1.wgsl`) once per problem, then batch scoring
+//! (`batch.wgsl`) and searches (`search.wgsl`) over its device-resident table.
+
+use super::*;
+
+/// Device-resident data of one problem.
+pub(super) struct Prepared {
+    problem_id: u64,
+    n_objects: usize,
+    /// First table row of each sensor.
+    offsets: Vec<u32>,
+    wtab: wgpu::Buffer,
+    invd: wgpu::Buffer,
+    weight: wgpu::Buffer,
+    offsets_buf: wgpu::Buffer,
+    /// Host copies of the device's stage-1 table (for the prefix data).
+    wtab_host: Vec<[f32; 2]>,
+    invd_host: Vec<f32>,
+    /// `min_i ln det P_i⁻¹`, and `weight_i = exp(shift − ln det P_i⁻¹)`.
+    shift: f64,
+}
+
+/// The device's stage-1 table, read back (for tests and inspection).
+#[derive(Debug, Clone)]
+pub struct Stage1Table {
+    /// `w[(row) * N + i]`, row = sensor offset + candidate; zero when invisible.
+    pub w: Vec<[f32; 2]>,
+    /// `1/D_j` per row.
+    pub inv_d: Vec<f32>,
+    /// First row of each sensor.
+    pub offsets: Vec<u32>,
+}
+
+impl Gpu {
+    /// Runs stage 1 for `problem` (or returns the cached result).
+    pub(super) fn prepare(&self, problem: &Problem) -> Result<Arc<Prepared>> {
+        let mut cache = self.prepared.lock().unwrap_or_else(|p| p.into_inner());
+        if let Some(p) = cache.as_ref().filter(|p| p.problem_id == problem.id()) {
+            return Ok(p.clone());
+        }
+        let n = problem.n_objects();
+        if n > MAX_OBJECTS {
+            return Err(backend_error(format!("{n} objects; the GPU backend handles at most {MAX_OBJECTS}")));
+        }
+        let scenario = problem.scenario();
+        let mut sensors = Vec::with_capacity(problem.n_sensors());
+        let mut cands: Vec<CandidateRecord> = Vec::new();
+        let mut offsets = Vec::with_capacity(problem.n_sensors());
+        for (j, s) in scenario.sensors.iter().enumerate() {
+            let c = &s.camera;
+            // The same heading in [−π, π): f32 angles near 0 keep more digits.
+            let heading =
+                (s.base_heading + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+            sensors.push(SensorRecord {
+                base_x: s.base[0] as f32,
+                base_y: s.base[1] as f32,
+                heading: heading as f32,
+                l1: s.links[0] as f32,
+                l2: s.links[1] as f32,
+                l3: s.links[2] as f32,
+                focal_length: c.focal_length as f32,
+                c1: c.c1 as f32,
+                c2: c.c2 as f32,
+                half_width: c.half_width as f32,
+                min_depth: c.min_depth as f32,
+                _pad: 0.0,
+            });
+            offsets.push(cands.len() as u32);
+            for cand in &problem.sensor(j).candidates {
+                let [q1, q2, q3] = cand.joints.map(|q| q as f32);
+                cands.push(CandidateRecord { q1, q2, q3, sensor: j as u32 });
+            }
+        }
+        let total = cands.len() as u32;
+        let mut objects = Vec::with_capacity(n);
+        for (i, o) in problem.objects().iter().enumerate() {
+            let l = cholesky2(o.cov[0][0], o.cov[0][1], o.cov[1][1]).ok_or_else(|| {
+                Error::invalid(
+                    format!("objects[{i}].covariance"),
+                    "predicted position covariance is not positive definite",
+                )
+            })?;
+            let [x, y, l00, l10, l11, p00, p01, p11] =
+                [o.mean[0], o.mean[1], l[0], l[1], l[2], o.cov[0][0], o.cov[0][1], o.cov[1][1]].map(|v| v as f32);
+            objects.push(ObjectRecord { x, y, l00, l10, l11, p00, p01, p11 });
+        }
+        let mut pairs = Vec::new();
+        for a in 0..n {
+            for b in a + 1..n {
+                let (oa, ob) = (problem.objects()[a].position(), problem.objects()[b].position());
+                pairs.extend([(ob[0] - oa[0]) as f32, (ob[1] - oa[1]) as f32]);
+            }
+        }
+        let groups = total.div_ceil(64);
+        let grid = self.dispatch_grid(groups);
+        let innovation = (scenario.score.association_noise == AssociationNoise::Innovation) as u32;
+        let params = self.uniform(
+            "stage1 params",
+            &Stage1Params {
+                n_objects: n as u32,
+                n_candidates: total,
+                innovation,
+                row: grid.0 * 64,
+                d_floor: scenario.score.d_floor as f32,
+                ..Default::default()
+            },
+        )?;
+        let table_bytes = total as usize * n * 8;
+        let wtab = self.storage("wtab", &vec![0u8; table_bytes])?;
+        let invd = self.storage("invd", &vec![0u8; total as usize * 4])?;
+        let inputs = [
+            self.storage("sensors", cast_slice(&sensors))?,
+            self.storage("objects", cast_slice(&objects))?,
+            self.storage("cands", cast_slice(&cands))?,
+            self.storage("pairs", cast_slice(&pairs))?,
+        ];
+        let bind = self.bind(
+            &self.pipelines.stage1,
+            &[(0, &params), (1, &inputs[0]), (2, &inputs[1]), (3, &inputs[2]), (4, &inputs[3]), (5, &wtab), (6, &invd)],
+        );
+        let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("stage1") });
+        self.pass(&mut enc, &self.pipelines.stage1, &bind, grid);
+        self.wait(self.queue.submit([enc.finish()]))?;
+        let w_bytes = self.read(&wtab, table_bytes as u64)?;
+        let d_bytes = self.read(&invd, total as u64 * 4)?;
+        let wtab_host = pod_collect_to_vec::<u8, [f32; 2]>(&w_bytes);
+        let invd_host = pod_collect_to_vec::<u8, f32>(&d_bytes);
+        let shift = problem.objects().iter().map(|o| o.ln_det_info).fold(f64::INFINITY, f64::min);
+        let weights: Vec<f32> = problem.objects().iter().map(|o| (shift - o.ln_det_info).exp() as f32).collect();
+        let prepared = Arc::new(Prepared {
+            problem_id: problem.id(),
+            n_objects: n,
+            weight: self.storage("weight", cast_slice(&weights))?,
+            offsets_buf: self.storage("offsets", cast_slice(&offsets))?,
+            offsets,
+            wtab,
+            invd,
+            wtab_host,
+            invd_host,
+            shift,
+        });
+        *cache = Some(prepared.clone());
+        Ok(prepared)
+    }
+
+    /// Runs stage 1 on the device and reads its table back.
+    pub fn stage1(&self, problem: &Problem) -> Result<Stage1Table> {
+        let p = self.prepare(problem)?;
+        Ok(Stage1Table { w: p.wtab_host.clone(), inv_d: p.invd_host.clone(), offsets: p.offsets.clone() })
+    }
+}
+
+impl Backend for Gpu {
+    fn name(&self) -> &'static str {
+        "gpu"
+    }
+
+    fn describe(&self) -> String {
+        let a = &self.adapter;
+        format!("gpu ({}, {}, {}, {})", a.name, a.backend, a.device_type, a.driver)
+    }
+
+    fn score_batch(&self, problem: &Problem, batch: Batch<'_>) -> Result<Vec<Scores>> {
+        batch.validate(problem)?;
+        let p = self.prepare(problem)?;
+        let cfg = problem.scenario().score;
+        let with_assoc = p.n_objects > 1;
+        let mut out = Vec::with_capacity(batch.len());
+        for chunk in batch.indices.chunks(BATCH_CHUNK * batch.width) {
+            let count = (chunk.len() / batch.width) as u32;
+            let grid = self.dispatch_grid(count.div_ceil(256));
+            let params = self.uniform(
+                "batch params",
+                &BatchParams {
+                    n_objects: p.n_objects as u32,
+                    width: batch.width as u32,
+                    count,
+                    with_assoc: with_assoc as u32,
+                    row: grid.0 * 256,
+                    ..Default::default()
+                },
+            )?;
+            let placements = self.storage("placements", cast_slice(chunk))?;
+            let result = self.storage("batch out", &vec![0u8; count as usize * 8])?;
+            let bind = self.bind(
+                &self.pipelines.batch,
+                &[
+                    (0, &params),
+                    (1, &p.wtab),
+                    (2, &p.invd),
+                    (3, &p.offsets_buf),
+                    (4, &p.weight),
+                    (5, &placements),
+                    (6, &result),
+                ],
+            );
+            let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("batch") });
+            self.pass(&mut enc, &self.pipelines.batch, &bind, grid);
+            self.wait(self.queue.submit([enc.finish()]))?;
+            let bytes = self.read(&result, count as u64 * 8)?;
+            out.extend(pod_collect_to_vec::<u8, [f32; 2]>(&bytes).into_iter().map(|[ln, ea]| {
+                let ln_e_all = p.shift + ln as f64;
+                let e_assoc = if with_assoc { ea as f64 } else { 0.0 };
+                Scores { score: combine(ln_e_all, e_assoc, &cfg), ln_e_all, e_assoc }
+            }));
+        }
+        Ok(out)
+    }
+
+    fn best(&self, problem: &Problem, space: &SearchSpace, top_k: usize, progress: &dyn Progress) -> Result<Best> {
+        let total = check_best_args(problem, space, top_k)?;
+        if top_k > MAX_TOP_K {
+            return Err(backend_error(format!("top-k of {top_k} exceeds the device reduction's {MAX_TOP_K}")));
+        }
+        let p = self.prepare(problem)?;
+        let n = p.n_objects;
+        let cfg = problem.scenario().score;
+        let with_assoc = n > 1;
+        let m = space.sensors.len();
+        let (b_sensor, a_sensor) = (m - 1, m.checked_sub(2));
+        let n_outer = m.saturating_sub(2);
+        let list = |j: usize| -> Vec<u32> { space.sensors[j].iter().map(|&c| p.offsets[j] + c).collect() };
+        let list_b = list(b_sensor);
+        let list_a = a_sensor.map(list).unwrap_or_else(|| vec![0]);
+        let inner = list_b.len() as u64 * a_sensor.map_or(1, |j| space.sensors[j].len() as u64);
+        let outer_space = SearchSpace { sensors: space.sensors[..n_outer].to_vec() };
+        let stride = n + 1 + 2 * n_outer * n;
+        let max_groups = self.max_groups.unwrap_or(if self.adapter.software {
+            MAX_SEARCH_GROUPS_SOFTWARE
+        } else {
+            MAX_SEARCH_GROUPS
+        });
+        // A thread's run stays within the loop budget, so a chunk holds at
+        // most max_groups · 256 such runs.
+        let per_thread_max = (self.loop_budget - LOOP_MARGIN) / search_trips(n as u64, n_outer as u64, top_k as u64);
+        let per_thread_max = per_thread_max.min(u32::MAX as u64 / (256 * max_groups as u64));
+        if per_thread_max == 0 {
+            return Err(backend_error(format!(
+                "one placement of {n} objects and {m} sensors needs more shader loop trips than the budget of {}",
+                self.loop_budget
+            )));
+        }
+        // The chunk's prefix slots (at most chunk / inner + 2, as a chunk need
+        // not start on a slot) fit one storage binding, and at most 2^16.
+        let slots_cap = (self.max_binding / (stride as u64 * 4)).min((1 << 16) + 2);
+        if slots_cap < 3 {
+            return Err(backend_error(format!(
+                "a prefix slot of {stride} floats does not fit the device's storage binding of {} bytes",
+                self.max_binding
+            )));
+        }
+        let chunk = self.chunk.min(max_groups as u64 * 256 * per_thread_max).min(inner * (slots_cap - 2));
+        if inner + chunk >= u32::MAX as u64 {
+            return Err(backend_error(format!("{inner} placements per prefix exceed the device's 32-bit indexing")));
+        }
+        let max_slots = (chunk.div_ceil(inner) + 1).min(total / inner) as usize;
+        let lambda = match cfg.form {
+            ScoreForm::Log => cfg.lambda,
+            ScoreForm::Paper => cfg.lambda * (-p.shift).exp(),
+        } as f32;
+        let list_a_buf = self.storage("list a", cast_slice(&list_a))?;
+        let list_b_buf = self.storage("list b", cast_slice(&list_b))?;
+        let prefix_buf = self.storage("prefix", &vec![0u8; max_slots * stride * 4])?;
+        let results = self.storage("results", &vec![0u8; MAX_SEARCH_GROUPS as usize * MAX_TOP_K * 16])?;
+        // The running top-k, then one entry that receives the status word
+        // (copied there after each chunk), so one readback brings both.
+        let empty: Vec<TopKEntry> = (0..MAX_TOP_K)
+            .map(|_| TopKEntry { score: f32::MIN, local: u32::MAX, chunk: u32::MAX, status: 0 })
+            .chain([TopKEntry::default()])
+            .collect();
+        let acc = self.storage("acc", cast_slice(&empty))?;
+        let status = self.storage("status", &[0u8; 16])?;
+        let params = self.uniform("search params", &SearchParams::default())?;
+        let weight = &p.weight;
+        let search_bind = self.bind(
+            &self.pipelines.search,
+            &[
+                (0, &params),
+                (1, &p.wtab),
+                (2, &p.invd),
+                (3, &list_a_buf),
+                (4, &list_b_buf),
+                (5, weight),
+                (6, &prefix_buf),
+                (7, &results),
+                (9, &status),
+            ],
+        );
+        let merge_bind = self.bind(&self.pipelines.merge, &[(0, &params), (7, &results), (8, &acc)]);
+        let n_chunks = total.div_ceil(chunk);
+        let mut outer = vec![0u32; n_outer];
+        let mut last = None;
+        for c in 0..n_chunks {
+            let start = c * chunk;
+            let count = chunk.min(total - start);
+            let (slot0, rem0) = (start / inner, start % inner);
+            let slot_end = (start + count - 1) / inner;
+            // Prefix data of the outer sensors, in f64 from the device's own table.
+            let mut prefix = Vec::with_capacity((slot_end - slot0 + 1) as usize * stride);
+            for slot in slot0..=slot_end {
+                outer_space.decode_into(slot, &mut outer);
+                let row =
+                    |j: usize, i: usize| p.wtab_host[(p.offsets[j] + outer[j]) as usize * n + i].map(|v| v as f64);
+                let mut base = vec![1.0f64; n];
+                for (i, b) in base.iter_mut().enumerate() {
+                    for j in 0..n_outer {
+                        let w = row(j, i);
+                        *b += w[0] * w[0] + w[1] * w[1];
+                        for l in 0..j {
+                            let v = row(l, i);
+                            let x = v[0] * w[1] - v[1] * w[0];
+                            *b += x * x;
+                        }
+                    }
+                }
+                prefix.extend(base.iter().map(|&v| v as f32));
+                let ea: f64 = if with_assoc {
+                    -(0..n_outer).map(|j| p.invd_host[(p.offsets[j] + outer[j]) as usize] as f64).sum::<f64>()
+                } else {
+                    0.0
+                };
+                prefix.push(ea as f32);
+                for j in 0..n_outer {
+                    for i in 0..n {
+                        prefix.extend(p.wtab_host[(p.offsets[j] + outer[j]) as usize * n + i]);
+                    }
+                }
+            }
+            if slot_end >= u32::MAX as u64 || c >= u32::MAX as u64 {
+                return Err(backend_error("search space too large for 32-bit chunk indexing"));
+            }
+            let per_thread = count.div_ceil(max_groups as u64 * 256).max(1);
+            debug_assert!(per_thread <= per_thread_max);
+            let groups = count.div_ceil(256 * per_thread) as u32;
+            let grid = self.dispatch_grid(groups);
+            let params_now = SearchParams {
+                n_objects: n as u32,
+                n_outer: n_outer as u32,
+                has_a: a_sensor.is_some() as u32,
+                n_b: list_b.len() as u32,
+                inner: inner as u32,
+                k: top_k as u32,
+                with_assoc: with_assoc as u32,
+                log_form: (cfg.form == ScoreForm::Log) as u32,
+                lambda,
+                slot0: slot0 as u32,
+                rem0: rem0 as u32,
+                count: count as u32,
+                per_thread: per_thread as u32,
+                slot_base: slot0 as u32,
+                stride: stride as u32,
+                n_groups: groups,
+                chunk: c as u32,
+                row: grid.0,
+                ..Default::default()
+            };
+            self.queue.write_buffer(&params, 0, bytes_of(&params_now));
+            self.queue.write_buffer(&prefix_buf, 0, cast_slice(&prefix));
+            let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("search") });
+            self.pass(&mut enc, &self.pipelines.search, &search_bind, grid);
+            self.pass(&mut enc, &self.pipelines.merge, &merge_bind, (1, 1));
+            enc.copy_buffer_to_buffer(&status, 0, &acc, MAX_TOP_K as u64 * 16, 16);
+            let idx = self.queue.submit([enc.finish()]);
+            // Bound the staging memory of queued writes.
+            if c % 16 == 15 {
+                self.wait(idx)?;
+            } else {
+                last = Some(idx);
+            }
+            progress.advance(count);
+        }
+        if let Some(idx) = last {
+            self.wait(idx)?;
+        }
+        let entries = pod_collect_to_vec::<u8, TopKEntry>(&self.read(&acc, (MAX_TOP_K as u64 + 1) * 16)?);
+        let (entries, cut) = entries.split_at(MAX_TOP_K);
+        // The status word rides in the slot after the list.
+        if cut[0].score.to_bits() != 0 {
+            return Err(backend_error(format!(
+                "{} ended a search loop early (a driver limit on loop iterations per invocation); \
+                 the result would have been wrong, so none is returned: use --backend cpu",
+                self.adapter.name
+            )));
+        }
+        let mut ranked = Vec::with_capacity(top_k);
+        for e in entries.iter().take(top_k) {
+            if e.chunk == u32::MAX {
+                continue; // fewer placements than k
+            }
+            let (local, c) = (e.local as u64, e.chunk as u64);
+            let placement = space.decode(c * chunk + local);
+            ranked.push(Ranked { scores: self.host.score(problem, &placement), placement });
+        }
+        // The device ranked in f32; report in f64 order (ties: smaller placement).
+        ranked.sort_by(|a, b| b.scores.score.total_cmp(&a.scores.score).then_with(|| a.placement.cmp(&b.placement)));
+        if ranked.is_empty() {
+            return Err(backend_error("the device returned no placement"));
+        }
+        Ok(Best { ranked, evaluated: total })
+    }
+}
