@@ -1,0 +1,36 @@
+//! The `bench` command's table.
+
+pub(crate) fn print_bench(report: &activesense::bench::Report, quick: bool) {
+    println!("machine  {}", report.machine);
+    match &report.device {
+        Some(d) => println!("device   {} ({}, {}, {})", d.name, d.backend, d.device_type, d.driver),
+        None => println!("device   none"),
+    }
+    if quick {
+        println!("(quick smoke run: tiny problems, one run each; not a measurement)");
+    }
+    println!();
+    println!(
+        "{:<32} {:<10} {:>12} {:>12} {:>16} {:>10}",
+        "benchmark", "backend", "placements", "seconds", "placements/s", "vs cpu"
+    );
+    for m in &report.results {
+        let cpu =
+            report.results.iter().find(|c| c.backend == "cpu" && c.benchmark == m.benchmark).and_then(|c| c.seconds);
+        match (m.seconds, &m.skipped) {
+            (Some(s), _) => {
+                let ratio = cpu.map(|c| format!("{:.2}×", c / s)).unwrap_or_default();
+                println!(
+                    "{:<32} {:<10} {:>12} {:>12.6} {:>16.4e} {:>10}",
+                    m.benchmark,
+                    m.backend,
+                    m.placements,
+                    s,
+                    m.placements_per_second.unwrap_or(0.0),
+                    ratio
+                );
+            }
+            (None, why) => println!("{:<32} {:<10} skipped: {}", m.benchmark, m.backend, why.as_deref().unwrap_or("")),
+        }
+    }
+}

@@ -1,0 +1,334 @@
+#![forbid(unsafe_code)]
+//! The `activesense` command-line program.
+
+mod commands;
+
+use activesense::backend::Progress;
+use activesense::{BackendChoice, Engine, Scenario, Search};
+use clap::{Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(
+    name = "activesense",
+    version,
+    about = "Choose where to put sensors so that what they measure next is worth the most (Mukai & Ishikawa)."
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Plan the next joint angles of every sensor for a scenario.
+    Plan {
+        /// Scenario file (JSON, version 1).
+        scenario: PathBuf,
+        /// Search strategy.
+        #[arg(long, value_enum, default_value = "greedy")]
+        search: Search,
+        /// Scoring backend.
+        #[arg(long, value_enum, default_value = "auto")]
+        backend: BackendChoice,
+        /// Also list the K best placements.
+        #[arg(long, default_value_t = 1, value_name = "K")]
+        top: usize,
+        /// Print one JSON object instead of a table.
+        #[arg(long)]
+        json: bool,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Simulate the closed tracking loop (paper Section IV, Fig. 2).
+    Simulate {
+        /// Scenario file (JSON, version 1).
+        scenario: PathBuf,
+        /// Camera policy, or `all`.
+        #[arg(long, default_value = "all")]
+        policy: String,
+        /// Steps per run.
+        #[arg(long, default_value_t = 200)]
+        steps: usize,
+        /// Seed of the run's random streams.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Runs per policy.
+        #[arg(long, default_value_t = 1)]
+        runs: usize,
+        /// Scoring backend of the planner.
+        #[arg(long, value_enum, default_value = "auto")]
+        backend: BackendChoice,
+        /// Output folder for trajectory.csv, fig2.png and scene.png.
+        #[arg(long)]
+        out: PathBuf,
+        /// Print one JSON object instead of a table.
+        #[arg(long)]
+        json: bool,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Run the fixed benchmark suite on every available backend.
+    Bench {
+        /// Print one JSON object instead of a table.
+        #[arg(long)]
+        json: bool,
+        /// Comma-separated backends to run.
+        #[arg(long, default_value = "cpu,gpu,reference", value_delimiter = ',')]
+        backends: Vec<String>,
+        /// Tiny problems and one run each (a smoke test, not a measurement).
+        #[arg(long)]
+        quick: bool,
+    },
+    /// Visual and tactile pose estimation (paper Section V): camera pass, then
+    /// contact sites chosen by det P⁻¹ (eq. 60), over Monte-Carlo trials.
+    Tactile {
+        /// Tactile scenario file (JSON, version 1).
+        scenario: PathBuf,
+        /// Contacts per trial.
+        #[arg(long, default_value_t = 2)]
+        contacts: usize,
+        /// Contact selection strategy, or `all`.
+        #[arg(long, default_value = "all")]
+        strategy: String,
+        /// Monte-Carlo trials.
+        #[arg(long, default_value_t = 200)]
+        trials: usize,
+        /// Seed of the noise streams.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Contact-selection backend.
+        #[arg(long, value_enum, default_value = "auto")]
+        backend: BackendChoice,
+        /// Print one JSON object instead of a table.
+        #[arg(long)]
+        json: bool,
+        /// Output folder for trials.csv, rotation_errors.png and position_errors.png.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Studies of the search methods.
+    Study {
+        #[command(subcommand)]
+        study: StudyCommand,
+    },
+    /// List the GPU adapters wgpu can see (honours WGPU_BACKEND).
+    Devices {
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(Subcommand)]
+enum StudyCommand {
+    /// How far greedy (and refine) are from the optimum over random scenarios.
+    GreedyGap {
+        /// Number of random scenarios.
+        #[arg(long, default_value_t = 200)]
+        scenarios: usize,
+        /// Sensors per scenario.
+        #[arg(long, default_value_t = 2)]
+        sensors: usize,
+        /// Objects per scenario.
+        #[arg(long, default_value_t = 2)]
+        objects: usize,
+        /// Pitches per joint (4 gives the paper's 729 candidates).
+        #[arg(long, default_value_t = 4)]
+        max_pitches: u32,
+        /// Study seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Brute-force exhaustive search too (default: when M ≤ 3); the
+        /// optimum always comes from exact search and is checked against it.
+        #[arg(long)]
+        exhaustive: Option<bool>,
+        /// Scoring backend of greedy, refine and exhaustive.
+        #[arg(long, value_enum, default_value = "cpu")]
+        backend: BackendChoice,
+        /// Output folder for greedy_gap.csv and greedy_gap.png.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Print one JSON object instead of a table.
+        #[arg(long)]
+        json: bool,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
+}
+
+/// A progress bar on stderr for long searches.
+struct Bar(ProgressBar);
+
+impl Progress for Bar {
+    fn advance(&self, n: u64) {
+        self.0.inc(n);
+    }
+}
+
+/// The most a run keeps in memory for its summary and plots (its records
+/// are streamed to the CSV).
+const MAX_KEPT_BYTES: u64 = 4 << 30;
+
+/// Searches with more placements than this get a progress bar.
+const PROGRESS_MIN_PLACEMENTS: u64 = 50_000_000;
+
+/// Mesa's Vulkan loader probes window systems and prints a bare
+/// "error: XDG_RUNTIME_DIR is invalid or not set" when it is missing, which
+/// reads like one of ours; compute needs no display, so give it a private
+/// dir. Setting a variable of our own process is `unsafe` (other threads
+/// could read the environment), so the program replaces itself, by `exec`,
+/// with the same arguments and the variable set: safe code, same process id,
+/// once at most (the new image finds the variable set).
+fn quiet_mesa() {
+    if std::env::var_os("XDG_RUNTIME_DIR").is_some() {
+        return;
+    }
+    let user = std::env::var("USER").unwrap_or_else(|_| "user".into());
+    let dir = std::env::temp_dir().join(format!("activesense-runtime-{user}"));
+    if std::fs::create_dir_all(&dir).is_ok() {
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            use std::os::unix::process::CommandExt;
+            let _ = std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o700));
+            if let Ok(me) = std::env::current_exe() {
+                // Returns only if the exec failed; then run on, unquieted.
+                let mut args = std::env::args_os();
+                let arg0 = args.next().unwrap_or_else(|| me.clone().into_os_string());
+                let _ = std::process::Command::new(&me).arg0(arg0).args(args).env("XDG_RUNTIME_DIR", &dir).exec();
+            }
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    quiet_mesa();
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: Cli) -> activesense::Result<()> {
+    match cli.command {
+        Command::Plan { scenario, search, backend, top, json, quiet } => {
+            let scenario = Scenario::load(&scenario)?;
+            let engine = Engine::new(&scenario, backend)?;
+            if let Some(why) = engine.fallback() {
+                eprintln!("note: using the cpu backend ({why})");
+            }
+            let counts = engine.problem().candidate_counts();
+            let total = match search {
+                Search::Greedy | Search::Refine => counts.iter().map(|&c| c as u64).sum(),
+                // Exact search advances by the placements it has covered, pruned or scored.
+                Search::Exhaustive | Search::Exact => {
+                    counts.iter().try_fold(1u64, |a, &c| a.checked_mul(c as u64)).unwrap_or(u64::MAX)
+                }
+            };
+            let bar = if !quiet && std::io::stderr().is_terminal() && total >= PROGRESS_MIN_PLACEMENTS {
+                let pb = ProgressBar::new(total);
+                pb.set_style(
+                    ProgressStyle::with_template(
+                        "{spinner} {bar:40} {percent}% {human_pos}/{human_len} placements, eta {eta}",
+                    )
+                    .expect("valid template"),
+                );
+                pb
+            } else {
+                ProgressBar::hidden()
+            };
+            let progress = Bar(bar);
+            let plan = engine.plan_with(search, top, &progress)?;
+            progress.0.finish_and_clear();
+            if json {
+                println!("{}", serde_json::to_string_pretty(&plan.to_json()).expect("serialisable"));
+            } else {
+                commands::plan::print_table(&engine, &plan);
+            }
+            Ok(())
+        }
+        Command::Simulate { scenario, policy, steps, seed, runs, backend, out, json, quiet } => {
+            commands::simulate::simulate(&scenario, &policy, steps, seed, runs, backend, &out, json, quiet)
+        }
+        Command::Bench { json, backends, quick } => {
+            let options = activesense::bench::Options { backends, quick, ..Default::default() };
+            let report = activesense::bench::run(&options, |what| {
+                if !json {
+                    eprintln!("running {what} …");
+                }
+            })?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&report).expect("serialisable"));
+            } else {
+                commands::bench::print_bench(&report, quick);
+            }
+            Ok(())
+        }
+        Command::Study {
+            study:
+                StudyCommand::GreedyGap {
+                    scenarios,
+                    sensors,
+                    objects,
+                    max_pitches,
+                    seed,
+                    exhaustive,
+                    backend,
+                    out,
+                    json,
+                    quiet,
+                },
+        } => {
+            let settings = activesense::study::GapSettings {
+                scenarios,
+                sensors,
+                objects,
+                max_pitches,
+                seed,
+                exhaustive: exhaustive.unwrap_or(sensors <= 3),
+            };
+            commands::study::greedy_gap(&settings, backend, out.as_deref(), json, quiet)
+        }
+        Command::Tactile { scenario, contacts, strategy, trials, seed, backend, json, out, quiet } => {
+            commands::tactile::tactile(
+                &scenario,
+                contacts,
+                &strategy,
+                trials,
+                seed,
+                backend,
+                json,
+                out.as_deref(),
+                quiet,
+            )
+        }
+        Command::Devices { json } => {
+            let adapters = activesense::backend::gpu::adapters();
+            if json {
+                println!("{}", serde_json::to_string_pretty(&adapters).expect("serialisable"));
+            } else if adapters.is_empty() {
+                println!("no GPU adapter found");
+            } else {
+                for a in &adapters {
+                    let kind = if a.software { "software" } else { "hardware" };
+                    println!("{} | {} | {} | {} ({kind}) ", a.name, a.backend, a.device_type, a.driver);
+                }
+            }
+            Ok(())
+        }
+    }
+}
