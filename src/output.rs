@@ -7,6 +7,10 @@
 use crate::error::{Error, Result};
 use std::path::{Path, PathBuf};
 
+/// The most a run that streams its records to its outputs (`simulate`,
+/// `tactile`) may keep in memory beside them, for its summary and plots.
+pub const MAX_KEPT_BYTES: u64 = 4 << 30;
+
 /// A set of output files in one directory, committed together.
 #[derive(Debug)]
 pub struct Staged {

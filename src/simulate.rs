@@ -187,18 +187,29 @@ impl Run {
         let mut t =
             RunTrace { policy: self.policy, run: self.run, d: Vec::new(), association_errors: 0, lost_tracks: 0 };
         for s in &self.steps {
-            t.push(s, settings);
+            t.push(s);
+        }
+        if let Some(last) = self.steps.last() {
+            t.finish(last, settings);
         }
         t
     }
 }
 
 impl RunTrace {
-    fn push(&mut self, s: &StepRecord, settings: &Settings) {
+    fn push(&mut self, s: &StepRecord) {
         self.d.push(s.d);
         self.association_errors += s.association_errors;
-        self.lost_tracks =
-            s.truth.iter().zip(&s.estimate).filter(|(t, e)| position_error(t, e) > settings.lost_distance).count();
+    }
+
+    /// The lost tracks, from the run's final step.
+    fn finish(&mut self, last: &StepRecord, settings: &Settings) {
+        self.lost_tracks = last
+            .truth
+            .iter()
+            .zip(&last.estimate)
+            .filter(|(t, e)| position_error(t, e) > settings.lost_distance)
+            .count();
     }
 }
 
@@ -258,7 +269,7 @@ pub fn run_streamed(
         seen: vec![Vec::new(); m],
         association_errors: 0,
     };
-    trace.push(&last, settings);
+    trace.push(&last);
     on_step(&last)?;
     let f = transition(scenario.dt, scenario.motion.damping);
     let q = scenario.motion.velocity_noise;
@@ -346,9 +357,10 @@ pub fn run_streamed(
             seen,
             association_errors: errors,
         };
-        trace.push(&last, settings);
+        trace.push(&last);
         on_step(&last)?;
     }
+    trace.finish(&last, settings);
     Ok(trace)
 }
 

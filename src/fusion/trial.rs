@@ -219,8 +219,7 @@ fn trial_records(
 
 /// Bytes a run keeps per record for its summary and plots (four f64).
 const KEPT_BYTES_PER_RECORD: u64 = 32;
-/// The most a run keeps for its summary and plots.
-pub const MAX_KEPT_BYTES: u64 = 4 << 30;
+pub use crate::output::MAX_KEPT_BYTES;
 
 /// The per-record values a run keeps (its records themselves are streamed).
 #[derive(Debug, Clone, Default)]

@@ -175,10 +175,6 @@ impl Progress for Bar {
     }
 }
 
-/// The most a run keeps in memory for its summary and plots (its records
-/// are streamed to the CSV).
-const MAX_KEPT_BYTES: u64 = 4 << 30;
-
 /// Searches with more placements than this get a progress bar.
 const PROGRESS_MIN_PLACEMENTS: u64 = 50_000_000;
 

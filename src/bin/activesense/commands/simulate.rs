@@ -1,6 +1,7 @@
 //! The `simulate` command: the closed tracking loop and Fig. 2.
 
-use crate::{Bar, MAX_KEPT_BYTES};
+use crate::Bar;
+use activesense::output::MAX_KEPT_BYTES;
 use activesense::{BackendChoice, Scenario};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::io::IsTerminal;
