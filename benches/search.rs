@@ -5,7 +5,8 @@ use activesense::backend::cpu::{Cpu, Kernel};
 use activesense::backend::gpu::Gpu;
 use activesense::backend::reference::Reference;
 use activesense::backend::{Backend, Batch, NoProgress};
-use activesense::{Problem, Scenario, search};
+use activesense::tracking::search;
+use activesense::{Problem, Scenario};
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use std::hint::black_box;
 use std::time::Duration;
@@ -120,7 +121,9 @@ fn strategies(c: &mut Criterion) {
         g.sample_size(10).measurement_time(Duration::from_secs(5));
         g.bench_function("greedy", |b| b.iter(|| search::greedy(&cpu, black_box(p), 1, &NoProgress).unwrap()));
         g.bench_function("refine", |b| b.iter(|| search::refine(&cpu, black_box(p), 1, &NoProgress).unwrap()));
-        g.bench_function("upper_bound", |b| b.iter(|| activesense::bound::Bounder::new(black_box(p)).upper_bound()));
+        g.bench_function("upper_bound", |b| {
+            b.iter(|| activesense::tracking::bound::Bounder::new(black_box(p)).upper_bound())
+        });
         g.bench_function("exact", |b| {
             b.iter(|| search::run(search::Search::Exact, &cpu, black_box(p), 1, &NoProgress).unwrap())
         });

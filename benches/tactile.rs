@@ -3,7 +3,7 @@
 //! tactile`. Throughput is in site subsets scored.
 
 use activesense::backend::{cpu::Cpu, gpu::Gpu, reference::Reference};
-use activesense::fusion::{ekf::PoseEstimate, scenario::TactileScenario, select::SubsetScorer, sites};
+use activesense::tactile::{ekf::PoseEstimate, scenario::TactileScenario, select::SubsetScorer, sites};
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use std::hint::black_box;
 use std::time::Duration;

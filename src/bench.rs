@@ -3,11 +3,11 @@
 //! scoring of 10⁶ placements, on every available backend, reported as
 //! placements per second. (Criterion benchmarks live in `benches/`.)
 
-use crate::backend::{Backend, Batch, NoProgress, cpu::Cpu, open_gpu, reference::Reference};
+use crate::backend::{Backend, Batch, NoProgress, Scorer, cpu::Cpu, open_gpu, reference::Reference};
 use crate::error::Result;
-use crate::problem::Problem;
 use crate::scenario::Scenario;
-use crate::search;
+use crate::tracking::problem::Problem;
+use crate::tracking::search;
 use serde::Serialize;
 use std::time::{Duration, Instant};
 
@@ -20,10 +20,6 @@ pub const THREE_CAMERAS_SCENARIO: &str = include_str!("../scenarios/three_camera
 pub const TACTILE_DENSE_SCENARIO: &str = include_str!("../scenarios/tactile_box_dense.json");
 /// The box model.
 pub const BOX_MODEL: &str = include_str!("../scenarios/models/box.json");
-
-/// Both kinds of scoring, for the suite's backends.
-trait Scorer: Backend + crate::fusion::select::SubsetScorer {}
-impl<T: Backend + crate::fusion::select::SubsetScorer> Scorer for T {}
 
 /// One measurement.
 #[derive(Debug, Clone, Serialize)]
@@ -201,7 +197,7 @@ pub fn run(options: &Options, mut progress: impl FnMut(&str)) -> Result<Report> 
         let n = tactile.len();
         for (bench, k) in [("tactile sites scored (k=1)", 1usize), ("tactile pairs, exhaustive (k=2)", 2)] {
             progress(&format!("{bench} on {name}"));
-            let subsets = crate::fusion::select::binomial(n, k);
+            let subsets = crate::tactile::problem::binomial(n, k);
             if *name == "reference" && k == 2 && !options.quick {
                 results.push(Measurement {
                     benchmark: bench,
@@ -231,15 +227,15 @@ pub fn run(options: &Options, mut progress: impl FnMut(&str)) -> Result<Report> 
 
 /// The contact-selection problem of the dense box (10 012 sites; 512 with
 /// `quick`) at its prior estimate.
-fn tactile_problem(quick: bool) -> Result<crate::fusion::sites::ContactProblem> {
-    use crate::fusion::{ekf::PoseEstimate, sites};
-    let (mut s, model) = crate::fusion::scenario::TactileScenario::from_parts(TACTILE_DENSE_SCENARIO, BOX_MODEL)?;
+fn tactile_problem(quick: bool) -> Result<crate::tactile::problem::ContactProblem> {
+    use crate::tactile::{Setup, ekf::PoseEstimate, problem::ContactProblem};
+    let (mut s, model) = crate::scenario::tactile::TactileScenario::from_parts(TACTILE_DENSE_SCENARIO, BOX_MODEL)?;
     if quick {
         s.sites.surface_samples = 500;
     }
-    let prior = PoseEstimate::new(s.prior.mean, &s.prior.covariance)?;
-    let (list, _) = sites::candidate_sites(&s, &model, &prior.mean);
-    sites::ContactProblem::new(prior.info, list, &prior.mean, &s)
+    let setup = Setup::new(s, model)?;
+    let prior = PoseEstimate::new(setup.scenario.prior.mean, &setup.scenario.prior.covariance)?;
+    ContactProblem::new(prior.info, setup.sites, &prior.mean, &setup.scenario)
 }
 
 #[cfg(feature = "gpu")]

@@ -2,10 +2,10 @@
 
 use crate::backend::{self, Backend, BackendChoice, Batch, NoProgress, Progress, Ranked};
 use crate::error::{Error, Result};
-use crate::problem::Problem;
 use crate::scenario::Scenario;
-use crate::score::Scores;
-use crate::search::{self, Search};
+use crate::tracking::problem::Problem;
+use crate::tracking::score::Scores;
+use crate::tracking::search::{self, Search};
 use serde::Serialize;
 use std::time::Instant;
 
@@ -43,7 +43,7 @@ pub struct Plan {
     /// Placements evaluated.
     pub evaluated: u64,
     /// A certified upper bound on the best full placement's score
-    /// ([`crate::bound::Bounder::upper_bound`]): whatever the search, no
+    /// ([`crate::tracking::bound::Bounder::upper_bound`]): whatever the search, no
     /// placement scores more, so `upper_bound − score` bounds what a better
     /// search could still gain.
     pub upper_bound: f64,
@@ -152,7 +152,7 @@ impl Engine {
         let start = Instant::now();
         let best = search::run(search, self.backend.as_ref(), &self.problem, top_k, progress)?;
         let seconds = start.elapsed().as_secs_f64();
-        let upper_bound = crate::bound::Bounder::new(&self.problem).upper_bound();
+        let upper_bound = crate::tracking::bound::Bounder::new(&self.problem).upper_bound();
         let first = &best.ranked[0];
         let placement = first
             .placement

@@ -7,28 +7,21 @@
 
 pub mod backend;
 pub mod bench;
-pub mod bound;
 pub mod engine;
 pub mod error;
-pub mod fusion;
 pub mod generate;
-pub mod linalg;
 pub mod model;
 pub mod output;
 #[cfg(feature = "plot")]
 pub mod plot;
-pub mod problem;
 pub mod scenario;
-pub mod score;
-pub mod search;
-pub mod simulate;
-pub mod study;
-pub mod tracker;
+pub mod tactile;
+pub mod tracking;
 
 pub use backend::{Backend, BackendChoice, SearchSpace};
 pub use engine::{Engine, Plan, SensorChoice};
 pub use error::{Error, Result};
-pub use problem::Problem;
 pub use scenario::{AssociationNoise, Camera, CandidateGrid, Motion, Object, Scenario, ScoreConfig, ScoreForm, Sensor};
-pub use score::Scores;
-pub use search::Search;
+pub use tracking::problem::Problem;
+pub use tracking::score::Scores;
+pub use tracking::search::Search;

@@ -5,7 +5,7 @@
 use crate::error::{Error, Result};
 use crate::model::arm::joint_points;
 use crate::scenario::Scenario;
-use crate::simulate::{Policy, Run, RunTrace};
+use crate::tracking::simulate::{Policy, Run, RunTrace};
 use plotters::prelude::*;
 use std::path::Path;
 use std::sync::Once;

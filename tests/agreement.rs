@@ -8,7 +8,8 @@ use activesense::backend::cpu::{Cpu, Kernel};
 use activesense::backend::reference::Reference;
 use activesense::backend::{Backend, Batch, NoProgress};
 use activesense::generate::{RandomSpec, random_scenario};
-use activesense::{Problem, Scenario, ScoreForm, search};
+use activesense::tracking::search;
+use activesense::{Problem, Scenario, ScoreForm};
 use common::{assert_scores_close, within_tie};
 use proptest::prelude::*;
 
@@ -143,7 +144,7 @@ fn invisible_objects_score_as_the_prior() {
     let best = search::exhaustive(&CPU_KERNELS[0], &problem, 1, &NoProgress).unwrap();
     let r = Reference::score(&problem, &best.ranked[0].placement).unwrap();
     let prior: Vec<f64> = problem.objects().iter().map(|o| o.ln_det_info).collect();
-    assert!((r.ln_e_all - activesense::score::ln_e_all(&prior)).abs() < 1e-9);
+    assert!((r.ln_e_all - activesense::tracking::score::ln_e_all(&prior)).abs() < 1e-9);
     // Both cameras see fewer than two objects: D_j = d_floor for each.
     assert_eq!(r.e_assoc, -2.0 / s.score.d_floor);
     assert!(best.ranked[0].scores.score.is_finite());

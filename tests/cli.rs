@@ -107,7 +107,7 @@ fn simulate_writes_csv_figures_and_json() {
     // The streamed CSV (rows written per run as they are produced, joined
     // in run order) and the summary are those of the in-memory library runs.
     {
-        use activesense::simulate::{Policy, Settings, run, summarise, to_csv};
+        use activesense::tracking::simulate::{Policy, Settings, run, summarise, to_csv};
         let s = activesense::Scenario::load("scenarios/paper_tracking.json").unwrap();
         let settings = Settings { steps: 12, ..Settings::default() };
         let cpu = activesense::backend::cpu::Cpu::default();
@@ -217,13 +217,13 @@ fn tactile_json_and_outputs() {
     assert_eq!(csv.lines().count(), 1 + 20 * 4, "header + camera and 3 strategies per trial");
     // The streamed CSV is the library's records of the same trials, in order.
     {
-        use activesense::fusion::trial::{TrialSettings, run_trial, to_csv};
-        let (s, m) = activesense::fusion::scenario::TactileScenario::load("scenarios/tactile_bracket.json").unwrap();
-        let all = activesense::fusion::select::Strategy::ALL.to_vec();
+        use activesense::tactile::trial::{TrialSettings, run_trial, to_csv};
+        let setup = activesense::tactile::Setup::load("scenarios/tactile_bracket.json").unwrap();
+        let all = activesense::tactile::select::Strategy::ALL.to_vec();
         let settings = TrialSettings { contacts: 2, strategies: all, trials: 20, seed: 4 };
         let cpu = activesense::backend::cpu::Cpu::default();
         let records: Vec<_> =
-            (0..20).flat_map(|t| run_trial(&s, &m, &settings, t, &cpu).unwrap().records().unwrap()).collect();
+            (0..20).flat_map(|t| run_trial(&setup, &settings, t, &cpu).unwrap().records().unwrap()).collect();
         assert_eq!(to_csv(&records), csv, "streamed CSV differs from the library's");
         assert_eq!(v["trials_run"], 20);
         assert_eq!(v["trials_skipped"].as_array().map(|a| a.len()), Some(0));

@@ -202,7 +202,7 @@ fn content_after_the_document_is_an_error() {
     }
     assert!(Scenario::from_json(&format!("{text}\n\n  ")).is_ok());
     let model = std::fs::read_to_string("scenarios/models/box.json").unwrap();
-    let e = activesense::fusion::scenario::ObjectModel::from_json(&format!("{model}[]")).unwrap_err().to_string();
+    let e = activesense::scenario::tactile::ObjectModel::from_json(&format!("{model}[]")).unwrap_err().to_string();
     assert!(e.contains("content after the end of the JSON document"), "{e}");
 }
 
@@ -252,8 +252,8 @@ fn every_backend_answers_at_the_edge_of_the_range() {
     let w2 = max_w2(&wide);
     assert!((1e11..=1e12).contains(&w2), "{w2}");
     let p = Problem::new(&wide).unwrap();
-    let want = activesense::search::exhaustive(&Reference, &p, 1, &NoProgress).unwrap();
-    let got = activesense::search::exhaustive(&Cpu::default(), &p, 1, &NoProgress).unwrap();
+    let want = activesense::tracking::search::exhaustive(&Reference, &p, 1, &NoProgress).unwrap();
+    let got = activesense::tracking::search::exhaustive(&Cpu::default(), &p, 1, &NoProgress).unwrap();
     let (w, g) = (want.ranked[0].scores, Reference::score(&p, &got.ranked[0].placement).unwrap());
     assert!(w.score.is_finite() && g.score.is_finite());
     // The same placement, scored by both: the fast path against the reference.
@@ -281,7 +281,7 @@ fn small_files_cannot_ask_for_unbounded_memory() {
     let e = Problem::new(&s).map(|_| ()).unwrap_err().to_string();
     assert!(e.starts_with("candidates.max_pitches: 100 objects") && e.contains("GiB of candidate tables"), "{e}");
 
-    let settings = activesense::study::GapSettings {
+    let settings = activesense::tracking::study::GapSettings {
         scenarios: 2,
         sensors: 2,
         objects: 1_000_000_000,
@@ -289,10 +289,13 @@ fn small_files_cannot_ask_for_unbounded_memory() {
         seed: 1,
         exhaustive: false,
     };
-    let e = activesense::study::greedy_gap(&settings, &Cpu::default(), &|_| ()).map(|_| ()).unwrap_err().to_string();
+    let e = activesense::tracking::study::greedy_gap(&settings, &Cpu::default(), &|_| ())
+        .map(|_| ())
+        .unwrap_err()
+        .to_string();
     assert!(e.starts_with("objects: 1000000000 objects") && e.contains("GiB"), "{e}");
 
-    let (tactile, model) = activesense::fusion::scenario::TactileScenario::load("scenarios/tactile_box.json").unwrap();
+    let (tactile, model) = activesense::scenario::tactile::TactileScenario::load("scenarios/tactile_box.json").unwrap();
     for samples in [usize::MAX, 1_000_000_000] {
         let mut t = tactile.clone();
         t.sites.surface_samples = samples;
@@ -326,7 +329,7 @@ fn objects_out_of_reach_of_the_walls_are_rejected() {
 /// representable range (±10⁶) and named.
 #[test]
 fn tactile_coordinates_beyond_the_range_are_rejected() {
-    let (tactile, model) = activesense::fusion::scenario::TactileScenario::load("scenarios/tactile_box.json").unwrap();
+    let (tactile, model) = activesense::scenario::tactile::TactileScenario::load("scenarios/tactile_box.json").unwrap();
     for x in [1e7, 1e200, 1e308] {
         let mut t = tactile.clone();
         t.truth[0] = x;
@@ -343,7 +346,7 @@ fn tactile_coordinates_beyond_the_range_are_rejected() {
 /// wrapped); seeds that would alias are now an error.
 #[test]
 fn study_seeds_that_would_alias_are_rejected() {
-    let settings = |seed| activesense::study::GapSettings {
+    let settings = |seed| activesense::tracking::study::GapSettings {
         scenarios: 1,
         sensors: 2,
         objects: 2,
@@ -351,9 +354,9 @@ fn study_seeds_that_would_alias_are_rejected() {
         seed,
         exhaustive: false,
     };
-    let e = activesense::study::greedy_gap(&settings(4_294_967_297), &Cpu::default(), &|_| ()).map(|_| ());
+    let e = activesense::tracking::study::greedy_gap(&settings(4_294_967_297), &Cpu::default(), &|_| ()).map(|_| ());
     assert!(e.unwrap_err().to_string().starts_with("seed: must be below 2^32"));
-    assert!(activesense::study::greedy_gap(&settings(4_294_967_295), &Cpu::default(), &|_| ()).is_ok());
+    assert!(activesense::tracking::study::greedy_gap(&settings(4_294_967_295), &Cpu::default(), &|_| ()).is_ok());
 }
 
 /// The certified bound is rounded outward: with every covariance at
@@ -390,7 +393,7 @@ fn errors_name_the_real_cause() {
     let e = rejected(|v| v["motion"]["velocity_noise"] = json!(1e300));
     assert!(e.starts_with("motion.velocity_noise: must be at most 1e6"), "{e}");
 
-    let settings = activesense::study::GapSettings {
+    let settings = activesense::tracking::study::GapSettings {
         scenarios: 1,
         sensors: 2,
         objects: 2,
@@ -398,10 +401,13 @@ fn errors_name_the_real_cause() {
         seed: 1,
         exhaustive: false,
     };
-    let e = activesense::study::greedy_gap(&settings, &Cpu::default(), &|_| ()).map(|_| ()).unwrap_err().to_string();
+    let e = activesense::tracking::study::greedy_gap(&settings, &Cpu::default(), &|_| ())
+        .map(|_| ())
+        .unwrap_err()
+        .to_string();
     assert!(e.starts_with("max-pitches: 100 gives 8120601 candidates per sensor"), "{e}");
 
-    use activesense::fusion::scenario::TactileScenario;
+    use activesense::scenario::tactile::TactileScenario;
     let mut v: Value = serde_json::from_str(&std::fs::read_to_string("scenarios/tactile_box.json").unwrap()).unwrap();
     let mut model: Value =
         serde_json::from_str(&std::fs::read_to_string("scenarios/models/box.json").unwrap()).unwrap();

@@ -6,9 +6,9 @@
 //! every run and prints a failing one.
 
 use activesense::backend::cpu::Cpu;
-use activesense::fusion::scenario::TactileScenario;
-use activesense::fusion::select::Strategy as Selection;
-use activesense::fusion::trial::{TrialOutcome, TrialSettings, run_trial};
+use activesense::tactile::Setup;
+use activesense::tactile::select::Strategy as Selection;
+use activesense::tactile::trial::{TrialOutcome, TrialSettings, run_trial};
 use activesense::{BackendChoice, Engine, Error, Scenario, Search};
 use proptest::prelude::*;
 use serde_json::{Value, json};
@@ -167,11 +167,11 @@ proptest! {
             mutate(&mut v, pick, kind, choice, &mut dup);
         }
         let t = text(&v, &dup);
-        match TactileScenario::from_parts(&t, "{}") {
+        match Setup::from_parts(&t, "{}") {
             Err(e) => prop_assert!(names_a_place(&e), "{e} for {t}"),
-            Ok((s, m)) => {
+            Ok(setup) => {
                 let settings = TrialSettings { contacts: 1, strategies: vec![Selection::Greedy], trials: 1, seed: 1 };
-                match run_trial(&s, &m, &settings, 0, &Cpu::default()) {
+                match run_trial(&setup, &settings, 0, &Cpu::default()) {
                     Err(e) => prop_assert!(names_a_place(&e), "{e} for {t}"),
                     Ok(TrialOutcome::Skipped { reason, .. }) => prop_assert!(reason.contains(':'), "{reason} for {t}"),
                     Ok(TrialOutcome::Done(records)) => {

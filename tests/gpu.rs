@@ -14,8 +14,9 @@ use activesense::backend::reference::Reference;
 use activesense::backend::{Backend, Batch, NoProgress, SearchSpace};
 use activesense::generate::{RandomSpec, random_scenario, uniform};
 use activesense::model::{arm::camera_pose, camera::observe};
-use activesense::score::{association_variance, inverse_min_distance};
-use activesense::{Problem, Scenario, ScoreForm, Scores, search};
+use activesense::tracking::score::{association_variance, inverse_min_distance};
+use activesense::tracking::search;
+use activesense::{Problem, Scenario, ScoreForm, Scores};
 use rand_chacha::ChaCha8Rng;
 use rand_core::SeedableRng;
 
@@ -312,7 +313,7 @@ fn invisible_objects_and_the_paper_scenario() {
     let prior: Vec<f64> = p.objects().iter().map(|o| o.ln_det_info).collect();
     for r in &got.ranked {
         assert!(r.scores.score.is_finite());
-        assert!((r.scores.ln_e_all - activesense::score::ln_e_all(&prior)).abs() < 1e-9);
+        assert!((r.scores.ln_e_all - activesense::tracking::score::ln_e_all(&prior)).abs() < 1e-9);
     }
     let batch = g.score_batch(&p, Batch::new(2, &[0, 0, 26, 26])).unwrap();
     assert!(batch.iter().all(|b| b.score.is_finite()));
@@ -332,7 +333,7 @@ fn unsupported_requests_are_errors() {
 #[test]
 fn planning_along_a_trajectory_matches_the_cpu() {
     let Some(g) = gpu() else { return };
-    use activesense::simulate::{Policy, Settings, planning_scenario, run};
+    use activesense::tracking::simulate::{Policy, Settings, planning_scenario, run};
     let cpu = activesense::backend::cpu::Cpu::default();
     let s = Scenario::load("scenarios/paper_tracking.json").unwrap();
     let seed = common::fresh_seed("planning_along_a_trajectory_matches_the_cpu");
@@ -370,13 +371,13 @@ fn refine_and_exact_with_a_gpu_incumbent() {
             within(refined, greedy) || refined >= greedy,
             "scenario {k}: gpu refine {refined} < cpu greedy {greedy}"
         );
-        let (exact, _) = search::exact(&p, 1, refine.ranked[0].scores.score, &NoProgress).unwrap();
+        let (exact, _) = search::exact(g, &p, 1, refine.ranked[0].scores.score, &NoProgress).unwrap();
         let brute = search::exhaustive(&cpu, &p, 1, &NoProgress).unwrap();
         assert_eq!(exact.ranked[0].placement, brute.ranked[0].placement, "scenario {k}");
     }
 }
 
-/// Contact selection on the device (eq. 60, `shaders/subsets.wgsl`): the
+/// Contact selection on the device (eq. 60, `shaders/tactile/subsets.wgsl`): the
 /// chosen k-subset's f64 `ln det` is within SPEC 3's tolerance of the
 /// reference's best, for k = 1, 2, 3, with and without already chosen sites,
 /// on random problems; greedy and exhaustive selection through the device
@@ -384,7 +385,9 @@ fn refine_and_exact_with_a_gpu_incumbent() {
 #[test]
 fn contact_subsets_match_the_reference() {
     let Some(g) = gpu() else { return };
-    use activesense::fusion::select::{Strategy, SubsetScorer, ln_det_reference, select};
+    use activesense::backend::SubsetScorer;
+    use activesense::tactile::problem::ln_det_reference;
+    use activesense::tactile::select::{Strategy, select};
     let seed = common::fresh_seed("contact_subsets_match_the_reference");
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     for t in 0..8u64 {
@@ -397,7 +400,7 @@ fn contact_subsets_match_the_reference() {
                 assert_eq!(progress.0.into_inner(), count, "progress advances by the subsets scored");
                 assert_eq!(got.len(), k);
                 assert!(got.iter().all(|s| !base.contains(s)), "{got:?} repeats {base:?}");
-                assert_eq!(count, activesense::fusion::select::binomial(p.len() - base.len(), k));
+                assert_eq!(count, activesense::tactile::problem::binomial(p.len() - base.len(), k));
                 let with = |s: &[usize]| ln_det_reference(&p, &[base.clone(), s.to_vec()].concat());
                 let (w, v) = (with(&want), with(&got));
                 assert!(within(v, w), "problem {t} k {k} base {base:?}: gpu {got:?} ({v}) vs reference {want:?} ({w})");
@@ -426,7 +429,8 @@ fn contact_subsets_match_the_reference() {
 #[test]
 fn contact_subsets_with_dominant_sites_match_the_reference() {
     let Some(g) = gpu() else { return };
-    use activesense::fusion::select::{SubsetScorer, ln_det_reference};
+    use activesense::backend::SubsetScorer;
+    use activesense::tactile::problem::ln_det_reference;
     let seed = common::fresh_seed("contact_subsets_with_dominant_sites_match_the_reference");
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     for t in 0..8u64 {
@@ -658,7 +662,8 @@ fn a_driver_loop_limit_is_an_error_never_a_wrong_answer() {
 #[test]
 fn contact_subsets_in_blocks_match_the_reference() {
     let Some(_) = gpu() else { return };
-    use activesense::fusion::select::{SubsetScorer, ln_det_reference};
+    use activesense::backend::SubsetScorer;
+    use activesense::tactile::problem::ln_det_reference;
     let seed = common::fresh_seed("contact_subsets_in_blocks_match_the_reference");
     let blocked = Gpu::new(true).unwrap().with_loop_budget(1024 + 3 * activesense::backend::gpu::SUBSET_TRIPS);
     for t in 0..4u64 {
@@ -678,7 +683,7 @@ fn contact_subsets_in_blocks_match_the_reference() {
     let p = common::random_contact_problem(seed, 700, 0);
     let (want, _) = Reference.best_subset(&p, &[], 2).unwrap();
     let (got, count) = g.best_subset(&p, &[], 2).expect("no loop cut at the default budget");
-    assert_eq!(count, activesense::fusion::select::binomial(700, 2));
+    assert_eq!(count, activesense::tactile::problem::binomial(700, 2));
     let (w, v) = (ln_det_reference(&p, &want), ln_det_reference(&p, &got));
     assert!(within(v, w), "700 sites k 2: gpu {got:?} ({v}) vs reference {want:?} ({w})");
 }

@@ -6,9 +6,10 @@ mod common;
 
 use activesense::backend::cpu::Cpu;
 use activesense::backend::{Backend, Batch, NoProgress};
-use activesense::bound::Bounder;
 use activesense::generate::{RandomSpec, random_scenario};
-use activesense::{Problem, ScoreForm, search};
+use activesense::tracking::bound::Bounder;
+use activesense::tracking::search;
+use activesense::{Problem, ScoreForm};
 use proptest::prelude::*;
 
 fn problem(seed: u64, sensors: usize, objects: usize, form: ScoreForm, max_pitches: u32) -> Option<Problem> {
@@ -43,7 +44,7 @@ proptest! {
         prop_assert!(bound >= best - 1e-9 * best.abs(), "bound {bound} < optimum {best}");
         if sensors == 1 {
             // One sensor: the bound is the exact maximum, rounded outward by PRUNE_MARGIN.
-            let margin = activesense::bound::PRUNE_MARGIN;
+            let margin = activesense::tracking::bound::PRUNE_MARGIN;
             prop_assert!(bound >= best && bound - best <= 2.0 * margin * best.abs().max(1.0), "bound {bound} vs optimum {best}");
         }
     }
@@ -82,7 +83,7 @@ proptest! {
         let brute = search::exhaustive(&cpu, &p, top_k, &NoProgress).unwrap();
         let start = search::refine(&cpu, &p, 1, &NoProgress).unwrap().ranked[0].scores.score;
         let incumbent = if top_k == 1 { start } else { f64::NEG_INFINITY };
-        let (exact, stats) = search::exact(&p, top_k, incumbent, &NoProgress).unwrap();
+        let (exact, stats) = search::exact(&Cpu::default(), &p, top_k, incumbent, &NoProgress).unwrap();
         let placements = |b: &activesense::backend::Best| b.ranked.iter().map(|r| r.placement.clone()).collect::<Vec<_>>();
         prop_assert_eq!(placements(&exact), placements(&brute));
         prop_assert!(stats.evaluated <= brute.evaluated);
@@ -114,7 +115,7 @@ fn exact_search_on_three_cameras_matches_brute_force_and_prunes() {
     let cpu = Cpu::default();
     let brute = search::exhaustive(&cpu, &p, 1, &NoProgress).unwrap();
     let start = search::refine(&cpu, &p, 1, &NoProgress).unwrap().ranked[0].scores.score;
-    let (exact, stats) = search::exact(&p, 1, start, &NoProgress).unwrap();
+    let (exact, stats) = search::exact(&Cpu::default(), &p, 1, start, &NoProgress).unwrap();
     assert_eq!(exact.ranked[0].placement, brute.ranked[0].placement);
     assert!(stats.evaluated < brute.evaluated / 4, "{stats:?}");
     assert!(Bounder::new(&p).upper_bound() >= brute.ranked[0].scores.score);
@@ -124,7 +125,7 @@ fn exact_search_on_three_cameras_matches_brute_force_and_prunes() {
 fn a_wrong_incumbent_is_an_error_not_a_panic() {
     let p = problem(5, 2, 2, ScoreForm::Log, 1).unwrap();
     for bad in [f64::INFINITY, f64::NAN, 1e300] {
-        let e = search::exact(&p, 1, bad, &NoProgress).unwrap_err().to_string();
+        let e = search::exact(&Cpu::default(), &p, 1, bad, &NoProgress).unwrap_err().to_string();
         assert!(e.contains("incumbent"), "{bad}: {e}");
     }
 }

@@ -5,10 +5,12 @@
 
 mod common;
 
-use activesense::backend::{cpu::Cpu, reference::Reference};
-use activesense::fusion::scenario::TactileScenario;
-use activesense::fusion::select::{Strategy, SubsetScorer, binomial, ln_det_reference, select};
-use activesense::fusion::trial::{TrialSettings, run_trial, summarise};
+use activesense::backend::{SubsetScorer, cpu::Cpu, reference::Reference};
+use activesense::scenario::tactile::TactileScenario;
+use activesense::tactile::Setup;
+use activesense::tactile::problem::{binomial, ln_det_reference};
+use activesense::tactile::select::{Strategy, select};
+use activesense::tactile::trial::{TrialSettings, run_trial, summarise};
 use common::random_contact_problem;
 use rand_chacha::ChaCha8Rng;
 use rand_core::SeedableRng;
@@ -69,10 +71,10 @@ fn exhaustive_is_never_below_greedy_and_greedy_picks_are_stagewise_best() {
 #[test]
 fn greedy_contacts_beat_random_ones_on_the_shipped_models() {
     for name in ["box", "tetrahedron", "bracket"] {
-        let (s, model) = TactileScenario::load(format!("scenarios/tactile_{name}.json")).unwrap();
+        let setup = Setup::load(format!("scenarios/tactile_{name}.json")).unwrap();
         let settings = TrialSettings { contacts: 2, strategies: Strategy::ALL.to_vec(), trials: 200, seed: 1 };
         let records: Vec<_> = (0..settings.trials)
-            .flat_map(|t| run_trial(&s, &model, &settings, t, &Cpu::default()).unwrap().records().unwrap())
+            .flat_map(|t| run_trial(&setup, &settings, t, &Cpu::default()).unwrap().records().unwrap())
             .collect();
         let of = |n: &str| summarise(&records.iter().filter(|r| r.strategy == n).collect::<Vec<_>>());
         let (greedy, random, exhaustive) = (of("greedy"), of("random"), of("exhaustive"));
@@ -133,16 +135,18 @@ fn bad_tactile_input_names_the_field() {
 #[test]
 fn trials_with_fewer_valid_sites_are_handled_per_trial() {
     use activesense::backend::NoProgress;
-    use activesense::fusion::sites::candidate_sites;
-    use activesense::fusion::trial::{TrialOutcome, run_trials};
+    use activesense::tactile::sites::candidate_sites;
+    use activesense::tactile::trial::{TrialOutcome, run_trials};
     let (mut s, model) = TactileScenario::load("scenarios/tactile_box.json").unwrap();
     s.prior.mean[5] = std::f64::consts::PI;
     for vertices in [true, false] {
         s.sites.vertices = vertices;
         let n = candidate_sites(&s, &model, &s.prior.mean).0.len();
+        let setup = Setup::new(s.clone(), model.clone()).unwrap();
+        assert_eq!(setup.sites.len(), n);
         let settings = TrialSettings { contacts: n, strategies: Strategy::ALL.to_vec(), trials: 40, seed: 1 };
         let mut seen = Vec::new();
-        let report = run_trials(&s, &model, &settings, &Cpu::default(), &NoProgress, &mut |records| {
+        let report = run_trials(&setup, &settings, &Cpu::default(), &NoProgress, &mut |records| {
             for r in records {
                 assert!(r.contacts <= n && (r.strategy == "camera" || r.sites.len() == r.contacts), "{r:?}");
             }
@@ -155,7 +159,7 @@ fn trials_with_fewer_valid_sites_are_handled_per_trial() {
         for (t, why) in &report.skipped {
             assert!(why.contains("no edge or point is a valid contact site"), "trial {t}: {why}");
             assert!(matches!(
-                run_trial(&s, &model, &settings, *t, &Cpu::default()).unwrap(),
+                run_trial(&setup, &settings, *t, &Cpu::default()).unwrap(),
                 TrialOutcome::Skipped { trial, .. } if trial == *t
             ));
         }
@@ -175,10 +179,10 @@ fn trials_with_fewer_valid_sites_are_handled_per_trial() {
 #[test]
 fn too_many_trials_are_refused_up_front() {
     use activesense::backend::NoProgress;
-    use activesense::fusion::trial::run_trials;
-    let (s, model) = TactileScenario::load("scenarios/tactile_box.json").unwrap();
+    use activesense::tactile::trial::run_trials;
+    let setup = Setup::load("scenarios/tactile_box.json").unwrap();
     let settings = TrialSettings { contacts: 1, strategies: Strategy::ALL.to_vec(), trials: 1_000_000_000, seed: 1 };
-    let e = run_trials(&s, &model, &settings, &Cpu::default(), &NoProgress, &mut |_| Ok(())).unwrap_err().to_string();
+    let e = run_trials(&setup, &settings, &Cpu::default(), &NoProgress, &mut |_| Ok(())).unwrap_err().to_string();
     assert!(e.starts_with("trials:") && e.contains("GiB"), "{e}");
 }
 
@@ -187,7 +191,7 @@ fn too_many_trials_are_refused_up_front() {
 /// long exhaustive selection moves and ends full.
 #[test]
 fn selections_report_progress_by_subsets_scored() {
-    use activesense::fusion::select::{select_with, subsets_scored};
+    use activesense::tactile::select::{select_with, subsets_scored};
     let seed = common::fresh_seed("selections_report_progress_by_subsets_scored");
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     for t in 0..4u64 {
@@ -218,8 +222,8 @@ fn selections_report_progress_by_subsets_scored() {
 /// finite results; outside it the scenario is rejected naming the field.
 #[test]
 fn extreme_tactile_inputs_run_inside_the_range_and_are_named_outside_it() {
-    use activesense::fusion::trial::TrialOutcome;
-    type Edit = fn(&mut activesense::fusion::scenario::TactileScenario);
+    use activesense::tactile::trial::TrialOutcome;
+    type Edit = fn(&mut activesense::scenario::tactile::TactileScenario);
     let inside: [(&str, Edit); 6] = [
         ("a prior 1e-90 times as wide", |s| s.prior.covariance.iter_mut().flatten().for_each(|x| *x *= 1e-90)),
         ("noises 1e90 times as large", |s| {
@@ -266,11 +270,11 @@ fn extreme_tactile_inputs_run_inside_the_range_and_are_named_outside_it() {
         for (what, edit) in inside {
             let mut s = base.clone();
             edit(&mut s);
-            s.validate(&model).unwrap_or_else(|e| panic!("{name}, {what}: rejected: {e}"));
+            let setup = Setup::new(s, model.clone()).unwrap_or_else(|e| panic!("{name}, {what}: rejected: {e}"));
             let settings = TrialSettings { contacts: 2, strategies: Strategy::ALL.to_vec(), trials: 3, seed: 1 };
             for scorer in [&Cpu::default() as &dyn SubsetScorer, &Reference] {
                 for t in 0..settings.trials {
-                    match run_trial(&s, &model, &settings, t, scorer).unwrap() {
+                    match run_trial(&setup, &settings, t, scorer).unwrap() {
                         TrialOutcome::Done(records) => {
                             for r in records {
                                 assert!(
@@ -290,7 +294,7 @@ fn extreme_tactile_inputs_run_inside_the_range_and_are_named_outside_it() {
         for (what, edit, field) in outside {
             let mut s = base.clone();
             edit(&mut s);
-            let e = s.validate(&model).expect_err(what).to_string();
+            let e = Setup::new(s, model.clone()).expect_err(what).to_string();
             assert!(e.starts_with(field), "{name}, {what}: {e}");
         }
     }
@@ -300,7 +304,7 @@ fn extreme_tactile_inputs_run_inside_the_range_and_are_named_outside_it() {
 /// fan them into triangles); anything else is an error naming the face.
 #[test]
 fn bad_faces_are_errors_naming_the_face() {
-    use activesense::fusion::scenario::ObjectModel;
+    use activesense::scenario::tactile::ObjectModel;
     let square = "[0,0,0],[1,0,0],[1,1,0],[0,1,0],[0.5,0.5,0.3],[2,2,0],[0.8,0.5,0]";
     let model = |faces: &str| format!(r#"{{"name":"t","vertices":[{square}],"edges":[],"faces":[{faces}]}}"#);
     ObjectModel::from_json(&model("[0,1,2,3],[3,2,1,0],[0,1,2]")).unwrap();

@@ -17,7 +17,8 @@ use activesense::backend::reference::Reference;
 use activesense::backend::{Backend, Batch, NoProgress};
 use activesense::generate::{RandomSpec, normal, random_scenario, uniform};
 use activesense::model::motion::predict;
-use activesense::{Motion, Problem, Scenario, ScoreForm, search};
+use activesense::tracking::search;
+use activesense::{Motion, Problem, Scenario, ScoreForm};
 use common::{LN_TOL, gpu, marginal, within_gpu, within_tie};
 use rand_chacha::ChaCha8Rng;
 use rand_core::SeedableRng;
@@ -67,7 +68,7 @@ fn prediction_past_a_wall_matches_monte_carlo() {
         for _ in 0..n {
             let z: [f64; 4] = std::array::from_fn(|_| normal(&mut rng));
             let x0: [f64; 4] = std::array::from_fn(|r| mean[r] + (0..4).map(|k| l[(r, k)] * z[k]).sum::<f64>());
-            let mut x1: [f64; 4] = std::array::from_fn(|r| (0..4).map(|k| f[r][k] * x0[k]).sum());
+            let mut x1: [f64; 4] = std::array::from_fn(|r| (0..4).map(|k| f[(r, k)] * x0[k]).sum());
             x1[2] += q * normal(&mut rng);
             x1[3] += q * normal(&mut rng);
             assert_eq!(mirror(&mut x1), want_hit, "mirror in {axes}: a sample did not cross the wall");
@@ -149,7 +150,7 @@ fn plans_near_walls_match_the_mirror_image_twin_on_every_backend() {
         // The prediction of `s` mirrored; the twin's did not need to.
         for (i, (pa, pb)) in a.objects().iter().zip(b.objects()).enumerate() {
             let raw = activesense::model::motion::transition(s.dt, s.motion.damping);
-            let x1: Vec<f64> = (0..2).map(|r| (0..4).map(|c| raw[r][c] * s.objects[i].mean[c]).sum()).collect();
+            let x1: Vec<f64> = (0..2).map(|r| (0..4).map(|c| raw[(r, c)] * s.objects[i].mean[c]).sum()).collect();
             assert!(x1.iter().enumerate().any(|(ax, &v)| v < WALLS[ax] || v > WALLS[ax + 2]), "case {k}: no bounce");
             for r in 0..4 {
                 assert!((pa.mean[r] - pb.mean[r]).abs() < 1e-12, "case {k} object {i}: means differ");

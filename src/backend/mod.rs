@@ -1,23 +1,30 @@
-//! Backends: the two primitive operations every search is built from.
+//! Backends: the scorer traits both applications are built on, and the one
+//! place a backend is chosen and created.
 //!
-//! * [`Backend::score_batch`] — the scores (SPEC 1.4) of a given list of
-//!   placements;
-//! * [`Backend::best`] — the best placement (or the top k) of a
-//!   [`SearchSpace`], streamed: scores are never all held in memory.
+//! * [`Backend`] (tracking): [`Backend::score_batch`] scores given
+//!   placements (SPEC 1.4); [`Backend::best`] finds the best placement (or
+//!   the top k) of a [`SearchSpace`], streamed, so scores are never all held
+//!   in memory; [`Backend::leaves`] is the innermost loop of exact search.
+//! * [`SubsetScorer`] (tactile): the best `k`-subset of contact sites (eq. 60).
 //!
-//! Greedy and exhaustive search ([`crate::search`]) are written once on top
-//! of these. Implementations: [`reference`] (f64 through faer, the oracle of
-//! the tests), [`cpu`] (the fast multi-threaded path) and [`gpu`] (WGSL
-//! compute shaders through wgpu).
+//! The searches ([`crate::tracking::search`], [`crate::tactile::select`])
+//! are written once on top of these traits. Implementations, one file per
+//! backend per application: [`reference`] (f64 through faer, the oracle of
+//! the tests), [`cpu`] (the fast multi-threaded path) and `gpu` (WGSL
+//! compute shaders through wgpu, feature `gpu`).
 
 pub mod cpu;
 #[cfg(feature = "gpu")]
 pub mod gpu;
 pub mod reference;
+mod topk;
+
+pub use topk::TopK;
 
 use crate::error::{Error, Result};
-use crate::problem::Problem;
-use crate::score::Scores;
+use crate::tactile::problem::ContactProblem;
+use crate::tracking::problem::Problem;
+use crate::tracking::score::Scores;
 use serde::Serialize;
 use std::str::FromStr;
 
@@ -197,7 +204,66 @@ pub trait Backend: Send + Sync {
 
     /// The `top_k` best placements of `space` (1 ≤ top_k ≤ [`MAX_TOP_K`]).
     fn best(&self, problem: &Problem, space: &SearchSpace, top_k: usize, progress: &dyn Progress) -> Result<Best>;
+
+    /// The innermost loop of exact search over `space` (branch and bound
+    /// fixes every other sensor). A backend without a loop of its own lends
+    /// the cpu backend's, which scores in f64.
+    fn leaves<'a>(&self, problem: &'a Problem, space: &'a SearchSpace, top_k: usize) -> Box<dyn Leaves + 'a> {
+        Box::new(cpu::tracking::CpuLeaves::new(problem, space, top_k))
+    }
 }
+
+/// The innermost loop of exhaustive search under a fixed prefix: every
+/// candidate of the last sensor, for searches that choose the outer
+/// prefixes themselves (branch and bound).
+pub trait Leaves: Sync {
+    /// Candidates of the last sensor.
+    fn len(&self) -> usize;
+
+    /// Whether the last sensor has no candidate (never, for a valid space).
+    fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Scores every last-sensor candidate after `outer` (all other sensors)
+    /// and offers those reaching `floor` to `top`. `outer_key` is the
+    /// mixed-radix key of `outer`; `buf` is scratch space.
+    fn offer(&self, outer: &[u32], outer_key: u64, top: &mut TopK, floor: f64, buf: &mut Vec<f64>);
+
+    /// The ranked placements of `top`, rescored exactly.
+    fn ranked(&self, top: &TopK) -> Vec<Ranked>;
+}
+
+/// A backend that scores sets of contact sites.
+pub trait SubsetScorer: Sync {
+    /// Short name.
+    fn name(&self) -> &'static str;
+
+    /// The best `k`-subset of the sites not in `base`, each scored together
+    /// with `base`: `max ln det(J + Σ_{base} A + Σ_{S} A)`. Ties go to the
+    /// lexicographically smallest subset (f64); an f32 backend may return any
+    /// subset within SPEC 3's tolerance. Returns the subset (increasing) and
+    /// the number of subsets scored.
+    fn best_subset(&self, problem: &ContactProblem, base: &[usize], k: usize) -> Result<(Vec<usize>, u64)> {
+        self.best_subset_with(problem, base, k, &NoProgress)
+    }
+
+    /// [`SubsetScorer::best_subset`], advancing `progress` by the subsets
+    /// scored as they are scored (a long exhaustive selection shows a bar).
+    fn best_subset_with(
+        &self,
+        problem: &ContactProblem,
+        base: &[usize],
+        k: usize,
+        progress: &dyn Progress,
+    ) -> Result<(Vec<usize>, u64)>;
+}
+
+/// A backend of both applications: every backend here is one, and
+/// [`create`] makes one.
+pub trait Scorer: Backend + SubsetScorer {}
+
+impl<T: Backend + SubsetScorer> Scorer for T {}
 
 /// Checks the arguments of [`Backend::best`]; returns the space's size.
 pub fn check_best_args(problem: &Problem, space: &SearchSpace, top_k: usize) -> Result<u64> {
@@ -206,148 +272,6 @@ pub fn check_best_args(problem: &Problem, space: &SearchSpace, top_k: usize) -> 
         return Err(Error::SearchSpace(format!("top-k must be between 1 and {MAX_TOP_K}, got {top_k}")));
     }
     space.count()
-}
-
-/// The k best `(score, key)` pairs seen so far; "better" is a higher score,
-/// then a smaller key (the lexicographic tie rule of SPEC 1.5).
-///
-/// A threshold buffer: entries that beat the current floor go into an
-/// unsorted buffer of at most 2k, which is cut back to its k best with a
-/// linear-time selection when it fills, raising the floor. An offer is
-/// amortised O(1) whatever k is (a sorted insertion costs O(k), which made
-/// `--top 100000` take minutes). NaN scores never enter.
-#[derive(Debug, Clone)]
-pub struct TopK {
-    k: usize,
-    /// Candidates for the k best, unsorted; at most 2k.
-    buf: Vec<(f64, u64)>,
-    /// The worst of the k best at the last cut: an entry must beat it.
-    floor: Option<(f64, u64)>,
-    /// The best entry seen.
-    best: Option<(f64, u64)>,
-}
-
-impl TopK {
-    /// An empty set keeping at most `k` (≥ 1) entries.
-    pub fn new(k: usize) -> TopK {
-        let k = k.max(1);
-        TopK { k, buf: Vec::with_capacity((2 * k).min(64)), floor: None, best: None }
-    }
-
-    #[inline(always)]
-    fn better(a: (f64, u64), b: (f64, u64)) -> bool {
-        a.0 > b.0 || (a.0 == b.0 && a.1 < b.1)
-    }
-
-    fn order(a: &(f64, u64), b: &(f64, u64)) -> std::cmp::Ordering {
-        b.0.total_cmp(&a.0).then(a.1.cmp(&b.1))
-    }
-
-    /// A score an entry must reach to enter (−∞ until k entries were seen):
-    /// a lower bound of the current k-th best, so filtering by it loses nothing.
-    #[inline(always)]
-    pub fn threshold(&self) -> f64 {
-        self.floor.map_or(f64::NEG_INFINITY, |f| f.0)
-    }
-
-    /// Entries held: min(seen, k).
-    pub fn len(&self) -> usize {
-        self.buf.len().min(self.k)
-    }
-
-    /// Whether nothing entered yet.
-    pub fn is_empty(&self) -> bool {
-        self.buf.is_empty()
-    }
-
-    /// The best entry.
-    pub fn best(&self) -> Option<(f64, u64)> {
-        self.best
-    }
-
-    /// Offers one entry.
-    #[inline]
-    pub fn offer(&mut self, score: f64, key: u64) {
-        let e = (score, key);
-        if score.is_nan() || self.floor.is_some_and(|f| !Self::better(e, f)) {
-            return;
-        }
-        if self.best.is_none_or(|b| Self::better(e, b)) {
-            self.best = Some(e);
-        }
-        self.buf.push(e);
-        if self.buf.len() == 2 * self.k || (self.floor.is_none() && self.buf.len() == self.k) {
-            self.cut();
-        }
-    }
-
-    /// Keeps the k best of the buffer and raises the floor to the k-th.
-    fn cut(&mut self) {
-        if self.buf.len() > self.k {
-            self.buf.select_nth_unstable_by(self.k - 1, Self::order);
-            self.buf.truncate(self.k);
-        }
-        self.floor = self.buf.iter().copied().max_by(Self::order);
-    }
-
-    /// Merges another set into this one.
-    pub fn merge(mut self, other: TopK) -> TopK {
-        for (s, key) in other.buf {
-            self.offer(s, key);
-        }
-        self
-    }
-
-    /// The k best entries, best first.
-    pub fn sorted(&self) -> Vec<(f64, u64)> {
-        let mut v = self.buf.clone();
-        v.sort_unstable_by(Self::order);
-        v.truncate(self.k);
-        v
-    }
-}
-
-#[cfg(test)]
-mod topk_tests {
-    use super::TopK;
-    use rand_chacha::ChaCha8Rng;
-    use rand_core::{Rng, SeedableRng};
-
-    /// Against a full sort, on random streams with many ties and NaNs, for
-    /// k from 1 to past the stream's length; merged halves too.
-    #[test]
-    fn top_k_matches_a_full_sort() {
-        let seed = crate::generate::test_seed("top_k_matches_a_full_sort");
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        for k in [1usize, 2, 3, 7, 64, 500, 2000] {
-            let n = 1 + (rng.next_u64() % 1500) as usize;
-            let stream: Vec<(f64, u64)> = (0..n as u64)
-                .map(|key| {
-                    let r = rng.next_u64();
-                    let s = if r % 50 == 0 { f64::NAN } else { (r % 97) as f64 - 40.0 };
-                    (s, key ^ (r >> 40))
-                })
-                .collect();
-            let mut want: Vec<(f64, u64)> = stream.iter().copied().filter(|e| !e.0.is_nan()).collect();
-            want.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
-            want.truncate(k);
-            let mut whole = TopK::new(k);
-            let (mut left, mut right) = (TopK::new(k), TopK::new(k));
-            for (i, &(s, key)) in stream.iter().enumerate() {
-                whole.offer(s, key);
-                if i % 2 == 0 {
-                    left.offer(s, key)
-                } else {
-                    right.offer(s, key)
-                }
-                assert!(whole.threshold() <= whole.sorted().last().map_or(f64::INFINITY, |e| e.0));
-            }
-            assert_eq!(whole.sorted(), want, "k {k}");
-            assert_eq!(whole.len(), want.len());
-            assert_eq!(whole.best(), want.first().copied());
-            assert_eq!(left.merge(right).sorted(), want, "k {k}, merged");
-        }
-    }
 }
 
 /// Which backend to use.
@@ -383,8 +307,9 @@ impl FromStr for BackendChoice {
 
 /// A created backend, and why `auto` fell back to `cpu` if it did.
 pub struct Created {
-    /// The backend.
-    pub backend: Box<dyn Backend>,
+    /// The backend (of both applications: use it as a [`Backend`] or a
+    /// [`SubsetScorer`]).
+    pub backend: Box<dyn Scorer>,
     /// `Some(reason)` when `auto` found no usable GPU and chose `cpu`.
     pub fallback: Option<String>,
 }
@@ -394,7 +319,7 @@ pub struct Created {
 /// why); software adapters such as lavapipe are only used when `gpu` is asked
 /// for, since on a machine without a GPU they are slower than `cpu`.
 pub fn create(choice: BackendChoice) -> Result<Created> {
-    let made = |backend: Box<dyn Backend>| Created { backend, fallback: None };
+    let made = |backend: Box<dyn Scorer>| Created { backend, fallback: None };
     Ok(match choice {
         BackendChoice::Cpu => made(Box::<cpu::Cpu>::default()),
         BackendChoice::Reference => made(Box::new(reference::Reference)),

@@ -1,7 +1,7 @@
 //! Planar 3-joint arm kinematics and the discretised joint-angle candidates
 //! of the next step (SPEC 1.2–1.3, paper Section IV).
 
-use crate::scenario::{CandidateGrid, Sensor};
+use crate::scenario::Sensor;
 
 /// Where a hand-eye camera sits and where it looks.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -50,53 +50,13 @@ pub fn camera_pose(sensor: &Sensor, q: [f64; 3]) -> CameraPose {
     forward_kinematics(sensor.base, sensor.base_heading, sensor.links, q)
 }
 
-/// One candidate of a sensor: pitch counts `k` per joint and the joint angles.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Candidate {
-    /// `k1, k2, k3 ∈ [−K, K]`.
-    pub steps: [i32; 3],
-    /// `q + k · pitch`.
-    pub joints: [f64; 3],
-}
-
-/// All candidates of `sensor` in index order (SPEC 1.3): lexicographic in
-/// `(k1, k2, k3)`, joint 1 slowest, with those outside `joint_limits`
-/// (inclusive) dropped.
-///
-/// ```
-/// use activesense::{model::arm::candidate_joints, Scenario};
-/// let s = Scenario::load("scenarios/paper_tracking.json").unwrap();
-/// let c = candidate_joints(&s.sensors[0], &s.candidates);
-/// assert_eq!(c.len(), 729);
-/// assert_eq!(c[0].steps, [-4, -4, -4]);
-/// assert_eq!(c[1].steps, [-4, -4, -3]);
-/// ```
-pub fn candidate_joints(sensor: &Sensor, grid: &CandidateGrid) -> Vec<Candidate> {
-    let kmax = grid.max_pitches as i32;
-    let pitch = grid.pitch_deg.to_radians();
-    let mut out = Vec::with_capacity(((2 * kmax + 1) as usize).pow(3));
-    for k1 in -kmax..=kmax {
-        for k2 in -kmax..=kmax {
-            for k3 in -kmax..=kmax {
-                let steps = [k1, k2, k3];
-                let joints = [0, 1, 2].map(|j| sensor.joints[j] + steps[j] as f64 * pitch);
-                let inside = match &sensor.joint_limits {
-                    None => true,
-                    Some(lim) => (0..3).all(|j| lim[j][0] <= joints[j] && joints[j] <= lim[j][1]),
-                };
-                if inside {
-                    out.push(Candidate { steps, joints });
-                }
-            }
-        }
-    }
-    out
-}
+pub use crate::scenario::tracking::{Candidate, candidate_joints};
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::scenario::Camera;
+    use crate::scenario::CandidateGrid;
 
     fn sensor(limits: Option<[[f64; 2]; 3]>) -> Sensor {
         Sensor {

@@ -1,7 +1,10 @@
-//! The physical model, independent of any backend: object motion and
-//! prediction (eq. 1–4, 33), arm kinematics and candidate generation
-//! (SPEC 1.2–1.3), and the hand-eye camera (eq. 34).
+//! The physical model, independent of any backend and of either
+//! application's search: object motion and prediction (eq. 1–4, 33), arm
+//! kinematics (SPEC 1.2), the hand-eye camera (eq. 34), and the pose and
+//! observations of visual–tactile fusion (eq. 36–47).
 
 pub mod arm;
 pub mod camera;
 pub mod motion;
+pub mod observe;
+pub mod pose;

@@ -1,11 +1,28 @@
 //! Damped constant-velocity motion with wall reflection (eq. 3, 4, 10, 33; SPEC 1.1).
 
-use crate::linalg::{Sym4, sandwich, symmetrise};
 use crate::scenario::Motion;
+use nalgebra::{Cholesky, Matrix4, Vector4};
 
 /// The transition matrix `F` of eq. 33 (SPEC 1.1).
-pub fn transition(dt: f64, damping: f64) -> [[f64; 4]; 4] {
-    [[1.0, 0.0, dt, 0.0], [0.0, 1.0, 0.0, dt], [0.0, 0.0, damping, 0.0], [0.0, 0.0, 0.0, damping]]
+#[rustfmt::skip]
+pub fn transition(dt: f64, damping: f64) -> Matrix4<f64> {
+    Matrix4::new(
+        1.0, 0.0, dt, 0.0,
+        0.0, 1.0, 0.0, dt,
+        0.0, 0.0, damping, 0.0,
+        0.0, 0.0, 0.0, damping,
+    )
+}
+
+/// A row-major 4×4 array as a matrix.
+pub fn matrix4(a: &[[f64; 4]; 4]) -> Matrix4<f64> {
+    Matrix4::from_fn(|r, c| a[r][c])
+}
+
+/// A 4×4 matrix as a row-major array, symmetrised exactly (`(M + Mᵀ)/2`),
+/// so that the two triangles of a covariance never drift apart.
+pub fn symmetric_rows4(m: &Matrix4<f64>) -> [[f64; 4]; 4] {
+    std::array::from_fn(|r| std::array::from_fn(|c| 0.5 * (m[(r, c)] + m[(c, r)])))
 }
 
 /// Mirrors a position coordinate back inside `[lo, hi]`, once (SPEC 1.1).
@@ -70,17 +87,14 @@ pub fn predict(
     walls: &[f64; 4],
 ) -> ([f64; 4], [[f64; 4]; 4]) {
     let f = transition(dt, motion.damping);
-    let mut x = [0.0; 4];
-    for r in 0..4 {
-        x[r] = (0..4).map(|k| f[r][k] * mean[k]).sum();
-    }
-    let mut p = sandwich(&f, cov);
+    let mut x: [f64; 4] = (f * Vector4::from(*mean)).into();
+    let mut fpf = f * matrix4(cov) * f.transpose();
     // G Q Gᵀ adds q² to the velocity diagonal.
     let q2 = motion.velocity_noise * motion.velocity_noise;
-    p[2][2] += q2;
-    p[3][3] += q2;
+    fpf[(2, 2)] += q2;
+    fpf[(3, 3)] += q2;
     // Exact symmetry, so packed storage loses nothing.
-    symmetrise(&mut p);
+    let mut p = symmetric_rows4(&fpf);
     reflect_state(&mut x, Some(&mut p), walls);
     (x, p)
 }
@@ -93,8 +107,8 @@ pub struct Predicted {
     pub mean: [f64; 4],
     /// `P(t+1|t)`.
     pub cov: [[f64; 4]; 4],
-    /// `P(t+1|t)⁻¹`, the prior information of eq. 23.
-    pub info: Sym4,
+    /// `P(t+1|t)⁻¹`, the prior information of eq. 23 (exactly symmetric).
+    pub info: Matrix4<f64>,
     /// `ln det P(t+1|t)⁻¹`.
     pub ln_det_info: f64,
 }
@@ -104,9 +118,10 @@ impl Predicted {
     /// does not factor (impossible for a valid prior: it adds a PSD term).
     pub fn new(mean: &[f64; 4], cov: &[[f64; 4]; 4], dt: f64, motion: &Motion, walls: &[f64; 4]) -> Option<Predicted> {
         let (mean, cov) = predict(mean, cov, dt, motion, walls);
-        let p = Sym4::from_rows(&cov);
-        let info = p.inverse()?;
-        let ln_det_info = -p.ln_det()?;
+        let chol = Cholesky::new(matrix4(&cov))?;
+        let info = matrix4(&symmetric_rows4(&chol.inverse()));
+        // ln det P⁻¹ = −2 Σ ln L_kk.
+        let ln_det_info = -2.0 * chol.l_dirty().diagonal().iter().map(|d| d.ln()).sum::<f64>();
         Some(Predicted { mean, cov, info, ln_det_info })
     }
 
@@ -205,13 +220,13 @@ mod tests {
         let p0 = [[0.01, 0.002, 0.0, 0.0], [0.002, 0.02, 0.0, 0.001], [0.0, 0.0, 0.1, 0.0], [0.0, 0.001, 0.0, 0.1]];
         let m = Motion { damping: 0.98, velocity_noise: 0.05 };
         let pr = Predicted::new(&[0.5, 0.5, 0.1, 0.1], &p0, 0.05, &m, &[0.0, 0.0, 1.0, 1.0]).unwrap();
-        let info = pr.info.to_rows();
         for r in 0..4 {
             for c in 0..4 {
-                let s: f64 = (0..4).map(|k| pr.cov[r][k] * info[k][c]).sum();
+                let s: f64 = (0..4).map(|k| pr.cov[r][k] * pr.info[(k, c)]).sum();
                 assert!((s - if r == c { 1.0 } else { 0.0 }).abs() < 1e-12);
             }
         }
-        assert!((pr.ln_det_info - pr.info.ln_det().unwrap()).abs() < 1e-10);
+        // ln det by LU, not by the Cholesky factor the prediction uses.
+        assert!((pr.ln_det_info - pr.info.determinant().ln()).abs() < 1e-10);
     }
 }

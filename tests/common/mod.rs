@@ -52,9 +52,9 @@ pub fn within_tie(got: f64, best: f64) -> bool {
 /// A random contact-selection problem: `points` random model points and
 /// random edges at a random pose, with a random SPD prior information
 /// (position σ 5–30 mm, angles 0.02–0.2 rad, random correlations).
-pub fn random_contact_problem(seed: u64, points: usize, edges: usize) -> activesense::fusion::sites::ContactProblem {
-    use activesense::fusion::scenario::*;
+pub fn random_contact_problem(seed: u64, points: usize, edges: usize) -> activesense::tactile::problem::ContactProblem {
     use activesense::generate::uniform;
+    use activesense::scenario::tactile::*;
     use rand_chacha::ChaCha8Rng;
     use rand_core::SeedableRng;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -100,9 +100,9 @@ pub fn random_contact_problem(seed: u64, points: usize, edges: usize) -> actives
         sites: Sites::default(),
     };
     scenario.validate(&model).unwrap();
-    let prior = activesense::fusion::ekf::PoseEstimate::new(pose, &cov).unwrap();
-    let (sites, _) = activesense::fusion::sites::candidate_sites(&scenario, &model, &pose);
-    activesense::fusion::sites::ContactProblem::new(prior.info, sites, &pose, &scenario).unwrap()
+    let prior = activesense::tactile::ekf::PoseEstimate::new(pose, &cov).unwrap();
+    let (sites, _) = activesense::tactile::sites::candidate_sites(&scenario, &model, &pose);
+    activesense::tactile::problem::ContactProblem::new(prior.info, sites, &pose, &scenario).unwrap()
 }
 
 /// SPEC 3: `|Δ ln E_all| ≤ 1e-4 · max(1, |ref|)`.

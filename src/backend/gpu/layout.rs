@@ -8,7 +8,7 @@
 
 use bytemuck::{Pod, Zeroable};
 
-/// `Stage1Params` of `shaders/stage1.wgsl` (uniform).
+/// `Stage1Params` of `shaders/tracking/stage1.wgsl` (uniform).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct Stage1Params {
@@ -30,7 +30,7 @@ pub struct Stage1Params {
     pub _pad2: u32,
 }
 
-/// `SensorRecord` of `shaders/stage1.wgsl`: a sensor's arm and camera (SPEC 1.2).
+/// `SensorRecord` of `shaders/tracking/stage1.wgsl`: a sensor's arm and camera (SPEC 1.2).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct SensorRecord {
@@ -60,7 +60,7 @@ pub struct SensorRecord {
     pub _pad: f32,
 }
 
-/// `ObjectRecord` of `shaders/stage1.wgsl`: an object's predicted position
+/// `ObjectRecord` of `shaders/tracking/stage1.wgsl`: an object's predicted position
 /// and its position covariance (eq. 11), with `L = chol(P_pp)`.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
@@ -83,7 +83,7 @@ pub struct ObjectRecord {
     pub p11: f32,
 }
 
-/// `CandidateRecord` of `shaders/stage1.wgsl`: joint angles and the sensor.
+/// `CandidateRecord` of `shaders/tracking/stage1.wgsl`: joint angles and the sensor.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct CandidateRecord {
@@ -97,7 +97,7 @@ pub struct CandidateRecord {
     pub sensor: u32,
 }
 
-/// `BatchParams` of `shaders/batch.wgsl` (uniform).
+/// `BatchParams` of `shaders/tracking/batch.wgsl` (uniform).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct BatchParams {
@@ -119,7 +119,7 @@ pub struct BatchParams {
     pub _pad2: u32,
 }
 
-/// `SearchParams` of `shaders/search.wgsl` (uniform); see the shader for
+/// `SearchParams` of `shaders/tracking/search.wgsl` (uniform); see the shader for
 /// each field's meaning.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
@@ -166,7 +166,7 @@ pub struct SearchParams {
     pub _pad1: u32,
 }
 
-/// `SubsetParams` of `shaders/subsets.wgsl` (uniform).
+/// `SubsetParams` of `shaders/tactile/subsets.wgsl` (uniform).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct SubsetParams {
@@ -202,7 +202,7 @@ pub struct CheckParams {
     pub _pad1: u32,
 }
 
-/// One entry of a top-k list, `vec4<u32>` in `shaders/search.wgsl`
+/// One entry of a top-k list, `vec4<u32>` in `shaders/tracking/search.wgsl`
 /// (`results`, `acc`; the workgroup merge of `common.wgsl` keeps them as
 /// vectors): the f32 score's bits, then the key (placement within its chunk,
 /// chunk). An unused entry has `chunk == u32::MAX`. The slot after the last
@@ -220,7 +220,7 @@ pub struct TopKEntry {
     pub status: u32,
 }
 
-/// One result of `shaders/subsets.wgsl` (`vec4<u32>`): the f32 score's bits
+/// One result of `shaders/tactile/subsets.wgsl` (`vec4<u32>`): the f32 score's bits
 /// and the subset's positions, unused ones `u32::MAX`.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]

@@ -1,16 +1,16 @@
 //! The GPU backend: WGSL compute shaders through wgpu (f32 on the device,
 //! f64 on the host for everything that needs it).
 //!
-//! * **Stage 1** (`shaders/stage1.wgsl`), one invocation per (sensor,
+//! * **Stage 1** (`shaders/tracking/stage1.wgsl`), one invocation per (sensor,
 //!   candidate): forward kinematics, camera frame, visibility, `h`, Jacobian,
 //!   noise, the whitened information `w = Lᵀ ∂h/∂o / σ` of every object and
 //!   `1/D_j`. The table stays on the device; run once per problem.
-//! * **Stage 2, search** (`shaders/search.wgsl`): the placements of a search
+//! * **Stage 2, search** (`shaders/tracking/search.wgsl`): the placements of a search
 //!   space in chunks; `det(I₂ + Σ w wᵀ)` in the cancellation-free
 //!   Cauchy–Binet form (see `shaders/common.wgsl`), the score, and a top-k
 //!   reduction per workgroup, then a merge pass into a running top-k, so only
 //!   k entries ever travel back. The host rescores those in f64.
-//! * **Stage 2, batch** (`shaders/batch.wgsl`): the scores of given placements.
+//! * **Stage 2, batch** (`shaders/tracking/batch.wgsl`): the scores of given placements.
 //!
 //! The device, queue and pipelines are created once per [`Gpu`]; waits on the
 //! device are bounded ([`DEVICE_TIMEOUT`]).
@@ -34,11 +34,11 @@ pub use tracking::Stage1Table;
 
 use super::cpu::Cpu;
 use super::{Backend, Batch, Best, Progress, Ranked, SearchSpace, check_best_args};
+use crate::backend::cpu::packed::cholesky2;
 use crate::error::{Error, Result};
-use crate::linalg::cholesky2;
-use crate::problem::Problem;
 use crate::scenario::{AssociationNoise, ScoreForm};
-use crate::score::{Scores, combine};
+use crate::tracking::problem::Problem;
+use crate::tracking::score::{Scores, combine};
 use bytemuck::{bytes_of, cast_slice, pod_collect_to_vec};
 use layout::*;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -48,15 +48,15 @@ use std::time::Duration;
 /// The shared shader code, prepended to every stage.
 pub const COMMON_WGSL: &str = include_str!("../../../shaders/common.wgsl");
 /// Stage 1: the per-candidate table.
-pub const STAGE1_WGSL: &str = include_str!("../../../shaders/stage1.wgsl");
+pub const STAGE1_WGSL: &str = include_str!("../../../shaders/tracking/stage1.wgsl");
 /// Stage 2: search with on-device top-k.
-pub const SEARCH_WGSL: &str = include_str!("../../../shaders/search.wgsl");
+pub const SEARCH_WGSL: &str = include_str!("../../../shaders/tracking/search.wgsl");
 /// Stage 2: batch scoring.
-pub const BATCH_WGSL: &str = include_str!("../../../shaders/batch.wgsl");
+pub const BATCH_WGSL: &str = include_str!("../../../shaders/tracking/batch.wgsl");
 /// A check kernel for the shared small-matrix code.
 pub const LINALG_CHECK_WGSL: &str = include_str!("../../../shaders/linalg_check.wgsl");
 /// Contact-subset enumeration of the tactile application (eq. 60).
-pub const SUBSETS_WGSL: &str = include_str!("../../../shaders/subsets.wgsl");
+pub const SUBSETS_WGSL: &str = include_str!("../../../shaders/tactile/subsets.wgsl");
 
 /// Every shader as `(name, full source)`, as the device compiles it.
 pub fn shader_sources() -> [(&'static str, String); 5] {

@@ -1,5 +1,5 @@
 //! Contact selection of the tactile application (paper Section V,
-//! eq. 60) on the GPU backend: `shaders/subsets.wgsl`.
+//! eq. 60) on the GPU backend: `shaders/tactile/subsets.wgsl`.
 
 use super::*;
 
@@ -13,23 +13,23 @@ pub const SUBSET_TRIPS: u64 = 128;
 /// 10³⁶, stays below f32's largest, 3.4·10³⁸.
 const MAX_WHITENED_FACTOR: f64 = 1e18;
 
-impl crate::fusion::select::SubsetScorer for Gpu {
+impl crate::backend::SubsetScorer for Gpu {
     fn name(&self) -> &'static str {
         "gpu"
     }
 
     /// The k-subset enumeration and the 6×6 log-determinants in
-    /// `shaders/subsets.wgsl` (f32, Jacobi-scaled), the argmax reduced on the
+    /// `shaders/tactile/subsets.wgsl` (f32, Jacobi-scaled), the argmax reduced on the
     /// device; the host merges the dispatches' winners and rescales nothing:
     /// the subset is what the device chose.
     fn best_subset_with(
         &self,
-        problem: &crate::fusion::sites::ContactProblem,
+        problem: &crate::tactile::problem::ContactProblem,
         base: &[usize],
         k: usize,
         progress: &dyn Progress,
     ) -> Result<(Vec<usize>, u64)> {
-        use crate::fusion::select::{binomial, free_sites};
+        use crate::tactile::problem::{binomial, free_sites};
         let free = free_sites(problem, base, k)?;
         let n = free.len();
         if k > 3 {
@@ -54,18 +54,14 @@ impl crate::fusion::select::SubsetScorer for Gpu {
         // reached 4·10⁶ made the f32 Cholesky of the summed matrix fail,
         // and the best site was never offered.
         let j = problem.information_with(base);
-        let l = crate::linalg::cholesky(&j, 6)
-            .ok_or_else(|| Error::Numerical("the information before these contacts is not positive definite".into()))?;
+        let l = nalgebra::Cholesky::new(nalgebra::Matrix6::from_row_slice(&j))
+            .ok_or_else(|| Error::Numerical("the information before these contacts is not positive definite".into()))?
+            .unpack();
         let whiten = |s: usize| -> Result<[f32; 24]> {
-            let u = &problem.factors[s];
-            // V = L⁻¹ U by forward substitution, column by column.
-            let mut v = [0.0f64; 24];
-            for c in 0..4 {
-                for r in 0..6 {
-                    let sum: f64 = (0..r).map(|k| l[r * 6 + k] * v[k * 4 + c]).sum();
-                    v[r * 4 + c] = (u[r * 4 + c] - sum) / l[r * 6 + r];
-                }
-            }
+            // V = L⁻¹ U by forward substitution (row-major 6×4).
+            let u = nalgebra::Matrix6x4::from_row_slice(&problem.factors[s]);
+            let v = l.solve_lower_triangular(&u).expect("a Cholesky factor has a non-zero diagonal");
+            let v: [f64; 24] = std::array::from_fn(|t| v[(t / 4, t % 4)]);
             // Squares and hypotenuses of these must stay finite in f32.
             if v.iter().any(|x| !(x.abs() <= MAX_WHITENED_FACTOR)) {
                 return Err(backend_error(format!(

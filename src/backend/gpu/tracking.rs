@@ -1,5 +1,5 @@
 //! The tracking application on the GPU backend (paper Sections II–IV):
-//! stage 1 (`shaders/stage1.wgsl`) once per problem, then batch scoring
+//! stage 1 (`shaders/tracking/stage1.wgsl`) once per problem, then batch scoring
 //! (`batch.wgsl`) and searches (`search.wgsl`) over its device-resident table.
 
 use super::*;

@@ -289,7 +289,7 @@ fn run(cli: Cli) -> activesense::Result<()> {
                     quiet,
                 },
         } => {
-            let settings = activesense::study::GapSettings {
+            let settings = activesense::tracking::study::GapSettings {
                 scenarios,
                 sensors,
                 objects,

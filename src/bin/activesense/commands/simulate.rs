@@ -18,7 +18,7 @@ pub(crate) fn simulate(
     json: bool,
     quiet: bool,
 ) -> activesense::Result<()> {
-    use activesense::simulate::{self, Policy, Settings};
+    use activesense::tracking::simulate::{self, Policy, Settings};
     use rayon::prelude::*;
     let scenario = Scenario::load(path)?;
     let policies: Vec<Policy> = if policy == "all" { Policy::ALL.to_vec() } else { vec![policy.parse()?] };

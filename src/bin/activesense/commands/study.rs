@@ -5,13 +5,13 @@ use indicatif::ProgressBar;
 use std::io::IsTerminal;
 
 pub(crate) fn greedy_gap(
-    settings: &activesense::study::GapSettings,
+    settings: &activesense::tracking::study::GapSettings,
     backend: BackendChoice,
     out: Option<&std::path::Path>,
     json: bool,
     quiet: bool,
 ) -> activesense::Result<()> {
-    use activesense::study;
+    use activesense::tracking::study;
     let created = activesense::backend::create(backend)?;
     if let Some(why) = &created.fallback {
         eprintln!("note: using the cpu backend ({why})");

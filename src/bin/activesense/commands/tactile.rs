@@ -17,22 +17,22 @@ pub(crate) fn tactile(
     out: Option<&std::path::Path>,
     quiet: bool,
 ) -> activesense::Result<()> {
-    use activesense::fusion::{scenario::TactileScenario, select, sites, trial};
-    let (scenario, model) = TactileScenario::load(path)?;
+    use activesense::tactile::{Setup, problem::binomial, select, trial};
+    let setup = Setup::load(path)?;
     let strategies: Vec<select::Strategy> =
         if strategy == "all" { select::Strategy::ALL.to_vec() } else { vec![strategy.parse()?] };
     if trials == 0 || contacts == 0 {
         return Err(activesense::Error::invalid(if trials == 0 { "trials" } else { "contacts" }, "must be at least 1"));
     }
-    let (scorer, fallback) = select::scorer(backend)?;
+    let activesense::backend::Created { backend: scorer, fallback } = activesense::backend::create(backend)?;
     if let Some(why) = fallback {
         eprintln!("note: using the cpu backend ({why})");
     }
     let mut staged = out.map(activesense::output::Staged::new).transpose()?;
-    let (site_list, invalid) = sites::candidate_sites(&scenario, &model, &scenario.prior.mean);
+    let (site_list, invalid) = (&setup.sites, &setup.invalid);
     if !json && !invalid.is_empty() {
         eprintln!("note: {} edges are not candidate sites (SPEC 2):", invalid.len());
-        for s in &invalid {
+        for s in invalid {
             eprintln!("  {}: {}", s.label, s.reason);
         }
     }
@@ -43,7 +43,7 @@ pub(crate) fn tactile(
         ));
     }
     if strategies.contains(&select::Strategy::Exhaustive) && !quiet {
-        let subsets = select::binomial(site_list.len(), contacts);
+        let subsets = binomial(site_list.len(), contacts);
         if subsets > 100_000_000 {
             eprintln!(
                 "note: exhaustive selection scores {subsets} subsets of {contacts} of {} sites per trial ({trials} \
@@ -79,7 +79,7 @@ pub(crate) fn tactile(
     };
     let start = std::time::Instant::now();
     let mut done = 0usize;
-    let report = trial::run_trials(&scenario, &model, &settings, scorer.as_ref(), &progress, &mut |records| {
+    let report = trial::run_trials(&setup, &settings, scorer.as_ref(), &progress, &mut |records| {
         done += 1;
         progress.0.set_message(format!("{done}/{trials} trials"));
         match csv.as_mut() {
@@ -149,7 +149,7 @@ pub(crate) fn tactile(
             "contacts": contacts,
             "sites": site_list.len(),
             "invalid_sites": invalid.iter().map(|s| format!("{}: {}", s.label, s.reason)).collect::<Vec<_>>(),
-            "backend": scorer.name(),
+            "backend": activesense::Backend::name(scorer.as_ref()),
             "seconds": seconds,
         });
         println!("{}", serde_json::to_string_pretty(&v).expect("serialisable"));
@@ -161,7 +161,7 @@ pub(crate) fn tactile(
         site_list.len(),
         invalid.len(),
         report.skipped.len(),
-        scorer.name(),
+        activesense::Backend::name(scorer.as_ref()),
         seconds
     );
     println!();

@@ -6,6 +6,7 @@
 //! never silently falls back to a default.
 
 use crate::error::{Error, Result};
+use crate::scenario::validate::{covariance, finite, finite_all, non_negative, parse_json, positive};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -147,24 +148,6 @@ impl Default for ScoreConfig {
             association_noise: AssociationNoise::Innovation,
         }
     }
-}
-
-/// Parses one JSON document of a scenario or model file: errors carry the
-/// field path (under `prefix`, when the document sits inside another), and
-/// anything after the document (a second document, stray text) is an error
-/// too, rather than silently ignored.
-pub(crate) fn parse_json<T: serde::de::DeserializeOwned>(text: &str, prefix: &str) -> Result<T> {
-    let de = &mut serde_json::Deserializer::from_str(text);
-    let value = serde_path_to_error::deserialize(&mut *de).map_err(|e| {
-        let path = e.path().to_string();
-        let field = if prefix.is_empty() { path } else { format!("{prefix}.{path}") };
-        Error::Parse { field, message: e.into_inner().to_string() }
-    })?;
-    de.end().map_err(|e| Error::Parse {
-        field: if prefix.is_empty() { "(document)".into() } else { prefix.to_string() },
-        message: format!("content after the end of the JSON document ({e})"),
-    })?;
-    Ok(value)
 }
 
 impl Scenario {
@@ -314,7 +297,7 @@ impl Scenario {
             non_negative(&format!("{p}.camera.c2"), c.c2)?;
             positive(&format!("{p}.camera.half_width"), c.half_width)?;
             positive(&format!("{p}.camera.min_depth"), c.min_depth)?;
-            if crate::model::arm::candidate_joints(s, &self.candidates).is_empty() {
+            if candidate_joints(s, &self.candidates).is_empty() {
                 return Err(Error::invalid(
                     format!("{p}.joint_limits"),
                     "no candidate joint vector lies within the limits",
@@ -337,46 +320,45 @@ impl Scenario {
     }
 }
 
-pub(crate) fn finite(field: &str, v: f64) -> Result<()> {
-    if v.is_finite() { Ok(()) } else { Err(Error::invalid(field, format!("must be finite, got {v}"))) }
+/// One candidate of a sensor: pitch counts `k` per joint and the joint angles.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Candidate {
+    /// `k1, k2, k3 ∈ [−K, K]`.
+    pub steps: [i32; 3],
+    /// `q + k · pitch`.
+    pub joints: [f64; 3],
 }
 
-pub(crate) fn finite_all(field: &str, vs: &[f64]) -> Result<()> {
-    match vs.iter().position(|v| !v.is_finite()) {
-        None => Ok(()),
-        Some(k) => Err(Error::invalid(format!("{field}[{k}]"), format!("must be finite, got {}", vs[k]))),
-    }
-}
-
-pub(crate) fn positive(field: &str, v: f64) -> Result<()> {
-    finite(field, v)?;
-    if v > 0.0 { Ok(()) } else { Err(Error::invalid(field, format!("must be positive, got {v}"))) }
-}
-
-pub(crate) fn non_negative(field: &str, v: f64) -> Result<()> {
-    finite(field, v)?;
-    if v >= 0.0 { Ok(()) } else { Err(Error::invalid(field, format!("must not be negative, got {v}"))) }
-}
-
-/// Symmetric (to 1e-9 relative) and positive definite (Cholesky succeeds).
-pub(crate) fn covariance<const N: usize>(field: &str, p: &[[f64; N]; N]) -> Result<()> {
-    for (r, row) in p.iter().enumerate() {
-        finite_all(&format!("{field}[{r}]"), row)?;
-    }
-    let scale = p.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
-    for r in 0..N {
-        for c in 0..r {
-            if (p[r][c] - p[c][r]).abs() > 1e-9 * scale {
-                return Err(Error::invalid(
-                    field,
-                    format!("not symmetric ([{r}][{c}] = {} but [{c}][{r}] = {})", p[r][c], p[c][r]),
-                ));
+/// All candidates of `sensor` in index order (SPEC 1.3): lexicographic in
+/// `(k1, k2, k3)`, joint 1 slowest, with those outside `joint_limits`
+/// (inclusive) dropped.
+///
+/// ```
+/// use activesense::{model::arm::candidate_joints, Scenario};
+/// let s = Scenario::load("scenarios/paper_tracking.json").unwrap();
+/// let c = candidate_joints(&s.sensors[0], &s.candidates);
+/// assert_eq!(c.len(), 729);
+/// assert_eq!(c[0].steps, [-4, -4, -4]);
+/// assert_eq!(c[1].steps, [-4, -4, -3]);
+/// ```
+pub fn candidate_joints(sensor: &Sensor, grid: &CandidateGrid) -> Vec<Candidate> {
+    let kmax = grid.max_pitches as i32;
+    let pitch = grid.pitch_deg.to_radians();
+    let mut out = Vec::with_capacity(((2 * kmax + 1) as usize).pow(3));
+    for k1 in -kmax..=kmax {
+        for k2 in -kmax..=kmax {
+            for k3 in -kmax..=kmax {
+                let steps = [k1, k2, k3];
+                let joints = [0, 1, 2].map(|j| sensor.joints[j] + steps[j] as f64 * pitch);
+                let inside = match &sensor.joint_limits {
+                    None => true,
+                    Some(lim) => (0..3).all(|j| lim[j][0] <= joints[j] && joints[j] <= lim[j][1]),
+                };
+                if inside {
+                    out.push(Candidate { steps, joints });
+                }
             }
         }
     }
-    let flat: Vec<f64> = p.iter().flatten().copied().collect();
-    if crate::linalg::cholesky(&flat, N).is_none() {
-        return Err(Error::invalid(field, "not positive definite"));
-    }
-    Ok(())
+    out
 }

@@ -18,14 +18,13 @@
 use crate::backend::{Backend, NoProgress, Progress};
 use crate::error::{Error, Result};
 use crate::generate::{normal, uniform};
-use crate::linalg::Sym4;
 use crate::model::arm::camera_pose;
 use crate::model::camera::{observe, project};
-use crate::model::motion::{reflect_state, transition};
-use crate::problem::Problem;
+use crate::model::motion::{matrix4, reflect_state, transition};
 use crate::scenario::Scenario;
-use crate::search;
-use crate::tracker::{GATE_CHI2_99, Track, associate};
+use crate::tracking::problem::Problem;
+use crate::tracking::search;
+use crate::tracking::tracker::{GATE_CHI2_99, Track, associate};
 use rand_chacha::ChaCha8Rng;
 use rand_core::SeedableRng;
 use serde::Serialize;
@@ -249,9 +248,8 @@ pub fn run_streamed(
         truth.push(match o.truth {
             Some(t) => t,
             None => {
-                let l = Sym4::from_rows(&o.covariance).cholesky().expect("validated covariance");
-                let idx = crate::linalg::packed_index;
-                std::array::from_fn(|r| o.mean[r] + (0..=r).map(|c| l[idx(r, c)] * z[c]).sum::<f64>())
+                let l = nalgebra::Cholesky::new(matrix4(&o.covariance)).expect("validated covariance").unpack();
+                (nalgebra::Vector4::from(o.mean) + l * nalgebra::Vector4::from(z)).into()
             }
         });
     }
@@ -290,7 +288,7 @@ pub fn run_streamed(
         // 2. Move the truth (eq. 10), reflected by the walls.
         for t in truth.iter_mut() {
             let w = [normal(&mut rng) * q, normal(&mut rng) * q];
-            let mut x: [f64; 4] = std::array::from_fn(|r| (0..4).map(|c| f[r][c] * t[c]).sum());
+            let mut x: [f64; 4] = (f * nalgebra::Vector4::from(*t)).into();
             x[2] += w[0];
             x[3] += w[1];
             reflect_state(&mut x, None, &scenario.walls);

@@ -11,14 +11,16 @@
 //! the scenario's.
 
 use super::ekf::PoseEstimate;
-use super::observe::camera_point;
-use super::pose::{Pose, position_error, rotation_error};
-use super::scenario::{ObjectModel, TactileScenario};
-use super::select::{Selection, Strategy, SubsetScorer, select_with};
-use super::sites::{ContactProblem, candidate_sites, observe_site};
+use super::problem::{ContactProblem, Setup};
+use super::select::{Selection, Strategy, select_with};
+use super::sites::{candidate_sites, observe_site};
+use crate::backend::SubsetScorer;
 use crate::backend::{NoProgress, Progress};
 use crate::error::{Error, Result};
 use crate::generate::normal;
+use crate::model::observe::camera_point;
+use crate::model::pose::{Pose, position_error, rotation_error};
+use crate::scenario::tactile::{ObjectModel, TactileScenario};
 use rand_chacha::ChaCha8Rng;
 use rand_core::SeedableRng;
 use serde::Serialize;
@@ -63,9 +65,11 @@ pub struct TrialRecord {
 
 /// `x ~ N(0, C)` for a `d × d` covariance (row-major), from `rng`.
 fn gaussian(rng: &mut ChaCha8Rng, cov: &[f64], d: usize) -> Vec<f64> {
-    let l = crate::linalg::cholesky(cov, d).expect("noise covariances are validated");
-    let z: Vec<f64> = (0..d).map(|_| normal(rng)).collect();
-    (0..d).map(|r| (0..=r).map(|c| l[r * d + c] * z[c]).sum()).collect()
+    let l = nalgebra::Cholesky::new(nalgebra::DMatrix::from_row_slice(d, d, cov))
+        .expect("noise covariances are validated")
+        .unpack();
+    let z = nalgebra::DVector::from_fn(d, |_, _| normal(rng));
+    (l * z).iter().copied().collect()
 }
 
 /// The camera pass of eq. 48–53 from the prior, with the noise of `rng`:
@@ -134,25 +138,23 @@ impl TrialOutcome {
 /// and a trial with none is [`TrialOutcome::Skipped`], as is one whose own
 /// filter fails numerically. A backend failure stops the run.
 pub fn run_trial(
-    s: &TactileScenario,
-    model: &ObjectModel,
+    setup: &Setup,
     settings: &TrialSettings,
     trial: usize,
     backend: &dyn SubsetScorer,
 ) -> Result<TrialOutcome> {
-    run_trial_with(s, model, settings, trial, backend, &NoProgress)
+    run_trial_with(setup, settings, trial, backend, &NoProgress)
 }
 
 /// [`run_trial`], advancing `progress` by the subsets scored.
 pub fn run_trial_with(
-    s: &TactileScenario,
-    model: &ObjectModel,
+    setup: &Setup,
     settings: &TrialSettings,
     trial: usize,
     backend: &dyn SubsetScorer,
     progress: &dyn Progress,
 ) -> Result<TrialOutcome> {
-    match trial_records(s, model, settings, trial, backend, progress) {
+    match trial_records(&setup.scenario, &setup.model, settings, trial, backend, progress) {
         Ok(records) => Ok(TrialOutcome::Done(records)),
         Err(e @ (Error::Backend { .. } | Error::SearchSpace(_))) => Err(e),
         Err(e) => Ok(TrialOutcome::Skipped { trial, reason: e.to_string() }),
@@ -258,8 +260,7 @@ impl TrialsReport {
 /// against [`MAX_KEPT_BYTES`] before it starts). `progress` advances by the
 /// subsets scored.
 pub fn run_trials(
-    s: &TactileScenario,
-    model: &ObjectModel,
+    setup: &Setup,
     settings: &TrialSettings,
     backend: &dyn SubsetScorer,
     progress: &dyn Progress,
@@ -297,7 +298,7 @@ pub fn run_trials(
         let end = (start + batch).min(settings.trials);
         let outcomes: Vec<TrialOutcome> = (start..end)
             .into_par_iter()
-            .map(|t| run_trial_with(s, model, settings, t, backend, progress))
+            .map(|t| run_trial_with(setup, settings, t, backend, progress))
             .collect::<Result<_>>()?;
         for outcome in outcomes {
             match outcome {
@@ -351,7 +352,7 @@ pub fn summarise(records: &[&TrialRecord]) -> StrategySummary {
 
 /// Summarises the kept values of one strategy.
 pub fn summarise_kept(k: &Kept) -> StrategySummary {
-    let stats = |v: &[f64]| crate::study::Stats::of(v.iter().copied());
+    let stats = |v: &[f64]| crate::tracking::study::Stats::of(v.iter().copied());
     let (position, rotation) = (stats(&k.position_error), stats(&k.rotation_error_deg));
     StrategySummary {
         position_error_mean: position.mean,

@@ -1,9 +1,14 @@
-//! Fixed-size symmetric matrices for the fast paths: packed lower-triangular
-//! 4×4 storage, Cholesky, log-determinant and inverse.
+//! The packed kernels of the cpu backend's hot loops: a symmetric 4×4 in
+//! packed lower-triangular storage (10 numbers), its unrolled Cholesky and
+//! log-determinant, and the 2×2 factor of a position block.
 //!
-//! faer is the reference linear algebra (see [`crate::backend::reference`]);
-//! it is built for large matrices, so the hot paths use this small code, which
-//! the tests check against faer.
+//! Why not nalgebra here, as on the rest of the host side: these run once
+//! per placement and object, up to 10⁹ times a second, inside loops the
+//! compiler vectorises across candidates. Packed storage is 10 numbers
+//! instead of 16, the loops are fully unrolled with no bounds or dimension
+//! checks, and a non-positive or NaN pivot returns `None` instead of a
+//! factor. faer is the reference linear algebra (see
+//! [`crate::backend::reference`]); the tests check this code against it.
 
 /// Index of element `(r, c)`, `r ≥ c`, in packed lower-triangular storage.
 #[inline(always)]
@@ -19,6 +24,17 @@ pub struct Sym4(pub [f64; 10]);
 impl Sym4 {
     /// The zero matrix.
     pub const ZERO: Sym4 = Sym4([0.0; 10]);
+
+    /// Packs the lower triangle of a matrix.
+    pub fn from_matrix(m: &nalgebra::Matrix4<f64>) -> Sym4 {
+        let mut p = [0.0; 10];
+        for r in 0..4 {
+            for c in 0..=r {
+                p[packed_index(r, c)] = m[(r, c)];
+            }
+        }
+        Sym4(p)
+    }
 
     /// Packs the lower triangle of a row-major matrix.
     pub fn from_rows(m: &[[f64; 4]; 4]) -> Sym4 {
@@ -104,35 +120,6 @@ impl Sym4 {
         Some(2.0 * (l[0] * l[2] * l[5] * l[9]).ln())
     }
 
-    /// The inverse of a positive definite matrix, through its Cholesky factor.
-    pub fn inverse(&self) -> Option<Sym4> {
-        let l = self.cholesky()?;
-        // Solve L Lᵀ X = I column by column.
-        let mut inv = [[0.0; 4]; 4];
-        for col in 0..4 {
-            let mut y = [0.0; 4];
-            for r in 0..4 {
-                let mut s = if r == col { 1.0 } else { 0.0 };
-                for k in 0..r {
-                    s -= l[packed_index(r, k)] * y[k];
-                }
-                y[r] = s / l[packed_index(r, r)];
-            }
-            let mut x = [0.0; 4];
-            for r in (0..4).rev() {
-                let mut s = y[r];
-                for k in r + 1..4 {
-                    s -= l[packed_index(k, r)] * x[k];
-                }
-                x[r] = s / l[packed_index(r, r)];
-            }
-            for r in 0..4 {
-                inv[r][col] = x[r];
-            }
-        }
-        Some(Sym4::from_rows(&inv))
-    }
-
     /// `vᵀ self v`.
     #[inline(always)]
     pub fn quad(&self, v: &[f64; 4]) -> f64 {
@@ -143,37 +130,6 @@ impl Sym4 {
             }
         }
         s
-    }
-}
-
-/// A row-major 4×4 matrix.
-pub type Mat4 = [[f64; 4]; 4];
-
-/// `A B Aᵀ` for row-major 4×4 matrices (covariance propagation).
-pub fn sandwich(a: &Mat4, b: &Mat4) -> Mat4 {
-    let mut ab = [[0.0; 4]; 4];
-    for r in 0..4 {
-        for c in 0..4 {
-            ab[r][c] = (0..4).map(|k| a[r][k] * b[k][c]).sum();
-        }
-    }
-    let mut out = [[0.0; 4]; 4];
-    for r in 0..4 {
-        for c in 0..4 {
-            out[r][c] = (0..4).map(|k| ab[r][k] * a[c][k]).sum();
-        }
-    }
-    out
-}
-
-/// Replaces `m` by `(m + mᵀ)/2`, exactly symmetric.
-pub fn symmetrise(m: &mut Mat4) {
-    for r in 0..4 {
-        for c in 0..r {
-            let v = 0.5 * (m[r][c] + m[c][r]);
-            m[r][c] = v;
-            m[c][r] = v;
-        }
     }
 }
 
@@ -190,62 +146,6 @@ pub fn cholesky2(a: f64, b: f64, c: f64) -> Option<[f64; 3]> {
         return None;
     }
     Some([l00, l10, d.sqrt()])
-}
-
-/// The Cholesky factor `L` (row-major `n × n`, lower triangular, `A = L Lᵀ`)
-/// of a dense symmetric matrix given row-major; `None` unless it is
-/// positive definite. For the small dense matrices of the tactile
-/// application (orders 2–6) and of input validation.
-pub fn cholesky(a: &[f64], n: usize) -> Option<Vec<f64>> {
-    let mut l = vec![0.0; n * n];
-    for r in 0..n {
-        for c in 0..=r {
-            let s = a[r * n + c] - (0..c).map(|k| l[r * n + k] * l[c * n + k]).sum::<f64>();
-            if r == c {
-                if !(s > 0.0) {
-                    return None;
-                }
-                l[r * n + r] = s.sqrt();
-            } else {
-                l[r * n + c] = s / l[c * n + c];
-            }
-        }
-    }
-    Some(l)
-}
-
-/// `ln det A = 2 Σ ln L_kk` from the factor of [`cholesky`].
-pub fn ln_det_cholesky(l: &[f64], n: usize) -> f64 {
-    2.0 * (0..n).map(|k| l[k * n + k].ln()).sum::<f64>()
-}
-
-/// `A⁻¹` (row-major, exactly symmetric) of a dense symmetric positive
-/// definite `A`, through its Cholesky factor; `None` unless positive definite.
-pub fn spd_inverse(a: &[f64], n: usize) -> Option<Vec<f64>> {
-    let li = lower_inverse(&cholesky(a, n)?, n);
-    // A⁻¹ = L⁻ᵀ L⁻¹.
-    let mut inv = vec![0.0; n * n];
-    for r in 0..n {
-        for c in 0..=r {
-            let v: f64 = (r..n).map(|k| li[k * n + r] * li[k * n + c]).sum();
-            inv[r * n + c] = v;
-            inv[c * n + r] = v;
-        }
-    }
-    Some(inv)
-}
-
-/// `L⁻¹` of a lower-triangular row-major `n × n` matrix with a non-zero
-/// diagonal, by forward substitution.
-pub fn lower_inverse(l: &[f64], n: usize) -> Vec<f64> {
-    let mut li = vec![0.0; n * n];
-    for c in 0..n {
-        for r in c..n {
-            let s = if r == c { 1.0 } else { 0.0 } - (c..r).map(|k| l[r * n + k] * li[k * n + c]).sum::<f64>();
-            li[r * n + c] = s / l[r * n + r];
-        }
-    }
-    li
 }
 
 #[cfg(test)]
@@ -274,19 +174,6 @@ mod tests {
         let f = faer::Mat::<f64>::from_fn(4, 4, |r, c| m[r][c]);
         let det = f.determinant();
         assert!((Sym4::from_rows(&m).ln_det().unwrap() - det.ln()).abs() < 1e-13);
-    }
-
-    #[test]
-    fn inverse_times_matrix_is_identity() {
-        let a = Sym4::from_rows(&spd());
-        let inv = a.inverse().unwrap().to_rows();
-        let m = spd();
-        for r in 0..4 {
-            for c in 0..4 {
-                let s: f64 = (0..4).map(|k| m[r][k] * inv[k][c]).sum();
-                assert!((s - if r == c { 1.0 } else { 0.0 }).abs() < 1e-14);
-            }
-        }
     }
 
     #[test]

@@ -24,7 +24,7 @@ pub struct Scores {
 /// ```
 /// let ln_e = [2f64.ln(), 6f64.ln()];
 /// // E_all = 1/(1/2 + 1/6) = 1.5
-/// assert!((activesense::score::ln_e_all(&ln_e) - 1.5f64.ln()).abs() < 1e-15);
+/// assert!((activesense::tracking::score::ln_e_all(&ln_e) - 1.5f64.ln()).abs() < 1e-15);
 /// ```
 pub fn ln_e_all(ln_e: &[f64]) -> f64 {
     let m = ln_e.iter().fold(f64::INFINITY, |m, &v| m.min(v));
@@ -48,7 +48,7 @@ pub fn association_variance(hph: f64, r: f64, noise: AssociationNoise) -> f64 {
 /// `visible` holds `(h, S)` of each visible object.
 ///
 /// ```
-/// use activesense::score::inverse_min_distance;
+/// use activesense::tracking::score::inverse_min_distance;
 /// assert_eq!(inverse_min_distance(&[(0.0, 0.5)], 1e-3), 1e3);           // one object seen
 /// assert_eq!(inverse_min_distance(&[(0.0, 0.5), (2.0, 0.5)], 1e-3), 0.25); // D = 4/1
 /// ```

@@ -3,28 +3,19 @@
 //! what the camera would measure (SPEC 1.2–1.4) — "stage 1", which every
 //! fast backend consumes and the GPU recomputes on the device.
 
+use crate::backend::cpu::packed::cholesky2;
 use crate::error::{Error, Result};
-use crate::linalg::cholesky2;
 use crate::model::arm::{Candidate, camera_pose, candidate_joints};
 use crate::model::camera::{Observation, observe};
 use crate::model::motion::Predicted;
 use crate::scenario::{Scenario, ScoreForm};
-use crate::score::{association_variance, inverse_min_distance};
+use crate::tracking::score::{association_variance, inverse_min_distance};
 
 /// Largest `ln E_all` for which the paper form `E_all + λ E_a` stays well
 /// inside the f64 range (e^700 ≈ 10^304).
 pub const MAX_PAPER_LN_E_ALL: f64 = 700.0;
 
-/// The representable range of a scenario: the whitened information
-/// `|w|² = σ⁻² ∂h/∂o P_pp ∂h/∂oᵀ` (eq. 22 in the prior's own units: how many
-/// times more precisely, squared, one camera locates an object than its prior
-/// does) is at most this for every object and candidate. Inside it every
-/// backend factors `I + W` with room to spare (f64 rounds its pivots at
-/// `ε · |w|² ≈ 2·10⁻⁴` of 1 at the edge, and f32's Cauchy–Binet form has no
-/// cancellation at all); beyond it a determinant of eq. 17 overflows or loses
-/// every digit, so such input is rejected up front with the object and sensor
-/// named.
-pub const MAX_WHITENED_INFORMATION: f64 = 1e12;
+pub use crate::scenario::validate::MAX_WHITENED_INFORMATION;
 
 /// The most memory the candidate tables of one problem may take (4 GiB): a
 /// small file (100 objects, `max_pitches` 80) would otherwise ask for tens

@@ -4,9 +4,9 @@
 //! fused update of eq. 32 as sequential scalar updates linearised at the
 //! prediction (Joseph form, so the covariance stays symmetric positive definite).
 
-use crate::linalg::{sandwich, symmetrise};
-use crate::model::motion::predict;
+use crate::model::motion::{matrix4, predict, symmetric_rows4};
 use crate::scenario::Motion;
+use nalgebra::{Matrix4, Vector4};
 
 /// The 99% point of χ² with one degree of freedom: the default gate.
 pub const GATE_CHI2_99: f64 = 6.634896601021214;
@@ -33,31 +33,17 @@ impl Track {
     /// innovation is `z − h0 − H (x̂ − at)`, so a sequence of these at the
     /// same `at` equals the fused update of eq. 32. Joseph form.
     pub fn update_scalar(&mut self, z: f64, h0: f64, grad: [f64; 2], r: f64, at: &[f64; 4]) {
-        let hvec = [grad[0], grad[1], 0.0, 0.0];
-        let p = &self.cov;
-        let ph: [f64; 4] = std::array::from_fn(|k| p[k][0] * hvec[0] + p[k][1] * hvec[1]);
-        let s = hvec[0] * ph[0] + hvec[1] * ph[1] + r;
-        let k: [f64; 4] = std::array::from_fn(|i| ph[i] / s);
+        let h = Vector4::new(grad[0], grad[1], 0.0, 0.0);
+        let p = matrix4(&self.cov);
+        let ph = p * h;
+        let s = h.dot(&ph) + r;
+        let k = ph / s;
         let predicted = h0 + grad[0] * (self.mean[0] - at[0]) + grad[1] * (self.mean[1] - at[1]);
-        let nu = z - predicted;
-        for i in 0..4 {
-            self.mean[i] += k[i] * nu;
-        }
+        let mean = Vector4::from(self.mean) + k * (z - predicted);
+        self.mean = mean.into();
         // Joseph form: P = (I − K H) P (I − K H)ᵀ + K R Kᵀ
-        let mut a = [[0.0; 4]; 4];
-        for i in 0..4 {
-            for j in 0..4 {
-                a[i][j] = if i == j { 1.0 } else { 0.0 } - k[i] * hvec[j];
-            }
-        }
-        let mut out = sandwich(&a, p);
-        for i in 0..4 {
-            for j in 0..4 {
-                out[i][j] += k[i] * r * k[j];
-            }
-        }
-        symmetrise(&mut out);
-        self.cov = out;
+        let a = Matrix4::identity() - k * h.transpose();
+        self.cov = symmetric_rows4(&(a * p * a.transpose() + k * r * k.transpose()));
     }
 }
 
@@ -131,18 +117,19 @@ mod tests {
         t.update_scalar(z1, h1, g1, r1, &x0);
         t.update_scalar(z2, h2, g2, r2, &x0);
         // Information form: J = P⁻¹ + Σ HᵀH/R; J x = P⁻¹ x0 + Σ Hᵀ (z − h + H x0)/R.
-        let info = crate::linalg::Sym4::from_rows(&p0).inverse().unwrap();
-        let j = info.add_outer(&[g1[0], g1[1], 0.0, 0.0], 1.0 / r1).add_outer(&[g2[0], g2[1], 0.0, 0.0], 1.0 / r2);
-        let jp = j.inverse().unwrap().to_rows();
+        let (h1v, h2v) = (Vector4::new(g1[0], g1[1], 0.0, 0.0), Vector4::new(g2[0], g2[1], 0.0, 0.0));
+        let info = matrix4(&p0).try_inverse().unwrap();
+        let j = info + h1v * h1v.transpose() / r1 + h2v * h2v.transpose() / r2;
+        let jp = j.try_inverse().unwrap();
+        let jp: [[f64; 4]; 4] = std::array::from_fn(|r| std::array::from_fn(|c| jp[(r, c)]));
         for r in 0..4 {
             for c in 0..4 {
                 assert!((jp[r][c] - t.cov[r][c]).abs() < 1e-12, "P[{r}][{c}]");
             }
         }
-        let inf = info.to_rows();
         let mut b = [0.0; 4];
         for r in 0..4 {
-            b[r] = (0..4).map(|c| inf[r][c] * x0[c]).sum();
+            b[r] = (0..4).map(|c| info[(r, c)] * x0[c]).sum();
         }
         for (g, r, z, h) in [(g1, r1, z1, h1), (g2, r2, z2, h2)] {
             let y = z - h + g[0] * x0[0] + g[1] * x0[1];

@@ -162,7 +162,7 @@ pub fn tactile_edge(y: &Pose, edge: &EdgeParams, min_cos: f64) -> Result<Lineari
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::fusion::pose::to_world;
+    use crate::model::pose::to_world;
     use rand_chacha::ChaCha8Rng;
     use rand_core::SeedableRng;
 

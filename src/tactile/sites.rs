@@ -1,15 +1,12 @@
-//! Candidate contact sites (model points and edges) and the contact
-//! selection problem of eq. 60: the information `J = P_Y⁻¹` after the camera
-//! pass, and each site's information `A_s = H_sᵀ R_s⁻¹ H_s` (eq. 55, 58) at
-//! the current estimate, stored as a factor `U_s` (6×4, `A_s = U_s U_sᵀ`).
+//! Candidate contact sites: the model's vertices, surface samples and edges
+//! (SPEC 2), and their tactile observations (eq. 40, 45–47).
 
-use super::observe::{
+use crate::generate::uniform;
+use crate::model::observe::{
     EdgeDegeneracy, EdgeParams, Linearised, edge_params, edge_world_check, tactile_edge, tactile_point,
 };
-use super::pose::Pose;
-use super::scenario::{ObjectModel, TactileScenario};
-use crate::error::{Error, Result};
-use crate::generate::uniform;
+use crate::model::pose::Pose;
+use crate::scenario::tactile::{ObjectModel, TactileScenario};
 use rand_chacha::ChaCha8Rng;
 use rand_core::SeedableRng;
 use serde::Serialize;
@@ -122,100 +119,5 @@ pub fn observe_site(site: &Site, y: &Pose, min_cos: f64) -> std::result::Result<
     match &site.kind {
         SiteKind::Point { x_m } => Ok(tactile_point(y, x_m)),
         SiteKind::Edge { params, .. } => tactile_edge(y, params, min_cos),
-    }
-}
-
-/// The contact selection problem of eq. 60 at one estimate.
-#[derive(Debug, Clone)]
-pub struct ContactProblem {
-    /// `J = P_Y⁻¹` before any contact (row-major 6×6).
-    pub info: [f64; 36],
-    /// The sites.
-    pub sites: Vec<Site>,
-    /// `U_s` of each site, row-major 6×4 (`A_s = U_s U_sᵀ`; points leave
-    /// the 4th column zero).
-    pub factors: Vec<[f64; 24]>,
-}
-
-/// `U = (L⁻¹ H)ᵀ` for `R = L Lᵀ`, so that `U Uᵀ = Hᵀ R⁻¹ H`, padded to 4
-/// columns.
-pub fn information_factor(lin: &Linearised, noise: &[f64]) -> [f64; 24] {
-    let d = lin.dim;
-    let l = crate::linalg::cholesky(noise, d).expect("noise covariances are validated");
-    let li = crate::linalg::lower_inverse(&l, d);
-    let mut u = [0.0; 24];
-    for r in 0..6 {
-        for c in 0..d {
-            u[r * 4 + c] = (0..d).map(|k| li[c * d + k] * lin.jacobian[k][r]).sum();
-        }
-    }
-    u
-}
-
-impl ContactProblem {
-    /// Linearises every site at `estimate` with the scenario's noises.
-    pub fn new(
-        info: [f64; 36],
-        sites: Vec<Site>,
-        estimate: &Pose,
-        scenario: &TactileScenario,
-    ) -> Result<ContactProblem> {
-        if sites.is_empty() {
-            return Err(Error::invalid("sites", "no valid candidate site at the estimate"));
-        }
-        let point: Vec<f64> = scenario.tactile.point_noise.iter().flatten().copied().collect();
-        let edge: Vec<f64> = scenario.tactile.edge_noise.iter().flatten().copied().collect();
-        let factors = sites
-            .iter()
-            .map(|s| {
-                let lin = observe_site(s, estimate, 0.0).map_err(|e| Error::Numerical(format!("{}: {e}", s.label)))?;
-                Ok(information_factor(&lin, if lin.dim == 3 { &point } else { &edge }))
-            })
-            .collect::<Result<Vec<_>>>()?;
-        Ok(ContactProblem { info, sites, factors })
-    }
-
-    /// Number of sites.
-    pub fn len(&self) -> usize {
-        self.sites.len()
-    }
-
-    /// Whether there is no site.
-    pub fn is_empty(&self) -> bool {
-        self.sites.is_empty()
-    }
-
-    /// `A_s = U_s U_sᵀ`, row-major 6×6.
-    pub fn site_information(&self, s: usize) -> [f64; 36] {
-        let u = &self.factors[s];
-        let mut a = [0.0; 36];
-        for r in 0..6 {
-            for c in 0..6 {
-                a[r * 6 + c] = (0..4).map(|k| u[r * 4 + k] * u[c * 4 + k]).sum();
-            }
-        }
-        a
-    }
-
-    /// `J + Σ_{s ∈ subset} A_s`.
-    pub fn information_with(&self, subset: &[usize]) -> [f64; 36] {
-        let mut j = self.info;
-        for &s in subset {
-            let a = self.site_information(s);
-            for (x, y) in j.iter_mut().zip(a) {
-                *x += y;
-            }
-        }
-        j
-    }
-
-    /// Checks a subset: distinct, in range.
-    pub fn check(&self, subset: &[usize]) -> Result<()> {
-        for (k, &s) in subset.iter().enumerate() {
-            if s >= self.len() || subset[..k].contains(&s) {
-                return Err(Error::invalid("contacts", format!("site {s} is out of range or repeated")));
-            }
-        }
-        Ok(())
     }
 }

@@ -20,60 +20,20 @@
 //! number, the outer sensors in parallel chunks and the innermost sensor as a
 //! vectorised loop; each thread keeps its own top-k, merged at the end.
 
-use super::{Backend, Batch, Best, Progress, Ranked, SearchSpace, TopK, check_best_args};
+use super::{Cpu, Kernel};
+use crate::backend::cpu::packed::Sym4;
+use crate::backend::{Backend, Batch, Best, Leaves, Progress, Ranked, SearchSpace, TopK, check_best_args};
 use crate::error::Result;
-use crate::linalg::Sym4;
-use crate::problem::Problem;
 use crate::scenario::ScoreForm;
-use crate::score::{Scores, scores};
+use crate::tracking::problem::Problem;
+use crate::tracking::score::{Scores, scores};
 use rayon::prelude::*;
-
-/// Which determinant kernel the CPU backend uses.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum Kernel {
-    /// Whitened 2×2 form with the determinant lemma (fast).
-    #[default]
-    Lemma,
-    /// Packed 4×4 accumulate-and-Cholesky (generic).
-    Factor,
-}
-
-/// The fast CPU backend.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct Cpu {
-    /// The determinant kernel.
-    pub kernel: Kernel,
-}
 
 /// Searches smaller than this run on the calling thread (thread hand-off
 /// would cost more than the work).
 const PARALLEL_MIN_PLACEMENTS: u64 = 1 << 16;
 /// Outer prefixes per parallel work item.
 const OUTER_CHUNK: u64 = 16;
-
-impl Cpu {
-    /// A CPU backend with the given kernel.
-    pub fn with_kernel(kernel: Kernel) -> Cpu {
-        Cpu { kernel }
-    }
-
-    /// The f64 scores of one placement with the chosen kernel.
-    pub fn score(&self, problem: &Problem, placement: &[u32]) -> Scores {
-        match self.kernel {
-            Kernel::Lemma => lemma_scores(problem, &Prior::new(problem), placement),
-            Kernel::Factor => factor_scores(problem, placement),
-        }
-    }
-
-    fn scorer<'a>(&self, problem: &'a Problem) -> impl Fn(&[u32]) -> Scores + Sync + 'a {
-        let kernel = self.kernel;
-        let prior = Prior::new(problem);
-        move |placement| match kernel {
-            Kernel::Lemma => lemma_scores(problem, &prior, placement),
-            Kernel::Factor => factor_scores(problem, placement),
-        }
-    }
-}
 
 /// The objects' prior information in shifted form: `shift = min_i ln det P_i⁻¹`
 /// and `weight_i = exp(shift − ln det P_i⁻¹) ∈ (0, 1]`, so that
@@ -130,7 +90,7 @@ fn factor_scores(problem: &Problem, placement: &[u32]) -> Scores {
         &mut heap[..]
     };
     for (i, out) in ln_det.iter_mut().enumerate() {
-        let mut j_i = problem.objects()[i].info;
+        let mut j_i = Sym4::from_matrix(&problem.objects()[i].info);
         for (j, &c) in placement.iter().enumerate() {
             j_i = j_i.add(&information(problem, j, c as usize, i));
         }
@@ -405,7 +365,7 @@ impl InnerKernel for FactorKernel<'_> {
         // ln_det[i·len + k] = ln det J_i of inner candidate k.
         ln_det.resize(n * len, 0.0);
         for i in 0..n {
-            let mut pre = p.objects()[i].info;
+            let mut pre = Sym4::from_matrix(&p.objects()[i].info);
             for (&j, &c) in self.c.outer_sensors.iter().zip(outer) {
                 pre = pre.add(&information(p, j, c as usize, i));
             }
@@ -420,7 +380,7 @@ impl InnerKernel for FactorKernel<'_> {
             for i in 0..n {
                 per[i] = ln_det[i * len + k];
             }
-            out[k] = crate::score::combine(crate::score::ln_e_all(&per), ea0 + self.c.ea[k], cfg);
+            out[k] = crate::tracking::score::combine(crate::tracking::score::ln_e_all(&per), ea0 + self.c.ea[k], cfg);
         }
         Proxy::Score
     }
@@ -492,36 +452,33 @@ fn enumerate<K: InnerKernel>(
         .reduce(|| TopK::new(top_k), TopK::merge)
 }
 
-/// The innermost loop of exhaustive search over every full placement, for
-/// searches that choose the outer prefixes themselves (branch and bound).
-pub(crate) struct Leaves<'a> {
+/// The cpu backend's [`Leaves`]: the lemma kernel's loop over the last
+/// sensor, in f64.
+pub struct CpuLeaves<'a> {
     kernel: LemmaKernel<'a>,
     space: SearchSpace,
     top_k: usize,
 }
 
-impl<'a> Leaves<'a> {
+impl<'a> CpuLeaves<'a> {
     /// The last sensor's loop over all its candidates.
-    pub(crate) fn new(problem: &'a Problem, space: &'a SearchSpace, top_k: usize) -> Leaves<'a> {
-        Leaves { kernel: LemmaKernel::new(problem, space, None), space: space.clone(), top_k }
+    pub fn new(problem: &'a Problem, space: &'a SearchSpace, top_k: usize) -> CpuLeaves<'a> {
+        CpuLeaves { kernel: LemmaKernel::new(problem, space, None), space: space.clone(), top_k }
     }
+}
 
-    /// Candidates of the last sensor.
-    pub(crate) fn len(&self) -> usize {
+impl Leaves for CpuLeaves<'_> {
+    fn len(&self) -> usize {
         self.kernel.c.inner.len()
     }
 
-    /// Scores every last-sensor candidate after `outer` (all other sensors)
-    /// and offers those reaching `floor` to `top`. `outer_key` is the
-    /// mixed-radix key of `outer`.
-    pub(crate) fn offer(&self, outer: &[u32], outer_key: u64, top: &mut TopK, floor: f64, buf: &mut Vec<f64>) {
+    fn offer(&self, outer: &[u32], outer_key: u64, top: &mut TopK, floor: f64, buf: &mut Vec<f64>) {
         buf.resize(self.len(), 0.0);
         let key = outer_key * self.len() as u64;
         offer_inner(&self.kernel, outer, key, top, self.top_k, floor, buf, &mut Vec::new());
     }
 
-    /// The ranked placements of `top`, rescored exactly.
-    pub(crate) fn ranked(&self, top: &TopK) -> Vec<Ranked> {
+    fn ranked(&self, top: &TopK) -> Vec<Ranked> {
         ranked(&self.space, top, Cpu::default().scorer(self.kernel.c.problem))
     }
 }
@@ -546,6 +503,30 @@ fn ranked(space: &SearchSpace, top: &TopK, score: impl Fn(&[u32]) -> Scores) -> 
             Ranked { scores: score(&placement), placement }
         })
         .collect()
+}
+
+impl Cpu {
+    /// A CPU backend with the given kernel.
+    pub fn with_kernel(kernel: Kernel) -> Cpu {
+        Cpu { kernel }
+    }
+
+    /// The f64 scores of one placement with the chosen kernel.
+    pub fn score(&self, problem: &Problem, placement: &[u32]) -> Scores {
+        match self.kernel {
+            Kernel::Lemma => lemma_scores(problem, &Prior::new(problem), placement),
+            Kernel::Factor => factor_scores(problem, placement),
+        }
+    }
+
+    fn scorer<'a>(&self, problem: &'a Problem) -> impl Fn(&[u32]) -> Scores + Sync + 'a {
+        let kernel = self.kernel;
+        let prior = Prior::new(problem);
+        move |placement| match kernel {
+            Kernel::Lemma => lemma_scores(problem, &prior, placement),
+            Kernel::Factor => factor_scores(problem, placement),
+        }
+    }
 }
 
 impl Backend for Cpu {

@@ -2,13 +2,12 @@
 //! primitives: greedy sensor-by-sensor search (paper III-A/B, eq. 24–31),
 //! streaming exhaustive search, and two searches beyond the paper —
 //! `refine` (greedy, then coordinate ascent) and `exact` (branch and bound
-//! on the certified bound of [`crate::bound`]).
+//! on the certified bound of [`crate::tracking::bound`]).
 
-use crate::backend::cpu::Leaves;
-use crate::backend::{Backend, Best, Progress, Ranked, SearchSpace, TopK};
-use crate::bound::Bounder;
+use crate::backend::{Backend, Best, Leaves, Progress, Ranked, SearchSpace, TopK};
 use crate::error::Result;
-use crate::problem::Problem;
+use crate::tracking::bound::Bounder;
+use crate::tracking::problem::Problem;
 use rayon::prelude::*;
 use serde::Serialize;
 use std::str::FromStr;
@@ -246,12 +245,20 @@ impl SharedMax {
 /// is known to reach). The last sensor is scored by the exhaustive search's
 /// own inner loop, so the result is the placement exhaustive search returns.
 ///
-/// It runs on the host (the `cpu` kernel): branch and bound is sequential
-/// decision making on tiny problems, which a GPU dispatch per node would
-/// only slow down. The backends come in through the incumbent (`refine`).
+/// The tree runs on the host: branch and bound is sequential decision
+/// making on tiny problems, which a GPU dispatch per node would only slow
+/// down. The leaves are `backend`'s [`Backend::leaves`] (every backend here
+/// lends the cpu's f64 loop); the backends also come in through the
+/// incumbent (`refine`).
 /// With several threads the counts in [`ExactStats`] depend on timing; the
 /// result does not.
-pub fn exact(problem: &Problem, top_k: usize, incumbent: f64, progress: &dyn Progress) -> Result<(Best, ExactStats)> {
+pub fn exact(
+    backend: &dyn Backend,
+    problem: &Problem,
+    top_k: usize,
+    incumbent: f64,
+    progress: &dyn Progress,
+) -> Result<(Best, ExactStats)> {
     let space = SearchSpace::full(problem);
     let total = crate::backend::check_best_args(problem, &space, top_k)?;
     if incumbent.is_nan() || incumbent == f64::INFINITY {
@@ -259,7 +266,8 @@ pub fn exact(problem: &Problem, top_k: usize, incumbent: f64, progress: &dyn Pro
             "the incumbent of exact search must be finite or −∞, got {incumbent}"
         )));
     }
-    let leaves = Leaves::new(problem, &space, top_k);
+    let leaves = backend.leaves(problem, &space, top_k);
+    let leaves = leaves.as_ref();
     let m = problem.n_sensors();
     let counts = problem.candidate_counts();
     // Placements under one node at depth d: Π_{j ≥ d} K_j.
@@ -275,8 +283,8 @@ pub fn exact(problem: &Problem, top_k: usize, incumbent: f64, progress: &dyn Pro
         stats: ExactStats::default(),
     };
     let root = bounder.root();
-    let visit = |w: &mut Walk, node: &crate::bound::Node, key: u64| {
-        walk(&bounder, &leaves, &shared, &below, progress, w, node, key);
+    let visit = |w: &mut Walk, node: &crate::tracking::bound::Node, key: u64| {
+        walk(&bounder, leaves, &shared, &below, progress, w, node, key);
     };
     let walks: Vec<Walk> = if m == 1 {
         let mut w = fresh();
@@ -331,12 +339,12 @@ fn threshold(top: &TopK, top_k: usize, shared: &SharedMax) -> f64 {
 #[allow(clippy::too_many_arguments)]
 fn walk(
     bounder: &Bounder<'_>,
-    leaves: &Leaves<'_>,
+    leaves: &dyn Leaves,
     shared: &SharedMax,
     below: &[u64],
     progress: &dyn Progress,
     w: &mut Walk,
-    node: &crate::bound::Node,
+    node: &crate::tracking::bound::Node,
     key: u64,
 ) {
     let m = below.len() - 1;
@@ -344,7 +352,7 @@ fn walk(
     if node.depth + 1 == m {
         // Only the last sensor is free: score its candidates exactly.
         let floor = threshold(&w.top, top_k, shared);
-        let floor = floor - crate::bound::PRUNE_MARGIN * floor.abs();
+        let floor = floor - crate::tracking::bound::PRUNE_MARGIN * floor.abs();
         leaves.offer(&w.prefix, key, &mut w.top, floor, &mut w.buf);
         w.stats.evaluated += below[m - 1];
         progress.advance(below[m - 1]);
@@ -388,7 +396,7 @@ pub fn run(
         Search::Refine => refine(backend, problem, top_k, progress),
         Search::Exact => {
             let start = refine(backend, problem, 1, progress)?;
-            let (best, _) = exact(problem, top_k, start.ranked[0].scores.score, progress)?;
+            let (best, _) = exact(backend, problem, top_k, start.ranked[0].scores.score, progress)?;
             Ok(Best { ranked: best.ranked, evaluated: best.evaluated + start.evaluated })
         }
     }

@@ -2,7 +2,7 @@
 //! partial placement: the pruning test of exact branch-and-bound search and
 //! the `upper_bound` returned with every plan.
 //!
-//! In whitened form (see [`crate::problem::ObjectEntry`]) object `i`'s
+//! In whitened form (see [`crate::tracking::problem::ObjectEntry`]) object `i`'s
 //! information after a placement is `ln det J_i = ln det P_i⁻¹ + ln det M_i`
 //! with `M_i = I₂ + Σ_j W_ij(c_j)`, each `W_ij = w wᵀ ⪰ 0`. Two facts give
 //! the bound:
@@ -40,8 +40,8 @@
 //! rest with the parent's `M⁰` (valid by fact 1, since the child's `M⁰` is
 //! larger).
 
-use crate::problem::Problem;
 use crate::scenario::ScoreForm;
+use crate::tracking::problem::Problem;
 
 /// Relative safety margin applied before pruning: a bound computed in f64
 /// may sit a few ulps below the true value of the best completion.
@@ -166,7 +166,7 @@ impl<'a> Bounder<'a> {
     #[inline]
     fn score(&self, ln_e: &[f64], e_assoc: f64) -> f64 {
         let e_assoc = if ln_e.len() > 1 { e_assoc } else { 0.0 };
-        crate::score::combine(crate::score::ln_e_all(ln_e), e_assoc, &self.problem.scenario().score)
+        crate::tracking::score::combine(crate::tracking::score::ln_e_all(ln_e), e_assoc, &self.problem.scenario().score)
     }
 
     /// The relaxation of the sensors after `node.depth` (which must not be

@@ -1,22 +1,14 @@
-//! The f64 reference backend: eq. 20 evaluated straight from the paper with
-//! faer, one placement at a time. It is the oracle the fast paths are tested
-//! against, so it shares nothing with them but the model and the scalar score
-//! definitions: observations are recomputed from the arm and camera models
-//! (not read from the stage-1 table), the prior information is inverted and
-//! the posterior information `J_i = P_i⁻¹ + Σ_j Hᵀ R⁻¹ H` (eq. 6, 23, 27) is
-//! factored as a full 4×4 matrix.
+//! The tracking application on the reference backend: eq. 20 per
+//! placement, straight from the model.
 
-use super::{Backend, Batch, Best, Progress, Ranked, SearchSpace, TopK, check_best_args};
+use super::Reference;
+use crate::backend::{Backend, Batch, Best, Progress, Ranked, SearchSpace, TopK, check_best_args};
 use crate::error::{Error, Result};
 use crate::model::arm::camera_pose;
 use crate::model::camera::observe;
-use crate::problem::Problem;
-use crate::score::{Scores, association_variance, inverse_min_distance, scores};
+use crate::tracking::problem::Problem;
+use crate::tracking::score::{Scores, association_variance, inverse_min_distance, scores};
 use faer::{Mat, Side};
-
-/// The f64 faer reference backend.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct Reference;
 
 /// Per-problem quantities computed once per call: `P_i(t+1|t)`, its
 /// Cholesky factor `L_i` and `ln det P_i⁻¹`.

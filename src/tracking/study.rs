@@ -10,12 +10,12 @@
 //! index, and reports how many it skipped.
 
 use crate::backend::{Backend, NoProgress};
-use crate::bound::Bounder;
 use crate::error::{Error, Result};
 use crate::generate::{RandomSpec, random_scenario};
-use crate::problem::Problem;
 use crate::scenario::ScoreForm;
-use crate::search;
+use crate::tracking::bound::Bounder;
+use crate::tracking::problem::Problem;
+use crate::tracking::search;
 use serde::Serialize;
 use std::time::Instant;
 
@@ -185,11 +185,14 @@ pub fn greedy_gap(settings: &GapSettings, backend: &dyn Backend, tick: &dyn Fn(u
             ),
         ));
     }
-    crate::problem::check_table_bytes(settings.objects as u64, &vec![per_sensor; settings.sensors.min(1 << 16)])
-        .map_err(|e| match e {
-            Error::Invalid { message, .. } => Error::invalid("objects", message),
-            e => e,
-        })?;
+    crate::tracking::problem::check_table_bytes(
+        settings.objects as u64,
+        &vec![per_sensor; settings.sensors.min(1 << 16)],
+    )
+    .map_err(|e| match e {
+        Error::Invalid { message, .. } => Error::invalid("objects", message),
+        e => e,
+    })?;
     let spec = RandomSpec {
         sensors: settings.sensors,
         objects: settings.objects,
@@ -229,7 +232,7 @@ fn study_one(problem: &Problem, seed: u64, exhaustive: bool, backend: &dyn Backe
     let (refine, refine_seconds) = timed(|| search::refine(backend, problem, 1, &NoProgress))?;
     let (exact, exact_seconds) = timed(|| {
         let start = search::refine(backend, problem, 1, &NoProgress)?;
-        search::exact(problem, 1, start.ranked[0].scores.score, &NoProgress)
+        search::exact(backend, problem, 1, start.ranked[0].scores.score, &NoProgress)
     })?;
     let (upper_bound, bound_seconds) = timed(|| Ok(Bounder::new(problem).upper_bound()))?;
     let optimum = exact.0.ranked[0].clone();

@@ -6,10 +6,10 @@
 //! inverse (exactly symmetric, positive definite by construction), so the
 //! covariance cannot drift out of the SPD cone.
 
-use super::observe::Linearised;
-use super::pose::Pose;
 use crate::error::{Error, Result};
-use crate::linalg::{cholesky, ln_det_cholesky, spd_inverse};
+use crate::model::observe::Linearised;
+use crate::model::pose::Pose;
+use nalgebra::{Cholesky, DMatrix, DVector, Matrix6, Vector6};
 
 /// A pose estimate: `Ŷ` and `P_Y⁻¹`.
 #[derive(Debug, Clone, PartialEq)]
@@ -20,17 +20,35 @@ pub struct PoseEstimate {
     pub info: [f64; 36],
 }
 
+/// `M⁻¹` of a symmetric positive definite `M` through its Cholesky factor,
+/// made exactly symmetric; `None` unless `M` factors.
+fn spd_inverse(m: Matrix6<f64>) -> Option<Matrix6<f64>> {
+    let inv = Cholesky::new(m)?.inverse();
+    Some((inv + inv.transpose()) * 0.5)
+}
+
+/// A 6×6 matrix as a row-major array.
+fn rows(m: &Matrix6<f64>) -> [f64; 36] {
+    std::array::from_fn(|t| m[(t / 6, t % 6)])
+}
+
 impl PoseEstimate {
     /// From a prior mean and covariance.
     pub fn new(mean: Pose, covariance: &[[f64; 6]; 6]) -> Result<PoseEstimate> {
-        let flat: Vec<f64> = covariance.iter().flatten().copied().collect();
-        let inv = spd_inverse(&flat, 6).ok_or_else(|| Error::invalid("prior.covariance", "not positive definite"))?;
-        Ok(PoseEstimate { mean, info: inv.try_into().expect("36 entries") })
+        let inv = spd_inverse(Matrix6::from_fn(|r, c| covariance[r][c]))
+            .ok_or_else(|| Error::invalid("prior.covariance", "not positive definite"))?;
+        Ok(PoseEstimate { mean, info: rows(&inv) })
     }
 
-    /// `ln det P_Y⁻¹`, the quantity eq. 60 maximises.
+    /// `P_Y⁻¹` as a matrix.
+    pub fn info_matrix(&self) -> Matrix6<f64> {
+        Matrix6::from_row_slice(&self.info)
+    }
+
+    /// `ln det P_Y⁻¹ = 2 Σ ln L_kk`, the quantity eq. 60 maximises.
     pub fn ln_det_info(&self) -> f64 {
-        cholesky(&self.info, 6).map_or(f64::NEG_INFINITY, |l| ln_det_cholesky(&l, 6))
+        Cholesky::new(self.info_matrix())
+            .map_or(f64::NEG_INFINITY, |l| 2.0 * l.l_dirty().diagonal().iter().map(|d| d.ln()).sum::<f64>())
     }
 
     /// One EKF update with measurement `z` of the linearised model `lin`
@@ -38,42 +56,34 @@ impl PoseEstimate {
     /// row-major): eq. 48/55/58 for the information, eq. 50/56/59 for the gain.
     pub fn update(&mut self, lin: &Linearised, z: &[f64], noise: &[f64]) -> Result<()> {
         let d = lin.dim;
-        let r_inv = spd_inverse(noise, d).ok_or_else(|| Error::Numerical("measurement noise is not SPD".into()))?;
-        // Hᵀ R⁻¹ (6 × d)
-        let mut ht_ri = [[0.0; 4]; 6];
-        for r in 0..6 {
-            for c in 0..d {
-                ht_ri[r][c] = (0..d).map(|k| lin.jacobian[k][r] * r_inv[k * d + c]).sum();
-            }
-        }
-        for r in 0..6 {
-            for c in 0..6 {
-                self.info[r * 6 + c] += (0..d).map(|k| ht_ri[r][k] * lin.jacobian[k][c]).sum::<f64>();
-            }
-        }
+        let h = DMatrix::from_fn(d, 6, |k, c| lin.jacobian[k][c]);
+        let r_inv = Cholesky::new(DMatrix::from_row_slice(d, d, noise))
+            .ok_or_else(|| Error::Numerical("measurement noise is not SPD".into()))?
+            .inverse();
+        // Hᵀ R⁻¹ (6 × d), and the information Hᵀ R⁻¹ H it adds.
+        let ht_ri = h.transpose() * r_inv;
+        let added = &ht_ri * &h;
+        let j = self.info_matrix() + Matrix6::from_fn(|r, c| added[(r, c)]);
         // Symmetrise against rounding, then P = (P⁻¹)⁻¹.
-        for r in 0..6 {
-            for c in 0..r {
-                let v = 0.5 * (self.info[r * 6 + c] + self.info[c * 6 + r]);
-                self.info[r * 6 + c] = v;
-                self.info[c * 6 + r] = v;
-            }
-        }
-        // Inside the representable range (fusion::scenario) this factors;
-        // a linearisation far from the prior (a point nearly in the camera
-        // plane at a wild estimate) can still make one measurement swamp it.
-        let p = spd_inverse(&self.info, 6).ok_or_else(|| {
+        let j = (j + j.transpose()) * 0.5;
+        self.info = rows(&j);
+        // Inside the representable range (tactile::problem::Setup) this
+        // factors; a linearisation far from the prior (a point nearly in the
+        // camera plane at a wild estimate) can still make one measurement
+        // swamp it.
+        let p = spd_inverse(j).ok_or_else(|| {
             Error::Numerical(
                 "the information after a measurement does not factor: the measurement, linearised at this \
                  estimate, is too precise in some direction for f64 to keep the estimate's own information"
                     .into(),
             )
         })?;
-        let innovation: Vec<f64> = (0..d).map(|k| z[k] - lin.value[k]).collect();
+        let innovation = DVector::from_fn(d, |k, _| z[k] - lin.value[k]);
         // W (z − h) = P Hᵀ R⁻¹ (z − h)
-        let v: Vec<f64> = (0..6).map(|r| (0..d).map(|k| ht_ri[r][k] * innovation[k]).sum()).collect();
+        let v = ht_ri * innovation;
+        let step = p * Vector6::from_fn(|r, _| v[r]);
         for r in 0..6 {
-            self.mean[r] += (0..6).map(|c| p[r * 6 + c] * v[c]).sum::<f64>();
+            self.mean[r] += step[r];
         }
         if self.mean.iter().any(|x| !x.is_finite()) {
             return Err(Error::Numerical("the estimate became non-finite (the filter diverged)".into()));
@@ -83,7 +93,7 @@ impl PoseEstimate {
 
     /// `P_Y` (row-major 6×6).
     pub fn covariance(&self) -> Vec<f64> {
-        spd_inverse(&self.info, 6).expect("information stays positive definite")
+        rows(&spd_inverse(self.info_matrix()).expect("information stays positive definite")).to_vec()
     }
 }
 

@@ -33,9 +33,9 @@
 //! its angle to the z axis, in the model and in the world at the estimate,
 //! is at least `edge_min_cos` (eq. 41 and 43 degenerate at 0).
 
-use super::pose::Pose;
 use crate::error::{Error, Result};
-use crate::scenario::{covariance, finite_all, positive};
+use crate::model::pose::Pose;
+use crate::scenario::validate::{covariance, finite_all, positive};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -190,8 +190,8 @@ pub const FOCAL_RANGE: (f64, f64) = (1e-6, 1e6);
 /// mean. Beyond it the information `P⁻¹ + Hᵀ R⁻¹ H` keeps fewer than 4 of the
 /// prior's digits in f64, and an EKF update could lose positive
 /// definiteness; the same limit as the tracking problem's
-/// (`crate::problem::MAX_WHITENED_INFORMATION`).
-pub const MAX_WHITENED_INFORMATION: f64 = crate::problem::MAX_WHITENED_INFORMATION;
+/// (the tracking application's limit, [`crate::scenario::validate::MAX_WHITENED_INFORMATION`]).
+pub use crate::scenario::validate::MAX_WHITENED_INFORMATION;
 
 fn variances_within<const N: usize>(field: &str, p: &[[f64; N]; N]) -> Result<()> {
     let (lo, hi) = VARIANCE_RANGE;
@@ -439,62 +439,6 @@ impl TactileScenario {
         }
         if !self.sites.vertices && !self.sites.edges && self.sites.surface_samples == 0 {
             return Err(Error::invalid("sites", "no candidate sites: enable vertices, edges or surface samples"));
-        }
-        self.check_whitened_information(model)
-    }
-
-    /// Every characteristic point and candidate site at the prior mean is
-    /// within [`MAX_WHITENED_INFORMATION`] of the prior.
-    fn check_whitened_information(&self, model: &ObjectModel) -> Result<()> {
-        use super::observe::camera_point;
-        use super::sites::{candidate_sites, information_factor, observe_site};
-        let flat: Vec<f64> = self.prior.covariance.iter().flatten().copied().collect();
-        let l = crate::linalg::cholesky(&flat, 6)
-            .ok_or_else(|| Error::invalid("prior.covariance", "not positive definite"))?;
-        // ‖Lᵀ U‖²_F for U with U Uᵀ = Hᵀ R⁻¹ H.
-        let whitened = |u: &[f64; 24]| -> f64 {
-            let mut sum = 0.0;
-            for c in 0..4 {
-                for r in 0..6 {
-                    let v: f64 = (r..6).map(|k| l[k * 6 + r] * u[k * 4 + c]).sum();
-                    sum += v * v;
-                }
-            }
-            sum
-        };
-        let too_much = |field: &str, what: String, w: f64| {
-            Error::invalid(
-                field,
-                format!(
-                    "{what} would locate the pose {w:.1e} times more precisely (squared, whitened by \
-                     prior.covariance) than the prior, beyond the representable {MAX_WHITENED_INFORMATION:.0e}: \
-                     the noise is too small or the prior too wide for f64 to keep the prior's digits"
-                ),
-            )
-        };
-        let camera: Vec<f64> = self.camera.noise.iter().flatten().copied().collect();
-        for (k, &i) in self.camera.points.iter().enumerate() {
-            if let Some(lin) = camera_point(&self.prior.mean, &model.vertices[i], self.camera.focal_length) {
-                let w = whitened(&information_factor(&lin, &camera));
-                if !(w <= MAX_WHITENED_INFORMATION) {
-                    return Err(too_much(
-                        "camera.noise",
-                        format!("characteristic point camera.points[{k}] (vertex {i})"),
-                        w,
-                    ));
-                }
-            }
-        }
-        let point: Vec<f64> = self.tactile.point_noise.iter().flatten().copied().collect();
-        let edge: Vec<f64> = self.tactile.edge_noise.iter().flatten().copied().collect();
-        for site in candidate_sites(self, model, &self.prior.mean).0 {
-            let Ok(lin) = observe_site(&site, &self.prior.mean, 0.0) else { continue };
-            let (field, noise) =
-                if lin.dim == 3 { ("tactile.point_noise", &point) } else { ("tactile.edge_noise", &edge) };
-            let w = whitened(&information_factor(&lin, noise));
-            if !(w <= MAX_WHITENED_INFORMATION) {
-                return Err(too_much(field, format!("contact site {}", site.label), w));
-            }
         }
         Ok(())
     }

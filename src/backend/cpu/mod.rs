@@ -1,0 +1,27 @@
+//! The fast CPU backend: f64, multi-threaded (rayon).
+//!
+//! * [`tracking`] — placements of the tracking application, on the stage-1
+//!   table (exhaustive, batch, and the leaves of exact search);
+//! * [`tactile`] — contact subsets of the tactile application (eq. 60);
+//! * [`packed`] — the packed small-matrix kernels both share.
+
+pub mod packed;
+pub mod tactile;
+pub mod tracking;
+
+/// Which determinant kernel the CPU backend uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Kernel {
+    /// Whitened 2×2 form with the determinant lemma (fast).
+    #[default]
+    Lemma,
+    /// Packed 4×4 accumulate-and-Cholesky (generic).
+    Factor,
+}
+
+/// The fast CPU backend.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Cpu {
+    /// The determinant kernel.
+    pub kernel: Kernel,
+}

@@ -1,0 +1,77 @@
+//! Validation shared by the scenario and model files: parsing with field
+//! paths, and the checks of single values and covariances.
+
+use crate::error::{Error, Result};
+
+/// The representable range of a scenario: the whitened information
+/// `|w|² = σ⁻² ∂h/∂o P_pp ∂h/∂oᵀ` (eq. 22 in the prior's own units: how many
+/// times more precisely, squared, one camera locates an object than its prior
+/// does) is at most this for every object and candidate. Inside it every
+/// backend factors `I + W` with room to spare (f64 rounds its pivots at
+/// `ε · |w|² ≈ 2·10⁻⁴` of 1 at the edge, and f32's Cauchy–Binet form has no
+/// cancellation at all); beyond it a determinant of eq. 17 overflows or loses
+/// every digit, so such input is rejected up front with the object and sensor
+/// named.
+pub const MAX_WHITENED_INFORMATION: f64 = 1e12;
+
+/// Parses one JSON document of a scenario or model file: errors carry the
+/// field path (under `prefix`, when the document sits inside another), and
+/// anything after the document (a second document, stray text) is an error
+/// too, rather than silently ignored.
+pub(crate) fn parse_json<T: serde::de::DeserializeOwned>(text: &str, prefix: &str) -> Result<T> {
+    let de = &mut serde_json::Deserializer::from_str(text);
+    let value = serde_path_to_error::deserialize(&mut *de).map_err(|e| {
+        let path = e.path().to_string();
+        let field = if prefix.is_empty() { path } else { format!("{prefix}.{path}") };
+        Error::Parse { field, message: e.into_inner().to_string() }
+    })?;
+    de.end().map_err(|e| Error::Parse {
+        field: if prefix.is_empty() { "(document)".into() } else { prefix.to_string() },
+        message: format!("content after the end of the JSON document ({e})"),
+    })?;
+    Ok(value)
+}
+
+pub(crate) fn finite(field: &str, v: f64) -> Result<()> {
+    if v.is_finite() { Ok(()) } else { Err(Error::invalid(field, format!("must be finite, got {v}"))) }
+}
+
+pub(crate) fn finite_all(field: &str, vs: &[f64]) -> Result<()> {
+    match vs.iter().position(|v| !v.is_finite()) {
+        None => Ok(()),
+        Some(k) => Err(Error::invalid(format!("{field}[{k}]"), format!("must be finite, got {}", vs[k]))),
+    }
+}
+
+pub(crate) fn positive(field: &str, v: f64) -> Result<()> {
+    finite(field, v)?;
+    if v > 0.0 { Ok(()) } else { Err(Error::invalid(field, format!("must be positive, got {v}"))) }
+}
+
+pub(crate) fn non_negative(field: &str, v: f64) -> Result<()> {
+    finite(field, v)?;
+    if v >= 0.0 { Ok(()) } else { Err(Error::invalid(field, format!("must not be negative, got {v}"))) }
+}
+
+/// Symmetric (to 1e-9 relative) and positive definite (Cholesky succeeds).
+pub(crate) fn covariance<const N: usize>(field: &str, p: &[[f64; N]; N]) -> Result<()> {
+    for (r, row) in p.iter().enumerate() {
+        finite_all(&format!("{field}[{r}]"), row)?;
+    }
+    let scale = p.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
+    for r in 0..N {
+        for c in 0..r {
+            if (p[r][c] - p[c][r]).abs() > 1e-9 * scale {
+                return Err(Error::invalid(
+                    field,
+                    format!("not symmetric ([{r}][{c}] = {} but [{c}][{r}] = {})", p[r][c], p[c][r]),
+                ));
+            }
+        }
+    }
+    let m = nalgebra::SMatrix::<f64, N, N>::from_fn(|r, c| p[r][c]);
+    if nalgebra::Cholesky::new(m).is_none() {
+        return Err(Error::invalid(field, "not positive definite"));
+    }
+    Ok(())
+}

@@ -1,0 +1,17 @@
+//! Multi-target tracking with hand-eye cameras (paper Section IV, Fig. 2).
+//!
+//! * [`problem`] — a prepared scenario: predictions and the stage-1 table;
+//! * [`score`] — `E_all`, `D_j`, `E_a`, `I` (eq. 13–20);
+//! * [`search`] — greedy, refine, exact (branch and bound) and exhaustive;
+//! * [`bound`] — the certified upper bound of every plan;
+//! * [`tracker`] — EKF tracks and gated nearest-neighbour association;
+//! * [`simulate`] — the closed tracking loop and its truth simulator;
+//! * [`study`] — greedy against the optimum on random scenarios.
+
+pub mod bound;
+pub mod problem;
+pub mod score;
+pub mod search;
+pub mod simulate;
+pub mod study;
+pub mod tracker;

@@ -1,0 +1,170 @@
+//! Many closed-loop runs at once (what `activesense simulate` does): every
+//! policy × run, in parallel batches, with the memory they keep checked up
+//! front, the trajectory CSV streamed in run order, and the per-policy
+//! summary of Fig. 2's table.
+
+use super::simulate::{self, Policy, PolicySummary, Run, RunTrace, Settings};
+use crate::backend::{Backend, Progress};
+use crate::error::{Error, Result};
+use crate::output::{MAX_KEPT_BYTES, Staged, Writer};
+use crate::scenario::Scenario;
+
+/// What to run.
+#[derive(Debug, Clone)]
+pub struct RunsSettings {
+    /// The policies, each run `runs` times on the same truths.
+    pub policies: Vec<Policy>,
+    /// Runs per policy.
+    pub runs: usize,
+    /// The seed of every run's streams.
+    pub seed: u64,
+    /// Steps and the loss criterion.
+    pub loop_settings: Settings,
+}
+
+/// The result of [`run_all`].
+#[derive(Debug, Clone)]
+pub struct RunsReport {
+    /// One trace per policy × run, policies in order, runs in order.
+    pub traces: Vec<RunTrace>,
+    /// The run kept whole for the scene plot: greedy run 0 when greedy ran,
+    /// otherwise the first.
+    pub shown: Run,
+    /// Each policy's summary, in the order of [`RunsSettings::policies`].
+    pub summary: Vec<(Policy, PolicySummary)>,
+}
+
+/// Where the trajectory rows go: `csv` (its header already written) in run
+/// order, through part files of `staged`'s scratch space.
+pub struct CsvSink<'a> {
+    /// The staged output the part files live in.
+    pub staged: &'a Staged,
+    /// The trajectory file.
+    pub csv: &'a mut Writer,
+}
+
+/// Runs every policy × run of `settings` on `backend`, advancing `progress`
+/// by steps. Memory stays bounded: every run keeps `d(t)` (8 bytes a step)
+/// for Fig. 2 and the summary, the shown run keeps its whole path, and the
+/// CSV rows are streamed; the total is checked against
+/// [`MAX_KEPT_BYTES`] before any run starts.
+pub fn run_all(
+    scenario: &Scenario,
+    settings: &RunsSettings,
+    backend: &dyn Backend,
+    progress: &dyn Progress,
+    mut sink: Option<CsvSink<'_>>,
+) -> Result<RunsReport> {
+    use rayon::prelude::*;
+    let (runs, steps) = (settings.runs, settings.loop_settings.steps);
+    if runs == 0 || steps == 0 {
+        return Err(Error::invalid(if runs == 0 { "runs" } else { "steps" }, "must be at least 1"));
+    }
+    if settings.policies.is_empty() {
+        return Err(Error::invalid("policy", "no policy to run"));
+    }
+    scenario.validate()?;
+    let jobs: Vec<(Policy, usize)> =
+        settings.policies.iter().flat_map(|&p| (0..runs).map(move |r| (p, r))).collect();
+    let shown_job = jobs.iter().position(|&(p, r)| p == Policy::Greedy && r == 0).unwrap_or(0);
+    check_kept_bytes(scenario, jobs.len(), steps)?;
+    // Runs go in batches of a few per thread, each streaming its rows to a
+    // part file; a finished batch's parts are appended in run order.
+    let batch = (2 * rayon::current_num_threads()).max(1);
+    let parts: Vec<std::path::PathBuf> = match &sink {
+        Some(s) => (0..batch).map(|k| s.staged.scratch(&format!("trajectory.{k}"))).collect(),
+        None => Vec::new(),
+    };
+    let mut traces = Vec::with_capacity(jobs.len());
+    let mut shown = None;
+    for (b, chunk) in jobs.chunks(batch).enumerate() {
+        let done: Vec<(RunTrace, Option<Run>)> = chunk
+            .par_iter()
+            .enumerate()
+            .map(|(k, &(p, r))| {
+                let keep = b * batch + k == shown_job;
+                run_one(scenario, settings, p, r, keep, backend, progress, parts.get(k))
+            })
+            .collect::<Result<_>>()?;
+        if let Some(s) = sink.as_mut() {
+            for part in &parts[..chunk.len()] {
+                s.csv.copy_from(part)?;
+            }
+        }
+        for (trace, run) in done {
+            traces.push(trace);
+            shown = shown.or(run);
+        }
+    }
+    let summary = settings
+        .policies
+        .iter()
+        .map(|&p| (p, simulate::summarise(&traces.iter().filter(|t| t.policy == p).collect::<Vec<_>>())))
+        .collect();
+    Ok(RunsReport { traces, shown: shown.expect("the shown job is one of the jobs"), summary })
+}
+
+/// What `jobs` runs of `steps` steps keep in memory, checked against
+/// [`MAX_KEPT_BYTES`] (naming `steps`).
+fn check_kept_bytes(scenario: &Scenario, jobs: usize, steps: usize) -> Result<()> {
+    let (n, m) = (scenario.objects.len(), scenario.sensors.len());
+    let kept = (jobs as u64)
+        .saturating_mul(steps as u64 + 1)
+        .saturating_mul(simulate::TRACE_BYTES_PER_STEP)
+        .saturating_add((steps as u64 + 1).saturating_mul(simulate::step_record_bytes(n, m)));
+    if kept > MAX_KEPT_BYTES {
+        return Err(Error::invalid(
+            "steps",
+            format!(
+                "{jobs} runs of {steps} steps keep {:.1} GiB for Fig. 2, the summary and the scene plot (the limit is \
+                 {} GiB); run fewer steps or runs",
+                kept as f64 / (1u64 << 30) as f64,
+                MAX_KEPT_BYTES >> 30
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// One run, its rows streamed to `part` when given; `keep` keeps its path.
+#[allow(clippy::too_many_arguments)]
+fn run_one(
+    scenario: &Scenario,
+    settings: &RunsSettings,
+    policy: Policy,
+    run: usize,
+    keep: bool,
+    backend: &dyn Backend,
+    progress: &dyn Progress,
+    part: Option<&std::path::PathBuf>,
+) -> Result<(RunTrace, Option<Run>)> {
+    use std::io::Write;
+    let io = |path: &std::path::Path, e: std::io::Error| Error::Output { path: path.to_path_buf(), message: e.to_string() };
+    let mut w = match part {
+        Some(p) => Some((std::io::BufWriter::new(std::fs::File::create(p).map_err(|e| io(p, e))?), p)),
+        None => None,
+    };
+    let mut path = keep.then(Vec::new);
+    let trace = simulate::run_streamed(
+        scenario,
+        policy,
+        run,
+        settings.seed,
+        &settings.loop_settings,
+        backend,
+        progress,
+        &mut |s| {
+            if let Some(path) = path.as_mut() {
+                path.push(s.clone());
+            }
+            match w.as_mut() {
+                Some((w, p)) => w.write_all(simulate::csv_line(run, policy, s).as_bytes()).map_err(|e| io(p, e)),
+                None => Ok(()),
+            }
+        },
+    )?;
+    if let Some((mut w, p)) = w {
+        w.flush().map_err(|e| io(p, e))?;
+    }
+    Ok((trace, path.map(|steps| Run { policy, run, steps })))
+}
