@@ -109,47 +109,9 @@ pub fn run(options: &Options, mut progress: impl FnMut(&str)) -> Result<Report> 
     let paper = Problem::new(&paper)?;
     let three = Problem::new(&three)?;
     let batch_n: usize = if options.quick { 10_000 } else { 1_000_000 };
-    let counts = paper.candidate_counts();
-    let mut x = 0x9e3779b97f4a7c15u64;
-    let batch: Vec<u32> = (0..batch_n * 2)
-        .map(|k| {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            (x % counts[k % 2] as u64) as u32
-        })
-        .collect();
-
-    let mut device = None;
-    let mut backends: Vec<(&'static str, Box<dyn Scorer>)> = Vec::new();
+    let batch = batch_placements(&paper, batch_n);
     let mut results = Vec::new();
-    for name in &options.backends {
-        match name.as_str() {
-            "cpu" => backends.push(("cpu", Box::<Cpu>::default())),
-            "reference" => backends.push(("reference", Box::new(Reference))),
-            "gpu" => match open_gpu(true) {
-                Ok(g) => {
-                    device = gpu_adapter(g.as_ref());
-                    backends.push(("gpu", g));
-                }
-                Err(e) => results.push(Measurement {
-                    benchmark: "all",
-                    backend: "gpu",
-                    placements: 0,
-                    seconds: None,
-                    placements_per_second: None,
-                    runs: 0,
-                    skipped: Some(e.to_string()),
-                }),
-            },
-            other => {
-                return Err(crate::Error::invalid(
-                    "backends",
-                    format!("unknown backend {other:?}; expected cpu, gpu or reference"),
-                ));
-            }
-        }
-    }
+    let (backends, device) = open_backends(&options.backends, &mut results)?;
     let max_runs = if options.quick { 1 } else { 9 };
     let tactile = tactile_problem(options.quick)?;
     for (name, scorer) in &backends {
@@ -164,15 +126,7 @@ pub fn run(options: &Options, mut progress: impl FnMut(&str)) -> Result<Report> 
             progress(&format!("{bench} on {name}"));
             // The reference evaluates ~3·10⁵ placements/s: hours for 729³.
             if *name == "reference" && bench.starts_with("three") && !options.quick {
-                results.push(Measurement {
-                    benchmark: bench,
-                    backend: name,
-                    placements,
-                    seconds: None,
-                    placements_per_second: None,
-                    runs: 0,
-                    skipped: Some("would take hours".into()),
-                });
+                results.push(Measurement::skipped(bench, name, placements, "would take hours"));
                 continue;
             }
             let (seconds, runs) = time(options.budget, max_runs, || {
@@ -184,45 +138,93 @@ pub fn run(options: &Options, mut progress: impl FnMut(&str)) -> Result<Report> 
                     search::exhaustive(b, problem, 1, &NoProgress).map(|_| ())
                 }
             })?;
-            results.push(Measurement {
-                benchmark: bench,
-                backend: name,
-                placements,
-                seconds: Some(seconds),
-                placements_per_second: Some(placements as f64 / seconds),
-                runs,
-                skipped: None,
-            });
+            results.push(Measurement::timed(bench, name, placements, seconds, runs));
         }
         let n = tactile.len();
         for (bench, k) in [("tactile sites scored (k=1)", 1usize), ("tactile pairs, exhaustive (k=2)", 2)] {
             progress(&format!("{bench} on {name}"));
             let subsets = crate::tactile::problem::binomial(n, k);
             if *name == "reference" && k == 2 && !options.quick {
-                results.push(Measurement {
-                    benchmark: bench,
-                    backend: name,
-                    placements: subsets,
-                    seconds: None,
-                    placements_per_second: None,
-                    runs: 0,
-                    skipped: Some("about a minute (faer at ~10⁶ subsets/s)".into()),
-                });
+                results.push(Measurement::skipped(bench, name, subsets, "about a minute (faer at ~10⁶ subsets/s)"));
                 continue;
             }
             let (seconds, runs) = time(options.budget, max_runs, || scorer.best_subset(&tactile, &[], k).map(|_| ()))?;
-            results.push(Measurement {
-                benchmark: bench,
-                backend: name,
-                placements: subsets,
-                seconds: Some(seconds),
-                placements_per_second: Some(subsets as f64 / seconds),
-                runs,
-                skipped: None,
-            });
+            results.push(Measurement::timed(bench, name, subsets, seconds, runs));
         }
     }
     Ok(Report { machine: host_description(), device, results })
+}
+
+impl Measurement {
+    fn timed(benchmark: &'static str, backend: &'static str, placements: u64, seconds: f64, runs: usize) -> Self {
+        Measurement {
+            benchmark,
+            backend,
+            placements,
+            seconds: Some(seconds),
+            placements_per_second: Some(placements as f64 / seconds),
+            runs,
+            skipped: None,
+        }
+    }
+
+    fn skipped(benchmark: &'static str, backend: &'static str, placements: u64, why: &str) -> Self {
+        Measurement {
+            benchmark,
+            backend,
+            placements,
+            seconds: None,
+            placements_per_second: None,
+            runs: 0,
+            skipped: Some(why.to_string()),
+        }
+    }
+}
+
+/// `n` pseudo-random placements of the paper scenario's two sensors
+/// (xorshift, fixed seed: the same batch every run).
+fn batch_placements(paper: &Problem, n: usize) -> Vec<u32> {
+    let counts = paper.candidate_counts();
+    let mut x = 0x9e3779b97f4a7c15u64;
+    (0..n * 2)
+        .map(|k| {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x % counts[k % 2] as u64) as u32
+        })
+        .collect()
+}
+
+/// The named backends, and the GPU adapter when one opened; a GPU that
+/// does not open is recorded as skipped in `results`.
+#[allow(clippy::type_complexity)]
+fn open_backends(
+    names: &[String],
+    results: &mut Vec<Measurement>,
+) -> Result<(Vec<(&'static str, Box<dyn Scorer>)>, Option<crate::backend::AdapterReport>)> {
+    let mut device = None;
+    let mut backends: Vec<(&'static str, Box<dyn Scorer>)> = Vec::new();
+    for name in names {
+        match name.as_str() {
+            "cpu" => backends.push(("cpu", Box::<Cpu>::default())),
+            "reference" => backends.push(("reference", Box::new(Reference))),
+            "gpu" => match open_gpu(true) {
+                Ok(g) => {
+                    device = gpu_adapter(g.as_ref());
+                    backends.push(("gpu", g));
+                }
+                Err(e) => results.push(Measurement::skipped("all", "gpu", 0, &e.to_string())),
+            },
+            other => {
+                return Err(crate::Error::invalid(
+                    "backends",
+                    format!("unknown backend {other:?}; expected cpu, gpu or reference"),
+                ));
+            }
+        }
+    }
+    Ok((backends, device))
 }
 
 /// The contact-selection problem of the dense box (10 012 sites; 512 with

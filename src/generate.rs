@@ -10,8 +10,9 @@
 //! ±0.5 rad.
 
 use crate::scenario::*;
+use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
-use rand_core::{Rng, SeedableRng};
+use rand_core::SeedableRng;
 
 /// What to generate.
 #[derive(Debug, Clone, Copy)]
@@ -37,20 +38,24 @@ pub fn test_seed(name: &str) -> u64 {
     seed
 }
 
-/// A standard normal `f64` (Box–Muller on two [`uniform`] draws).
+/// A standard normal `f64` (rand_distr's `StandardNormal`, a ziggurat).
 pub fn normal(rng: &mut ChaCha8Rng) -> f64 {
-    let u1 = 1.0 - uniform(rng);
-    let u2 = uniform(rng);
-    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    rng.sample(rand_distr::StandardNormal)
 }
 
-/// A uniform `f64` in `[0, 1)` from 53 random bits.
+/// A uniform `f64` in `[0, 1)` (rand's `StandardUniform`: 53 random bits).
 pub fn uniform(rng: &mut ChaCha8Rng) -> f64 {
-    (rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+    rng.random()
 }
 
+/// A uniform index in `0..n` (`n ≥ 1`; rand's unbiased integer range).
+pub fn index(rng: &mut ChaCha8Rng, n: usize) -> usize {
+    rng.random_range(0..n)
+}
+
+/// A uniform `f64` in `[lo, hi)` (rand's `Uniform`).
 fn range(rng: &mut ChaCha8Rng, lo: f64, hi: f64) -> f64 {
-    lo + (hi - lo) * uniform(rng)
+    rng.random_range(lo..hi)
 }
 
 /// A random valid scenario.

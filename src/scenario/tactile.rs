@@ -34,7 +34,6 @@
 //! is at least `edge_min_cos` (eq. 41 and 43 degenerate at 0).
 
 use crate::error::{Error, Result};
-use crate::model::pose::Pose;
 use crate::scenario::validate::{covariance, finite_all, positive};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -61,7 +60,7 @@ pub struct ObjectModel {
 #[serde(deny_unknown_fields)]
 pub struct Prior {
     /// `Ŷ(0)`.
-    pub mean: Pose,
+    pub mean: [f64; 6],
     /// `P_Y(0)`, 6×6 symmetric positive definite.
     pub covariance: [[f64; 6]; 6],
 }
@@ -147,7 +146,7 @@ pub struct TactileScenario {
     /// The object model.
     pub model: ModelRef,
     /// The true pose `Y`.
-    pub truth: Pose,
+    pub truth: [f64; 6],
     /// The prior estimate.
     pub prior: Prior,
     /// The camera.

@@ -105,14 +105,8 @@ pub fn select_with(
         }
         Strategy::Random => {
             free_sites(problem, &[], k)?;
-            let mut chosen = Vec::with_capacity(k);
-            while chosen.len() < k {
-                let s = ((crate::generate::uniform(rng) * problem.len() as f64) as usize).min(problem.len() - 1);
-                if !chosen.contains(&s) {
-                    chosen.push(s);
-                }
-            }
-            (chosen, 0)
+            // k distinct sites, uniformly (rand's index sampling), in the order drawn.
+            (rand::seq::index::sample(rng, problem.len(), k).into_vec(), 0)
         }
     };
     let ln_det = ln_det_reference(problem, &sites);

@@ -7,6 +7,7 @@ use crate::model::observe::{
 };
 use crate::model::pose::Pose;
 use crate::scenario::tactile::{ObjectModel, TactileScenario};
+use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 use rand_core::SeedableRng;
 use serde::Serialize;
@@ -53,6 +54,9 @@ pub struct InvalidSite {
 /// Samples `count` points uniformly by area on the model's faces (each a
 /// planar convex polygon, fanned into triangles), with a ChaCha8 stream.
 pub fn surface_samples(model: &ObjectModel, count: usize, seed: u64) -> Vec<[f64; 3]> {
+    if count == 0 {
+        return Vec::new();
+    }
     let mut tris = Vec::new();
     for f in &model.faces {
         for t in 1..f.len() - 1 {
@@ -62,16 +66,12 @@ pub fn surface_samples(model: &ObjectModel, count: usize, seed: u64) -> Vec<[f64
             tris.push((a, u, v, 0.5 * (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt()));
         }
     }
-    let total: f64 = tris.iter().map(|t| t.3).sum();
+    // By area: rand_distr's weighted index over the triangles.
+    let pick = rand_distr::weighted::WeightedIndex::new(tris.iter().map(|t| t.3)).expect("faces were validated");
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     (0..count)
         .map(|_| {
-            let mut pick = uniform(&mut rng) * total;
-            let tri = tris.iter().find(|t| {
-                pick -= t.3;
-                pick < 0.0
-            });
-            let (a, u, v, _) = *tri.unwrap_or(tris.last().expect("faces were validated"));
+            let (a, u, v, _) = tris[rng.sample(&pick)];
             // Uniform on the triangle: fold the unit square.
             let (mut s, mut t) = (uniform(&mut rng), uniform(&mut rng));
             if s + t > 1.0 {

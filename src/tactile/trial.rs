@@ -254,6 +254,21 @@ impl TrialsReport {
     }
 }
 
+/// Checks `settings` against `setup`: at least one trial and one contact,
+/// and no more contacts than the scenario has candidate sites.
+pub fn check_settings(setup: &Setup, settings: &TrialSettings) -> Result<()> {
+    if settings.trials == 0 || settings.contacts == 0 {
+        return Err(Error::invalid(if settings.trials == 0 { "trials" } else { "contacts" }, "must be at least 1"));
+    }
+    if settings.contacts > setup.sites.len() {
+        return Err(Error::invalid(
+            "contacts",
+            format!("{} contacts but the scenario has {} candidate sites", settings.contacts, setup.sites.len()),
+        ));
+    }
+    Ok(())
+}
+
 /// Trials `0..settings.trials` in parallel, in batches: each batch's records
 /// go to `sink` in trial order and are then dropped, so memory stays bounded
 /// whatever the trial count (the run keeps four numbers per record, checked
@@ -267,9 +282,7 @@ pub fn run_trials(
     sink: &mut dyn FnMut(&[TrialRecord]) -> Result<()>,
 ) -> Result<TrialsReport> {
     use rayon::prelude::*;
-    if settings.trials == 0 || settings.contacts == 0 {
-        return Err(Error::invalid(if settings.trials == 0 { "trials" } else { "contacts" }, "must be at least 1"));
-    }
+    check_settings(setup, settings)?;
     let per_trial = settings.strategies.len() as u64 + 1;
     let kept = (settings.trials as u64).saturating_mul(per_trial).saturating_mul(KEPT_BYTES_PER_RECORD);
     if kept > MAX_KEPT_BYTES {

@@ -8,7 +8,7 @@ use crate::error::{Error, Result};
 use crate::model::arm::{Candidate, camera_pose, candidate_joints};
 use crate::model::camera::{Observation, observe};
 use crate::model::motion::Predicted;
-use crate::scenario::{Scenario, ScoreForm};
+use crate::scenario::{Scenario, ScoreForm, Sensor};
 use crate::tracking::score::{association_variance, inverse_min_distance};
 
 /// Largest `ln E_all` for which the paper form `E_all + λ E_a` stays well
@@ -137,82 +137,10 @@ impl Problem {
             .collect::<Result<Vec<_>>>()?;
         let n = objects.len();
         let cfg = scenario.score;
-        let sensors = scenario
-            .sensors
-            .iter()
-            .map(|sensor| {
-                let candidates = candidate_joints(sensor, &scenario.candidates);
-                let mut entries = Vec::with_capacity(candidates.len() * n);
-                let mut inv_d = Vec::with_capacity(candidates.len());
-                let mut seen = Vec::with_capacity(n);
-                for cand in &candidates {
-                    let pose = camera_pose(sensor, cand.joints);
-                    seen.clear();
-                    for (obj, l) in objects.iter().zip(&whiteners) {
-                        let obs = observe(&sensor.camera, &pose, obj.position());
-                        let mut white = [0.0; 3];
-                        if let Some(o) = obs {
-                            let s = 1.0 / o.variance.sqrt();
-                            // w = Lᵀ g / σ with L = [[l0, 0], [l1, l2]].
-                            let w0 = (l[0] * o.grad[0] + l[1] * o.grad[1]) * s;
-                            let w1 = l[2] * o.grad[1] * s;
-                            white = [w0 * w0, w0 * w1, w1 * w1];
-                            let var =
-                                association_variance(o.predicted_variance(&obj.cov), o.variance, cfg.association_noise);
-                            seen.push((o.h, var));
-                        }
-                        entries.push(ObjectEntry { obs, white });
-                    }
-                    inv_d.push(inverse_min_distance(&seen, cfg.d_floor));
-                }
-                let k = candidates.len();
-                let mut white_soa = vec![0.0; n * 3 * k];
-                for (c, e) in entries.chunks(n.max(1)).enumerate() {
-                    for (i, e) in e.iter().enumerate() {
-                        for t in 0..3 {
-                            white_soa[(i * 3 + t) * k + c] = e.white[t];
-                        }
-                    }
-                }
-                SensorTable { candidates, entries, inv_d, white_soa }
-            })
-            .collect::<Vec<_>>();
+        let sensors: Vec<SensorTable> =
+            scenario.sensors.iter().map(|sensor| sensor_table(scenario, sensor, &objects, &whiteners)).collect();
         for (j, table) in sensors.iter().enumerate() {
-            for (c, entries) in table.entries.chunks(n.max(1)).enumerate() {
-                if !table.inv_d[c].is_finite() {
-                    return Err(Error::invalid(
-                        format!("sensors[{j}]"),
-                        format!(
-                            "candidate {c}: the association distance of eq. 16 is not finite; a number of this sensor \
-                             or of the objects is outside the representable range"
-                        ),
-                    ));
-                }
-                for (i, e) in entries.iter().enumerate() {
-                    if !e.white.iter().all(|x| x.is_finite())
-                        || e.obs.is_some_and(|o| !(o.h.is_finite() && o.variance.is_finite()))
-                    {
-                        return Err(Error::invalid(
-                            format!("sensors[{j}]"),
-                            format!(
-                                "candidate {c}: the measurement model of objects[{i}] (eq. 34) is not finite; a number \
-                                 of this sensor or of the object is outside the representable range"
-                            ),
-                        ));
-                    }
-                    let w2 = e.white[0] + e.white[2];
-                    if !(w2 <= MAX_WHITENED_INFORMATION) {
-                        return Err(Error::invalid(
-                            format!("objects[{i}].covariance"),
-                            format!(
-                                "with sensors[{j}].camera at candidate {c}, the camera's information is {w2:.3e} \
-                                 times the prior's (its whitened |w|²), beyond the representable {MAX_WHITENED_INFORMATION:.0e}: \
-                                 the prior is too wide or the camera noise too small for these units"
-                            ),
-                        ));
-                    }
-                }
-            }
+            check_table(j, table, n)?;
         }
         let ln_gain_bounds = (0..n).map(|i| ln_gain_bound(&sensors, n, i)).collect();
         let id = NEXT_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
@@ -309,4 +237,87 @@ fn ln_gain_bound(sensors: &[SensorTable], n: usize, i: usize) -> f64 {
     let tr: f64 =
         sensors.iter().map(|t| t.entries.chunks(n).map(|e| e[i].white[0] + e[i].white[2]).fold(0.0, f64::max)).sum();
     2.0 * (1.0 + 0.5 * tr).ln()
+}
+
+/// Stage 1 on the host for one sensor (SPEC 1.3–1.4): each candidate's
+/// predicted measurement of every object, its whitened information
+/// `w wᵀ` (packed, and in structure-of-arrays order) and `1/D_j`.
+fn sensor_table(scenario: &Scenario, sensor: &Sensor, objects: &[Predicted], whiteners: &[[f64; 3]]) -> SensorTable {
+    let n = objects.len();
+    let cfg = scenario.score;
+    let candidates = candidate_joints(sensor, &scenario.candidates);
+    let mut entries = Vec::with_capacity(candidates.len() * n);
+    let mut inv_d = Vec::with_capacity(candidates.len());
+    let mut seen = Vec::with_capacity(n);
+    for cand in &candidates {
+        let pose = camera_pose(sensor, cand.joints);
+        seen.clear();
+        for (obj, l) in objects.iter().zip(whiteners) {
+            let obs = observe(&sensor.camera, &pose, obj.position());
+            let mut white = [0.0; 3];
+            if let Some(o) = obs {
+                let s = 1.0 / o.variance.sqrt();
+                // w = Lᵀ g / σ with L = [[l0, 0], [l1, l2]].
+                let w0 = (l[0] * o.grad[0] + l[1] * o.grad[1]) * s;
+                let w1 = l[2] * o.grad[1] * s;
+                white = [w0 * w0, w0 * w1, w1 * w1];
+                let var = association_variance(o.predicted_variance(&obj.cov), o.variance, cfg.association_noise);
+                seen.push((o.h, var));
+            }
+            entries.push(ObjectEntry { obs, white });
+        }
+        inv_d.push(inverse_min_distance(&seen, cfg.d_floor));
+    }
+    let k = candidates.len();
+    let mut white_soa = vec![0.0; n * 3 * k];
+    for (c, e) in entries.chunks(n.max(1)).enumerate() {
+        for (i, e) in e.iter().enumerate() {
+            for t in 0..3 {
+                white_soa[(i * 3 + t) * k + c] = e.white[t];
+            }
+        }
+    }
+    SensorTable { candidates, entries, inv_d, white_soa }
+}
+
+/// Every number of `table` (sensor `j`) is finite and within the
+/// representable range ([`MAX_WHITENED_INFORMATION`]), or the error names
+/// the sensor, candidate and object.
+fn check_table(j: usize, table: &SensorTable, n: usize) -> Result<()> {
+    for (c, entries) in table.entries.chunks(n.max(1)).enumerate() {
+        if !table.inv_d[c].is_finite() {
+            return Err(Error::invalid(
+                format!("sensors[{j}]"),
+                format!(
+                    "candidate {c}: the association distance of eq. 16 is not finite; a number of this sensor \
+                     or of the objects is outside the representable range"
+                ),
+            ));
+        }
+        for (i, e) in entries.iter().enumerate() {
+            if !e.white.iter().all(|x| x.is_finite())
+                || e.obs.is_some_and(|o| !(o.h.is_finite() && o.variance.is_finite()))
+            {
+                return Err(Error::invalid(
+                    format!("sensors[{j}]"),
+                    format!(
+                        "candidate {c}: the measurement model of objects[{i}] (eq. 34) is not finite; a number \
+                         of this sensor or of the object is outside the representable range"
+                    ),
+                ));
+            }
+            let w2 = e.white[0] + e.white[2];
+            if !(w2 <= MAX_WHITENED_INFORMATION) {
+                return Err(Error::invalid(
+                    format!("objects[{i}].covariance"),
+                    format!(
+                        "with sensors[{j}].camera at candidate {c}, the camera's information is {w2:.3e} \
+                         times the prior's (its whitened |w|²), beyond the representable {MAX_WHITENED_INFORMATION:.0e}: \
+                         the prior is too wide or the camera noise too small for these units"
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(())
 }

@@ -38,7 +38,7 @@ pub struct RunsReport {
 /// order, through part files of `staged`'s scratch space.
 pub struct CsvSink<'a> {
     /// The staged output the part files live in.
-    pub staged: &'a Staged,
+    pub staged: &'a mut Staged,
     /// The trajectory file.
     pub csv: &'a mut Writer,
 }
@@ -64,14 +64,13 @@ pub fn run_all(
         return Err(Error::invalid("policy", "no policy to run"));
     }
     scenario.validate()?;
-    let jobs: Vec<(Policy, usize)> =
-        settings.policies.iter().flat_map(|&p| (0..runs).map(move |r| (p, r))).collect();
+    let jobs: Vec<(Policy, usize)> = settings.policies.iter().flat_map(|&p| (0..runs).map(move |r| (p, r))).collect();
     let shown_job = jobs.iter().position(|&(p, r)| p == Policy::Greedy && r == 0).unwrap_or(0);
     check_kept_bytes(scenario, jobs.len(), steps)?;
     // Runs go in batches of a few per thread, each streaming its rows to a
     // part file; a finished batch's parts are appended in run order.
     let batch = (2 * rayon::current_num_threads()).max(1);
-    let parts: Vec<std::path::PathBuf> = match &sink {
+    let parts: Vec<std::path::PathBuf> = match sink.as_mut() {
         Some(s) => (0..batch).map(|k| s.staged.scratch(&format!("trajectory.{k}"))).collect(),
         None => Vec::new(),
     };
@@ -139,7 +138,8 @@ fn run_one(
     part: Option<&std::path::PathBuf>,
 ) -> Result<(RunTrace, Option<Run>)> {
     use std::io::Write;
-    let io = |path: &std::path::Path, e: std::io::Error| Error::Output { path: path.to_path_buf(), message: e.to_string() };
+    let io =
+        |path: &std::path::Path, e: std::io::Error| Error::Output { path: path.to_path_buf(), message: e.to_string() };
     let mut w = match part {
         Some(p) => Some((std::io::BufWriter::new(std::fs::File::create(p).map_err(|e| io(p, e))?), p)),
         None => None,

@@ -17,7 +17,7 @@
 
 use crate::backend::{Backend, NoProgress, Progress};
 use crate::error::{Error, Result};
-use crate::generate::{normal, uniform};
+use crate::generate::{index, normal};
 use crate::model::arm::camera_pose;
 use crate::model::camera::{observe, project};
 use crate::model::motion::{matrix4, reflect_state, transition};
@@ -132,16 +132,39 @@ fn position_error(t: &[f64; 4], e: &[f64; 4]) -> f64 {
 
 /// The scenario the planner sees after step `record`: its estimates and
 /// covariances as the objects' `x̂(t|t)`, `P(t|t)`, its joints as the current ones.
+///
+/// A lost track's estimate can drift anywhere, while a scenario's objects
+/// must lie within one box width of the walls (where one reflection brings
+/// them back, SPEC 1.1). The truth always lies inside the walls, so the
+/// planner's copy of such an estimate is brought back to that band: its
+/// position clamped into it, and its velocity capped so that one step stays
+/// in it. Estimates already within reach, and the track itself, are left
+/// exactly as they are.
 pub fn planning_scenario(base: &Scenario, record: &StepRecord) -> Scenario {
     let mut s = base.clone();
     for ((o, m), p) in s.objects.iter_mut().zip(&record.estimate).zip(&record.covariance) {
-        o.mean = *m;
+        o.mean = within_reach(*m, &base.walls, base.dt);
         o.covariance = *p;
     }
     for (sensor, q) in s.sensors.iter_mut().zip(&record.joints) {
         sensor.joints = *q;
     }
     s
+}
+
+/// `state` with its position clamped to within one box width of the walls
+/// (less a hair, so that rounding cannot push it past) and its velocity
+/// capped so that one step of `dt` stays there.
+fn within_reach(mut state: [f64; 4], walls: &[f64; 4], dt: f64) -> [f64; 4] {
+    for axis in 0..2 {
+        let (lo, hi) = (walls[axis], walls[axis + 2]);
+        let reach = (hi - lo) * (1.0 - 1e-9);
+        let (a, b) = (lo - reach, hi + reach);
+        let x = state[axis].clamp(a, b);
+        state[axis] = x;
+        state[axis + 2] = state[axis + 2].clamp((a - x) / dt, (b - x) / dt);
+    }
+    state
 }
 
 /// Simulates one run of `policy`; `backend` scores the placements and
@@ -239,127 +262,164 @@ pub fn run_streamed(
 ) -> Result<RunTrace> {
     scenario.validate()?;
     let (mut rng, mut policy_rng) = streams(seed, run);
-    let n = scenario.objects.len();
     let m = scenario.sensors.len();
-    // Initial truth: given, or drawn from the estimate's distribution.
-    let mut truth: Vec<[f64; 4]> = Vec::with_capacity(n);
-    for o in &scenario.objects {
-        let z: [f64; 4] = std::array::from_fn(|_| normal(&mut rng));
-        truth.push(match o.truth {
-            Some(t) => t,
-            None => {
-                let l = nalgebra::Cholesky::new(matrix4(&o.covariance)).expect("validated covariance").unpack();
-                (nalgebra::Vector4::from(o.mean) + l * nalgebra::Vector4::from(z)).into()
-            }
-        });
-    }
+    let mut truth = initial_truth(scenario, &mut rng);
     let mut tracks: Vec<Track> = scenario.objects.iter().map(|o| Track { mean: o.mean, cov: o.covariance }).collect();
     let mut joints: Vec<[f64; 3]> = scenario.sensors.iter().map(|s| s.joints).collect();
-    let d0 = truth.iter().zip(&tracks).map(|(t, k)| position_error(t, &k.mean)).sum();
     let mut trace = RunTrace { policy, run, d: Vec::new(), association_errors: 0, lost_tracks: 0 };
-    let mut last = StepRecord {
-        step: 0,
-        truth: truth.clone(),
-        estimate: tracks.iter().map(|t| t.mean).collect(),
-        covariance: tracks.iter().map(|t| t.cov).collect(),
-        d: d0,
-        joints: joints.clone(),
-        seen: vec![Vec::new(); m],
-        association_errors: 0,
-    };
+    let mut last = record(0, &truth, &tracks, &joints, vec![Vec::new(); m], 0);
     trace.push(&last);
     on_step(&last)?;
-    let f = transition(scenario.dt, scenario.motion.damping);
-    let q = scenario.motion.velocity_noise;
     for step in 1..=settings.steps {
         // 1. Plan from x̂(t|t), P(t|t) and the current joints.
         let problem = Problem::new(&planning_scenario(scenario, &last))?;
-        let planned: Vec<u32> = match policy {
-            Policy::Fixed => Vec::new(),
-            Policy::Random => (0..m)
-                .map(|j| {
-                    let n = problem.sensor(j).candidates.len();
-                    ((uniform(&mut policy_rng) * n as f64) as usize).min(n - 1) as u32
-                })
-                .collect(),
-            Policy::Greedy => search::greedy(backend, &problem, 1, &NoProgress)?.ranked[0].placement.clone(),
-            Policy::Exhaustive => search::exhaustive(backend, &problem, 1, &NoProgress)?.ranked[0].placement.clone(),
-        };
+        let planned = plan(policy, backend, &problem, &mut policy_rng)?;
         // 2. Move the truth (eq. 10), reflected by the walls.
-        for t in truth.iter_mut() {
-            let w = [normal(&mut rng) * q, normal(&mut rng) * q];
-            let mut x: [f64; 4] = (f * nalgebra::Vector4::from(*t)).into();
-            x[2] += w[0];
-            x[3] += w[1];
-            reflect_state(&mut x, None, &scenario.walls);
-            *t = x;
-        }
+        move_truth(scenario, &mut truth, &mut rng);
         // 3. Move the arms.
         for (j, &c) in planned.iter().enumerate() {
             joints[j] = problem.sensor(j).candidates[c as usize].joints;
         }
         // 4. Measure (visibility by the true position).
-        let mut detections: Vec<Vec<(f64, usize)>> = vec![Vec::new(); m];
-        for (j, sensor) in scenario.sensors.iter().enumerate() {
-            let pose = camera_pose(sensor, joints[j]);
-            for (i, t) in truth.iter().enumerate() {
-                let v = normal(&mut rng);
-                if let Some(o) = observe(&sensor.camera, &pose, [t[0], t[1]]) {
-                    detections[j].push((o.h + o.variance.sqrt() * v, i));
-                }
-            }
-            // Unlabelled: the tracker sees them sorted by value, not by origin.
-            detections[j].sort_by(|a, b| a.0.total_cmp(&b.0));
-        }
+        let detections = measure(scenario, &joints, &truth, &mut rng);
         // 5. Predict, associate, update (eq. 32, linearised at the prediction).
-        for t in tracks.iter_mut() {
-            t.predict(scenario.dt, &scenario.motion, &scenario.walls);
-        }
-        let at: Vec<[f64; 4]> = tracks.iter().map(|t| t.mean).collect();
-        let mut errors = 0;
-        let mut seen = vec![Vec::new(); m];
-        for (j, sensor) in scenario.sensors.iter().enumerate() {
-            let pose = camera_pose(sensor, joints[j]);
-            let lin: Vec<_> = tracks.iter().map(|t| project(&sensor.camera, &pose, [t.mean[0], t.mean[1]])).collect();
-            let predicted: Vec<Option<(f64, f64)>> = lin
-                .iter()
-                .zip(&tracks)
-                .map(|(o, t)| o.map(|o| (o.h, o.predicted_variance(&t.cov) + o.variance)))
-                .collect();
-            let z: Vec<f64> = detections[j].iter().map(|d| d.0).collect();
-            seen[j] = detections[j].iter().map(|d| d.1).collect();
-            seen[j].sort_unstable();
-            for (k, a) in associate(&z, &predicted, settings.gate).into_iter().enumerate() {
-                let Some(i) = a else { continue };
-                if i != detections[j][k].1 {
-                    errors += 1;
-                }
-                let o = lin[i].expect("associated tracks are in front of the camera");
-                tracks[i].update_scalar(z[k], o.h, o.grad, o.variance, &at[i]);
-            }
-        }
+        let (seen, errors) = track(scenario, settings, &mut tracks, &joints, &detections);
         for (i, t) in tracks.iter().enumerate() {
             if t.mean.iter().chain(t.cov.iter().flatten()).any(|v| !v.is_finite()) {
                 return Err(Error::Numerical(format!("track {i} became non-finite at step {step}")));
             }
         }
-        let d = truth.iter().zip(&tracks).map(|(t, k)| position_error(t, &k.mean)).sum();
         progress.advance(1);
-        last = StepRecord {
-            step,
-            truth: truth.clone(),
-            estimate: tracks.iter().map(|t| t.mean).collect(),
-            covariance: tracks.iter().map(|t| t.cov).collect(),
-            d,
-            joints: joints.clone(),
-            seen,
-            association_errors: errors,
-        };
+        last = record(step, &truth, &tracks, &joints, seen, errors);
         trace.push(&last);
         on_step(&last)?;
     }
     trace.finish(&last, settings);
     Ok(trace)
+}
+
+/// The initial truth: each object's given `truth`, or a draw from its
+/// estimate's distribution `N(x̂, P)` (four normals drawn either way).
+fn initial_truth(scenario: &Scenario, rng: &mut ChaCha8Rng) -> Vec<[f64; 4]> {
+    scenario
+        .objects
+        .iter()
+        .map(|o| {
+            let z: [f64; 4] = std::array::from_fn(|_| normal(rng));
+            o.truth.unwrap_or_else(|| {
+                let l = nalgebra::Cholesky::new(matrix4(&o.covariance)).expect("validated covariance").unpack();
+                (nalgebra::Vector4::from(o.mean) + l * nalgebra::Vector4::from(z)).into()
+            })
+        })
+        .collect()
+}
+
+/// A step's record.
+fn record(
+    step: usize,
+    truth: &[[f64; 4]],
+    tracks: &[Track],
+    joints: &[[f64; 3]],
+    seen: Vec<Vec<usize>>,
+    association_errors: usize,
+) -> StepRecord {
+    StepRecord {
+        step,
+        truth: truth.to_vec(),
+        estimate: tracks.iter().map(|t| t.mean).collect(),
+        covariance: tracks.iter().map(|t| t.cov).collect(),
+        d: truth.iter().zip(tracks).map(|(t, k)| position_error(t, &k.mean)).sum(),
+        joints: joints.to_vec(),
+        seen,
+        association_errors,
+    }
+}
+
+/// The policy's next candidate per sensor (none: the arms stay).
+fn plan(policy: Policy, backend: &dyn Backend, problem: &Problem, rng: &mut ChaCha8Rng) -> Result<Vec<u32>> {
+    Ok(match policy {
+        Policy::Fixed => Vec::new(),
+        Policy::Random => {
+            (0..problem.n_sensors()).map(|j| index(rng, problem.sensor(j).candidates.len()) as u32).collect()
+        }
+        Policy::Greedy => search::greedy(backend, problem, 1, &NoProgress)?.ranked[0].placement.clone(),
+        Policy::Exhaustive => search::exhaustive(backend, problem, 1, &NoProgress)?.ranked[0].placement.clone(),
+    })
+}
+
+/// One step of the truth: eq. 10 with velocity noise `q`, reflected by the walls.
+fn move_truth(scenario: &Scenario, truth: &mut [[f64; 4]], rng: &mut ChaCha8Rng) {
+    let f = transition(scenario.dt, scenario.motion.damping);
+    let q = scenario.motion.velocity_noise;
+    for t in truth.iter_mut() {
+        let w = [normal(rng) * q, normal(rng) * q];
+        let mut x: [f64; 4] = (f * nalgebra::Vector4::from(*t)).into();
+        x[2] += w[0];
+        x[3] += w[1];
+        reflect_state(&mut x, None, &scenario.walls);
+        *t = x;
+    }
+}
+
+/// Each sensor's detections `(z, true object)`, sorted by value (the tracker
+/// sees them unlabelled); a noise draw for every sensor–object pair, seen or not.
+fn measure(
+    scenario: &Scenario,
+    joints: &[[f64; 3]],
+    truth: &[[f64; 4]],
+    rng: &mut ChaCha8Rng,
+) -> Vec<Vec<(f64, usize)>> {
+    let mut detections: Vec<Vec<(f64, usize)>> = vec![Vec::new(); scenario.sensors.len()];
+    for (j, sensor) in scenario.sensors.iter().enumerate() {
+        let pose = camera_pose(sensor, joints[j]);
+        for (i, t) in truth.iter().enumerate() {
+            let v = normal(rng);
+            if let Some(o) = observe(&sensor.camera, &pose, [t[0], t[1]]) {
+                detections[j].push((o.h + o.variance.sqrt() * v, i));
+            }
+        }
+        detections[j].sort_by(|a, b| a.0.total_cmp(&b.0));
+    }
+    detections
+}
+
+/// The tracker's step: predict every track, then per sensor associate its
+/// detections (eq. 13, gated) and update (eq. 32, linearised at the
+/// prediction). Returns each sensor's seen objects and the association errors.
+fn track(
+    scenario: &Scenario,
+    settings: &Settings,
+    tracks: &mut [Track],
+    joints: &[[f64; 3]],
+    detections: &[Vec<(f64, usize)>],
+) -> (Vec<Vec<usize>>, usize) {
+    for t in tracks.iter_mut() {
+        t.predict(scenario.dt, &scenario.motion, &scenario.walls);
+    }
+    let at: Vec<[f64; 4]> = tracks.iter().map(|t| t.mean).collect();
+    let mut errors = 0;
+    let mut seen = vec![Vec::new(); scenario.sensors.len()];
+    for (j, sensor) in scenario.sensors.iter().enumerate() {
+        let pose = camera_pose(sensor, joints[j]);
+        let lin: Vec<_> = tracks.iter().map(|t| project(&sensor.camera, &pose, [t.mean[0], t.mean[1]])).collect();
+        let predicted: Vec<Option<(f64, f64)>> = lin
+            .iter()
+            .zip(tracks.iter())
+            .map(|(o, t)| o.map(|o| (o.h, o.predicted_variance(&t.cov) + o.variance)))
+            .collect();
+        let z: Vec<f64> = detections[j].iter().map(|d| d.0).collect();
+        seen[j] = detections[j].iter().map(|d| d.1).collect();
+        seen[j].sort_unstable();
+        for (k, a) in associate(&z, &predicted, settings.gate).into_iter().enumerate() {
+            let Some(i) = a else { continue };
+            if i != detections[j][k].1 {
+                errors += 1;
+            }
+            let o = lin[i].expect("associated tracks are in front of the camera");
+            tracks[i].update_scalar(z[k], o.h, o.grad, o.variance, &at[i]);
+        }
+    }
+    (seen, errors)
 }
 
 /// Summary of one policy over all runs.
@@ -429,6 +489,32 @@ pub fn to_csv(runs: &[Run], n_objects: usize, n_sensors: usize) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A lost track's estimate far outside the walls, or racing away, still
+    /// gives the planner a valid scenario; one within reach is untouched.
+    #[test]
+    fn planning_scenarios_bring_runaway_estimates_within_reach() {
+        let base = paper();
+        let n = base.objects.len();
+        let mut record = StepRecord {
+            step: 1,
+            truth: base.objects.iter().map(|o| o.mean).collect(),
+            estimate: base.objects.iter().map(|o| o.mean).collect(),
+            covariance: base.objects.iter().map(|o| o.covariance).collect(),
+            d: 0.0,
+            joints: base.sensors.iter().map(|s| s.joints).collect(),
+            seen: vec![Vec::new(); base.sensors.len()],
+            association_errors: 0,
+        };
+        assert_eq!(planning_scenario(&base, &record).objects[0].mean, base.objects[0].mean);
+        for runaway in [[2.156, 0.5, 0.0, 0.0], [-7.0, 30.0, 1e6, -1e6], [0.5, 0.5, 1e9, 0.0], [1.9, -0.9, 40.0, -40.0]]
+        {
+            record.estimate[n - 1] = runaway;
+            let s = planning_scenario(&base, &record);
+            s.validate().unwrap_or_else(|e| panic!("{runaway:?}: {e}"));
+            Problem::new(&s).unwrap_or_else(|e| panic!("{runaway:?}: {e}"));
+        }
+    }
     use crate::backend::cpu::Cpu;
 
     fn paper() -> Scenario {

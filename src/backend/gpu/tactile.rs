@@ -45,36 +45,7 @@ impl crate::backend::SubsetScorer for Gpu {
             let reduce = p.pop().expect("two pipelines");
             (p.pop().expect("two pipelines"), reduce)
         });
-        // Whitening by the base information (f64, on the host): with
-        // J_base = L Lᵀ and V_s = L⁻¹ U_s, det(J_base + Σ A_s) =
-        // det J_base · det(I + Σ V_s V_sᵀ). The device updates the factor I
-        // by the columns of the V_s (`chol_update` in subsets.wgsl), so f32
-        // never has to hold I + Σ V_s V_sᵀ, whose identity part a strongly
-        // informative site buries: an edge whose whitened information
-        // reached 4·10⁶ made the f32 Cholesky of the summed matrix fail,
-        // and the best site was never offered.
-        let j = problem.information_with(base);
-        let l = nalgebra::Cholesky::new(nalgebra::Matrix6::from_row_slice(&j))
-            .ok_or_else(|| Error::Numerical("the information before these contacts is not positive definite".into()))?
-            .unpack();
-        let whiten = |s: usize| -> Result<[f32; 24]> {
-            // V = L⁻¹ U by forward substitution (row-major 6×4).
-            let u = nalgebra::Matrix6x4::from_row_slice(&problem.factors[s]);
-            let v = l.solve_lower_triangular(&u).expect("a Cholesky factor has a non-zero diagonal");
-            let v: [f64; 24] = std::array::from_fn(|t| v[(t / 4, t % 4)]);
-            // Squares and hypotenuses of these must stay finite in f32.
-            if v.iter().any(|x| !(x.abs() <= MAX_WHITENED_FACTOR)) {
-                return Err(backend_error(format!(
-                    "contact site {} ({}) is more than 10³⁶ times as informative as the prior                      in some direction, beyond f32 on the device; use --backend cpu",
-                    s, problem.sites[s].label
-                )));
-            }
-            Ok(v.map(|x| x as f32))
-        };
-        let mut sites: Vec<f32> = Vec::with_capacity(24 * n);
-        for &s in &free {
-            sites.extend_from_slice(&whiten(s)?);
-        }
+        let sites = whitened_sites(problem, base, &free)?;
         let site_buf = self.storage("site factors", cast_slice(&sites))?;
         let outer_items = match k {
             1 | 2 => n as u64,
@@ -156,4 +127,45 @@ impl crate::backend::SubsetScorer for Gpu {
         let positions: Vec<usize> = r.sites.iter().take(k).map(|&p| p as usize).collect();
         Ok((positions.into_iter().map(|p| free[p]).collect(), binomial(n, k)))
     }
+}
+
+/// The free sites' factors whitened by the base information, in f64 on the
+/// host, rounded to f32 once (24 floats a site, row-major 6×4).
+fn whitened_sites(
+    problem: &crate::tactile::problem::ContactProblem,
+    base: &[usize],
+    free: &[usize],
+) -> Result<Vec<f32>> {
+    // Whitening by the base information (f64, on the host): with
+    // J_base = L Lᵀ and V_s = L⁻¹ U_s, det(J_base + Σ A_s) =
+    // det J_base · det(I + Σ V_s V_sᵀ). The device updates the factor I
+    // by the columns of the V_s (`chol_update` in subsets.wgsl), so f32
+    // never has to hold I + Σ V_s V_sᵀ, whose identity part a strongly
+    // informative site buries: an edge whose whitened information
+    // reached 4·10⁶ made the f32 Cholesky of the summed matrix fail,
+    // and the best site was never offered.
+    let j = problem.information_with(base);
+    let l = nalgebra::Cholesky::new(nalgebra::Matrix6::from_row_slice(&j))
+        .ok_or_else(|| Error::Numerical("the information before these contacts is not positive definite".into()))?
+        .unpack();
+    let whiten = |s: usize| -> Result<[f32; 24]> {
+        // V = L⁻¹ U by forward substitution (row-major 6×4).
+        let u = nalgebra::Matrix6x4::from_row_slice(&problem.factors[s]);
+        let v = l.solve_lower_triangular(&u).expect("a Cholesky factor has a non-zero diagonal");
+        let v: [f64; 24] = std::array::from_fn(|t| v[(t / 4, t % 4)]);
+        // Squares and hypotenuses of these must stay finite in f32.
+        if v.iter().any(|x| !(x.abs() <= MAX_WHITENED_FACTOR)) {
+            return Err(backend_error(format!(
+                "contact site {} ({}) is more than 10³⁶ times as informative as the prior \
+                 in some direction, beyond f32 on the device; use --backend cpu",
+                s, problem.sites[s].label
+            )));
+        }
+        Ok(v.map(|x| x as f32))
+    };
+    let mut sites: Vec<f32> = Vec::with_capacity(24 * free.len());
+    for &s in free {
+        sites.extend_from_slice(&whiten(s)?);
+    }
+    Ok(sites)
 }

@@ -214,9 +214,118 @@ impl Backend for Gpu {
             return Err(backend_error(format!("top-k of {top_k} exceeds the device reduction's {MAX_TOP_K}")));
         }
         let p = self.prepare(problem)?;
+        let plan = self.search_plan(problem, &p, space, top_k, total)?;
+        let list_a_buf = self.storage("list a", cast_slice(&plan.list_a))?;
+        let list_b_buf = self.storage("list b", cast_slice(&plan.list_b))?;
+        let prefix_buf = self.storage("prefix", &vec![0u8; plan.max_slots * plan.stride * 4])?;
+        let results = self.storage("results", &vec![0u8; MAX_SEARCH_GROUPS as usize * MAX_TOP_K * 16])?;
+        // The running top-k, then one entry that receives the status word
+        // (copied there after each chunk), so one readback brings both.
+        let empty: Vec<TopKEntry> = (0..MAX_TOP_K)
+            .map(|_| TopKEntry { score: f32::MIN, local: u32::MAX, chunk: u32::MAX, status: 0 })
+            .chain([TopKEntry::default()])
+            .collect();
+        let acc = self.storage("acc", cast_slice(&empty))?;
+        let status = self.storage("status", &[0u8; 16])?;
+        let params = self.uniform("search params", &SearchParams::default())?;
+        let search_bind = self.bind(
+            &self.pipelines.search,
+            &[
+                (0, &params),
+                (1, &p.wtab),
+                (2, &p.invd),
+                (3, &list_a_buf),
+                (4, &list_b_buf),
+                (5, &p.weight),
+                (6, &prefix_buf),
+                (7, &results),
+                (9, &status),
+            ],
+        );
+        let merge_bind = self.bind(&self.pipelines.merge, &[(0, &params), (7, &results), (8, &acc)]);
+        let (chunk, inner) = (plan.chunk, plan.inner);
+        let mut outer = vec![0u32; plan.n_outer];
+        let mut last = None;
+        for c in 0..total.div_ceil(chunk) {
+            let start = c * chunk;
+            let count = chunk.min(total - start);
+            let (slot0, rem0) = (start / inner, start % inner);
+            let slot_end = (start + count - 1) / inner;
+            if slot_end >= u32::MAX as u64 || c >= u32::MAX as u64 {
+                return Err(backend_error("search space too large for 32-bit chunk indexing"));
+            }
+            let prefix = prefix_data(&p, &plan, slot0..=slot_end, &mut outer);
+            let per_thread = count.div_ceil(plan.max_groups as u64 * 256).max(1);
+            debug_assert!(per_thread <= plan.per_thread_max);
+            let groups = count.div_ceil(256 * per_thread) as u32;
+            let grid = self.dispatch_grid(groups);
+            let params_now = SearchParams {
+                slot0: slot0 as u32,
+                rem0: rem0 as u32,
+                count: count as u32,
+                per_thread: per_thread as u32,
+                slot_base: slot0 as u32,
+                n_groups: groups,
+                chunk: c as u32,
+                row: grid.0,
+                ..plan.params
+            };
+            self.queue.write_buffer(&params, 0, bytes_of(&params_now));
+            self.queue.write_buffer(&prefix_buf, 0, cast_slice(&prefix));
+            let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("search") });
+            self.pass(&mut enc, &self.pipelines.search, &search_bind, grid);
+            self.pass(&mut enc, &self.pipelines.merge, &merge_bind, (1, 1));
+            enc.copy_buffer_to_buffer(&status, 0, &acc, MAX_TOP_K as u64 * 16, 16);
+            let idx = self.queue.submit([enc.finish()]);
+            // Bound the staging memory of queued writes.
+            if c % 16 == 15 {
+                self.wait(idx)?;
+            } else {
+                last = Some(idx);
+            }
+            progress.advance(count);
+        }
+        if let Some(idx) = last {
+            self.wait(idx)?;
+        }
+        let ranked = self.read_top(&acc, problem, space, top_k, chunk)?;
+        Ok(Best { ranked, evaluated: total })
+    }
+}
+
+/// How a search is cut into dispatches: the last two sensors' candidate
+/// lists (enumerated on the device), the outer prefixes (one slot each, built
+/// on the host), and the chunk size that keeps every invocation within the
+/// loop budget and every binding within the device's limit.
+struct SearchPlan {
+    list_a: Vec<u32>,
+    list_b: Vec<u32>,
+    outer_space: SearchSpace,
+    n_outer: usize,
+    /// Placements under one prefix slot.
+    inner: u64,
+    /// Floats of one prefix slot.
+    stride: usize,
+    max_groups: u32,
+    per_thread_max: u64,
+    chunk: u64,
+    max_slots: usize,
+    with_assoc: bool,
+    /// The parameters every chunk shares.
+    params: SearchParams,
+}
+
+impl Gpu {
+    fn search_plan(
+        &self,
+        problem: &Problem,
+        p: &Prepared,
+        space: &SearchSpace,
+        top_k: usize,
+        total: u64,
+    ) -> Result<SearchPlan> {
         let n = p.n_objects;
         let cfg = problem.scenario().score;
-        let with_assoc = n > 1;
         let m = space.sensors.len();
         let (b_sensor, a_sensor) = (m - 1, m.checked_sub(2));
         let n_outer = m.saturating_sub(2);
@@ -224,7 +333,6 @@ impl Backend for Gpu {
         let list_b = list(b_sensor);
         let list_a = a_sensor.map(list).unwrap_or_else(|| vec![0]);
         let inner = list_b.len() as u64 * a_sensor.map_or(1, |j| space.sensors[j].len() as u64);
-        let outer_space = SearchSpace { sensors: space.sensors[..n_outer].to_vec() };
         let stride = n + 1 + 2 * n_outer * n;
         let max_groups = self.max_groups.unwrap_or(if self.adapter.software {
             MAX_SEARCH_GROUPS_SOFTWARE
@@ -259,121 +367,47 @@ impl Backend for Gpu {
             ScoreForm::Log => cfg.lambda,
             ScoreForm::Paper => cfg.lambda * (-p.shift).exp(),
         } as f32;
-        let list_a_buf = self.storage("list a", cast_slice(&list_a))?;
-        let list_b_buf = self.storage("list b", cast_slice(&list_b))?;
-        let prefix_buf = self.storage("prefix", &vec![0u8; max_slots * stride * 4])?;
-        let results = self.storage("results", &vec![0u8; MAX_SEARCH_GROUPS as usize * MAX_TOP_K * 16])?;
-        // The running top-k, then one entry that receives the status word
-        // (copied there after each chunk), so one readback brings both.
-        let empty: Vec<TopKEntry> = (0..MAX_TOP_K)
-            .map(|_| TopKEntry { score: f32::MIN, local: u32::MAX, chunk: u32::MAX, status: 0 })
-            .chain([TopKEntry::default()])
-            .collect();
-        let acc = self.storage("acc", cast_slice(&empty))?;
-        let status = self.storage("status", &[0u8; 16])?;
-        let params = self.uniform("search params", &SearchParams::default())?;
-        let weight = &p.weight;
-        let search_bind = self.bind(
-            &self.pipelines.search,
-            &[
-                (0, &params),
-                (1, &p.wtab),
-                (2, &p.invd),
-                (3, &list_a_buf),
-                (4, &list_b_buf),
-                (5, weight),
-                (6, &prefix_buf),
-                (7, &results),
-                (9, &status),
-            ],
-        );
-        let merge_bind = self.bind(&self.pipelines.merge, &[(0, &params), (7, &results), (8, &acc)]);
-        let n_chunks = total.div_ceil(chunk);
-        let mut outer = vec![0u32; n_outer];
-        let mut last = None;
-        for c in 0..n_chunks {
-            let start = c * chunk;
-            let count = chunk.min(total - start);
-            let (slot0, rem0) = (start / inner, start % inner);
-            let slot_end = (start + count - 1) / inner;
-            // Prefix data of the outer sensors, in f64 from the device's own table.
-            let mut prefix = Vec::with_capacity((slot_end - slot0 + 1) as usize * stride);
-            for slot in slot0..=slot_end {
-                outer_space.decode_into(slot, &mut outer);
-                let row =
-                    |j: usize, i: usize| p.wtab_host[(p.offsets[j] + outer[j]) as usize * n + i].map(|v| v as f64);
-                let mut base = vec![1.0f64; n];
-                for (i, b) in base.iter_mut().enumerate() {
-                    for j in 0..n_outer {
-                        let w = row(j, i);
-                        *b += w[0] * w[0] + w[1] * w[1];
-                        for l in 0..j {
-                            let v = row(l, i);
-                            let x = v[0] * w[1] - v[1] * w[0];
-                            *b += x * x;
-                        }
-                    }
-                }
-                prefix.extend(base.iter().map(|&v| v as f32));
-                let ea: f64 = if with_assoc {
-                    -(0..n_outer).map(|j| p.invd_host[(p.offsets[j] + outer[j]) as usize] as f64).sum::<f64>()
-                } else {
-                    0.0
-                };
-                prefix.push(ea as f32);
-                for j in 0..n_outer {
-                    for i in 0..n {
-                        prefix.extend(p.wtab_host[(p.offsets[j] + outer[j]) as usize * n + i]);
-                    }
-                }
-            }
-            if slot_end >= u32::MAX as u64 || c >= u32::MAX as u64 {
-                return Err(backend_error("search space too large for 32-bit chunk indexing"));
-            }
-            let per_thread = count.div_ceil(max_groups as u64 * 256).max(1);
-            debug_assert!(per_thread <= per_thread_max);
-            let groups = count.div_ceil(256 * per_thread) as u32;
-            let grid = self.dispatch_grid(groups);
-            let params_now = SearchParams {
-                n_objects: n as u32,
-                n_outer: n_outer as u32,
-                has_a: a_sensor.is_some() as u32,
-                n_b: list_b.len() as u32,
-                inner: inner as u32,
-                k: top_k as u32,
-                with_assoc: with_assoc as u32,
-                log_form: (cfg.form == ScoreForm::Log) as u32,
-                lambda,
-                slot0: slot0 as u32,
-                rem0: rem0 as u32,
-                count: count as u32,
-                per_thread: per_thread as u32,
-                slot_base: slot0 as u32,
-                stride: stride as u32,
-                n_groups: groups,
-                chunk: c as u32,
-                row: grid.0,
-                ..Default::default()
-            };
-            self.queue.write_buffer(&params, 0, bytes_of(&params_now));
-            self.queue.write_buffer(&prefix_buf, 0, cast_slice(&prefix));
-            let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("search") });
-            self.pass(&mut enc, &self.pipelines.search, &search_bind, grid);
-            self.pass(&mut enc, &self.pipelines.merge, &merge_bind, (1, 1));
-            enc.copy_buffer_to_buffer(&status, 0, &acc, MAX_TOP_K as u64 * 16, 16);
-            let idx = self.queue.submit([enc.finish()]);
-            // Bound the staging memory of queued writes.
-            if c % 16 == 15 {
-                self.wait(idx)?;
-            } else {
-                last = Some(idx);
-            }
-            progress.advance(count);
-        }
-        if let Some(idx) = last {
-            self.wait(idx)?;
-        }
-        let entries = pod_collect_to_vec::<u8, TopKEntry>(&self.read(&acc, (MAX_TOP_K as u64 + 1) * 16)?);
+        let with_assoc = n > 1;
+        let params = SearchParams {
+            n_objects: n as u32,
+            n_outer: n_outer as u32,
+            has_a: a_sensor.is_some() as u32,
+            n_b: list_b.len() as u32,
+            inner: inner as u32,
+            k: top_k as u32,
+            with_assoc: with_assoc as u32,
+            log_form: (cfg.form == ScoreForm::Log) as u32,
+            lambda,
+            stride: stride as u32,
+            ..Default::default()
+        };
+        Ok(SearchPlan {
+            list_a,
+            list_b,
+            outer_space: SearchSpace { sensors: space.sensors[..n_outer].to_vec() },
+            n_outer,
+            inner,
+            stride,
+            max_groups,
+            per_thread_max,
+            chunk,
+            max_slots,
+            with_assoc,
+            params,
+        })
+    }
+
+    /// Reads the device's top-k back, fails on a cut loop, and rescores the
+    /// placements in f64 (ranked by those scores; ties: smaller placement).
+    fn read_top(
+        &self,
+        acc: &wgpu::Buffer,
+        problem: &Problem,
+        space: &SearchSpace,
+        top_k: usize,
+        chunk: u64,
+    ) -> Result<Vec<Ranked>> {
+        let entries = pod_collect_to_vec::<u8, TopKEntry>(&self.read(acc, (MAX_TOP_K as u64 + 1) * 16)?);
         let (entries, cut) = entries.split_at(MAX_TOP_K);
         // The status word rides in the slot after the list.
         if cut[0].score.to_bits() != 0 {
@@ -392,11 +426,48 @@ impl Backend for Gpu {
             let placement = space.decode(c * chunk + local);
             ranked.push(Ranked { scores: self.host.score(problem, &placement), placement });
         }
-        // The device ranked in f32; report in f64 order (ties: smaller placement).
         ranked.sort_by(|a, b| b.scores.score.total_cmp(&a.scores.score).then_with(|| a.placement.cmp(&b.placement)));
         if ranked.is_empty() {
             return Err(backend_error("the device returned no placement"));
         }
-        Ok(Best { ranked, evaluated: total })
+        Ok(ranked)
     }
+}
+
+/// The prefix data of slots `slots` (outer sensors fixed), in f64 from the
+/// device's own f32 table, rounded once: per object the Cauchy–Binet base
+/// `1 + Σ_j |w_j|² + Σ_{l<j} (w_l × w_j)²`, then `−Σ_j 1/D_j`, then the
+/// outer sensors' `w` rows.
+fn prefix_data(p: &Prepared, plan: &SearchPlan, slots: std::ops::RangeInclusive<u64>, outer: &mut [u32]) -> Vec<f32> {
+    let (n, n_outer) = (p.n_objects, plan.n_outer);
+    let mut prefix = Vec::with_capacity((slots.end() - slots.start() + 1) as usize * plan.stride);
+    for slot in slots {
+        plan.outer_space.decode_into(slot, outer);
+        let row = |j: usize, i: usize| p.wtab_host[(p.offsets[j] + outer[j]) as usize * n + i].map(|v| v as f64);
+        let mut base = vec![1.0f64; n];
+        for (i, b) in base.iter_mut().enumerate() {
+            for j in 0..n_outer {
+                let w = row(j, i);
+                *b += w[0] * w[0] + w[1] * w[1];
+                for l in 0..j {
+                    let v = row(l, i);
+                    let x = v[0] * w[1] - v[1] * w[0];
+                    *b += x * x;
+                }
+            }
+        }
+        prefix.extend(base.iter().map(|&v| v as f32));
+        let ea: f64 = if plan.with_assoc {
+            -(0..n_outer).map(|j| p.invd_host[(p.offsets[j] + outer[j]) as usize] as f64).sum::<f64>()
+        } else {
+            0.0
+        };
+        prefix.push(ea as f32);
+        for j in 0..n_outer {
+            for i in 0..n {
+                prefix.extend(p.wtab_host[(p.offsets[j] + outer[j]) as usize * n + i]);
+            }
+        }
+    }
+    prefix
 }

@@ -169,14 +169,27 @@ enum StudyCommand {
 /// A progress bar on stderr for long searches.
 struct Bar(ProgressBar);
 
+/// The one bar style: `{bar} {percent}% <what>, eta`, where `what` is an
+/// indicatif template fragment (`"{pos}/{len} steps"`). Hidden when `show`
+/// is false or stderr is not a terminal.
+fn bar(show: bool, total: u64, what: &str) -> Bar {
+    if !show || !std::io::stderr().is_terminal() {
+        return Bar(ProgressBar::hidden());
+    }
+    let pb = ProgressBar::new(total.max(1));
+    pb.set_style(
+        ProgressStyle::with_template(&format!("{{spinner}} {{bar:40}} {{percent}}% {what}, eta {{eta}}"))
+            .expect("valid template"),
+    );
+    Bar(pb)
+}
+
 impl Progress for Bar {
     fn advance(&self, n: u64) {
         self.0.inc(n);
     }
 }
 
-/// Searches with more placements than this get a progress bar.
-const PROGRESS_MIN_PLACEMENTS: u64 = 50_000_000;
 
 /// Mesa's Vulkan loader probes window systems and prints a bare
 /// "error: XDG_RUNTIME_DIR is invalid or not set" when it is missing, which
@@ -222,58 +235,12 @@ fn main() -> ExitCode {
 fn run(cli: Cli) -> activesense::Result<()> {
     match cli.command {
         Command::Plan { scenario, search, backend, top, json, quiet } => {
-            let scenario = Scenario::load(&scenario)?;
-            let engine = Engine::new(&scenario, backend)?;
-            if let Some(why) = engine.fallback() {
-                eprintln!("note: using the cpu backend ({why})");
-            }
-            let counts = engine.problem().candidate_counts();
-            let total = match search {
-                Search::Greedy | Search::Refine => counts.iter().map(|&c| c as u64).sum(),
-                // Exact search advances by the placements it has covered, pruned or scored.
-                Search::Exhaustive | Search::Exact => {
-                    counts.iter().try_fold(1u64, |a, &c| a.checked_mul(c as u64)).unwrap_or(u64::MAX)
-                }
-            };
-            let bar = if !quiet && std::io::stderr().is_terminal() && total >= PROGRESS_MIN_PLACEMENTS {
-                let pb = ProgressBar::new(total);
-                pb.set_style(
-                    ProgressStyle::with_template(
-                        "{spinner} {bar:40} {percent}% {human_pos}/{human_len} placements, eta {eta}",
-                    )
-                    .expect("valid template"),
-                );
-                pb
-            } else {
-                ProgressBar::hidden()
-            };
-            let progress = Bar(bar);
-            let plan = engine.plan_with(search, top, &progress)?;
-            progress.0.finish_and_clear();
-            if json {
-                println!("{}", serde_json::to_string_pretty(&plan.to_json()).expect("serialisable"));
-            } else {
-                commands::plan::print_table(&engine, &plan);
-            }
-            Ok(())
+            commands::plan::plan(&scenario, search, backend, top, json, quiet)
         }
         Command::Simulate { scenario, policy, steps, seed, runs, backend, out, json, quiet } => {
             commands::simulate::simulate(&scenario, &policy, steps, seed, runs, backend, &out, json, quiet)
         }
-        Command::Bench { json, backends, quick } => {
-            let options = activesense::bench::Options { backends, quick, ..Default::default() };
-            let report = activesense::bench::run(&options, |what| {
-                if !json {
-                    eprintln!("running {what} …");
-                }
-            })?;
-            if json {
-                println!("{}", serde_json::to_string_pretty(&report).expect("serialisable"));
-            } else {
-                commands::bench::print_bench(&report, quick);
-            }
-            Ok(())
-        }
+        Command::Bench { json, backends, quick } => commands::bench::bench(backends, quick, json),
         Command::Study {
             study:
                 StudyCommand::GreedyGap {
@@ -312,19 +279,6 @@ fn run(cli: Cli) -> activesense::Result<()> {
                 quiet,
             )
         }
-        Command::Devices { json } => {
-            let adapters = activesense::backend::gpu::adapters();
-            if json {
-                println!("{}", serde_json::to_string_pretty(&adapters).expect("serialisable"));
-            } else if adapters.is_empty() {
-                println!("no GPU adapter found");
-            } else {
-                for a in &adapters {
-                    let kind = if a.software { "software" } else { "hardware" };
-                    println!("{} | {} | {} | {} ({kind}) ", a.name, a.backend, a.device_type, a.driver);
-                }
-            }
-            Ok(())
-        }
+        Command::Devices { json } => commands::devices::devices(json),
     }
 }

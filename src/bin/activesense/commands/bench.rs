@@ -1,6 +1,21 @@
-//! The `bench` command's table.
+//! The `bench` command: the fixed suite on every backend asked for.
 
-pub(crate) fn print_bench(report: &activesense::bench::Report, quick: bool) {
+pub(crate) fn bench(backends: Vec<String>, quick: bool, json: bool) -> activesense::Result<()> {
+    let options = activesense::bench::Options { backends, quick, ..Default::default() };
+    let report = activesense::bench::run(&options, |what| {
+        if !json {
+            eprintln!("running {what} …");
+        }
+    })?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&report).expect("serialisable"));
+    } else {
+        print_bench(&report, quick);
+    }
+    Ok(())
+}
+
+fn print_bench(report: &activesense::bench::Report, quick: bool) {
     println!("machine  {}", report.machine);
     match &report.device {
         Some(d) => println!("device   {} ({}, {}, {})", d.name, d.backend, d.device_type, d.driver),

@@ -2,6 +2,7 @@
 //! calls these, which print.
 
 pub(crate) mod bench;
+pub(crate) mod devices;
 pub(crate) mod plan;
 pub(crate) mod simulate;
 pub(crate) mod study;

@@ -1,6 +1,42 @@
-//! The `plan` command's table.
+//! The `plan` command: one plan of a scenario, as a table or JSON.
 
-use activesense::{Engine, Plan};
+use activesense::{BackendChoice, Engine, Plan, Scenario, Search};
+
+/// Searches with more placements than this get a progress bar.
+const PROGRESS_MIN_PLACEMENTS: u64 = 50_000_000;
+
+pub(crate) fn plan(
+    path: &std::path::Path,
+    search: Search,
+    backend: BackendChoice,
+    top: usize,
+    json: bool,
+    quiet: bool,
+) -> activesense::Result<()> {
+    let scenario = Scenario::load(path)?;
+    let engine = Engine::new(&scenario, backend)?;
+    if let Some(why) = engine.fallback() {
+        eprintln!("note: using the cpu backend ({why})");
+    }
+    let counts = engine.problem().candidate_counts();
+    let total = match search {
+        Search::Greedy | Search::Refine => counts.iter().map(|&c| c as u64).sum(),
+        // Exact search advances by the placements it has covered, pruned or scored.
+        Search::Exhaustive | Search::Exact => {
+            counts.iter().try_fold(1u64, |a, &c| a.checked_mul(c as u64)).unwrap_or(u64::MAX)
+        }
+    };
+    let progress =
+        crate::bar(!quiet && total >= PROGRESS_MIN_PLACEMENTS, total, "{human_pos}/{human_len} placements");
+    let plan = engine.plan_with(search, top, &progress)?;
+    progress.0.finish_and_clear();
+    if json {
+        println!("{}", serde_json::to_string_pretty(&plan.to_json()).expect("serialisable"));
+    } else {
+        print_table(&engine, &plan);
+    }
+    Ok(())
+}
 
 pub(crate) fn print_table(engine: &Engine, plan: &Plan) {
     let cfg = &engine.problem().scenario().score;

@@ -1,8 +1,6 @@
 //! The `study greedy-gap` command: greedy against the optimum on random scenarios.
 
 use activesense::BackendChoice;
-use indicatif::ProgressBar;
-use std::io::IsTerminal;
 
 pub(crate) fn greedy_gap(
     settings: &activesense::tracking::study::GapSettings,
@@ -17,11 +15,7 @@ pub(crate) fn greedy_gap(
         eprintln!("note: using the cpu backend ({why})");
     }
     let mut staged = out.map(activesense::output::Staged::new).transpose()?;
-    let bar = if !quiet && std::io::stderr().is_terminal() {
-        ProgressBar::new(settings.scenarios as u64)
-    } else {
-        ProgressBar::hidden()
-    };
+    let bar = crate::bar(!quiet, settings.scenarios as u64, "{pos}/{len} scenarios").0;
     let (rows, skipped) = study::greedy_gap(settings, created.backend.as_ref(), &|k| bar.set_position(k as u64))?;
     bar.finish_and_clear();
     let summary = study::summarise(&rows, skipped, settings);

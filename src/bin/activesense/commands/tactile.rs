@@ -1,9 +1,7 @@
 //! The `tactile` command: visual–tactile trials (paper Section V).
 
-use crate::Bar;
 use activesense::BackendChoice;
-use indicatif::{ProgressBar, ProgressStyle};
-use std::io::IsTerminal;
+use activesense::tactile::trial;
 
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn tactile(
@@ -17,13 +15,10 @@ pub(crate) fn tactile(
     out: Option<&std::path::Path>,
     quiet: bool,
 ) -> activesense::Result<()> {
-    use activesense::tactile::{Setup, problem::binomial, select, trial};
+    use activesense::tactile::{Setup, select};
     let setup = Setup::load(path)?;
     let strategies: Vec<select::Strategy> =
         if strategy == "all" { select::Strategy::ALL.to_vec() } else { vec![strategy.parse()?] };
-    if trials == 0 || contacts == 0 {
-        return Err(activesense::Error::invalid(if trials == 0 { "trials" } else { "contacts" }, "must be at least 1"));
-    }
     let activesense::backend::Created { backend: scorer, fallback } = activesense::backend::create(backend)?;
     if let Some(why) = fallback {
         eprintln!("note: using the cpu backend ({why})");
@@ -36,39 +31,16 @@ pub(crate) fn tactile(
             eprintln!("  {}: {}", s.label, s.reason);
         }
     }
-    if contacts > site_list.len() {
-        return Err(activesense::Error::invalid(
-            "contacts",
-            format!("{contacts} contacts but the scenario has {} candidate sites", site_list.len()),
-        ));
-    }
-    if strategies.contains(&select::Strategy::Exhaustive) && !quiet {
-        let subsets = binomial(site_list.len(), contacts);
-        if subsets > 100_000_000 {
-            eprintln!(
-                "note: exhaustive selection scores {subsets} subsets of {contacts} of {} sites per trial ({trials} \
-                 trials); at about 10^8 subsets/s on cpu that is {:.0} s per trial",
-                site_list.len(),
-                subsets as f64 / 1e8
-            );
-        }
-    }
     let settings = trial::TrialSettings { contacts, strategies: strategies.clone(), trials, seed };
+    trial::check_settings(&setup, &settings)?;
+    if strategies.contains(&select::Strategy::Exhaustive) && !quiet {
+        warn_long_exhaustive(site_list.len(), contacts, trials);
+    }
     // The bar counts subsets scored (estimated at the prior mean's sites;
     // a trial's own camera estimate may have a few more or fewer), so a long
     // exhaustive selection moves it within a trial.
     let per_trial: u64 = strategies.iter().map(|&s| select::subsets_scored(s, site_list.len(), contacts)).sum();
-    let bar = if !quiet && std::io::stderr().is_terminal() {
-        let pb = ProgressBar::new(per_trial.saturating_mul(trials as u64).max(1));
-        pb.set_style(
-            ProgressStyle::with_template("{spinner} {bar:40} {percent}% of the subsets, {msg}, eta {eta}")
-                .expect("valid template"),
-        );
-        pb
-    } else {
-        ProgressBar::hidden()
-    };
-    let progress = Bar(bar);
+    let progress = crate::bar(!quiet, per_trial.saturating_mul(trials as u64), "of the subsets, {msg}");
     let mut csv = match staged.as_mut() {
         Some(st) => {
             let mut w = st.writer("trials.csv")?;
@@ -105,69 +77,115 @@ pub(crate) fn tactile(
             );
         }
     }
-    if let (Some(dir), Some(mut staged), Some(w)) = (out, staged.take(), csv.take()) {
+    if let (Some(dir), Some(staged), Some(w)) = (out, staged.take(), csv.take()) {
         w.finish()?;
-        let csv = dir.join("trials.csv");
-        for (file, what, label, f) in [
-            (
-                "rotation_errors.png",
-                "rotation error",
-                "rotation error [deg]",
-                (|k: &trial::Kept| k.rotation_error_deg.clone()) as fn(&trial::Kept) -> Vec<f64>,
-            ),
-            ("position_errors.png", "position error", "position error [mm]", |k: &trial::Kept| {
-                k.position_error.iter().map(|e| 1e3 * e).collect()
-            }),
-        ] {
-            let series: Vec<(&str, Vec<f64>)> = report.kept.iter().map(|(n, k)| (*n, f(k))).collect();
-            activesense::plot::histograms(
-                &staged.path(file)?,
-                &format!("{what}, {} trials, {contacts} contacts, {}", trials, path.display()),
-                label,
-                &series,
-                40,
-            )?;
-        }
-        staged.commit()?;
+        write_plots(staged, &report, &format!("{trials} trials, {contacts} contacts, {}", path.display()))?;
         if !json {
-            eprintln!("wrote {}, rotation_errors.png and position_errors.png", csv.display());
+            eprintln!("wrote {}, rotation_errors.png and position_errors.png", dir.join("trials.csv").display());
         }
     }
+    let run = Run {
+        path,
+        trials,
+        contacts,
+        sites: site_list.len(),
+        invalid,
+        backend: activesense::Backend::name(scorer.as_ref()),
+        seconds,
+    };
     if json {
-        let strategies: serde_json::Map<String, serde_json::Value> = summary
-            .iter()
-            .filter(|(n, _)| *n != "camera")
-            .map(|(n, s)| (n.to_string(), serde_json::to_value(s).expect("serialisable")))
-            .collect();
-        let v = serde_json::json!({
-            "strategies": strategies,
-            "camera": summary[0].1,
-            "trials": trials,
-            "trials_run": trials - report.skipped.len(),
-            "trials_skipped": report.skipped.iter().map(|(t, why)| serde_json::json!({ "trial": t, "reason": why })).collect::<Vec<_>>(),
-            "trials_with_fewer_contacts": report.fewer_contacts,
-            "contacts": contacts,
-            "sites": site_list.len(),
-            "invalid_sites": invalid.iter().map(|s| format!("{}: {}", s.label, s.reason)).collect::<Vec<_>>(),
-            "backend": activesense::Backend::name(scorer.as_ref()),
-            "seconds": seconds,
-        });
-        println!("{}", serde_json::to_string_pretty(&v).expect("serialisable"));
-        return Ok(());
+        print_json(&run, &report, &summary);
+    } else {
+        print_table(&run, &report, &summary);
     }
+    Ok(())
+}
+
+/// Exhaustive selection of more than 10⁸ subsets a trial takes seconds each.
+fn warn_long_exhaustive(sites: usize, contacts: usize, trials: usize) {
+    let subsets = activesense::tactile::problem::binomial(sites, contacts);
+    if subsets > 100_000_000 {
+        eprintln!(
+            "note: exhaustive selection scores {subsets} subsets of {contacts} of {sites} sites per trial ({trials} \
+             trials); at about 10^8 subsets/s on cpu that is {:.0} s per trial",
+            subsets as f64 / 1e8
+        );
+    }
+}
+
+/// What the printed report says about the run.
+struct Run<'a> {
+    path: &'a std::path::Path,
+    trials: usize,
+    contacts: usize,
+    sites: usize,
+    invalid: &'a [activesense::tactile::sites::InvalidSite],
+    backend: &'static str,
+    seconds: f64,
+}
+
+/// The error histograms of every strategy, committed with `trials.csv`.
+fn write_plots(
+    mut staged: activesense::output::Staged,
+    report: &trial::TrialsReport,
+    what_run: &str,
+) -> activesense::Result<()> {
+    for (file, what, label, f) in [
+        (
+            "rotation_errors.png",
+            "rotation error",
+            "rotation error [deg]",
+            (|k: &trial::Kept| k.rotation_error_deg.clone()) as fn(&trial::Kept) -> Vec<f64>,
+        ),
+        ("position_errors.png", "position error", "position error [mm]", |k: &trial::Kept| {
+            k.position_error.iter().map(|e| 1e3 * e).collect()
+        }),
+    ] {
+        let series: Vec<(&str, Vec<f64>)> = report.kept.iter().map(|(n, k)| (*n, f(k))).collect();
+        activesense::plot::histograms(&staged.path(file)?, &format!("{what}, {what_run}"), label, &series, 40)?;
+    }
+    staged.commit()?;
+    Ok(())
+}
+
+fn print_json(run: &Run, report: &trial::TrialsReport, summary: &[(&str, trial::StrategySummary)]) {
+    let strategies: serde_json::Map<String, serde_json::Value> = summary
+        .iter()
+        .filter(|(n, _)| *n != "camera")
+        .map(|(n, s)| (n.to_string(), serde_json::to_value(s).expect("serialisable")))
+        .collect();
+    let v = serde_json::json!({
+        "strategies": strategies,
+        "camera": summary[0].1,
+        "trials": run.trials,
+        "trials_run": run.trials - report.skipped.len(),
+        "trials_skipped": report.skipped.iter().map(|(t, why)| serde_json::json!({ "trial": t, "reason": why })).collect::<Vec<_>>(),
+        "trials_with_fewer_contacts": report.fewer_contacts,
+        "contacts": run.contacts,
+        "sites": run.sites,
+        "invalid_sites": run.invalid.iter().map(|s| format!("{}: {}", s.label, s.reason)).collect::<Vec<_>>(),
+        "backend": run.backend,
+        "seconds": run.seconds,
+    });
+    println!("{}", serde_json::to_string_pretty(&v).expect("serialisable"));
+}
+
+fn print_table(run: &Run, report: &trial::TrialsReport, summary: &[(&str, trial::StrategySummary)]) {
     println!(
-        "{} ({} sites, {} not valid), {trials} trials ({} skipped), {contacts} contacts, backend {}, {:.2} s",
-        path.display(),
-        site_list.len(),
-        invalid.len(),
+        "{} ({} sites, {} not valid), {} trials ({} skipped), {} contacts, backend {}, {:.2} s",
+        run.path.display(),
+        run.sites,
+        run.invalid.len(),
+        run.trials,
         report.skipped.len(),
-        activesense::Backend::name(scorer.as_ref()),
-        seconds
+        run.contacts,
+        run.backend,
+        run.seconds
     );
     println!();
     println!("strategy     position error [mm]    rotation error [deg]   ln det P⁻¹");
     println!("             mean       median      mean       median      mean");
-    for (n, s) in &summary {
+    for (n, s) in summary {
         println!(
             "{n:<11}  {:<9.3}  {:<10.3}  {:<9.3}  {:<10.3}  {:.2}",
             1e3 * s.position_error_mean,
@@ -177,5 +195,4 @@ pub(crate) fn tactile(
             s.ln_det_info_mean
         );
     }
-    Ok(())
 }

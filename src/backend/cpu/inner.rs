@@ -1,0 +1,349 @@
+//! The inner loops of the cpu backend's tracking search: every candidate of
+//! the innermost sensor for a fixed prefix of the others, by the
+//! determinant lemma ([`LemmaKernel`], fused for up to four objects) or by
+//! accumulating and factoring the packed 4×4 information ([`FactorKernel`]).
+//! See [`super::tracking`] for the mathematics.
+
+use crate::backend::SearchSpace;
+use crate::backend::cpu::packed::Sym4;
+use crate::scenario::ScoreForm;
+use crate::tracking::problem::Problem;
+
+/// The objects' prior information in shifted form: `shift = min_i ln det P_i⁻¹`
+/// and `weight_i = exp(shift − ln det P_i⁻¹) ∈ (0, 1]`, so that
+/// `1/E_all = e^−shift Σ_i weight_i / det(I + W_i)` never overflows.
+pub(super) struct Prior {
+    pub(super) shift: f64,
+    pub(super) weight: Vec<f64>,
+}
+
+impl Prior {
+    pub(super) fn new(problem: &Problem) -> Prior {
+        let shift = problem.objects().iter().map(|o| o.ln_det_info).fold(f64::INFINITY, f64::min);
+        Prior { shift, weight: problem.objects().iter().map(|o| (shift - o.ln_det_info).exp()).collect() }
+    }
+}
+
+/// Packed 4×4 `A_ij = Hᵀ H / R` of eq. 22 (zero when invisible).
+#[inline]
+pub(super) fn information(problem: &Problem, j: usize, c: usize, i: usize) -> Sym4 {
+    match &problem.entry(j, c, i).obs {
+        Some(o) => Sym4::ZERO.add_outer(&o.jacobian(), 1.0 / o.variance),
+        None => Sym4::ZERO,
+    }
+}
+
+/// How the values a kernel writes relate to the score `I`.
+#[derive(Debug, Clone, Copy)]
+pub(super) enum Proxy {
+    /// The value is the score.
+    Score,
+    /// `score = base + ln(value)` (monotone).
+    LnPlus(f64),
+}
+
+impl Proxy {
+    #[inline(always)]
+    pub(super) fn score(self, v: f64) -> f64 {
+        match self {
+            Proxy::Score => v,
+            Proxy::LnPlus(b) => b + v.ln(),
+        }
+    }
+    #[inline(always)]
+    pub(super) fn threshold(self, score: f64) -> f64 {
+        match self {
+            Proxy::Score => score,
+            Proxy::LnPlus(b) => (score - b).exp(),
+        }
+    }
+}
+
+/// One inner loop: all candidates of the innermost sensor for a fixed prefix.
+pub(super) trait InnerKernel: Sync {
+    /// Writes one value per inner candidate into `out` and says how it maps to
+    /// the score. `outer` holds the candidates of the outer sensors; `scratch`
+    /// is the kernel's own reusable buffer.
+    fn fill(&self, outer: &[u32], out: &mut [f64], scratch: &mut Vec<f64>) -> Proxy;
+}
+
+/// Per-search constants shared by both kernels.
+pub(super) struct Common<'a> {
+    pub(super) problem: &'a Problem,
+    /// Innermost sensor and its allowed candidates.
+    pub(super) inner_sensor: usize,
+    /// The sensor of each outer position.
+    pub(super) outer_sensors: Vec<usize>,
+    pub(super) inner: &'a [u32],
+    pub(super) lambda: f64,
+    pub(super) form: ScoreForm,
+    /// `−1/D_j` per inner candidate (0 with one object).
+    pub(super) ea: Vec<f64>,
+    pub(super) with_assoc: bool,
+}
+
+impl<'a> Common<'a> {
+    /// `outer_sensors[p]` is the sensor of the space's position `p`, the last
+    /// position is the inner sensor (identity order: `None`).
+    pub(super) fn new(problem: &'a Problem, space: &'a SearchSpace, order: Option<&[usize]>) -> Common<'a> {
+        let m = space.sensors.len();
+        let outer_sensors: Vec<usize> = order.map_or_else(|| (0..m - 1).collect(), |o| o[..m - 1].to_vec());
+        let inner_sensor = order.map_or(m - 1, |o| o[m - 1]);
+        let inner = &space.sensors[m - 1][..];
+        let with_assoc = problem.n_objects() > 1;
+        let table = problem.sensor(inner_sensor);
+        let ea = inner.iter().map(|&c| if with_assoc { -table.inv_d[c as usize] } else { 0.0 }).collect();
+        let cfg = &problem.scenario().score;
+        Common { problem, outer_sensors, inner_sensor, inner, lambda: cfg.lambda, form: cfg.form, ea, with_assoc }
+    }
+
+    /// `E_a` of the outer sensors.
+    #[inline]
+    fn prefix_assoc(&self, outer: &[u32]) -> f64 {
+        if !self.with_assoc {
+            return 0.0;
+        }
+        -self.outer_sensors.iter().zip(outer).map(|(&j, &c)| self.problem.sensor(j).inv_d[c as usize]).sum::<f64>()
+    }
+}
+
+/// The determinant-lemma kernel (see the module docs).
+pub(super) struct LemmaKernel<'a> {
+    pub(super) c: Common<'a>,
+    /// `[(i·3 + t)·len + k]`: packed `w wᵀ` of inner candidate `k`, object `i`.
+    pub(super) white: std::borrow::Cow<'a, [f64]>,
+    pub(super) prior: Prior,
+    /// Log form: `exp(λ (ea_k − max ea))` when its range is safe.
+    pub(super) exp_ea: Option<(Vec<f64>, f64)>,
+    /// Whether `Π_i det(I + W_i)` is sure to stay finite, so the fused
+    /// single-division loop may be used.
+    pub(super) product_safe: bool,
+}
+
+impl<'a> LemmaKernel<'a> {
+    pub(super) fn new(problem: &'a Problem, space: &'a SearchSpace, order: Option<&[usize]>) -> LemmaKernel<'a> {
+        let c = Common::new(problem, space, order);
+        let (n, len) = (problem.n_objects(), c.inner.len());
+        let table = problem.sensor(c.inner_sensor);
+        // The full candidate list (sorted and distinct, so of full length)
+        // borrows the problem's own table.
+        let white = if len == table.candidates.len() {
+            std::borrow::Cow::Borrowed(&table.white_soa[..])
+        } else {
+            let mut white = vec![0.0; n * 3 * len];
+            for (k, &cand) in c.inner.iter().enumerate() {
+                for i in 0..n {
+                    let w = problem.entry(c.inner_sensor, cand as usize, i).white;
+                    for t in 0..3 {
+                        white[(i * 3 + t) * len + k] = w[t];
+                    }
+                }
+            }
+            std::borrow::Cow::Owned(white)
+        };
+        let exp_ea = match c.form {
+            ScoreForm::Paper => None,
+            ScoreForm::Log => {
+                let hi = c.ea.iter().fold(f64::NEG_INFINITY, |m, &v| m.max(v));
+                let lo = c.ea.iter().fold(f64::INFINITY, |m, &v| m.min(v));
+                // exp(λ (lo − hi)) must stay far from underflow for the proxy to be exact.
+                (c.lambda * (hi - lo) < 600.0)
+                    .then(|| (c.ea.iter().map(|&v| (c.lambda * (v - hi)).exp()).collect(), hi))
+            }
+        };
+        let product_safe =
+            n <= MAX_FUSED_OBJECTS && (0..n).map(|i| problem.ln_gain_upper_bound(i)).sum::<f64>() < 600.0;
+        LemmaKernel { c, white, prior: Prior::new(problem), exp_ea, product_safe }
+    }
+
+    /// `det(I + W_i)` of the outer sensors as `(det M₀, adj coefficients)`.
+    #[inline(always)]
+    fn prefix(&self, outer: &[u32], i: usize) -> (f64, [f64; 3]) {
+        let p = self.c.problem;
+        let mut w = [0.0; 3];
+        for (&j, &c) in self.c.outer_sensors.iter().zip(outer) {
+            let e = p.entry(j, c as usize, i).white;
+            w = [w[0] + e[0], w[1] + e[1], w[2] + e[2]];
+        }
+        let (m00, m01, m11) = (1.0 + w[0], w[1], 1.0 + w[2]);
+        (m00 * m11 - m01 * m01, [m11, -2.0 * m01, m00])
+    }
+
+    /// The fused loop for `N` objects: `out[k] = Π_i d_i / Σ_i wt_i Π_{l≠i} d_l
+    /// = e^shift / E_all⁻¹`, one division per placement, everything in registers.
+    #[inline(always)]
+    pub(super) fn fused<const N: usize>(&self, outer: &[u32], out: &mut [f64]) {
+        let len = out.len();
+        let mut det0 = [0.0; N];
+        let mut coef = [[0.0; 3]; N];
+        let mut wt = [0.0; N];
+        let mut a: [[&[f64]; 3]; N] = [[&[]; 3]; N];
+        for i in 0..N {
+            (det0[i], coef[i]) = self.prefix(outer, i);
+            wt[i] = self.prior.weight[i];
+            let base = i * 3 * len;
+            for t in 0..3 {
+                a[i][t] = &self.white[base + t * len..base + (t + 1) * len];
+            }
+        }
+        for k in 0..len {
+            let (mut num, mut den) = (0.0, 1.0);
+            for i in 0..N {
+                // det(M₀ + w wᵀ) = det M₀ + wᵀ adj(M₀) w (determinant lemma)
+                let d = det0[i] + coef[i][0] * a[i][0][k] + coef[i][1] * a[i][1][k] + coef[i][2] * a[i][2][k];
+                num = num * d + wt[i] * den;
+                den *= d;
+            }
+            out[k] = den / num;
+        }
+    }
+
+    /// The general loop: `out[k] = 1 / Σ_i wt_i / d_i`, one division per object.
+    pub(super) fn general(&self, outer: &[u32], out: &mut [f64]) {
+        let len = out.len();
+        out.fill(0.0);
+        for i in 0..self.c.problem.n_objects() {
+            let (det0, [c0, c1, c2]) = self.prefix(outer, i);
+            let wt = self.prior.weight[i];
+            let base = i * 3 * len;
+            let a0 = &self.white[base..base + len];
+            let a1 = &self.white[base + len..base + 2 * len];
+            let a2 = &self.white[base + 2 * len..base + 3 * len];
+            for k in 0..len {
+                let det = det0 + c0 * a0[k] + c1 * a1[k] + c2 * a2[k];
+                out[k] += wt / det;
+            }
+        }
+        for o in out.iter_mut() {
+            *o = 1.0 / *o;
+        }
+    }
+}
+
+/// Object counts with a fused, register-resident inner loop.
+pub(super) const MAX_FUSED_OBJECTS: usize = 4;
+
+impl InnerKernel for LemmaKernel<'_> {
+    fn fill(&self, outer: &[u32], out: &mut [f64], _: &mut Vec<f64>) -> Proxy {
+        // out[k] = E_all · e^−shift, the shifted estimate term of eq. 19.
+        match (self.product_safe, self.c.problem.n_objects()) {
+            (true, 1) => self.fused::<1>(outer, out),
+            (true, 2) => self.fused::<2>(outer, out),
+            (true, 3) => self.fused::<3>(outer, out),
+            (true, 4) => self.fused::<4>(outer, out),
+            _ => self.general(outer, out),
+        }
+        let ea0 = self.c.prefix_assoc(outer);
+        let lam = self.c.lambda;
+        match (self.c.form, &self.exp_ea) {
+            (ScoreForm::Paper, _) => {
+                let scale = self.prior.shift.exp();
+                for (o, &ea) in out.iter_mut().zip(&self.c.ea) {
+                    *o = scale * *o + lam * (ea0 + ea);
+                }
+                Proxy::Score
+            }
+            (ScoreForm::Log, Some((exp_ea, hi))) => {
+                for (o, &e) in out.iter_mut().zip(exp_ea) {
+                    *o *= e;
+                }
+                Proxy::LnPlus(self.prior.shift + lam * (ea0 + hi))
+            }
+            (ScoreForm::Log, None) => {
+                for (o, &ea) in out.iter_mut().zip(&self.c.ea) {
+                    *o = self.prior.shift + o.ln() + lam * (ea0 + ea);
+                }
+                Proxy::Score
+            }
+        }
+    }
+}
+
+/// The generic accumulate-and-factor kernel.
+pub(super) struct FactorKernel<'a> {
+    pub(super) c: Common<'a>,
+    /// `[i·len + k]`: packed `A_ij` of inner candidate `k`, object `i`.
+    pub(super) info: Vec<Sym4>,
+}
+
+impl<'a> FactorKernel<'a> {
+    pub(super) fn new(problem: &'a Problem, space: &'a SearchSpace) -> FactorKernel<'a> {
+        let c = Common::new(problem, space, None);
+        let len = c.inner.len();
+        let mut info = vec![Sym4::ZERO; problem.n_objects() * len];
+        for i in 0..problem.n_objects() {
+            for (k, &cand) in c.inner.iter().enumerate() {
+                info[i * len + k] = information(problem, c.inner_sensor, cand as usize, i);
+            }
+        }
+        FactorKernel { c, info }
+    }
+}
+
+impl InnerKernel for FactorKernel<'_> {
+    fn fill(&self, outer: &[u32], out: &mut [f64], ln_det: &mut Vec<f64>) -> Proxy {
+        let p = self.c.problem;
+        let len = out.len();
+        let n = p.n_objects();
+        // ln_det[i·len + k] = ln det J_i of inner candidate k.
+        ln_det.resize(n * len, 0.0);
+        for i in 0..n {
+            let mut pre = Sym4::from_matrix(&p.objects()[i].info);
+            for (&j, &c) in self.c.outer_sensors.iter().zip(outer) {
+                pre = pre.add(&information(p, j, c as usize, i));
+            }
+            for k in 0..len {
+                ln_det[i * len + k] = pre.add(&self.info[i * len + k]).ln_det().unwrap_or(f64::NEG_INFINITY);
+            }
+        }
+        let ea0 = self.c.prefix_assoc(outer);
+        let cfg = &p.scenario().score;
+        let mut per = vec![0.0; n];
+        for k in 0..len {
+            for i in 0..n {
+                per[i] = ln_det[i * len + k];
+            }
+            out[k] = crate::tracking::score::combine(crate::tracking::score::ln_e_all(&per), ea0 + self.c.ea[k], cfg);
+        }
+        Proxy::Score
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::generate::{RandomSpec, random_scenario};
+
+    /// The fused single-division loop and the general loop are the same function.
+    #[test]
+    fn fused_and_general_lemma_loops_agree() {
+        for objects in 1..=4 {
+            for seed in 0..20u64 {
+                let form = if seed % 2 == 0 { ScoreForm::Paper } else { ScoreForm::Log };
+                let s = random_scenario(
+                    seed * 7 + objects as u64,
+                    &RandomSpec { sensors: 2, objects, max_pitches: 2, form },
+                );
+                let p = Problem::new(&s).unwrap();
+                let space = SearchSpace::full(&p);
+                let k = LemmaKernel::new(&p, &space, None);
+                assert!(k.product_safe);
+                let len = space.sensors[1].len();
+                let (mut a, mut b) = (vec![0.0; len], vec![0.0; len]);
+                for outer in [0u32, 17, 124] {
+                    let outer = [outer];
+                    match objects {
+                        1 => k.fused::<1>(&outer, &mut a),
+                        2 => k.fused::<2>(&outer, &mut a),
+                        3 => k.fused::<3>(&outer, &mut a),
+                        _ => k.fused::<4>(&outer, &mut a),
+                    }
+                    k.general(&outer, &mut b);
+                    for (x, y) in a.iter().zip(&b) {
+                        assert!((x - y).abs() <= 1e-13 * y.abs(), "{x} vs {y}");
+                    }
+                }
+            }
+        }
+    }
+}
