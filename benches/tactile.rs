@@ -2,17 +2,17 @@
 //! 10 000 surface samples (10 012 candidate sites): `cargo bench --bench
 //! tactile`. Throughput is in site subsets scored.
 
-use activesense::backend::{cpu::Cpu, gpu::Gpu, reference::Reference};
-use activesense::tactile::{ekf::PoseEstimate, scenario::TactileScenario, select::SubsetScorer, sites};
+use activesense::backend::{SubsetScorer, cpu::Cpu, gpu::Gpu, reference::Reference};
+use activesense::tactile::{Setup, ekf::PoseEstimate, problem::ContactProblem};
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use std::hint::black_box;
 use std::time::Duration;
 
-fn problem() -> sites::ContactProblem {
-    let (s, model) = TactileScenario::load("scenarios/tactile_box_dense.json").unwrap();
+fn problem() -> ContactProblem {
+    let setup = Setup::load("scenarios/tactile_box_dense.json").unwrap();
+    let s = &setup.scenario;
     let prior = PoseEstimate::new(s.prior.mean, &s.prior.covariance).unwrap();
-    let (list, _) = sites::candidate_sites(&s, &model, &prior.mean);
-    sites::ContactProblem::new(prior.info, list, &prior.mean, &s).unwrap()
+    ContactProblem::new(prior.info, setup.sites.clone(), &prior.mean, s).unwrap()
 }
 
 fn selection(c: &mut Criterion) {

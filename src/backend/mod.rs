@@ -9,7 +9,7 @@
 //!
 //! The searches ([`crate::tracking::search`], [`crate::tactile::select`])
 //! are written once on top of these traits. Implementations, one file per
-//! backend per application: [`reference`] (f64 through faer, the oracle of
+//! backend per application: [`reference`](mod@reference) (f64 through faer, the oracle of
 //! the tests), [`cpu`] (the fast multi-threaded path) and `gpu` (WGSL
 //! compute shaders through wgpu, feature `gpu`).
 

@@ -4,7 +4,7 @@
 mod commands;
 
 use activesense::backend::Progress;
-use activesense::{BackendChoice, Engine, Scenario, Search};
+use activesense::{BackendChoice, Search};
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::io::IsTerminal;
@@ -189,7 +189,6 @@ impl Progress for Bar {
         self.0.inc(n);
     }
 }
-
 
 /// Mesa's Vulkan loader probes window systems and prints a bare
 /// "error: XDG_RUNTIME_DIR is invalid or not set" when it is missing, which

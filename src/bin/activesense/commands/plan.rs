@@ -26,8 +26,7 @@ pub(crate) fn plan(
             counts.iter().try_fold(1u64, |a, &c| a.checked_mul(c as u64)).unwrap_or(u64::MAX)
         }
     };
-    let progress =
-        crate::bar(!quiet && total >= PROGRESS_MIN_PLACEMENTS, total, "{human_pos}/{human_len} placements");
+    let progress = crate::bar(!quiet && total >= PROGRESS_MIN_PLACEMENTS, total, "{human_pos}/{human_len} placements");
     let plan = engine.plan_with(search, top, &progress)?;
     progress.0.finish_and_clear();
     if json {
