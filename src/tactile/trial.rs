@@ -336,6 +336,33 @@ pub fn run_trials(
     Ok(report)
 }
 
+impl TrialsReport {
+    /// The report as `tactile --json` prints it: each strategy's summary,
+    /// the camera pass's, the trials run, skipped (with why) and made with
+    /// fewer contacts, the sites, and `backend` and `seconds` as given.
+    pub fn to_json(&self, setup: &Setup, settings: &TrialSettings, backend: &str, seconds: f64) -> serde_json::Value {
+        let summary: Vec<(&str, StrategySummary)> = self.kept.iter().map(|(n, k)| (*n, summarise_kept(k))).collect();
+        let strategies: serde_json::Map<String, serde_json::Value> = summary
+            .iter()
+            .filter(|(n, _)| *n != "camera")
+            .map(|(n, s)| (n.to_string(), serde_json::to_value(s).expect("serialisable")))
+            .collect();
+        serde_json::json!({
+            "strategies": strategies,
+            "camera": summary[0].1,
+            "trials": settings.trials,
+            "trials_run": settings.trials - self.skipped.len(),
+            "trials_skipped": self.skipped.iter().map(|(t, why)| serde_json::json!({ "trial": t, "reason": why })).collect::<Vec<_>>(),
+            "trials_with_fewer_contacts": self.fewer_contacts,
+            "contacts": settings.contacts,
+            "sites": setup.sites.len(),
+            "invalid_sites": setup.invalid.iter().map(|s| format!("{}: {}", s.label, s.reason)).collect::<Vec<_>>(),
+            "backend": backend,
+            "seconds": seconds,
+        })
+    }
+}
+
 /// Summary of one strategy over the trials.
 #[derive(Debug, Clone, Copy, Serialize)]
 pub struct StrategySummary {

@@ -34,6 +34,24 @@ pub struct RunsReport {
     pub summary: Vec<(Policy, PolicySummary)>,
 }
 
+impl RunsReport {
+    /// The summary as `simulate --json` prints it: `{"policies": {name:
+    /// summary}, "steps", "runs", "seed"}`.
+    pub fn to_json(&self, settings: &RunsSettings) -> serde_json::Value {
+        let policies: serde_json::Map<String, serde_json::Value> = self
+            .summary
+            .iter()
+            .map(|(p, s)| (p.name().to_string(), serde_json::to_value(s).expect("serialisable")))
+            .collect();
+        serde_json::json!({
+            "policies": policies,
+            "steps": settings.loop_settings.steps,
+            "runs": settings.runs,
+            "seed": settings.seed,
+        })
+    }
+}
+
 /// Where the trajectory rows go: `csv` (its header already written) in run
 /// order, through part files of `staged`'s scratch space.
 pub struct CsvSink<'a> {

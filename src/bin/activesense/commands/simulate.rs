@@ -56,25 +56,19 @@ pub(crate) fn simulate(
     activesense::plot::fig2(&fig2, traces, &title)?;
     activesense::plot::scene(&scene, &scenario, &report.shown)?;
     staged.commit()?;
-    let summary: serde_json::Map<String, serde_json::Value> = report
-        .summary
-        .iter()
-        .map(|(p, s)| (p.name().to_string(), serde_json::to_value(s).expect("serialisable")))
-        .collect();
     if json {
-        let v = serde_json::json!({ "policies": summary, "steps": steps, "runs": runs, "seed": seed });
-        println!("{}", serde_json::to_string_pretty(&v).expect("serialisable"));
+        println!("{}", serde_json::to_string_pretty(&report.to_json(&settings)).expect("serialisable"));
     } else {
         println!("{runs} run(s) × {steps} steps, seed {seed}, planner on {}", created.backend.describe());
         println!("{:<11} {:>10} {:>10} {:>12} {:>11}", "policy", "mean d", "median d", "assoc. err.", "lost tracks");
-        for (name, s) in &summary {
+        for (p, s) in &report.summary {
             println!(
                 "{:<11} {:>10.5} {:>10.5} {:>12} {:>11}",
-                name,
-                s["mean_d"].as_f64().unwrap_or(f64::NAN),
-                s["median_d"].as_f64().unwrap_or(f64::NAN),
-                s["association_errors"],
-                s["lost_tracks"]
+                p.name(),
+                s.mean_d,
+                s.median_d,
+                s.association_errors,
+                s.lost_tracks
             );
         }
         println!(

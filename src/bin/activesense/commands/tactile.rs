@@ -94,7 +94,8 @@ pub(crate) fn tactile(
         seconds,
     };
     if json {
-        print_json(&run, &report, &summary);
+        let v = report.to_json(&setup, &settings, run.backend, run.seconds);
+        println!("{}", serde_json::to_string_pretty(&v).expect("serialisable"));
     } else {
         print_table(&run, &report, &summary);
     }
@@ -146,28 +147,6 @@ fn write_plots(
     }
     staged.commit()?;
     Ok(())
-}
-
-fn print_json(run: &Run, report: &trial::TrialsReport, summary: &[(&str, trial::StrategySummary)]) {
-    let strategies: serde_json::Map<String, serde_json::Value> = summary
-        .iter()
-        .filter(|(n, _)| *n != "camera")
-        .map(|(n, s)| (n.to_string(), serde_json::to_value(s).expect("serialisable")))
-        .collect();
-    let v = serde_json::json!({
-        "strategies": strategies,
-        "camera": summary[0].1,
-        "trials": run.trials,
-        "trials_run": run.trials - report.skipped.len(),
-        "trials_skipped": report.skipped.iter().map(|(t, why)| serde_json::json!({ "trial": t, "reason": why })).collect::<Vec<_>>(),
-        "trials_with_fewer_contacts": report.fewer_contacts,
-        "contacts": run.contacts,
-        "sites": run.sites,
-        "invalid_sites": run.invalid.iter().map(|s| format!("{}: {}", s.label, s.reason)).collect::<Vec<_>>(),
-        "backend": run.backend,
-        "seconds": run.seconds,
-    });
-    println!("{}", serde_json::to_string_pretty(&v).expect("serialisable"));
 }
 
 fn print_table(run: &Run, report: &trial::TrialsReport, summary: &[(&str, trial::StrategySummary)]) {

@@ -1,0 +1,146 @@
+"""activesense: where to put sensors so that what they measure next is worth the most.
+
+Mukai & Ishikawa's active sensing for multisensor fusion, from Python. The
+engine is the Rust library (``cpu``: multi-threaded f64; ``gpu``: WGSL
+compute shaders; ``reference``: faer), so a placement costs nanoseconds.
+
+>>> import activesense
+>>> plan = activesense.plan("scenarios/paper_tracking.json", search="exhaustive")
+>>> plan["placement"], plan["evaluated"]  # doctest: +SKIP
+([.., ..], 531441)
+
+A scenario is a path to a JSON file (SPEC 1.6 for tracking, SPEC 2 for
+tactile) or a dict in the same format. A bad scenario raises ``ValueError``
+with the field-path message of the command line, e.g.
+``objects[0].covariance: not positive definite``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from typing import Any, Dict, List, Optional, Tuple, Union
+
+import numpy as np
+
+from . import _native
+
+__all__ = ["plan", "Engine", "simulate", "tactile", "devices", "__version__"]
+__version__: str = _native.__version__
+
+Scenario = Union[str, "os.PathLike[str]", Dict[str, Any]]
+
+
+def _source(scenario: Scenario) -> Tuple[str, bool]:
+    """(text or path, is_path) for the native module."""
+    if isinstance(scenario, dict):
+        return json.dumps(scenario), False
+    if isinstance(scenario, (str, os.PathLike)):
+        return os.fspath(scenario), True
+    raise TypeError(f"scenario: expected a path or a dict, got {type(scenario).__name__}")
+
+
+def plan(scenario: Scenario, search: str = "greedy", backend: str = "auto", top: int = 1) -> Dict[str, Any]:
+    """Plans the next placement of every sensor.
+
+    ``search``: ``greedy`` (the paper's), ``refine``, ``exact`` (branch and
+    bound, the optimum) or ``exhaustive``. ``backend``: ``auto`` (a hardware
+    GPU if any, else ``cpu``), ``gpu``, ``cpu`` or ``reference``. Returns the
+    keys of ``activesense plan --json``: ``search``, ``backend``, ``score``,
+    ``ln_e_all``, ``e_assoc``, ``upper_bound``, ``placement`` (a candidate
+    index per sensor), ``evaluated``, ``seconds`` and, when ``top > 1``,
+    ``top``.
+    """
+    text, is_path = _source(scenario)
+    return json.loads(_native.plan(text, is_path, search, backend, int(top)))
+
+
+class Engine:
+    """A tracking scenario prepared once (predictions and the stage-1
+    table) on one backend, for many plans and batch scoring."""
+
+    def __init__(self, scenario: Scenario, backend: str = "auto") -> None:
+        text, is_path = _source(scenario)
+        self._native = _native.Engine(text, is_path, backend)
+
+    @property
+    def backend(self) -> str:
+        """The backend's name (``cpu``, ``gpu`` or ``reference``)."""
+        return self._native.backend()[0]
+
+    @property
+    def fallback(self) -> Optional[str]:
+        """Why ``auto`` chose ``cpu``, if it did."""
+        return self._native.fallback()
+
+    @property
+    def candidate_counts(self) -> List[int]:
+        """Candidates per sensor."""
+        return list(self._native.candidate_counts())
+
+    def plan(self, search: str = "greedy", top: int = 1) -> Dict[str, Any]:
+        """Like :func:`plan`, on this engine's prepared scenario."""
+        return json.loads(self._native.plan(search, int(top)))
+
+    def score_batch(self, placements: np.ndarray) -> np.ndarray:
+        """The score ``I`` (SPEC 1.4) of each row of an ``(n, M)`` integer
+        array of candidate indices, as an ``(n,)`` float64 array.
+
+        A C-contiguous ``uint32`` array is read in place; other integer
+        arrays are converted (checking the range). The GIL is released while
+        scoring. An index out of range raises ``ValueError``.
+        """
+        a = np.asarray(placements)
+        if a.ndim != 2:
+            raise ValueError(f"placements: expected a 2-D array of shape (n, M), got {a.ndim} dimensions")
+        if a.dtype.kind not in "iu":
+            raise ValueError(f"placements: expected integer candidate indices, got dtype {a.dtype}")
+        if a.dtype not in (np.uint32, np.int64, np.int32):
+            a = a.astype(np.int64)
+        return self._native.score_batch(a)
+
+    def candidates(self, sensor: int) -> np.ndarray:
+        """The ``(C, 3)`` joint vectors of ``sensor``'s candidates, in index order."""
+        return self._native.candidates(int(sensor))
+
+
+def simulate(
+    scenario: Scenario,
+    policy: str = "all",
+    runs: int = 20,
+    steps: int = 200,
+    seed: int = 1,
+    backend: str = "auto",
+) -> Dict[str, Any]:
+    """The closed tracking loop of paper Section IV (what ``activesense
+    simulate --json`` prints, without the files): per policy (``fixed``,
+    ``random``, ``greedy``, ``exhaustive`` or ``all``), ``mean_d``,
+    ``median_d``, ``association_errors`` and ``lost_tracks``."""
+    text, is_path = _source(scenario)
+    return json.loads(_native.simulate(text, is_path, policy, int(runs), int(steps), int(seed), backend))
+
+
+def tactile(
+    scenario: Scenario,
+    contacts: int = 2,
+    strategy: str = "all",
+    trials: int = 200,
+    seed: int = 1,
+    backend: str = "auto",
+) -> Dict[str, Any]:
+    """Visual–tactile trials of paper Section V (what ``activesense tactile
+    --json`` prints, without the files). A dict scenario carries its model
+    inline, or names a model file (read relative to the working directory)."""
+    text, is_path = _source(scenario)
+    model = "{}"
+    if not is_path and isinstance(scenario.get("model"), str):  # type: ignore[union-attr]
+        with open(scenario["model"], encoding="utf-8") as f:  # type: ignore[index]
+            model = f.read()
+    return json.loads(
+        _native.tactile(text, is_path, model, int(contacts), strategy, int(trials), int(seed), backend)
+    )
+
+
+def devices() -> List[Dict[str, Any]]:
+    """The GPU adapters wgpu sees (what ``activesense devices --json`` prints)."""
+    return json.loads(_native.devices())

@@ -1,0 +1,252 @@
+//! The native half of the `activesense` Python package (PyO3). The Python
+//! half (`python/activesense/__init__.py`) turns paths and dicts into the
+//! text given here and the JSON returned into dicts; every function here
+//! takes a scenario as a file path or as JSON text, and returns JSON text or
+//! numpy arrays.
+//!
+//! Errors: every `activesense::Error` becomes `ValueError` with the CLI's
+//! field-path message. No panic crosses into Python: each entry point runs
+//! under `catch_unwind`, and a panic (a bug) becomes `RuntimeError`.
+
+#![forbid(unsafe_code)]
+
+use activesense::backend::{NoProgress, Progress};
+use activesense::scenario::Scenario;
+use activesense::tactile::{Setup, select::Strategy, trial};
+use activesense::tracking::runs::{RunsSettings, run_all};
+use activesense::tracking::simulate::{Policy, Settings};
+use activesense::{BackendChoice, Search};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray2, PyUntypedArrayMethods};
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use std::panic::{AssertUnwindSafe, catch_unwind};
+
+/// Runs `f`, turning a library error into `ValueError` and a panic into
+/// `RuntimeError`.
+fn guarded<T>(f: impl FnOnce() -> activesense::Result<T>) -> PyResult<T> {
+    match catch_unwind(AssertUnwindSafe(f)) {
+        Ok(Ok(v)) => Ok(v),
+        Ok(Err(e)) => Err(PyValueError::new_err(e.to_string())),
+        Err(panic) => {
+            let what = panic
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| panic.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "unknown".into());
+            Err(PyRuntimeError::new_err(format!("activesense internal error (a bug; please report it): {what}")))
+        }
+    }
+}
+
+/// A tracking scenario from a path (`is_path`) or JSON text.
+fn tracking_scenario(source: &str, is_path: bool) -> activesense::Result<Scenario> {
+    if is_path { Scenario::load(source) } else { Scenario::from_json(source) }
+}
+
+fn json_text(v: &serde_json::Value) -> String {
+    serde_json::to_string(v).expect("serialisable")
+}
+
+/// `plan --json` of a scenario.
+#[pyfunction]
+#[pyo3(signature = (source, is_path, search, backend, top))]
+fn plan(py: Python<'_>, source: &str, is_path: bool, search: &str, backend: &str, top: usize) -> PyResult<String> {
+    py.detach(|| {
+        guarded(|| {
+            let engine = activesense::Engine::new(&tracking_scenario(source, is_path)?, backend.parse()?)?;
+            let plan = engine.plan_with(search.parse::<Search>()?, top, &NoProgress)?;
+            Ok(json_text(&plan.to_json()))
+        })
+    })
+}
+
+/// A prepared tracking scenario on one backend.
+#[pyclass(module = "activesense._native", name = "Engine", frozen)]
+struct Engine {
+    inner: activesense::Engine,
+}
+
+#[pymethods]
+impl Engine {
+    #[new]
+    #[pyo3(signature = (source, is_path, backend))]
+    fn new(py: Python<'_>, source: &str, is_path: bool, backend: &str) -> PyResult<Engine> {
+        py.detach(|| {
+            guarded(|| {
+                let choice: BackendChoice = backend.parse()?;
+                Ok(Engine { inner: activesense::Engine::new(&tracking_scenario(source, is_path)?, choice)? })
+            })
+        })
+    }
+
+    /// `plan --json` on this engine.
+    fn plan(&self, py: Python<'_>, search: &str, top: usize) -> PyResult<String> {
+        py.detach(|| guarded(|| Ok(json_text(&self.inner.plan_with(search.parse()?, top, &NoProgress)?.to_json()))))
+    }
+
+    /// The backend's name and description.
+    fn backend(&self) -> (String, String) {
+        (self.inner.backend().name().to_string(), self.inner.backend().describe())
+    }
+
+    /// Why `auto` fell back to cpu, if it did.
+    fn fallback(&self) -> Option<String> {
+        self.inner.fallback().map(str::to_string)
+    }
+
+    /// Candidates per sensor.
+    fn candidate_counts(&self) -> Vec<usize> {
+        self.inner.problem().candidate_counts()
+    }
+
+    /// The scores `I` of an `(n, M)` array of candidate indices (uint32
+    /// C-contiguous arrays are read in place; other integer arrays are
+    /// converted, checking the range). The GIL is released while scoring.
+    fn score_batch<'py>(&self, py: Python<'py>, placements: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let m = self.inner.problem().n_sensors();
+        let scores = if let Ok(a) = placements.extract::<PyReadonlyArray2<'py, u32>>() {
+            check_width(a.shape(), m)?;
+            // Row-major memory is read in place; `as_slice` alone would also
+            // take a Fortran-ordered array, in column order.
+            match a.as_slice() {
+                Ok(flat) if a.is_c_contiguous() => py.detach(|| guarded(|| self.inner.score_flat(m, flat)))?,
+                _ => {
+                    let flat: Vec<u32> = a.as_array().iter().copied().collect();
+                    py.detach(|| guarded(|| self.inner.score_flat(m, &flat)))?
+                }
+            }
+        } else if let Ok(a) = placements.extract::<PyReadonlyArray2<'py, i64>>() {
+            check_width(a.shape(), m)?;
+            let flat = match a.as_slice() {
+                Ok(x) if a.is_c_contiguous() => to_indices(x)?,
+                _ => to_indices(&a.as_array().iter().copied().collect::<Vec<i64>>())?,
+            };
+            py.detach(|| guarded(|| self.inner.score_flat(m, &flat)))?
+        } else if let Ok(a) = placements.extract::<PyReadonlyArray2<'py, i32>>() {
+            check_width(a.shape(), m)?;
+            let flat = to_indices(&a.as_array().iter().map(|&x| x as i64).collect::<Vec<i64>>())?;
+            py.detach(|| guarded(|| self.inner.score_flat(m, &flat)))?
+        } else {
+            return Err(PyValueError::new_err(
+                "placements: expected a 2-D integer ndarray (uint32, int64 or int32) of shape (n, M)",
+            ));
+        };
+        Ok(scores.into_iter().map(|s| s.score).collect::<Vec<f64>>().into_pyarray(py))
+    }
+
+    /// The `(C, 3)` joint vectors of `sensor`'s candidates.
+    fn candidates<'py>(&self, py: Python<'py>, sensor: usize) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let m = self.inner.problem().n_sensors();
+        if sensor >= m {
+            return Err(PyValueError::new_err(format!(
+                "sensor: {sensor} is out of range (the scenario has {m} sensors)"
+            )));
+        }
+        let rows: Vec<Vec<f64>> =
+            self.inner.problem().sensor(sensor).candidates.iter().map(|c| c.joints.to_vec()).collect();
+        PyArray2::from_vec2(py, &rows).map_err(|e| PyRuntimeError::new_err(e.to_string()))
+    }
+}
+
+fn check_width(shape: &[usize], m: usize) -> PyResult<()> {
+    if shape[1] != m {
+        return Err(PyValueError::new_err(format!(
+            "placements: shape ({}, {}) but the scenario has {m} sensors; expected (n, {m})",
+            shape[0], shape[1]
+        )));
+    }
+    Ok(())
+}
+
+/// Candidate indices as `u32`, rejecting what does not fit: the range is
+/// checked first (a vectorised min/max), then the values are narrowed.
+fn to_indices(values: &[i64]) -> PyResult<Vec<u32>> {
+    let (lo, hi) = values.iter().fold((0i64, 0i64), |(lo, hi), &x| (lo.min(x), hi.max(x)));
+    if lo < 0 || hi > u32::MAX as i64 {
+        let bad = values.iter().find(|&&x| x < 0 || x > u32::MAX as i64).expect("an index out of range");
+        return Err(PyValueError::new_err(format!("placements: candidate index {bad} is out of range")));
+    }
+    Ok(values.iter().map(|&x| x as u32).collect())
+}
+
+/// `simulate --json` (without the output files).
+#[pyfunction]
+#[pyo3(signature = (source, is_path, policy, runs, steps, seed, backend))]
+#[allow(clippy::too_many_arguments)]
+fn simulate(
+    py: Python<'_>,
+    source: &str,
+    is_path: bool,
+    policy: &str,
+    runs: usize,
+    steps: usize,
+    seed: u64,
+    backend: &str,
+) -> PyResult<String> {
+    py.detach(|| {
+        guarded(|| {
+            let scenario = tracking_scenario(source, is_path)?;
+            let policies = if policy == "all" { Policy::ALL.to_vec() } else { vec![policy.parse()?] };
+            let created = activesense::backend::create(backend.parse()?)?;
+            let settings =
+                RunsSettings { policies, runs, seed, loop_settings: Settings { steps, ..Settings::default() } };
+            let report = run_all(&scenario, &settings, created.backend.as_ref(), &NoProgress as &dyn Progress, None)?;
+            Ok(json_text(&report.to_json(&settings)))
+        })
+    })
+}
+
+/// `tactile --json` (without the output files). A scenario given as text
+/// carries its model inline or gets it as `model_json`.
+#[pyfunction]
+#[pyo3(signature = (source, is_path, model_json, contacts, strategy, trials, seed, backend))]
+#[allow(clippy::too_many_arguments)]
+fn tactile(
+    py: Python<'_>,
+    source: &str,
+    is_path: bool,
+    model_json: &str,
+    contacts: usize,
+    strategy: &str,
+    trials: usize,
+    seed: u64,
+    backend: &str,
+) -> PyResult<String> {
+    py.detach(|| {
+        guarded(|| {
+            let setup = if is_path { Setup::load(source)? } else { Setup::from_parts(source, model_json)? };
+            let strategies = if strategy == "all" { Strategy::ALL.to_vec() } else { vec![strategy.parse()?] };
+            let settings = trial::TrialSettings { contacts, strategies, trials, seed };
+            let created = activesense::backend::create(backend.parse()?)?;
+            let start = std::time::Instant::now();
+            let report = trial::run_trials(&setup, &settings, created.backend.as_ref(), &NoProgress, &mut |_| Ok(()))?;
+            let seconds = start.elapsed().as_secs_f64();
+            Ok(json_text(&report.to_json(
+                &setup,
+                &settings,
+                activesense::Backend::name(created.backend.as_ref()),
+                seconds,
+            )))
+        })
+    })
+}
+
+/// `devices --json`: the GPU adapters wgpu sees.
+#[pyfunction]
+fn devices(py: Python<'_>) -> PyResult<String> {
+    py.detach(|| guarded(|| Ok(serde_json::to_string(&activesense::backend::gpu::adapters()).expect("serialisable"))))
+}
+
+#[pymodule]
+fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(plan, m)?)?;
+    m.add_function(wrap_pyfunction!(simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(tactile, m)?)?;
+    m.add_function(wrap_pyfunction!(devices, m)?)?;
+    m.add_class::<Engine>()?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    // What the build targeted: a portable wheel is built for x86-64-v2, so
+    // without AVX (the tests check it).
+    m.add("_built_with_avx", cfg!(target_feature = "avx"))?;
+    Ok(())
+}
