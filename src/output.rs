@@ -11,6 +11,22 @@ use std::path::{Path, PathBuf};
 /// `tactile`) may keep in memory beside them, for its summary and plots.
 pub const MAX_KEPT_BYTES: u64 = 4 << 30;
 
+/// Checks that `kept` bytes are within [`MAX_KEPT_BYTES`], or names `field`:
+/// "`{what}` keep N GiB `{purpose}` (the limit is 4 GiB); `{advice}`".
+pub fn check_kept_bytes(field: &str, kept: u64, what: &str, purpose: &str, advice: &str) -> Result<()> {
+    if kept > MAX_KEPT_BYTES {
+        return Err(Error::invalid(
+            field,
+            format!(
+                "{what} keep {:.1} GiB {purpose} (the limit is {} GiB); {advice}",
+                kept as f64 / (1u64 << 30) as f64,
+                MAX_KEPT_BYTES >> 30
+            ),
+        ));
+    }
+    Ok(())
+}
+
 /// A set of output files in one directory, committed together.
 #[derive(Debug)]
 pub struct Staged {

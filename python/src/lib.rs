@@ -10,7 +10,7 @@
 
 #![forbid(unsafe_code)]
 
-use activesense::backend::{NoProgress, Progress};
+use activesense::backend::NoProgress;
 use activesense::scenario::Scenario;
 use activesense::tactile::{Setup, select::Strategy, trial};
 use activesense::tracking::runs::{RunsSettings, run_all};
@@ -190,7 +190,7 @@ fn simulate(
             let created = activesense::backend::create(backend.parse()?)?;
             let settings =
                 RunsSettings { policies, runs, seed, loop_settings: Settings { steps, ..Settings::default() } };
-            let report = run_all(&scenario, &settings, created.backend.as_ref(), &NoProgress as &dyn Progress, None)?;
+            let report = run_all(&scenario, &settings, created.backend.as_ref(), &NoProgress, None)?;
             Ok(json_text(&report.to_json(&settings)))
         })
     })

@@ -160,6 +160,11 @@ impl Setup {
     pub fn new(scenario: TactileScenario, model: ObjectModel) -> Result<Setup> {
         model.validate("model")?;
         scenario.validate(&model)?;
+        Setup::from_valid(scenario, model)
+    }
+
+    /// The sites and the range check, for files already validated.
+    fn from_valid(scenario: TactileScenario, model: ObjectModel) -> Result<Setup> {
         let (sites, invalid) = candidate_sites(&scenario, &model, &scenario.prior.mean);
         check_whitened_information(&scenario, &model, &sites)?;
         Ok(Setup { scenario, model, sites, invalid })
@@ -168,14 +173,14 @@ impl Setup {
     /// Reads a scenario file (a model path is resolved next to it).
     pub fn load(path: impl AsRef<std::path::Path>) -> Result<Setup> {
         let (scenario, model) = TactileScenario::load(path)?;
-        Setup::new(scenario, model)
+        Setup::from_valid(scenario, model)
     }
 
     /// A scenario and its model from their texts (see
     /// [`TactileScenario::from_parts`]).
     pub fn from_parts(scenario_json: &str, model_json: &str) -> Result<Setup> {
         let (scenario, model) = TactileScenario::from_parts(scenario_json, model_json)?;
-        Setup::new(scenario, model)
+        Setup::from_valid(scenario, model)
     }
 }
 

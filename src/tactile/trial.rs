@@ -285,19 +285,13 @@ pub fn run_trials(
     check_settings(setup, settings)?;
     let per_trial = settings.strategies.len() as u64 + 1;
     let kept = (settings.trials as u64).saturating_mul(per_trial).saturating_mul(KEPT_BYTES_PER_RECORD);
-    if kept > MAX_KEPT_BYTES {
-        return Err(Error::invalid(
-            "trials",
-            format!(
-                "{} trials of {} strategies keep {:.1} GiB of per-trial errors for the summary and plots \
-                 (the limit is {} GiB); run fewer trials per call",
-                settings.trials,
-                per_trial - 1,
-                kept as f64 / (1u64 << 30) as f64,
-                MAX_KEPT_BYTES >> 30
-            ),
-        ));
-    }
+    crate::output::check_kept_bytes(
+        "trials",
+        kept,
+        &format!("{} trials of {} strategies", settings.trials, per_trial - 1),
+        "of per-trial errors for the summary and plots",
+        "run fewer trials per call",
+    )?;
     let names: Vec<&'static str> =
         std::iter::once("camera").chain(settings.strategies.iter().map(|s| s.name())).collect();
     let mut report = TrialsReport {

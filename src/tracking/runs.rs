@@ -6,7 +6,7 @@
 use super::simulate::{self, Policy, PolicySummary, Run, RunTrace, Settings};
 use crate::backend::{Backend, Progress};
 use crate::error::{Error, Result};
-use crate::output::{MAX_KEPT_BYTES, Staged, Writer};
+use crate::output::{Staged, Writer};
 use crate::scenario::Scenario;
 
 /// What to run.
@@ -65,7 +65,7 @@ pub struct CsvSink<'a> {
 /// by steps. Memory stays bounded: every run keeps `d(t)` (8 bytes a step)
 /// for Fig. 2 and the summary, the shown run keeps its whole path, and the
 /// CSV rows are streamed; the total is checked against
-/// [`MAX_KEPT_BYTES`] before any run starts.
+/// [`crate::output::MAX_KEPT_BYTES`] before any run starts.
 pub fn run_all(
     scenario: &Scenario,
     settings: &RunsSettings,
@@ -122,25 +122,20 @@ pub fn run_all(
 }
 
 /// What `jobs` runs of `steps` steps keep in memory, checked against
-/// [`MAX_KEPT_BYTES`] (naming `steps`).
+/// [`crate::output::MAX_KEPT_BYTES`] (naming `steps`).
 fn check_kept_bytes(scenario: &Scenario, jobs: usize, steps: usize) -> Result<()> {
     let (n, m) = (scenario.objects.len(), scenario.sensors.len());
     let kept = (jobs as u64)
         .saturating_mul(steps as u64 + 1)
         .saturating_mul(simulate::TRACE_BYTES_PER_STEP)
         .saturating_add((steps as u64 + 1).saturating_mul(simulate::step_record_bytes(n, m)));
-    if kept > MAX_KEPT_BYTES {
-        return Err(Error::invalid(
-            "steps",
-            format!(
-                "{jobs} runs of {steps} steps keep {:.1} GiB for Fig. 2, the summary and the scene plot (the limit is \
-                 {} GiB); run fewer steps or runs",
-                kept as f64 / (1u64 << 30) as f64,
-                MAX_KEPT_BYTES >> 30
-            ),
-        ));
-    }
-    Ok(())
+    crate::output::check_kept_bytes(
+        "steps",
+        kept,
+        &format!("{jobs} runs of {steps} steps"),
+        "for Fig. 2, the summary and the scene plot",
+        "run fewer steps or runs",
+    )
 }
 
 /// One run, its rows streamed to `part` when given; `keep` keeps its path.

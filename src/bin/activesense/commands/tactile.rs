@@ -32,7 +32,6 @@ pub(crate) fn tactile(
         }
     }
     let settings = trial::TrialSettings { contacts, strategies: strategies.clone(), trials, seed };
-    trial::check_settings(&setup, &settings)?;
     if strategies.contains(&select::Strategy::Exhaustive) && !quiet {
         warn_long_exhaustive(site_list.len(), contacts, trials);
     }
@@ -61,8 +60,6 @@ pub(crate) fn tactile(
     })?;
     progress.0.finish_and_clear();
     let seconds = start.elapsed().as_secs_f64();
-    let summary: Vec<(&str, trial::StrategySummary)> =
-        report.kept.iter().map(|(n, k)| (*n, trial::summarise_kept(k))).collect();
     if !json {
         if !report.skipped.is_empty() {
             eprintln!("note: {} of {trials} trials skipped:", report.skipped.len());
@@ -97,7 +94,7 @@ pub(crate) fn tactile(
         let v = report.to_json(&setup, &settings, run.backend, run.seconds);
         println!("{}", serde_json::to_string_pretty(&v).expect("serialisable"));
     } else {
-        print_table(&run, &report, &summary);
+        print_table(&run, &report);
     }
     Ok(())
 }
@@ -149,7 +146,9 @@ fn write_plots(
     Ok(())
 }
 
-fn print_table(run: &Run, report: &trial::TrialsReport, summary: &[(&str, trial::StrategySummary)]) {
+fn print_table(run: &Run, report: &trial::TrialsReport) {
+    let summary: Vec<(&str, trial::StrategySummary)> =
+        report.kept.iter().map(|(n, k)| (*n, trial::summarise_kept(k))).collect();
     println!(
         "{} ({} sites, {} not valid), {} trials ({} skipped), {} contacts, backend {}, {:.2} s",
         run.path.display(),
@@ -164,7 +163,7 @@ fn print_table(run: &Run, report: &trial::TrialsReport, summary: &[(&str, trial:
     println!();
     println!("strategy     position error [mm]    rotation error [deg]   ln det P⁻¹");
     println!("             mean       median      mean       median      mean");
-    for (n, s) in summary {
+    for (n, s) in &summary {
         println!(
             "{n:<11}  {:<9.3}  {:<10.3}  {:<9.3}  {:<10.3}  {:.2}",
             1e3 * s.position_error_mean,
