@@ -49,11 +49,16 @@ pub struct Plan {
     pub upper_bound: f64,
     /// Wall time of the search, seconds (the bound not included).
     pub seconds: f64,
+    /// The sensors that had no association-safe candidate (constrained
+    /// form, SPEC 1.7; empty otherwise): the placement is fully
+    /// association-safe when this is empty.
+    pub unsafe_sensors: Vec<usize>,
 }
 
 impl Plan {
     /// The JSON object of `activesense plan --json`:
-    /// `{"search", "backend", "score", "ln_e_all", "e_assoc", "upper_bound", "placement", "evaluated", "seconds"}`,
+    /// `{"search", "backend", "score", "ln_e_all", "e_assoc", "upper_bound", "placement", "evaluated", "seconds",
+    /// "unsafe_sensors"}`,
     /// plus `"top"` when more than one placement was requested.
     pub fn to_json(&self) -> serde_json::Value {
         let mut v = serde_json::json!({
@@ -66,6 +71,7 @@ impl Plan {
             "placement": self.placement,
             "evaluated": self.evaluated,
             "seconds": self.seconds,
+            "unsafe_sensors": self.unsafe_sensors,
         });
         if self.top.len() > 1 {
             v["top"] = serde_json::to_value(&self.top).expect("serialisable");
@@ -114,7 +120,9 @@ impl Engine {
     }
 
     /// Scores a batch of placements, each a candidate index per sensor
-    /// (the first `len` sensors; all of them for full placements).
+    /// (the first `len` sensors; all of them for full placements). In the
+    /// constrained form a placement with a candidate its sensor may not take
+    /// scores `−∞` ([`crate::backend::Batch::mask_disallowed`]).
     ///
     /// ```
     /// use activesense::{BackendChoice, Engine, Scenario};
@@ -173,6 +181,7 @@ impl Engine {
             evaluated: best.evaluated,
             upper_bound,
             seconds,
+            unsafe_sensors: self.problem.unsafe_sensors().to_vec(),
         })
     }
 }

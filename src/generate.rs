@@ -138,6 +138,7 @@ pub fn random_scenario(seed: u64, spec: &RandomSpec) -> Scenario {
             } else {
                 AssociationNoise::Prediction
             },
+            ..ScoreConfig::default()
         },
     }
 }

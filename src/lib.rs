@@ -21,7 +21,9 @@ pub mod tracking;
 pub use backend::{Backend, BackendChoice, SearchSpace};
 pub use engine::{Engine, Plan, SensorChoice};
 pub use error::{Error, Result};
-pub use scenario::{AssociationNoise, Camera, CandidateGrid, Motion, Object, Scenario, ScoreConfig, ScoreForm, Sensor};
+pub use scenario::{
+    AssociationNoise, Camera, CandidateGrid, Detection, Motion, Object, Scenario, ScoreConfig, ScoreForm, Sensor,
+};
 pub use tracking::problem::Problem;
 pub use tracking::score::Scores;
 pub use tracking::search::Search;

@@ -9,7 +9,7 @@ struct Stage1Params {
     innovation: u32,      // 1: S = H P Hᵀ + R, 0: S = H P Hᵀ
     row: u32,             // invocations per row of the 2-D grid
     d_floor: f32,
-    _pad0: u32,
+    probabilistic: u32,   // 1: SPEC 1.8, w scaled by √p; 0: certain detection
     _pad1: u32,
     _pad2: u32,
 }
@@ -59,6 +59,17 @@ struct CandidateRecord {
 @group(0) @binding(4) var<storage, read> pair_delta: array<vec2<f32>>;
 @group(0) @binding(5) var<storage, read_write> wtab: array<vec2<f32>>;
 @group(0) @binding(6) var<storage, read_write> invd: array<f32>;
+
+// Φ(x), the standard normal CDF, from Abramowitz & Stegun 7.1.26 for erfc
+// (absolute error ≤ 1.5e-7, below f32's resolution of p near 1; the host uses
+// libm's erfc). The tail Φ(−|x|) = erfc(|x|/√2)/2 keeps its relative accuracy.
+fn normal_cdf(x: f32) -> f32 {
+    let z = abs(x) * 0.70710678;
+    let t = 1.0 / (1.0 + 0.3275911 * z);
+    let poly = t * (0.254829592 + t * (-0.284496736 + t * (1.421413741 + t * (-1.453152027 + t * 1.061405429))));
+    let tail = 0.5 * poly * exp(-z * z);
+    return select(tail, 1.0 - tail, x >= 0.0);
+}
 
 @compute @workgroup_size(64)
 fn stage1(@builtin(global_invocation_id) gid: vec3<u32>) {
@@ -110,6 +121,24 @@ fn stage1(@builtin(global_invocation_id) gid: vec3<u32>) {
             w = vec2<f32>(ob.l00 * grad.x + ob.l10 * grad.y, ob.l11 * grad.y) / sigma;
             // H P Hᵀ = |Lᵀ ∂h/∂o|² = σ² |w|², free of the cancellation of the expanded form.
             var_s[i] = sigma * sigma * (dot(w, w) + select(0.0, 1.0, P.innovation == 1u));
+        }
+        if (P.probabilistic == 1u) {
+            // SPEC 1.8: at the mean whenever η > 0, R at the clamped h, and
+            // the information scaled by p (so w by √p).
+            w = vec2<f32>(0.0, 0.0);
+            if (depth > 0.0) {
+                let grad = (-f / (depth * depth)) * (depth * e_l - xi * e_f);
+                let lg = vec2<f32>(ob.l00 * grad.x + ob.l10 * grad.y, ob.l11 * grad.y);
+                let sigma_h = length(lg);
+                let sigma_eta = sqrt(ob.p00 * e_f.x * e_f.x + 2.0 * ob.p01 * e_f.x * e_f.y + ob.p11 * e_f.y * e_f.y);
+                // Φ(b) − Φ(a), from the two upper tails when a > 0 (no cancellation).
+                let a = (-half_width - h) / sigma_h;
+                let b = (half_width - h) / sigma_h;
+                let in_image = select(normal_cdf(b) - normal_cdf(a), normal_cdf(-a) - normal_cdf(-b), a > 0.0);
+                let p = clamp(in_image * normal_cdf((depth - min_depth) / sigma_eta), 0.0, 1.0);
+                let hc = clamp(h, -half_width, half_width);
+                w = lg * (sqrt(p) / (c1 + c2 * hc * hc));
+            }
         }
         wtab[g * n + i] = w;
     }

@@ -41,17 +41,20 @@ pub struct SearchSpace {
 }
 
 impl SearchSpace {
-    /// Every full placement of `problem` (exhaustive search).
+    /// Every full placement of `problem` that its form allows (exhaustive
+    /// search): every candidate, or in the constrained form each sensor's
+    /// allowed ones (SPEC 1.7).
     pub fn full(problem: &Problem) -> SearchSpace {
-        SearchSpace { sensors: problem.candidate_counts().into_iter().map(|n| (0..n as u32).collect()).collect() }
+        SearchSpace { sensors: (0..problem.n_sensors()).map(|j| problem.allowed(j).to_vec()).collect() }
     }
 
     /// Sensors `0..prefix.len()` fixed to `prefix`, sensor `prefix.len()`
-    /// free, later sensors absent: one stage of greedy search (eq. 24–31).
+    /// free over its allowed candidates, later sensors absent: one stage of
+    /// greedy search (eq. 24–31; SPEC 1.7).
     pub fn greedy_stage(problem: &Problem, prefix: &[u32]) -> SearchSpace {
         let j = prefix.len();
         let mut sensors: Vec<Vec<u32>> = prefix.iter().map(|&c| vec![c]).collect();
-        sensors.push((0..problem.sensor(j).candidates.len() as u32).collect());
+        sensors.push(problem.allowed(j).to_vec());
         SearchSpace { sensors }
     }
 
@@ -135,6 +138,21 @@ impl<'a> Batch<'a> {
     /// Placement `k`.
     pub fn get(&self, k: usize) -> &'a [u32] {
         &self.indices[k * self.width..(k + 1) * self.width]
+    }
+
+    /// Gives every placement with a candidate that `problem` does not allow
+    /// (SPEC 1.7, constrained form) the score `−∞`: it lies outside the
+    /// feasible set, so no maximum over a batch picks it. Its `ln_e_all` and
+    /// `e_assoc` are kept. Every backend's [`Backend::score_batch`] ends here.
+    pub fn mask_disallowed(&self, problem: &Problem, scores: &mut [Scores]) {
+        if problem.scenario().score.form != crate::scenario::ScoreForm::Constrained {
+            return;
+        }
+        for (k, s) in scores.iter_mut().enumerate() {
+            if self.get(k).iter().enumerate().any(|(j, &c)| !problem.is_allowed(j, c)) {
+                s.score = f64::NEG_INFINITY;
+            }
+        }
     }
 
     /// Checks shape and every index against `problem`.

@@ -74,6 +74,62 @@ pub fn observe(camera: &Camera, pose: &CameraPose, o: [f64; 2]) -> Option<Observ
     project(camera, pose, o).filter(|obs| obs.h.abs() <= camera.half_width)
 }
 
+/// The standard normal CDF `Φ(x) = erfc(−x/√2) / 2` (libm's `erfc`, accurate
+/// in both tails).
+#[inline]
+pub fn normal_cdf(x: f64) -> f64 {
+    0.5 * libm::erfc(-x * std::f64::consts::FRAC_1_SQRT_2)
+}
+
+/// `Φ(b) − Φ(a)` for `a ≤ b`, without cancellation: when both lie in the
+/// upper tail it is computed as `Φ(−a) − Φ(−b)` from the two small tails.
+#[inline]
+pub fn normal_interval(a: f64, b: f64) -> f64 {
+    if a > 0.0 { normal_cdf(-a) - normal_cdf(-b) } else { normal_cdf(b) - normal_cdf(a) }
+}
+
+/// What a camera expects of an object under probabilistic detection
+/// (SPEC 1.8): the linearised measurement at the predicted mean, with no
+/// visibility test, and the probability that the object is in view.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Expected {
+    /// `∂h/∂o` at the mean.
+    pub grad: [f64; 2],
+    /// `R` evaluated at `h` clamped to `[−half_width, half_width]`.
+    pub variance: f64,
+    /// `p = [Φ((w − h)/σ_h) − Φ((−w − h)/σ_h)] · Φ((η − min_depth)/σ_η)`.
+    pub p: f64,
+}
+
+/// SPEC 1.8 for an object predicted at `o` with position covariance
+/// `p_pp = [[p00, p01], [p01, p11]]` (packed `[p00, p01, p11]`): `None` when
+/// `η ≤ 0` (then `p = 0` and the camera contributes nothing).
+///
+/// `σ_h² = ∂h/∂o P_pp ∂h/∂oᵀ` and `σ_η² = e_fᵀ P_pp e_f` are the linearised
+/// spreads of the image coordinate and of the depth; the two factors of `p`
+/// treat them as independent (the paper's cameras have no depth noise model,
+/// this is the simplest product that is exact in each limit).
+pub fn expected(camera: &Camera, pose: &CameraPose, o: [f64; 2], p_pp: [f64; 3]) -> Option<Expected> {
+    let (eta, xi) = camera_frame(pose, o);
+    if !(eta > 0.0) {
+        return None;
+    }
+    let f = camera.focal_length;
+    let h = -f * xi / eta;
+    let (s, c) = pose.heading.sin_cos();
+    let (e_f, e_l) = ([c, s], [-s, c]);
+    let k = -f / (eta * eta);
+    let grad = [k * (eta * e_l[0] - xi * e_f[0]), k * (eta * e_l[1] - xi * e_f[1])];
+    let quad = |v: [f64; 2]| v[0] * v[0] * p_pp[0] + 2.0 * v[0] * v[1] * p_pp[1] + v[1] * v[1] * p_pp[2];
+    let (sigma_h, sigma_eta) = (quad(grad).sqrt(), quad(e_f).sqrt());
+    let w = camera.half_width;
+    let in_image = normal_interval((-w - h) / sigma_h, (w - h) / sigma_h);
+    let in_front = normal_cdf((eta - camera.min_depth) / sigma_eta);
+    let hc = h.clamp(-w, w);
+    let sigma = camera.c1 + camera.c2 * hc * hc;
+    Some(Expected { grad, variance: sigma * sigma, p: (in_image * in_front).clamp(0.0, 1.0) })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -109,6 +165,53 @@ mod tests {
             checked += 1;
         }
         assert!(checked > 100, "only {checked} visible samples");
+    }
+
+    #[test]
+    fn normal_cdf_matches_known_values() {
+        // Φ(0) = 1/2, Φ(1.959963984540054) = 0.975, Φ(−8) = 6.22096057427e−16.
+        assert_eq!(normal_cdf(0.0), 0.5);
+        assert!((normal_cdf(1.959963984540054) - 0.975).abs() < 1e-15);
+        assert!((normal_cdf(-8.0) / 6.22096057427178e-16 - 1.0).abs() < 1e-9);
+    }
+
+    /// SPEC 1.8's `p` against the fraction of samples of `N(o, P_pp)` that
+    /// the camera sees (the visibility test of SPEC 1.2 per sample): with a
+    /// covariance small against the field of view the linearisation is
+    /// accurate, so the two agree to Monte Carlo precision.
+    #[test]
+    fn detection_probability_matches_monte_carlo() {
+        use rand::RngExt;
+        use rand_core::SeedableRng;
+        use rand_distr::StandardNormal;
+        let cam = Camera { focal_length: 1.0, c1: 0.01, c2: 0.05, half_width: 0.5, min_depth: 0.05 };
+        let pose = CameraPose { position: [0.0, 0.0], heading: 0.3 };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        // Objects near the edge of the image (p far from 0 and 1), near the
+        // depth limit, well inside and well outside.
+        let (s, c) = 0.3f64.sin_cos();
+        let at = |eta: f64, xi: f64| [eta * c - xi * s, eta * s + xi * c];
+        let cases = [(at(1.0, 0.5), 1e-4), (at(1.0, -0.47), 4e-4), (at(0.06, 0.0), 1e-4), (at(1.0, 0.0), 1e-3), (at(1.0, 0.8), 1e-3)];
+        for (o, var) in cases {
+            let p_pp = [var, 0.3 * var, 0.5 * var];
+            let e = expected(&cam, &pose, o, p_pp).unwrap();
+            let (l00, l10) = (p_pp[0].sqrt(), p_pp[1] / p_pp[0].sqrt());
+            let l11 = (p_pp[2] - l10 * l10).sqrt();
+            let n = 200_000;
+            let hits = (0..n)
+                .filter(|_| {
+                    let (z0, z1): (f64, f64) = (rng.sample(StandardNormal), rng.sample(StandardNormal));
+                    let x = [o[0] + l00 * z0, o[1] + l10 * z0 + l11 * z1];
+                    observe(&cam, &pose, x).is_some()
+                })
+                .count();
+            let frac = hits as f64 / n as f64;
+            let se = (e.p * (1.0 - e.p) / n as f64).sqrt();
+            // Monte Carlo error (4 σ) plus the linearisation's, second order in the spread.
+            assert!((frac - e.p).abs() < 4.0 * se + 0.01, "o {o:?}: p {} but {frac} of the samples are seen", e.p);
+        }
+        // Behind the camera: nothing.
+        assert!(expected(&cam, &pose, at(-0.1, 0.0), [1e-4, 0.0, 1e-4]).is_none());
     }
 
     #[test]

@@ -113,6 +113,20 @@ pub enum ScoreForm {
     Paper,
     /// `I = ln E_all + λ E_a` (scale-free variant, not in the paper).
     Log,
+    /// `I = ln E_all` over the association-safe candidates only (SPEC 1.7,
+    /// the rule of paper II-C's last paragraph); λ is ignored.
+    Constrained,
+}
+
+/// Whether a camera surely sees what is in its field of view (SPEC 1.8).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Detection {
+    /// The paper: an object visible at its predicted mean is observed.
+    Certain,
+    /// Each camera's information is weighted by the probability that the
+    /// object lies in its field of view under `N(o, P_pp)` (SPEC 1.8).
+    Probabilistic,
 }
 
 /// Which variance normalises the association distance (eq. 14–15).
@@ -137,6 +151,32 @@ pub struct ScoreConfig {
     pub d_floor: f64,
     /// Variance used in the association distance.
     pub association_noise: AssociationNoise,
+    /// The constrained form's safety threshold on `D_j` (SPEC 1.7, > 0):
+    /// a candidate is association-safe when `D_j ≥ d_safe`.
+    pub d_safe: f64,
+    /// Certain or probabilistic detection (SPEC 1.8).
+    pub detection: Detection,
+}
+
+/// The default `d_safe` of SPEC 1.7: `2 · χ²₁(0.99)`, at which two
+/// predicted measurements' 99 % intervals are disjoint when their variances
+/// are equal.
+pub const DEFAULT_D_SAFE: f64 = 13.27;
+
+impl ScoreConfig {
+    /// The weight of `E_a` in the maximised score: λ, or 0 in the constrained
+    /// form, whose `E_a` is reported for information only (SPEC 1.7).
+    #[inline]
+    pub fn assoc_weight(&self) -> f64 {
+        if self.form == ScoreForm::Constrained { 0.0 } else { self.lambda }
+    }
+
+    /// Whether the maximised score is `ln E_all + …` (log and constrained)
+    /// rather than the paper's `E_all + …`.
+    #[inline]
+    pub fn log_space(&self) -> bool {
+        self.form != ScoreForm::Paper
+    }
 }
 
 impl Default for ScoreConfig {
@@ -146,6 +186,8 @@ impl Default for ScoreConfig {
             lambda: 1.0,
             d_floor: 1e-3,
             association_noise: AssociationNoise::Innovation,
+            d_safe: DEFAULT_D_SAFE,
+            detection: Detection::Certain,
         }
     }
 }
@@ -313,6 +355,7 @@ impl Scenario {
                 format!("must be at least 1e-100, got {:e}", self.score.d_floor),
             ));
         }
+        positive("score.d_safe", self.score.d_safe)?;
         if self.score.lambda > 1e100 {
             return Err(Error::invalid("score.lambda", format!("must be at most 1e100, got {:e}", self.score.lambda)));
         }

@@ -40,7 +40,6 @@
 //! rest with the parent's `M⁰` (valid by fact 1, since the child's `M⁰` is
 //! larger).
 
-use crate::scenario::ScoreForm;
 use crate::tracking::problem::Problem;
 
 /// Relative safety margin applied before pruning: a bound computed in f64
@@ -93,8 +92,10 @@ pub struct Bounder<'a> {
     abs_suffix: Vec<Vec<f64>>,
     /// `e_j(c) = −1/D_j(c)` per sensor and candidate (0 with one object).
     e: Vec<Vec<f64>>,
+    /// The weight of `E_a` ([`crate::ScoreConfig::assoc_weight`]).
     lambda: f64,
-    form: ScoreForm,
+    /// Log-space score (log and constrained forms).
+    log: bool,
 }
 
 /// `ln(det(M + w wᵀ) / det M)` for packed `M` and packed `w wᵀ` (the
@@ -124,16 +125,23 @@ impl<'a> Bounder<'a> {
         let mut abs_suffix = vec![vec![0.0; n]; m + 1];
         for j in (0..m).rev() {
             for i in 0..n {
-                let best = (0..problem.sensor(j).candidates.len())
-                    .map(|c| {
-                        let w = problem.entry(j, c, i).white;
+                let best = problem
+                    .allowed(j)
+                    .iter()
+                    .map(|&c| {
+                        let w = problem.entry(j, c as usize, i).white;
                         w[0] + w[2]
                     })
                     .fold(0.0, f64::max);
                 abs_suffix[j][i] = abs_suffix[j + 1][i] + best;
             }
         }
-        Bounder { problem, abs_suffix, e, lambda: cfg.lambda, form: cfg.form }
+        Bounder { problem, abs_suffix, e, lambda: cfg.assoc_weight(), log: cfg.log_space() }
+    }
+
+    /// The problem bounded.
+    pub fn problem(&self) -> &'a Problem {
+        self.problem
     }
 
     /// The node with no sensor fixed.
@@ -183,13 +191,15 @@ impl<'a> Bounder<'a> {
         // Every free sensor's candidate vectors (g_0..g_{N−1}, e), flat.
         let flat: Vec<Vec<f64>> = (node.depth..m)
             .map(|j| {
-                let k = p.sensor(j).candidates.len();
-                let mut v = vec![0.0; k * dim];
-                for (c, out) in v.chunks_exact_mut(dim).enumerate() {
+                // Only the allowed candidates (SPEC 1.7): the bound is over
+                // the placements the search may return.
+                let allowed = p.allowed(j);
+                let mut v = vec![0.0; allowed.len() * dim];
+                for (out, &c) in v.chunks_exact_mut(dim).zip(allowed) {
                     for i in 0..n {
-                        out[i] = gain(&node.m[i], dets[i], &p.entry(j, c, i).white);
+                        out[i] = gain(&node.m[i], dets[i], &p.entry(j, c as usize, i).white);
                     }
-                    out[n] = self.e[j][c];
+                    out[n] = self.e[j][c as usize];
                 }
                 v
             })
@@ -233,7 +243,7 @@ impl<'a> Bounder<'a> {
             let ell: Vec<f64> = (0..n).map(|i| node.ln_e[i] + maxima.iter().map(|b| b[i]).sum::<f64>()).collect();
             softmax_neg(&ell)
         };
-        let log = self.form == ScoreForm::Log;
+        let log = self.log;
         relax.alpha_const = lagrangian_const(&alpha, &node.ln_e);
         let sets = if thorough { &fronts[1..] } else { &flat[1..] };
         for (set, best) in sets.iter().zip(&maxima[1..]) {
@@ -259,7 +269,7 @@ impl<'a> Bounder<'a> {
         }
         const ITERATIONS: usize = 40;
         const STEP: f64 = 0.5;
-        let log = self.form == ScoreForm::Log;
+        let log = self.log;
         let mut log_alpha = vec![-(n as f64).ln(); n];
         let mut alpha = vec![1.0 / n as f64; n];
         let (mut best, mut best_alpha) = (f64::INFINITY, alpha.clone());
@@ -332,11 +342,10 @@ impl<'a> Bounder<'a> {
             return self.score(ln_e, e_fixed);
         }
         // 1. The Lagrangian bound, O(N): sensor j exact, the rest relaxed with α.
-        let lagrange = match self.form {
-            ScoreForm::Log => lagrange + self.lambda * e_fixed,
-            ScoreForm::Paper => {
-                lagrange.exp() + self.lambda * if with_assoc { e_fixed + relax.alpha_e_rest } else { 0.0 }
-            }
+        let lagrange = if self.log {
+            lagrange + self.lambda * e_fixed
+        } else {
+            lagrange.exp() + self.lambda * if with_assoc { e_fixed + relax.alpha_e_rest } else { 0.0 }
         };
         if Self::prunes(lagrange, threshold) {
             return lagrange;
@@ -362,10 +371,7 @@ impl<'a> Bounder<'a> {
                 sum += weight[i] / (1.0 + x + (kappa * x * x).min(cross[i]));
             }
             let e = if with_assoc { e_fixed + relax.e_assoc + point[n] } else { 0.0 };
-            match self.form {
-                ScoreForm::Paper => scale / sum + self.lambda * e,
-                ScoreForm::Log => shift - sum.ln() + self.lambda * e,
-            }
+            if self.log { shift - sum.ln() + self.lambda * e } else { scale / sum + self.lambda * e }
         };
         // The one-point relaxation of the last sensor first; the Pareto set
         // only when that does not prune.
@@ -392,7 +398,7 @@ impl<'a> Bounder<'a> {
         let mut buf = Vec::new();
         // The cheap bounds first, best first; a child's Pareto bound is only
         // worth computing while its cheap bound exceeds the maximum so far.
-        let mut cheap: Vec<(f64, u32)> = (0..self.problem.sensor(0).candidates.len() as u32)
+        let mut cheap: Vec<(f64, u32)> = (self.problem.allowed(0).iter().copied())
             .map(|c| (self.child_bound(&root, &relax, c, f64::NEG_INFINITY, false, &mut buf), c))
             .collect();
         cheap.sort_unstable_by(|a, b| b.0.total_cmp(&a.0));
@@ -409,13 +415,13 @@ impl<'a> Bounder<'a> {
         best + PRUNE_MARGIN * best.abs().max(f64::MIN_POSITIVE)
     }
 
-    /// The score form, for callers that need to know whether scores are
-    /// `E_all`-scaled (paper) or logarithmic.
-    pub fn form(&self) -> ScoreForm {
-        self.form
+    /// Whether scores are logarithmic (log and constrained forms) rather
+    /// than `E_all`-scaled (paper).
+    pub fn log_space(&self) -> bool {
+        self.log
     }
 
-    /// λ of the score.
+    /// The weight of `E_a` in the score (0 in the constrained form).
     pub fn lambda(&self) -> f64 {
         self.lambda
     }

@@ -6,10 +6,10 @@
 use crate::backend::cpu::packed::cholesky2;
 use crate::error::{Error, Result};
 use crate::model::arm::{Candidate, camera_pose, candidate_joints};
-use crate::model::camera::{Observation, observe};
+use crate::model::camera::{Observation, expected, observe};
 use crate::model::motion::Predicted;
-use crate::scenario::{Scenario, ScoreForm, Sensor};
-use crate::tracking::score::{association_variance, inverse_min_distance};
+use crate::scenario::{Detection, Scenario, ScoreForm, Sensor};
+use crate::tracking::score::{association_variance, floored_inverse, min_distance};
 
 /// Largest `ln E_all` for which the paper form `E_all + λ E_a` stays well
 /// inside the f64 range (e^700 ≈ 10^304).
@@ -29,7 +29,8 @@ pub const MAX_TABLE_BYTES: u64 = 4 << 30;
 /// overflowing.
 pub fn table_bytes(objects: u64, candidates: &[u64]) -> u64 {
     let per_pair = (std::mem::size_of::<ObjectEntry>() + 3 * 8) as u64;
-    let per_candidate = (std::mem::size_of::<Candidate>() + 8) as u64;
+    // Joints, 1/D_j, D_j and the allowed index.
+    let per_candidate = (std::mem::size_of::<Candidate>() + 8 + 8 + 4) as u64;
     candidates.iter().fold(0u64, |acc, &c| {
         acc.saturating_add(c.saturating_mul(objects.saturating_mul(per_pair).saturating_add(per_candidate)))
     })
@@ -64,7 +65,13 @@ pub struct ObjectEntry {
     /// `w = Lᵀ ∂h/∂o / √R`, the packed `w wᵀ` = `[w0², w0 w1, w1²]`.
     /// Zero when invisible. Then `det J_i = det P⁻¹ · det(I₂ + Σ_j w wᵀ)`
     /// (Sylvester's determinant identity), which the fast paths use.
+    /// With probabilistic detection (SPEC 1.8) it is `p · w wᵀ`, `w` taken at
+    /// the mean whenever `η > 0` and `R` at the clamped `h`.
     pub white: [f64; 3],
+    /// `A_ij = weight · Hᵀ H` as `(∂h/∂o, weight)`: `1/R` when visible (or
+    /// `p/R` at the clamped `h` under SPEC 1.8), weight 0 when the camera
+    /// contributes nothing. The generic 4×4 path builds `A_ij` from it.
+    pub info: ([f64; 2], f64),
 }
 
 /// One sensor's candidates and their stage-1 table.
@@ -76,6 +83,9 @@ pub struct SensorTable {
     pub entries: Vec<ObjectEntry>,
     /// `1/D_j` of each candidate (eq. 16, SPEC 1.4).
     pub inv_d: Vec<f64>,
+    /// `D_j` of each candidate without the floor, `+∞` with fewer than two
+    /// objects in view (SPEC 1.7).
+    pub d_min: Vec<f64>,
     /// The packed `w wᵀ` of every candidate in structure-of-arrays order,
     /// `white_soa[(i·3 + t)·K + c]` (object `i`, component `t`), the layout
     /// of the fast inner loops.
@@ -90,6 +100,10 @@ pub struct Problem {
     sensors: Vec<SensorTable>,
     /// [`Problem::ln_gain_upper_bound`] of each object.
     ln_gain_bounds: Vec<f64>,
+    /// Each sensor's allowed candidates (SPEC 1.7), sorted.
+    allowed: Vec<Vec<u32>>,
+    /// The sensors with no association-safe candidate (constrained form).
+    unsafe_sensors: Vec<usize>,
     /// Identity for backends that cache device data per problem.
     id: u64,
 }
@@ -143,8 +157,10 @@ impl Problem {
             check_table(j, table, n)?;
         }
         let ln_gain_bounds = (0..n).map(|i| ln_gain_bound(&sensors, n, i)).collect();
+        let (allowed, unsafe_sensors) = allowed_candidates(&sensors, &cfg);
         let id = NEXT_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        let problem = Problem { scenario: scenario.clone(), objects, sensors, ln_gain_bounds, id };
+        let problem =
+            Problem { scenario: scenario.clone(), objects, sensors, ln_gain_bounds, allowed, unsafe_sensors, id };
         if cfg.form == ScoreForm::Paper {
             let bound = problem.ln_e_all_upper_bound();
             if bound > MAX_PAPER_LN_E_ALL {
@@ -187,6 +203,25 @@ impl Problem {
     /// Stage-1 table of sensor `j`.
     pub fn sensor(&self, j: usize) -> &SensorTable {
         &self.sensors[j]
+    }
+
+    /// The candidates sensor `j` may take, sorted: all of them, or in the
+    /// constrained form its association-safe ones (`D_j(c) ≥ d_safe`), or
+    /// all again when none is safe (SPEC 1.7). Every search draws from
+    /// these.
+    pub fn allowed(&self, j: usize) -> &[u32] {
+        &self.allowed[j]
+    }
+
+    /// Whether candidate `c` of sensor `j` is allowed.
+    pub fn is_allowed(&self, j: usize, c: u32) -> bool {
+        self.allowed[j].binary_search(&c).is_ok()
+    }
+
+    /// The sensors that had no association-safe candidate (constrained form;
+    /// always empty in the others), SPEC 1.7.
+    pub fn unsafe_sensors(&self) -> &[usize] {
+        &self.unsafe_sensors
     }
 
     /// Candidate count of every sensor.
@@ -239,6 +274,31 @@ fn ln_gain_bound(sensors: &[SensorTable], n: usize, i: usize) -> f64 {
     2.0 * (1.0 + 0.5 * tr).ln()
 }
 
+/// Each sensor's allowed candidates and the sensors with no safe one
+/// (SPEC 1.7): in the constrained form the candidates with
+/// `D_j(c) ≥ d_safe`, or all of them when none is; all in the other forms.
+fn allowed_candidates(sensors: &[SensorTable], cfg: &crate::scenario::ScoreConfig) -> (Vec<Vec<u32>>, Vec<usize>) {
+    let mut unsafe_sensors = Vec::new();
+    let allowed = sensors
+        .iter()
+        .enumerate()
+        .map(|(j, t)| {
+            let all = || (0..t.candidates.len() as u32).collect::<Vec<u32>>();
+            if cfg.form != ScoreForm::Constrained {
+                return all();
+            }
+            let safe: Vec<u32> = (0..t.candidates.len() as u32).filter(|&c| t.d_min[c as usize] >= cfg.d_safe).collect();
+            if safe.is_empty() {
+                unsafe_sensors.push(j);
+                all()
+            } else {
+                safe
+            }
+        })
+        .collect();
+    (allowed, unsafe_sensors)
+}
+
 /// Stage 1 on the host for one sensor (SPEC 1.3–1.4): each candidate's
 /// predicted measurement of every object, its whitened information
 /// `w wᵀ` (packed, and in structure-of-arrays order) and `1/D_j`.
@@ -248,25 +308,39 @@ fn sensor_table(scenario: &Scenario, sensor: &Sensor, objects: &[Predicted], whi
     let candidates = candidate_joints(sensor, &scenario.candidates);
     let mut entries = Vec::with_capacity(candidates.len() * n);
     let mut inv_d = Vec::with_capacity(candidates.len());
+    let mut d_min = Vec::with_capacity(candidates.len());
     let mut seen = Vec::with_capacity(n);
+    // w = Lᵀ g / σ with L = [[l0, 0], [l1, l2]], packed w wᵀ scaled by p.
+    let packed = |l: &[f64; 3], grad: [f64; 2], variance: f64, p: f64| {
+        let s = 1.0 / variance.sqrt();
+        let w0 = (l[0] * grad[0] + l[1] * grad[1]) * s;
+        let w1 = l[2] * grad[1] * s;
+        [p * w0 * w0, p * w0 * w1, p * w1 * w1]
+    };
     for cand in &candidates {
         let pose = camera_pose(sensor, cand.joints);
         seen.clear();
         for (obj, l) in objects.iter().zip(whiteners) {
             let obs = observe(&sensor.camera, &pose, obj.position());
             let mut white = [0.0; 3];
+            let mut info = ([0.0; 2], 0.0);
             if let Some(o) = obs {
-                let s = 1.0 / o.variance.sqrt();
-                // w = Lᵀ g / σ with L = [[l0, 0], [l1, l2]].
-                let w0 = (l[0] * o.grad[0] + l[1] * o.grad[1]) * s;
-                let w1 = l[2] * o.grad[1] * s;
-                white = [w0 * w0, w0 * w1, w1 * w1];
+                white = packed(l, o.grad, o.variance, 1.0);
+                info = (o.grad, 1.0 / o.variance);
                 let var = association_variance(o.predicted_variance(&obj.cov), o.variance, cfg.association_noise);
                 seen.push((o.h, var));
             }
-            entries.push(ObjectEntry { obs, white });
+            if cfg.detection == Detection::Probabilistic {
+                let p_pp = [obj.cov[0][0], obj.cov[0][1], obj.cov[1][1]];
+                let e = expected(&sensor.camera, &pose, obj.position(), p_pp);
+                white = e.map_or([0.0; 3], |e| packed(l, e.grad, e.variance, e.p));
+                info = e.map_or(([0.0; 2], 0.0), |e| (e.grad, e.p / e.variance));
+            }
+            entries.push(ObjectEntry { obs, white, info });
         }
-        inv_d.push(inverse_min_distance(&seen, cfg.d_floor));
+        let d = min_distance(&seen);
+        d_min.push(d);
+        inv_d.push(floored_inverse(d, cfg.d_floor));
     }
     let k = candidates.len();
     let mut white_soa = vec![0.0; n * 3 * k];
@@ -277,7 +351,7 @@ fn sensor_table(scenario: &Scenario, sensor: &Sensor, objects: &[Predicted], whi
             }
         }
     }
-    SensorTable { candidates, entries, inv_d, white_soa }
+    SensorTable { candidates, entries, inv_d, d_min, white_soa }
 }
 
 /// Every number of `table` (sensor `j`) is finite and within the
@@ -295,7 +369,7 @@ fn check_table(j: usize, table: &SensorTable, n: usize) -> Result<()> {
             ));
         }
         for (i, e) in entries.iter().enumerate() {
-            if !e.white.iter().all(|x| x.is_finite())
+            if !e.white.iter().chain(&e.info.0).chain([&e.info.1]).all(|x| x.is_finite())
                 || e.obs.is_some_and(|o| !(o.h.is_finite() && o.variance.is_finite()))
             {
                 return Err(Error::invalid(

@@ -4,7 +4,7 @@
 //! These scalar definitions are shared by every backend; the backends differ
 //! in how they obtain `ln det J_i` (see [`crate::backend`]).
 
-use crate::scenario::{AssociationNoise, ScoreConfig, ScoreForm};
+use crate::scenario::{AssociationNoise, ScoreConfig};
 use serde::Serialize;
 
 /// The three numbers that describe a placement.
@@ -53,6 +53,12 @@ pub fn association_variance(hph: f64, r: f64, noise: AssociationNoise) -> f64 {
 /// assert_eq!(inverse_min_distance(&[(0.0, 0.5), (2.0, 0.5)], 1e-3), 0.25); // D = 4/1
 /// ```
 pub fn inverse_min_distance(visible: &[(f64, f64)], d_floor: f64) -> f64 {
+    floored_inverse(min_distance(visible), d_floor)
+}
+
+/// `D_j` without the floor (SPEC 1.7): the smallest `(h_a − h_b)² / (S_a + S_b)`
+/// over pairs of `visible` objects, `+∞` with fewer than two.
+pub fn min_distance(visible: &[(f64, f64)]) -> f64 {
     let mut d = f64::INFINITY;
     for (a, &(ha, sa)) in visible.iter().enumerate() {
         for &(hb, sb) in &visible[a + 1..] {
@@ -60,18 +66,23 @@ pub fn inverse_min_distance(visible: &[(f64, f64)], d_floor: f64) -> f64 {
             d = d.min(dh * dh / (sa + sb));
         }
     }
-    // Fewer than two visible (d = ∞ then) or too close: the floor of eq. 16.
+    d
+}
+
+/// `1/D_j` of eq. 16 from the unfloored `d` of [`min_distance`]: fewer than
+/// two visible (`d = ∞`) or too close, the floor.
+#[inline]
+pub fn floored_inverse(d: f64, d_floor: f64) -> f64 {
     if d.is_finite() { 1.0 / d.max(d_floor) } else { 1.0 / d_floor }
 }
 
-/// `I(s)` from `ln E_all` and `E_a` (eq. 20): `E_all + λ E_a` ("paper") or
-/// `ln E_all + λ E_a` ("log").
+/// `I(s)` from `ln E_all` and `E_a` (eq. 20): `E_all + λ E_a` ("paper"),
+/// `ln E_all + λ E_a` ("log") or `ln E_all` ("constrained", SPEC 1.7, whose
+/// feasible set the searches enforce).
 #[inline]
 pub fn combine(ln_e_all: f64, e_assoc: f64, config: &ScoreConfig) -> f64 {
-    match config.form {
-        ScoreForm::Paper => ln_e_all.exp() + config.lambda * e_assoc,
-        ScoreForm::Log => ln_e_all + config.lambda * e_assoc,
-    }
+    let lambda = config.assoc_weight();
+    if config.log_space() { ln_e_all + lambda * e_assoc } else { ln_e_all.exp() + lambda * e_assoc }
 }
 
 /// All three scores from the per-object `ln det J_i` and the per-sensor
@@ -86,6 +97,7 @@ pub fn scores(ln_det: &[f64], inv_d: impl Iterator<Item = f64>, config: &ScoreCo
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::scenario::ScoreForm;
 
     #[test]
     fn log_space_matches_direct_determinants() {

@@ -129,7 +129,7 @@ pub fn coordinate_ascent(
                 break 'sweeps;
             }
             let mut sensors: Vec<Vec<u32>> = current.placement.iter().map(|&c| vec![c]).collect();
-            sensors[j] = (0..problem.sensor(j).candidates.len() as u32).collect();
+            sensors[j] = problem.allowed(j).to_vec();
             let mut best = backend.best(problem, &SearchSpace { sensors }, 1, progress)?;
             evaluated += best.evaluated;
             let top = best.ranked.swap_remove(0);
@@ -168,8 +168,8 @@ pub fn refine(backend: &dyn Backend, problem: &Problem, top_k: usize, progress: 
             let w = problem.entry(0, c as usize, i).white;
             (1.0 + w[0]) * (1.0 + w[2]) - w[1] * w[1]
         };
-        let k = problem.sensor(0).candidates.len() as u32;
-        let c = (0..k).fold(0, |b, c| if gain(c) > gain(b) { c } else { b });
+        let allowed = problem.allowed(0);
+        let c = allowed.iter().fold(allowed[0], |b, &c| if gain(c) > gain(b) { c } else { b });
         if c != first.placement[0] && !starts.contains(&c) && gain(c) > 1.0 {
             starts.push(c);
         }
@@ -190,7 +190,7 @@ pub fn refine(backend: &dyn Backend, problem: &Problem, top_k: usize, progress: 
         return Ok(Best { ranked: vec![best], evaluated });
     }
     let mut sensors: Vec<Vec<u32>> = best.placement.iter().map(|&c| vec![c]).collect();
-    sensors[m - 1] = (0..problem.sensor(m - 1).candidates.len() as u32).collect();
+    sensors[m - 1] = problem.allowed(m - 1).to_vec();
     let last = backend.best(problem, &SearchSpace { sensors }, top_k, progress)?;
     Ok(Best { ranked: last.ranked, evaluated: evaluated + last.evaluated })
 }
@@ -269,7 +269,8 @@ pub fn exact(
     let leaves = backend.leaves(problem, &space, top_k);
     let leaves = leaves.as_ref();
     let m = problem.n_sensors();
-    let counts = problem.candidate_counts();
+    // The allowed candidates (SPEC 1.7; all of them in the other forms).
+    let counts: Vec<usize> = space.sensors.iter().map(Vec::len).collect();
     // Placements under one node at depth d: Π_{j ≥ d} K_j.
     let below: Vec<u64> = (0..=m).map(|d| counts[d..].iter().map(|&k| k as u64).product()).collect();
     let bounder = Bounder::new(problem);
@@ -294,7 +295,8 @@ pub fn exact(
         let relax = bounder.relax(&root, true);
         (0..counts[0] as u32)
             .into_par_iter()
-            .fold(fresh, |mut w, c| {
+            .fold(fresh, |mut w, pos| {
+                let c = space.sensors[0][pos as usize];
                 w.stats.bounded += 1;
                 let b = bounder.child_bound(&root, &relax, c, threshold(&w.top, top_k, &shared), m > 2, &mut w.ln_e);
                 if Bounder::prunes(b, threshold(&w.top, top_k, &shared)) {
@@ -302,7 +304,7 @@ pub fn exact(
                     progress.advance(below[1]);
                 } else {
                     w.prefix.push(c);
-                    visit(&mut w, &bounder.child(&root, c), c as u64);
+                    visit(&mut w, &bounder.child(&root, c), pos as u64);
                     w.prefix.pop();
                 }
                 w
@@ -364,8 +366,9 @@ fn walk(
         return;
     }
     let relax = bounder.relax(node, node.depth + 2 < m);
-    let k = below[node.depth] / below[node.depth + 1];
-    for c in 0..k as u32 {
+    let allowed = bounder.problem().allowed(node.depth);
+    let k = allowed.len() as u64;
+    for (pos, &c) in allowed.iter().enumerate() {
         w.stats.bounded += 1;
         let thr = threshold(&w.top, top_k, shared);
         // A leaf child costs one inner loop: not worth the Pareto set.
@@ -377,7 +380,7 @@ fn walk(
         }
         w.prefix.push(c);
         let child = bounder.child(node, c);
-        walk(bounder, leaves, shared, below, progress, w, &child, key * k + c as u64);
+        walk(bounder, leaves, shared, below, progress, w, &child, key * k + pos as u64);
         w.prefix.pop();
     }
 }

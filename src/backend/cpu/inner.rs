@@ -6,7 +6,6 @@
 
 use crate::backend::SearchSpace;
 use crate::backend::cpu::packed::Sym4;
-use crate::scenario::ScoreForm;
 use crate::tracking::problem::Problem;
 
 /// The objects' prior information in shifted form: `shift = min_i ln det P_i⁻¹`
@@ -24,13 +23,12 @@ impl Prior {
     }
 }
 
-/// Packed 4×4 `A_ij = Hᵀ H / R` of eq. 22 (zero when invisible).
+/// Packed 4×4 `A_ij = Hᵀ H / R` of eq. 22 (zero when invisible; `p Hᵀ H / R`
+/// under SPEC 1.8).
 #[inline]
 pub(super) fn information(problem: &Problem, j: usize, c: usize, i: usize) -> Sym4 {
-    match &problem.entry(j, c, i).obs {
-        Some(o) => Sym4::ZERO.add_outer(&o.jacobian(), 1.0 / o.variance),
-        None => Sym4::ZERO,
-    }
+    let (g, weight) = problem.entry(j, c, i).info;
+    if weight == 0.0 { Sym4::ZERO } else { Sym4::ZERO.add_outer(&[g[0], g[1], 0.0, 0.0], weight) }
 }
 
 /// How the values a kernel writes relate to the score `I`.
@@ -75,8 +73,10 @@ pub(super) struct Common<'a> {
     /// The sensor of each outer position.
     pub(super) outer_sensors: Vec<usize>,
     pub(super) inner: &'a [u32],
+    /// The weight of `E_a` ([`crate::ScoreConfig::assoc_weight`]).
     pub(super) lambda: f64,
-    pub(super) form: ScoreForm,
+    /// Log-space score (log and constrained forms) rather than the paper's.
+    pub(super) log: bool,
     /// `−1/D_j` per inner candidate (0 with one object).
     pub(super) ea: Vec<f64>,
     pub(super) with_assoc: bool,
@@ -94,7 +94,7 @@ impl<'a> Common<'a> {
         let table = problem.sensor(inner_sensor);
         let ea = inner.iter().map(|&c| if with_assoc { -table.inv_d[c as usize] } else { 0.0 }).collect();
         let cfg = &problem.scenario().score;
-        Common { problem, outer_sensors, inner_sensor, inner, lambda: cfg.lambda, form: cfg.form, ea, with_assoc }
+        Common { problem, outer_sensors, inner_sensor, inner, lambda: cfg.assoc_weight(), log: cfg.log_space(), ea, with_assoc }
     }
 
     /// `E_a` of the outer sensors.
@@ -141,15 +141,13 @@ impl<'a> LemmaKernel<'a> {
             }
             std::borrow::Cow::Owned(white)
         };
-        let exp_ea = match c.form {
-            ScoreForm::Paper => None,
-            ScoreForm::Log => {
-                let hi = c.ea.iter().fold(f64::NEG_INFINITY, |m, &v| m.max(v));
-                let lo = c.ea.iter().fold(f64::INFINITY, |m, &v| m.min(v));
-                // exp(λ (lo − hi)) must stay far from underflow for the proxy to be exact.
-                (c.lambda * (hi - lo) < 600.0)
-                    .then(|| (c.ea.iter().map(|&v| (c.lambda * (v - hi)).exp()).collect(), hi))
-            }
+        let exp_ea = if c.log {
+            let hi = c.ea.iter().fold(f64::NEG_INFINITY, |m, &v| m.max(v));
+            let lo = c.ea.iter().fold(f64::INFINITY, |m, &v| m.min(v));
+            // exp(λ (lo − hi)) must stay far from underflow for the proxy to be exact.
+            (c.lambda * (hi - lo) < 600.0).then(|| (c.ea.iter().map(|&v| (c.lambda * (v - hi)).exp()).collect(), hi))
+        } else {
+            None
         };
         let product_safe =
             n <= MAX_FUSED_OBJECTS && (0..n).map(|i| problem.ln_gain_upper_bound(i)).sum::<f64>() < 600.0;
@@ -235,21 +233,21 @@ impl InnerKernel for LemmaKernel<'_> {
         }
         let ea0 = self.c.prefix_assoc(outer);
         let lam = self.c.lambda;
-        match (self.c.form, &self.exp_ea) {
-            (ScoreForm::Paper, _) => {
+        match (self.c.log, &self.exp_ea) {
+            (false, _) => {
                 let scale = self.prior.shift.exp();
                 for (o, &ea) in out.iter_mut().zip(&self.c.ea) {
                     *o = scale * *o + lam * (ea0 + ea);
                 }
                 Proxy::Score
             }
-            (ScoreForm::Log, Some((exp_ea, hi))) => {
+            (true, Some((exp_ea, hi))) => {
                 for (o, &e) in out.iter_mut().zip(exp_ea) {
                     *o *= e;
                 }
                 Proxy::LnPlus(self.prior.shift + lam * (ea0 + hi))
             }
-            (ScoreForm::Log, None) => {
+            (true, None) => {
                 for (o, &ea) in out.iter_mut().zip(&self.c.ea) {
                     *o = self.prior.shift + o.ln() + lam * (ea0 + ea);
                 }
@@ -313,6 +311,7 @@ impl InnerKernel for FactorKernel<'_> {
 mod tests {
     use super::*;
     use crate::generate::{RandomSpec, random_scenario};
+    use crate::scenario::ScoreForm;
 
     /// The fused single-division loop and the general loop are the same function.
     #[test]

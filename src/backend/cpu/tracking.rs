@@ -25,7 +25,6 @@ use super::{Cpu, Kernel};
 use crate::backend::cpu::packed::Sym4;
 use crate::backend::{Backend, Batch, Best, Leaves, Progress, Ranked, SearchSpace, TopK, check_best_args};
 use crate::error::Result;
-use crate::scenario::ScoreForm;
 use crate::tracking::problem::Problem;
 use crate::tracking::score::{Scores, scores};
 use rayon::prelude::*;
@@ -55,10 +54,8 @@ fn lemma_scores(problem: &Problem, prior: &Prior, placement: &[u32]) -> Scores {
         0.0
     };
     let ln_e_all = prior.shift - inv.ln();
-    let score = match cfg.form {
-        ScoreForm::Paper => prior.shift.exp() / inv + cfg.lambda * e_assoc,
-        ScoreForm::Log => ln_e_all + cfg.lambda * e_assoc,
-    };
+    let lambda = cfg.assoc_weight();
+    let score = if cfg.log_space() { ln_e_all + lambda * e_assoc } else { prior.shift.exp() / inv + lambda * e_assoc };
     Scores { score, ln_e_all, e_assoc }
 }
 
@@ -246,7 +243,9 @@ impl Backend for Cpu {
     fn score_batch(&self, problem: &Problem, batch: Batch<'_>) -> Result<Vec<Scores>> {
         batch.validate(problem)?;
         let score = self.scorer(problem);
-        Ok((0..batch.len()).into_par_iter().with_min_len(4096).map(|k| score(batch.get(k))).collect())
+        let mut out: Vec<Scores> = (0..batch.len()).into_par_iter().with_min_len(4096).map(|k| score(batch.get(k))).collect();
+        batch.mask_disallowed(problem, &mut out);
+        Ok(out)
     }
 
     fn best(&self, problem: &Problem, space: &SearchSpace, top_k: usize, progress: &dyn Progress) -> Result<Best> {

@@ -22,8 +22,8 @@ pub struct Stage1Params {
     pub row: u32,
     /// `d_floor` of eq. 16.
     pub d_floor: f32,
-    /// Padding to 16 bytes.
-    pub _pad0: u32,
+    /// 1: probabilistic detection (SPEC 1.8), 0: certain.
+    pub probabilistic: u32,
     /// Padding.
     pub _pad1: u32,
     /// Padding.

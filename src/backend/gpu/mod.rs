@@ -36,7 +36,7 @@ use super::cpu::Cpu;
 use super::{Backend, Batch, Best, Progress, Ranked, SearchSpace, check_best_args};
 use crate::backend::cpu::packed::cholesky2;
 use crate::error::{Error, Result};
-use crate::scenario::{AssociationNoise, ScoreForm};
+use crate::scenario::AssociationNoise;
 use crate::tracking::problem::Problem;
 use crate::tracking::score::{Scores, combine};
 use bytemuck::{bytes_of, cast_slice, pod_collect_to_vec};

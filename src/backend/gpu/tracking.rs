@@ -103,6 +103,7 @@ impl Gpu {
                 innovation,
                 row: grid.0 * 64,
                 d_floor: scenario.score.d_floor as f32,
+                probabilistic: (scenario.score.detection == crate::scenario::Detection::Probabilistic) as u32,
                 ..Default::default()
             },
         )?;
@@ -205,6 +206,7 @@ impl Backend for Gpu {
                 Scores { score: combine(ln_e_all, e_assoc, &cfg), ln_e_all, e_assoc }
             }));
         }
+        batch.mask_disallowed(problem, &mut out);
         Ok(out)
     }
 
@@ -363,10 +365,7 @@ impl Gpu {
             return Err(backend_error(format!("{inner} placements per prefix exceed the device's 32-bit indexing")));
         }
         let max_slots = (chunk.div_ceil(inner) + 1).min(total / inner) as usize;
-        let lambda = match cfg.form {
-            ScoreForm::Log => cfg.lambda,
-            ScoreForm::Paper => cfg.lambda * (-p.shift).exp(),
-        } as f32;
+        let lambda = if cfg.log_space() { cfg.assoc_weight() } else { cfg.assoc_weight() * (-p.shift).exp() } as f32;
         let with_assoc = n > 1;
         let params = SearchParams {
             n_objects: n as u32,
@@ -376,7 +375,7 @@ impl Gpu {
             inner: inner as u32,
             k: top_k as u32,
             with_assoc: with_assoc as u32,
-            log_form: (cfg.form == ScoreForm::Log) as u32,
+            log_form: cfg.log_space() as u32,
             lambda,
             stride: stride as u32,
             ..Default::default()

@@ -5,7 +5,8 @@ use super::Reference;
 use crate::backend::{Backend, Batch, Best, Progress, Ranked, SearchSpace, TopK, check_best_args};
 use crate::error::{Error, Result};
 use crate::model::arm::camera_pose;
-use crate::model::camera::observe;
+use crate::model::camera::{expected, observe};
+use crate::scenario::Detection;
 use crate::tracking::problem::Problem;
 use crate::tracking::score::{Scores, association_variance, inverse_min_distance, scores};
 use faer::{Mat, Side};
@@ -56,11 +57,20 @@ impl Reference {
             let pose = camera_pose(sensor, problem.sensor(j).candidates[c as usize].joints);
             seen.clear();
             for (i, obj) in problem.objects().iter().enumerate() {
+                if cfg.detection == Detection::Probabilistic {
+                    // SPEC 1.8: p Hᵀ R⁻¹ H at the mean, no visibility test.
+                    let p_pp = [obj.cov[0][0], obj.cov[0][1], obj.cov[1][1]];
+                    if let Some(e) = expected(&sensor.camera, &pose, obj.position(), p_pp) {
+                        let h = Mat::from_fn(1, 4, |_, k| if k < 2 { e.grad[k] } else { 0.0 });
+                        info[i] += h.transpose() * &h * faer::Scale(e.p / e.variance);
+                    }
+                }
                 let Some(obs) = observe(&sensor.camera, &pose, obj.position()) else { continue };
                 let h = Mat::from_fn(1, 4, |_, k| obs.jacobian()[k]);
-                // eq. 22: Hᵀ R⁻¹ H
-                let a = h.transpose() * &h * faer::Scale(1.0 / obs.variance);
-                info[i] += &a;
+                if cfg.detection == Detection::Certain {
+                    // eq. 22: Hᵀ R⁻¹ H
+                    info[i] += h.transpose() * &h * faer::Scale(1.0 / obs.variance);
+                }
                 // eq. 14: S = H P Hᵀ (+ R)
                 let hph = (&h * &priors.cov[i] * h.transpose())[(0, 0)];
                 seen.push((obs.h, association_variance(hph, obs.variance, cfg.association_noise)));
@@ -111,7 +121,9 @@ impl Backend for Reference {
     fn score_batch(&self, problem: &Problem, batch: Batch<'_>) -> Result<Vec<Scores>> {
         batch.validate(problem)?;
         let priors = Priors::new(problem)?;
-        (0..batch.len()).map(|k| Self::score_one(problem, &priors, batch.get(k))).collect()
+        let mut out = (0..batch.len()).map(|k| Self::score_one(problem, &priors, batch.get(k))).collect::<Result<Vec<_>>>()?;
+        batch.mask_disallowed(problem, &mut out);
+        Ok(out)
     }
 
     fn best(&self, problem: &Problem, space: &SearchSpace, top_k: usize, progress: &dyn Progress) -> Result<Best> {

@@ -40,12 +40,28 @@ pub(crate) fn plan(
 pub(crate) fn print_table(engine: &Engine, plan: &Plan) {
     let cfg = &engine.problem().scenario().score;
     let form = match cfg.form {
-        activesense::ScoreForm::Paper => "E_all + λ E_a",
-        activesense::ScoreForm::Log => "ln E_all + λ E_a",
+        activesense::ScoreForm::Paper => format!("E_all + λ E_a, λ = {}", cfg.lambda),
+        activesense::ScoreForm::Log => format!("ln E_all + λ E_a, λ = {}", cfg.lambda),
+        activesense::ScoreForm::Constrained => format!("ln E_all where every D_j ≥ d_safe = {}", cfg.d_safe),
+    };
+    let detection = match cfg.detection {
+        activesense::Detection::Certain => "",
+        activesense::Detection::Probabilistic => ", probabilistic detection",
     };
     let rate = plan.evaluated as f64 / plan.seconds.max(1e-9);
     println!("search     {} on {}", plan.search.name(), engine.backend().describe());
-    println!("score      {:.6e}   (I = {form}, λ = {})", plan.scores.score, cfg.lambda);
+    println!("score      {:.6e}   (I = {form}{detection})", plan.scores.score);
+    if cfg.form == activesense::ScoreForm::Constrained {
+        let p = engine.problem();
+        let allowed: Vec<String> =
+            (0..p.n_sensors()).map(|j| format!("{}/{}", p.allowed(j).len(), p.sensor(j).candidates.len())).collect();
+        let safety = if plan.unsafe_sensors.is_empty() {
+            "association-safe".to_string()
+        } else {
+            format!("sensors {:?} have no safe candidate and may take any", plan.unsafe_sensors)
+        };
+        println!("allowed    {} candidates   ({safety})", allowed.join(", "));
+    }
     println!("ln E_all   {:.6}", plan.scores.ln_e_all);
     println!("E_a        {:.6e}", plan.scores.e_assoc);
     println!(
