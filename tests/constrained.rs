@@ -252,9 +252,10 @@ fn probabilistic_information_is_the_determinant_lemma_with_p() {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let spec = RandomSpec { sensors: 1, objects: 1, max_pitches: 2, form: ScoreForm::Log };
     let mut checked = 0;
-    for _ in 0..20 {
+    for case in 0..40 {
         let mut s = random_scenario(rand_core::Rng::next_u64(&mut rng), &spec);
-        s.score.detection = Detection::Probabilistic;
+        let bearing = case % 2 == 1;
+        s.score.detection = if bearing { Detection::Bearing } else { Detection::Probabilistic };
         let p = Problem::new(&s).unwrap();
         let o = &p.objects()[0];
         let sensor = &s.sensors[0];
@@ -276,18 +277,33 @@ fn probabilistic_information_is_the_determinant_lemma_with_p() {
             let d = [o.mean[0] - pose.position[0], o.mean[1] - pose.position[1]];
             let (eta, xi) = (d[0] * cs + d[1] * sn, -d[0] * sn + d[1] * cs);
             let mut gain = 0.0;
-            if eta > 0.0 {
+            // η > min_depth: the reading of SPEC 1.8 in model::camera::expected.
+            if eta > cam.min_depth {
                 let f = cam.focal_length;
                 let h = -f * xi / eta;
                 // ∂h/∂o by the quotient rule on h = −f ξ/η, ∂ξ/∂o = e_l, ∂η/∂o = e_f.
                 let g = [-f * (-sn * eta - xi * cs) / (eta * eta), -f * (cs * eta - xi * sn) / (eta * eta)];
                 let quad = |v: [f64; 2]| v[0] * v[0] * o.cov[0][0] + 2.0 * v[0] * v[1] * o.cov[0][1] + v[1] * v[1] * o.cov[1][1];
                 let w = cam.half_width;
-                let prob = interval((-w - h) / quad(g).sqrt(), (w - h) / quad(g).sqrt())
-                    * phi((eta - cam.min_depth) / quad([cs, sn]).sqrt());
-                let hc = h.clamp(-w, w);
-                let r = (cam.c1 + cam.c2 * hc * hc).powi(2);
-                gain = (prob * quad(g) / r).ln_1p();
+                let in_front = phi((eta - cam.min_depth) / quad([cs, sn]).sqrt());
+                gain = if bearing {
+                    // The bearing form: α = atan2(ξ, η), ∇α = ∂α/∂o by the chain
+                    // rule, H = dh/dα ∇α at the clamped α (h = −f tan α).
+                    let alpha = xi.atan2(eta);
+                    let r2 = eta * eta + xi * xi;
+                    let ga = [(eta * -sn - xi * cs) / r2, (eta * cs - xi * sn) / r2];
+                    let aw = (w / f).atan();
+                    let prob = interval((-aw - alpha) / quad(ga).sqrt(), (aw - alpha) / quad(ga).sqrt()) * in_front;
+                    let ac = alpha.clamp(-aw, aw);
+                    let dh = -f / ac.cos().powi(2);
+                    let r = (cam.c1 + cam.c2 * (f * ac.tan()).powi(2)).powi(2);
+                    (prob * dh * dh * quad(ga) / r).ln_1p()
+                } else {
+                    let prob = interval((-w - h) / quad(g).sqrt(), (w - h) / quad(g).sqrt()) * in_front;
+                    let hc = h.clamp(-w, w);
+                    let r = (cam.c1 + cam.c2 * hc * hc).powi(2);
+                    (prob * quad(g) / r).ln_1p()
+                };
             }
             let want = o.ln_det_info + gain;
             for (name, s) in [("reference", &got[c]), ("cpu", &fast[c])] {
@@ -306,12 +322,12 @@ fn probabilistic_detection_agrees_with_the_reference_on_every_backend() {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let cpus = [Cpu { kernel: Kernel::Lemma }, Cpu { kernel: Kernel::Factor }];
     let gpu = gpu();
-    for case in 0..12 {
+    for case in 0..24 {
         let (sensors, objects) = [(2, 2), (2, 3), (3, 2), (1, 1), (2, 4), (3, 3)][case % 6];
         let form = [ScoreForm::Log, ScoreForm::Paper, ScoreForm::Constrained][case % 3];
         let spec = RandomSpec { sensors, objects, max_pitches: if sensors == 3 { 1 } else { 2 }, form };
         let mut s = random_scenario(rand_core::Rng::next_u64(&mut rng), &spec);
-        s.score.detection = Detection::Probabilistic;
+        s.score.detection = if case % 2 == 0 { Detection::Probabilistic } else { Detection::Bearing };
         let p = match Problem::new(&s) {
             Ok(p) => p,
             // The paper form may be out of range for a random prior.
@@ -321,7 +337,7 @@ fn probabilistic_detection_agrees_with_the_reference_on_every_backend() {
             }
             Err(e) => panic!("case {case}: {e}"),
         };
-        let what = format!("case {case} ({sensors} sensors, {objects} objects, {form:?})");
+        let what = format!("case {case} ({sensors} sensors, {objects} objects, {form:?}, {:?})", s.score.detection);
         let counts = p.candidate_counts();
         let idx: Vec<u32> =
             (0..128).flat_map(|_| counts.iter().map(|&n| (uniform(&mut rng) * n as f64) as u32).collect::<Vec<_>>()).collect();

@@ -288,6 +288,7 @@ fn small_files_cannot_ask_for_unbounded_memory() {
         max_pitches: 4,
         seed: 1,
         exhaustive: false,
+        form: activesense::ScoreForm::Paper,
     };
     let e = activesense::tracking::study::greedy_gap(&settings, &Cpu::default(), &|_| ())
         .map(|_| ())
@@ -353,6 +354,7 @@ fn study_seeds_that_would_alias_are_rejected() {
         max_pitches: 1,
         seed,
         exhaustive: false,
+        form: activesense::ScoreForm::Paper,
     };
     let e = activesense::tracking::study::greedy_gap(&settings(4_294_967_297), &Cpu::default(), &|_| ()).map(|_| ());
     assert!(e.unwrap_err().to_string().starts_with("seed: must be below 2^32"));
@@ -400,6 +402,7 @@ fn errors_name_the_real_cause() {
         max_pitches: 100,
         seed: 1,
         exhaustive: false,
+        form: activesense::ScoreForm::Paper,
     };
     let e = activesense::tracking::study::greedy_gap(&settings, &Cpu::default(), &|_| ())
         .map(|_| ())

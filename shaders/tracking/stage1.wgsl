@@ -9,7 +9,7 @@ struct Stage1Params {
     innovation: u32,      // 1: S = H P Hᵀ + R, 0: S = H P Hᵀ
     row: u32,             // invocations per row of the 2-D grid
     d_floor: f32,
-    probabilistic: u32,   // 1: SPEC 1.8, w scaled by √p; 0: certain detection
+    detection: u32,       // 0: certain; 1: SPEC 1.8, w scaled by √p; 2: bearing form
     _pad1: u32,
     _pad2: u32,
 }
@@ -122,11 +122,35 @@ fn stage1(@builtin(global_invocation_id) gid: vec3<u32>) {
             // H P Hᵀ = |Lᵀ ∂h/∂o|² = σ² |w|², free of the cancellation of the expanded form.
             var_s[i] = sigma * sigma * (dot(w, w) + select(0.0, 1.0, P.innovation == 1u));
         }
-        if (P.probabilistic == 1u) {
-            // SPEC 1.8: at the mean whenever η > 0, R at the clamped h, and
-            // the information scaled by p (so w by √p).
+        if (P.detection == 2u) {
+            // The bearing form (model::camera::expected_bearing): p from the
+            // bearing α = atan2(ξ, η), H and R at the clamped bearing.
             w = vec2<f32>(0.0, 0.0);
-            if (depth > 0.0) {
+            if (depth > min_depth) {
+                let r2 = depth * depth + xi * xi;
+                let ga = (depth * e_l - xi * e_f) / r2;
+                let lga = vec2<f32>(ob.l00 * ga.x + ob.l10 * ga.y, ob.l11 * ga.y);
+                let sigma_a = length(lga);
+                let sigma_eta = sqrt(ob.p00 * e_f.x * e_f.x + 2.0 * ob.p01 * e_f.x * e_f.y + ob.p11 * e_f.y * e_f.y);
+                let alpha = atan2(xi, depth);
+                let a_w = atan(half_width / f);
+                let a = (-a_w - alpha) / sigma_a;
+                let b = (a_w - alpha) / sigma_a;
+                let in_image = select(normal_cdf(b) - normal_cdf(a), normal_cdf(-a) - normal_cdf(-b), a > 0.0);
+                let p = clamp(in_image * normal_cdf((depth - min_depth) / sigma_eta), 0.0, 1.0);
+                let a_c = clamp(alpha, -a_w, a_w);
+                let c = cos(a_c);
+                let h_c = -f * tan(a_c);
+                // w = Lᵀ ∂h/∂o / σ · √p with ∂h/∂o = −f sec²α_c ∇α.
+                w = lga * (-f / (c * c)) * (sqrt(p) / (c1 + c2 * h_c * h_c));
+            }
+        }
+        if (P.detection == 1u) {
+            // SPEC 1.8: at the mean whenever η > min_depth (the host's
+            // model::camera::expected says why not η > 0), R at the clamped h,
+            // and the information scaled by p (so w by √p).
+            w = vec2<f32>(0.0, 0.0);
+            if (depth > min_depth) {
                 let grad = (-f / (depth * depth)) * (depth * e_l - xi * e_f);
                 let lg = vec2<f32>(ob.l00 * grad.x + ob.l10 * grad.y, ob.l11 * grad.y);
                 let sigma_h = length(lg);

@@ -103,23 +103,26 @@ pub struct Expected {
 
 /// SPEC 1.8 for an object predicted at `o` with position covariance
 /// `p_pp = [[p00, p01], [p01, p11]]` (packed `[p00, p01, p11]`): `None` when
-/// `η ≤ 0` (then `p = 0` and the camera contributes nothing).
+/// `η ≤ min_depth` (then `p = 0` and the camera contributes nothing).
+///
+/// Our reading of SPEC 1.8, which evaluates wherever `η > 0`: as `η → 0⁺`
+/// the Jacobian grows like `1/η²` while `p` shrinks only like `η²` (through
+/// `σ_h ∝ |∂h/∂o|`), so `p Hᵀ H / R` grows like `1/η²` without bound. Closed
+/// loops meet it (a candidate with `η ≈ 10⁻⁶` gave a whitened information of
+/// 3.5·10¹²). The linearisation is taken only where SPEC 1.2's camera model
+/// is defined, `η > min_depth`; there the information is bounded by the
+/// scenario's own `min_depth`, and `p`'s depth factor still softens the
+/// approach to it.
 ///
 /// `σ_h² = ∂h/∂o P_pp ∂h/∂oᵀ` and `σ_η² = e_fᵀ P_pp e_f` are the linearised
 /// spreads of the image coordinate and of the depth; the two factors of `p`
 /// treat them as independent (the paper's cameras have no depth noise model,
 /// this is the simplest product that is exact in each limit).
 pub fn expected(camera: &Camera, pose: &CameraPose, o: [f64; 2], p_pp: [f64; 3]) -> Option<Expected> {
-    let (eta, xi) = camera_frame(pose, o);
-    if !(eta > 0.0) {
-        return None;
-    }
-    let f = camera.focal_length;
-    let h = -f * xi / eta;
-    let (s, c) = pose.heading.sin_cos();
-    let (e_f, e_l) = ([c, s], [-s, c]);
-    let k = -f / (eta * eta);
-    let grad = [k * (eta * e_l[0] - xi * e_f[0]), k * (eta * e_l[1] - xi * e_f[1])];
+    let obs = project(camera, pose, o)?;
+    let (eta, _) = camera_frame(pose, o);
+    let (h, grad) = (obs.h, obs.grad);
+    let e_f = pose.forward();
     let quad = |v: [f64; 2]| v[0] * v[0] * p_pp[0] + 2.0 * v[0] * v[1] * p_pp[1] + v[1] * v[1] * p_pp[2];
     let (sigma_h, sigma_eta) = (quad(grad).sqrt(), quad(e_f).sqrt());
     let w = camera.half_width;
@@ -128,6 +131,69 @@ pub fn expected(camera: &Camera, pose: &CameraPose, o: [f64; 2], p_pp: [f64; 3])
     let hc = h.clamp(-w, w);
     let sigma = camera.c1 + camera.c2 * hc * hc;
     Some(Expected { grad, variance: sigma * sigma, p: (in_image * in_front).clamp(0.0, 1.0) })
+}
+
+/// The bearing form of [`expected`] (`detection: "bearing"`, beyond SPEC 1.8).
+///
+/// SPEC 1.8 linearises the image coordinate `h = −f tan α` (`α` the bearing
+/// of the object off the optical axis). Far outside the field of view, near
+/// `α = ±90°`, `h` and `∂h/∂o` blow up: `σ_h` grows like `1/η²`, so `p`
+/// shrinks only like `η²` while `Hᵀ H` grows like `1/η⁴`, and `p Hᵀ H / R`
+/// rates objects beside the camera above any object in view (in the closed
+/// loop the cameras turn away and lose everything; README, ablation). Here
+/// the same two steps are taken in the bearing, where the linearisation
+/// holds at every angle:
+///
+/// * `p = [Φ((a_w − α)/σ_α) − Φ((−a_w − α)/σ_α)] · Φ((η − min_depth)/σ_η)`,
+///   with `α = atan2(ξ, η)`, `a_w = atan(w/f)` (so `|h| ≤ w ⇔ |α| ≤ a_w`),
+///   `σ_α² = ∇α P_pp ∇αᵀ`, `∇α = (η e_l − ξ e_f)/(η² + ξ²)`;
+/// * `H` and `R` at the clamped bearing `α_c = clamp(α, ±a_w)`, where a
+///   detection would come from: `∂h/∂o = −f sec²α_c ∇α`,
+///   `R = (c1 + c2 h_c²)²`, `h_c = −f tan α_c` (SPEC 1.8 clamps `h` for `R`
+///   too).
+///
+/// Inside the field of view this is SPEC 1.2's `H` (`−f sec²α ∇α` is
+/// `−(f/η²)(η e_l − ξ e_f)`), and `p` agrees with SPEC 1.8's to first order
+/// in the spread. `None` when `η ≤ min_depth`, as in [`expected`].
+pub fn expected_bearing(camera: &Camera, pose: &CameraPose, o: [f64; 2], p_pp: [f64; 3]) -> Option<Expected> {
+    let (eta, xi) = camera_frame(pose, o);
+    if !(eta > camera.min_depth) {
+        return None;
+    }
+    let e_f = pose.forward();
+    let e_l = [-e_f[1], e_f[0]];
+    let quad = |v: [f64; 2]| v[0] * v[0] * p_pp[0] + 2.0 * v[0] * v[1] * p_pp[1] + v[1] * v[1] * p_pp[2];
+    let r2 = eta * eta + xi * xi;
+    let grad_alpha = [(eta * e_l[0] - xi * e_f[0]) / r2, (eta * e_l[1] - xi * e_f[1]) / r2];
+    let (sigma_alpha, sigma_eta) = (quad(grad_alpha).sqrt(), quad(e_f).sqrt());
+    let alpha = xi.atan2(eta);
+    let f = camera.focal_length;
+    let a_w = (camera.half_width / f).atan();
+    let in_image = normal_interval((-a_w - alpha) / sigma_alpha, (a_w - alpha) / sigma_alpha);
+    let in_front = normal_cdf((eta - camera.min_depth) / sigma_eta);
+    let a_c = alpha.clamp(-a_w, a_w);
+    let sec2 = 1.0 / (a_c.cos() * a_c.cos());
+    let grad = [-f * sec2 * grad_alpha[0], -f * sec2 * grad_alpha[1]];
+    let h_c = -f * a_c.tan();
+    let sigma = camera.c1 + camera.c2 * h_c * h_c;
+    Some(Expected { grad, variance: sigma * sigma, p: (in_image * in_front).clamp(0.0, 1.0) })
+}
+
+/// What a camera expects of an object under `detection` (SPEC 1.8, or the
+/// bearing form): `None` for certain detection or when it contributes nothing.
+pub fn expected_for(
+    detection: crate::scenario::Detection,
+    camera: &Camera,
+    pose: &CameraPose,
+    o: [f64; 2],
+    p_pp: [f64; 3],
+) -> Option<Expected> {
+    use crate::scenario::Detection;
+    match detection {
+        Detection::Certain => None,
+        Detection::Probabilistic => expected(camera, pose, o, p_pp),
+        Detection::Bearing => expected_bearing(camera, pose, o, p_pp),
+    }
 }
 
 #[cfg(test)]
@@ -192,9 +258,9 @@ mod tests {
         let (s, c) = 0.3f64.sin_cos();
         let at = |eta: f64, xi: f64| [eta * c - xi * s, eta * s + xi * c];
         let cases = [(at(1.0, 0.5), 1e-4), (at(1.0, -0.47), 4e-4), (at(0.06, 0.0), 1e-4), (at(1.0, 0.0), 1e-3), (at(1.0, 0.8), 1e-3)];
-        for (o, var) in cases {
+        for ((o, var), bearing) in cases.into_iter().flat_map(|c| [(c, false), (c, true)]) {
             let p_pp = [var, 0.3 * var, 0.5 * var];
-            let e = expected(&cam, &pose, o, p_pp).unwrap();
+            let e = if bearing { expected_bearing(&cam, &pose, o, p_pp) } else { expected(&cam, &pose, o, p_pp) }.unwrap();
             let (l00, l10) = (p_pp[0].sqrt(), p_pp[1] / p_pp[0].sqrt());
             let l11 = (p_pp[2] - l10 * l10).sqrt();
             let n = 200_000;
@@ -208,10 +274,21 @@ mod tests {
             let frac = hits as f64 / n as f64;
             let se = (e.p * (1.0 - e.p) / n as f64).sqrt();
             // Monte Carlo error (4 σ) plus the linearisation's, second order in the spread.
-            assert!((frac - e.p).abs() < 4.0 * se + 0.01, "o {o:?}: p {} but {frac} of the samples are seen", e.p);
+            assert!(
+                (frac - e.p).abs() < 4.0 * se + 0.01,
+                "o {o:?} (bearing {bearing}): p {} but {frac} of the samples are seen",
+                e.p
+            );
         }
-        // Behind the camera: nothing.
+        // Behind the camera, or nearer than min_depth: nothing.
         assert!(expected(&cam, &pose, at(-0.1, 0.0), [1e-4, 0.0, 1e-4]).is_none());
+        assert!(expected(&cam, &pose, at(0.04, 0.3), [1e-4, 0.0, 1e-4]).is_none());
+        assert!(expected_bearing(&cam, &pose, at(0.04, 0.3), [1e-4, 0.0, 1e-4]).is_none());
+        // In view, the bearing form's H is SPEC 1.2's.
+        let o = at(1.0, 0.2);
+        let (a, b) = (observe(&cam, &pose, o).unwrap(), expected_bearing(&cam, &pose, o, [1e-4, 0.0, 1e-4]).unwrap());
+        assert!((0..2).all(|k| (a.grad[k] - b.grad[k]).abs() < 1e-12 * a.grad[k].abs().max(1.0)));
+        assert!((a.variance - b.variance).abs() < 1e-15);
     }
 
     #[test]

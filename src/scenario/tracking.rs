@@ -107,6 +107,7 @@ pub struct CandidateGrid {
 
 /// Which form of eq. 20 to maximise.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum ScoreForm {
     /// `I = E_all + λ E_a` (eq. 20, as in the paper).
@@ -120,6 +121,7 @@ pub enum ScoreForm {
 
 /// Whether a camera surely sees what is in its field of view (SPEC 1.8).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum Detection {
     /// The paper: an object visible at its predicted mean is observed.
@@ -127,6 +129,10 @@ pub enum Detection {
     /// Each camera's information is weighted by the probability that the
     /// object lies in its field of view under `N(o, P_pp)` (SPEC 1.8).
     Probabilistic,
+    /// SPEC 1.8's weighting computed in the bearing rather than the image
+    /// coordinate, which stays valid far outside the field of view
+    /// ([`crate::model::camera::expected_bearing`]; beyond the SPEC).
+    Bearing,
 }
 
 /// Which variance normalises the association distance (eq. 14–15).

@@ -6,10 +6,12 @@
 //! * [`bound`] — the certified upper bound of every plan;
 //! * [`tracker`] — EKF tracks and gated nearest-neighbour association;
 //! * [`simulate`] — the closed tracking loop and its truth simulator;
+//! * [`losses`] — when and why the closed loop loses a track;
 //! * [`runs`] — many closed-loop runs, streamed, with their summary;
 //! * [`study`] — greedy against the optimum on random scenarios.
 
 pub mod bound;
+pub mod losses;
 pub mod problem;
 pub mod runs;
 pub mod score;

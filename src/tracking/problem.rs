@@ -6,7 +6,7 @@
 use crate::backend::cpu::packed::cholesky2;
 use crate::error::{Error, Result};
 use crate::model::arm::{Candidate, camera_pose, candidate_joints};
-use crate::model::camera::{Observation, expected, observe};
+use crate::model::camera::{Observation, expected_for, observe};
 use crate::model::motion::Predicted;
 use crate::scenario::{Detection, Scenario, ScoreForm, Sensor};
 use crate::tracking::score::{association_variance, floored_inverse, min_distance};
@@ -330,9 +330,9 @@ fn sensor_table(scenario: &Scenario, sensor: &Sensor, objects: &[Predicted], whi
                 let var = association_variance(o.predicted_variance(&obj.cov), o.variance, cfg.association_noise);
                 seen.push((o.h, var));
             }
-            if cfg.detection == Detection::Probabilistic {
+            if cfg.detection != Detection::Certain {
                 let p_pp = [obj.cov[0][0], obj.cov[0][1], obj.cov[1][1]];
-                let e = expected(&sensor.camera, &pose, obj.position(), p_pp);
+                let e = expected_for(cfg.detection, &sensor.camera, &pose, obj.position(), p_pp);
                 white = e.map_or([0.0; 3], |e| packed(l, e.grad, e.variance, e.p));
                 info = e.map_or(([0.0; 2], 0.0), |e| (e.grad, e.p / e.variance));
             }

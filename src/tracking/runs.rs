@@ -41,7 +41,22 @@ impl RunsReport {
         let policies: serde_json::Map<String, serde_json::Value> = self
             .summary
             .iter()
-            .map(|(p, s)| (p.name().to_string(), serde_json::to_value(s).expect("serialisable")))
+            .map(|(p, s)| {
+                let mut v = serde_json::to_value(s).expect("serialisable");
+                // Every lost track: its run, object, the step it was lost and its first cause.
+                let lost: Vec<serde_json::Value> = self
+                    .traces
+                    .iter()
+                    .filter(|t| t.policy == *p)
+                    .flat_map(|t| {
+                        t.losses.iter().map(move |l| {
+                            serde_json::json!({"run": t.run, "object": l.object, "step": l.step, "cause": l.cause})
+                        })
+                    })
+                    .collect();
+                v["lost"] = serde_json::Value::Array(lost);
+                (p.name().to_string(), v)
+            })
             .collect();
         serde_json::json!({
             "policies": policies,
@@ -127,7 +142,7 @@ fn check_kept_bytes(scenario: &Scenario, jobs: usize, steps: usize) -> Result<()
     let (n, m) = (scenario.objects.len(), scenario.sensors.len());
     let kept = (jobs as u64)
         .saturating_mul(steps as u64 + 1)
-        .saturating_mul(simulate::TRACE_BYTES_PER_STEP)
+        .saturating_mul(simulate::trace_bytes_per_step(n))
         .saturating_add((steps as u64 + 1).saturating_mul(simulate::step_record_bytes(n, m)));
     crate::output::check_kept_bytes(
         "steps",

@@ -24,6 +24,7 @@ use crate::model::motion::{matrix4, reflect_state, transition};
 use crate::scenario::Scenario;
 use crate::tracking::problem::Problem;
 use crate::tracking::search;
+use crate::tracking::losses::{Loss, LossCounts, StepEvents, Watch};
 use crate::tracking::tracker::{GATE_CHI2_99, Track, associate};
 use rand_chacha::ChaCha8Rng;
 use rand_core::SeedableRng;
@@ -104,6 +105,8 @@ pub struct StepRecord {
     pub seen: Vec<Vec<usize>>,
     /// Detections assigned to a track other than their origin.
     pub association_errors: usize,
+    /// What the tracker did with each object's detections this step.
+    pub events: Vec<StepEvents>,
 }
 
 /// A whole run of one policy.
@@ -201,15 +204,19 @@ pub struct RunTrace {
     pub association_errors: usize,
     /// Objects whose final position error exceeds the lost distance.
     pub lost_tracks: usize,
+    /// Those tracks: when each was lost and why (see [`crate::tracking::losses`]).
+    pub losses: Vec<Loss>,
+    /// Every step's [`StepEvents`] per object (`N` bytes a step).
+    events: Vec<StepEvents>,
+    watch: Watch,
 }
 
 impl Run {
     /// The run's [`RunTrace`].
     pub fn trace(&self, settings: &Settings) -> RunTrace {
-        let mut t =
-            RunTrace { policy: self.policy, run: self.run, d: Vec::new(), association_errors: 0, lost_tracks: 0 };
+        let mut t = RunTrace::new(self.policy, self.run);
         for s in &self.steps {
-            t.push(s);
+            t.push(s, settings);
         }
         if let Some(last) = self.steps.last() {
             t.finish(last, settings);
@@ -219,29 +226,46 @@ impl Run {
 }
 
 impl RunTrace {
-    fn push(&mut self, s: &StepRecord) {
-        self.d.push(s.d);
-        self.association_errors += s.association_errors;
+    fn new(policy: Policy, run: usize) -> RunTrace {
+        RunTrace {
+            policy,
+            run,
+            d: Vec::new(),
+            association_errors: 0,
+            lost_tracks: 0,
+            losses: Vec::new(),
+            events: Vec::new(),
+            watch: Watch::default(),
+        }
     }
 
-    /// The lost tracks, from the run's final step.
+    fn push(&mut self, s: &StepRecord, settings: &Settings) {
+        self.d.push(s.d);
+        self.association_errors += s.association_errors;
+        self.events.extend_from_slice(&s.events);
+        let errors = s.truth.iter().zip(&s.estimate).map(|(t, e)| position_error(t, e));
+        self.watch.observe(s.step, errors, settings.lost_distance);
+    }
+
+    /// The lost tracks, from the run's final step, and their causes.
     fn finish(&mut self, last: &StepRecord, settings: &Settings) {
-        self.lost_tracks = last
-            .truth
-            .iter()
-            .zip(&last.estimate)
-            .filter(|(t, e)| position_error(t, e) > settings.lost_distance)
-            .count();
+        let errors: Vec<f64> = last.truth.iter().zip(&last.estimate).map(|(t, e)| position_error(t, e)).collect();
+        self.losses = self.watch.losses(&errors, &self.events, settings.lost_distance);
+        self.lost_tracks = self.losses.len();
+        self.events = Vec::new();
     }
 }
 
-/// Bytes a run keeps per step in its [`RunTrace`].
-pub const TRACE_BYTES_PER_STEP: u64 = 8;
+/// Bytes a run of `n_objects` keeps per step in its [`RunTrace`]: `d(t)` and
+/// a byte of [`StepEvents`] per object.
+pub fn trace_bytes_per_step(n_objects: usize) -> u64 {
+    8 + n_objects as u64
+}
 
 /// Bytes one [`StepRecord`] of `n_objects` and `n_sensors` holds (the
 /// objects' truth, estimate and covariance; the joints and detections).
 pub fn step_record_bytes(n_objects: usize, n_sensors: usize) -> u64 {
-    let per_object = (4 + 4 + 16) * 8 + 8 * n_sensors as u64;
+    let per_object = (4 + 4 + 16) * 8 + 8 * n_sensors as u64 + 1;
     let per_sensor = 24 + 24;
     128 + n_objects as u64 * per_object + n_sensors as u64 * per_sensor
 }
@@ -266,9 +290,10 @@ pub fn run_streamed(
     let mut truth = initial_truth(scenario, &mut rng);
     let mut tracks: Vec<Track> = scenario.objects.iter().map(|o| Track { mean: o.mean, cov: o.covariance }).collect();
     let mut joints: Vec<[f64; 3]> = scenario.sensors.iter().map(|s| s.joints).collect();
-    let mut trace = RunTrace { policy, run, d: Vec::new(), association_errors: 0, lost_tracks: 0 };
-    let mut last = record(0, &truth, &tracks, &joints, vec![Vec::new(); m], 0);
-    trace.push(&last);
+    let mut trace = RunTrace::new(policy, run);
+    let n = truth.len();
+    let mut last = record(0, &truth, &tracks, &joints, vec![Vec::new(); m], 0, vec![StepEvents::default(); n]);
+    trace.push(&last, settings);
     on_step(&last)?;
     for step in 1..=settings.steps {
         // 1. Plan from x̂(t|t), P(t|t) and the current joints.
@@ -283,15 +308,15 @@ pub fn run_streamed(
         // 4. Measure (visibility by the true position).
         let detections = measure(scenario, &joints, &truth, &mut rng);
         // 5. Predict, associate, update (eq. 32, linearised at the prediction).
-        let (seen, errors) = track(scenario, settings, &mut tracks, &joints, &detections);
+        let (seen, errors, events) = track(scenario, settings, &mut tracks, &joints, &detections);
         for (i, t) in tracks.iter().enumerate() {
             if t.mean.iter().chain(t.cov.iter().flatten()).any(|v| !v.is_finite()) {
                 return Err(Error::Numerical(format!("track {i} became non-finite at step {step}")));
             }
         }
         progress.advance(1);
-        last = record(step, &truth, &tracks, &joints, seen, errors);
-        trace.push(&last);
+        last = record(step, &truth, &tracks, &joints, seen, errors, events);
+        trace.push(&last, settings);
         on_step(&last)?;
     }
     trace.finish(&last, settings);
@@ -322,6 +347,7 @@ fn record(
     joints: &[[f64; 3]],
     seen: Vec<Vec<usize>>,
     association_errors: usize,
+    events: Vec<StepEvents>,
 ) -> StepRecord {
     StepRecord {
         step,
@@ -332,6 +358,7 @@ fn record(
         joints: joints.to_vec(),
         seen,
         association_errors,
+        events,
     }
 }
 
@@ -385,14 +412,16 @@ fn measure(
 
 /// The tracker's step: predict every track, then per sensor associate its
 /// detections (eq. 13, gated) and update (eq. 32, linearised at the
-/// prediction). Returns each sensor's seen objects and the association errors.
+/// prediction). Returns each sensor's seen objects, the association errors
+/// and what happened to each object's detections.
 fn track(
     scenario: &Scenario,
     settings: &Settings,
     tracks: &mut [Track],
     joints: &[[f64; 3]],
     detections: &[Vec<(f64, usize)>],
-) -> (Vec<Vec<usize>>, usize) {
+) -> (Vec<Vec<usize>>, usize, Vec<StepEvents>) {
+    let mut events = vec![StepEvents::default(); tracks.len()];
     for t in tracks.iter_mut() {
         t.predict(scenario.dt, &scenario.motion, &scenario.walls);
     }
@@ -411,15 +440,24 @@ fn track(
         seen[j] = detections[j].iter().map(|d| d.1).collect();
         seen[j].sort_unstable();
         for (k, a) in associate(&z, &predicted, settings.gate).into_iter().enumerate() {
-            let Some(i) = a else { continue };
-            if i != detections[j][k].1 {
+            let origin = detections[j][k].1;
+            events[origin].detected();
+            let Some(i) = a else {
+                events[origin].gated();
+                continue;
+            };
+            if i == origin {
+                events[i].own_update();
+            } else {
                 errors += 1;
+                events[i].confused();
+                events[origin].confused();
             }
             let o = lin[i].expect("associated tracks are in front of the camera");
             tracks[i].update_scalar(z[k], o.h, o.grad, o.variance, &at[i]);
         }
     }
-    (seen, errors)
+    (seen, errors, events)
 }
 
 /// Summary of one policy over all runs.
@@ -433,6 +471,10 @@ pub struct PolicySummary {
     pub association_errors: usize,
     /// Objects whose final position error exceeds the lost distance, summed over runs.
     pub lost_tracks: usize,
+    /// Those tracks counted by first cause (see [`crate::tracking::losses`]).
+    pub track_losses: LossCounts,
+    /// Mean step at which they were lost (0 when none was).
+    pub mean_loss_step: f64,
 }
 
 /// Summarises the runs of one policy.
@@ -443,7 +485,9 @@ pub fn summarise(runs: &[&RunTrace]) -> PolicySummary {
     let median_d = if d.is_empty() { 0.0 } else { d[d.len() / 2] };
     let association_errors = runs.iter().map(|r| r.association_errors).sum();
     let lost_tracks = runs.iter().map(|r| r.lost_tracks).sum();
-    PolicySummary { mean_d, median_d, association_errors, lost_tracks }
+    let losses: Vec<&Loss> = runs.iter().flat_map(|r| &r.losses).collect();
+    let mean_loss_step = losses.iter().map(|l| l.step as f64).sum::<f64>() / losses.len().max(1) as f64;
+    PolicySummary { mean_d, median_d, association_errors, lost_tracks, track_losses: LossCounts::of(losses), mean_loss_step }
 }
 
 /// The header line of the trajectory CSV.
@@ -505,6 +549,7 @@ mod tests {
             joints: base.sensors.iter().map(|s| s.joints).collect(),
             seen: vec![Vec::new(); base.sensors.len()],
             association_errors: 0,
+            events: Vec::new(),
         };
         assert_eq!(planning_scenario(&base, &record).objects[0].mean, base.objects[0].mean);
         for runaway in [[2.156, 0.5, 0.0, 0.0], [-7.0, 30.0, 1e6, -1e6], [0.5, 0.5, 1e9, 0.0], [1.9, -0.9, 40.0, -40.0]]

@@ -35,6 +35,9 @@ pub struct GapSettings {
     /// Also run brute-force exhaustive search (otherwise `exact` alone gives
     /// the optimum; brute force is checked against it when both run).
     pub exhaustive: bool,
+    /// The score form of every scenario (the paper's by default; the
+    /// constrained form's searches run over the safe candidates, SPEC 1.7).
+    pub form: ScoreForm,
 }
 
 /// One scenario's results. Scores are paper-form `I`; times are seconds.
@@ -197,7 +200,7 @@ pub fn greedy_gap(settings: &GapSettings, backend: &dyn Backend, tick: &dyn Fn(u
         sensors: settings.sensors,
         objects: settings.objects,
         max_pitches: settings.max_pitches,
-        form: ScoreForm::Paper,
+        form: settings.form,
     };
     let mut rows = Vec::with_capacity(settings.scenarios.min(1 << 12));
     let mut skipped = 0;

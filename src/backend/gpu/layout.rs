@@ -22,8 +22,8 @@ pub struct Stage1Params {
     pub row: u32,
     /// `d_floor` of eq. 16.
     pub d_floor: f32,
-    /// 1: probabilistic detection (SPEC 1.8), 0: certain.
-    pub probabilistic: u32,
+    /// Detection: 0 certain, 1 probabilistic (SPEC 1.8), 2 bearing.
+    pub detection: u32,
     /// Padding.
     pub _pad1: u32,
     /// Padding.

@@ -103,7 +103,11 @@ impl Gpu {
                 innovation,
                 row: grid.0 * 64,
                 d_floor: scenario.score.d_floor as f32,
-                probabilistic: (scenario.score.detection == crate::scenario::Detection::Probabilistic) as u32,
+                detection: match scenario.score.detection {
+                    crate::scenario::Detection::Certain => 0,
+                    crate::scenario::Detection::Probabilistic => 1,
+                    crate::scenario::Detection::Bearing => 2,
+                },
                 ..Default::default()
             },
         )?;

@@ -5,7 +5,7 @@ use super::Reference;
 use crate::backend::{Backend, Batch, Best, Progress, Ranked, SearchSpace, TopK, check_best_args};
 use crate::error::{Error, Result};
 use crate::model::arm::camera_pose;
-use crate::model::camera::{expected, observe};
+use crate::model::camera::{expected_for, observe};
 use crate::scenario::Detection;
 use crate::tracking::problem::Problem;
 use crate::tracking::score::{Scores, association_variance, inverse_min_distance, scores};
@@ -57,10 +57,10 @@ impl Reference {
             let pose = camera_pose(sensor, problem.sensor(j).candidates[c as usize].joints);
             seen.clear();
             for (i, obj) in problem.objects().iter().enumerate() {
-                if cfg.detection == Detection::Probabilistic {
+                if cfg.detection != Detection::Certain {
                     // SPEC 1.8: p Hᵀ R⁻¹ H at the mean, no visibility test.
                     let p_pp = [obj.cov[0][0], obj.cov[0][1], obj.cov[1][1]];
-                    if let Some(e) = expected(&sensor.camera, &pose, obj.position(), p_pp) {
+                    if let Some(e) = expected_for(cfg.detection, &sensor.camera, &pose, obj.position(), p_pp) {
                         let h = Mat::from_fn(1, 4, |_, k| if k < 2 { e.grad[k] } else { 0.0 });
                         info[i] += h.transpose() * &h * faer::Scale(e.p / e.variance);
                     }

@@ -37,6 +37,8 @@ enum Command {
         /// Also list the K best placements.
         #[arg(long, default_value_t = 1, value_name = "K")]
         top: usize,
+        #[command(flatten)]
+        score: commands::ScoreArgs,
         /// Print one JSON object instead of a table.
         #[arg(long)]
         json: bool,
@@ -63,6 +65,8 @@ enum Command {
         /// Scoring backend of the planner.
         #[arg(long, value_enum, default_value = "auto")]
         backend: BackendChoice,
+        #[command(flatten)]
+        score: commands::ScoreArgs,
         /// Output folder for trajectory.csv, fig2.png and scene.png.
         #[arg(long)]
         out: PathBuf,
@@ -154,6 +158,9 @@ enum StudyCommand {
         /// Scoring backend of greedy, refine and exhaustive.
         #[arg(long, value_enum, default_value = "cpu")]
         backend: BackendChoice,
+        /// Score form of the random scenarios.
+        #[arg(long, value_enum, default_value = "paper")]
+        form: activesense::ScoreForm,
         /// Output folder for greedy_gap.csv and greedy_gap.png.
         #[arg(long)]
         out: Option<PathBuf>,
@@ -233,11 +240,11 @@ fn main() -> ExitCode {
 
 fn run(cli: Cli) -> activesense::Result<()> {
     match cli.command {
-        Command::Plan { scenario, search, backend, top, json, quiet } => {
-            commands::plan::plan(&scenario, search, backend, top, json, quiet)
+        Command::Plan { scenario, search, backend, top, score, json, quiet } => {
+            commands::plan::plan(&scenario, &score, search, backend, top, json, quiet)
         }
-        Command::Simulate { scenario, policy, steps, seed, runs, backend, out, json, quiet } => {
-            commands::simulate::simulate(&scenario, &policy, steps, seed, runs, backend, &out, json, quiet)
+        Command::Simulate { scenario, policy, steps, seed, runs, backend, score, out, json, quiet } => {
+            commands::simulate::simulate(&scenario, &score, &policy, steps, seed, runs, backend, &out, json, quiet)
         }
         Command::Bench { json, backends, quick } => commands::bench::bench(backends, quick, json),
         Command::Study {
@@ -250,6 +257,7 @@ fn run(cli: Cli) -> activesense::Result<()> {
                     seed,
                     exhaustive,
                     backend,
+                    form,
                     out,
                     json,
                     quiet,
@@ -262,6 +270,7 @@ fn run(cli: Cli) -> activesense::Result<()> {
                 max_pitches,
                 seed,
                 exhaustive: exhaustive.unwrap_or(sensors <= 3),
+                form,
             };
             commands::study::greedy_gap(&settings, backend, out.as_deref(), json, quiet)
         }

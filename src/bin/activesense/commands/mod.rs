@@ -7,3 +7,45 @@ pub(crate) mod plan;
 pub(crate) mod simulate;
 pub(crate) mod study;
 pub(crate) mod tactile;
+
+use activesense::{Detection, Scenario, ScoreForm};
+
+/// Score settings given on the command line, overriding the scenario's
+/// `score` (SPEC 1.4, 1.7, 1.8).
+#[derive(clap::Args, Debug, Clone, Default)]
+pub(crate) struct ScoreArgs {
+    /// Score form, instead of the scenario's `score.form`.
+    #[arg(long, value_enum)]
+    pub form: Option<ScoreForm>,
+    /// λ, instead of the scenario's `score.lambda`.
+    #[arg(long)]
+    pub lambda: Option<f64>,
+    /// The constrained form's `d_safe`, instead of the scenario's `score.d_safe`.
+    #[arg(long)]
+    pub d_safe: Option<f64>,
+    /// Detection model, instead of the scenario's `score.detection`.
+    #[arg(long, value_enum)]
+    pub detection: Option<Detection>,
+}
+
+impl ScoreArgs {
+    /// Loads the scenario at `path` with these overrides, validated (a bad
+    /// value names its `score.` field).
+    pub(crate) fn load(&self, path: &std::path::Path) -> activesense::Result<Scenario> {
+        let mut s = Scenario::load(path)?;
+        if let Some(f) = self.form {
+            s.score.form = f;
+        }
+        if let Some(l) = self.lambda {
+            s.score.lambda = l;
+        }
+        if let Some(d) = self.d_safe {
+            s.score.d_safe = d;
+        }
+        if let Some(d) = self.detection {
+            s.score.detection = d;
+        }
+        s.validate()?;
+        Ok(s)
+    }
+}

@@ -1,19 +1,21 @@
 //! The `plan` command: one plan of a scenario, as a table or JSON.
 
-use activesense::{BackendChoice, Engine, Plan, Scenario, Search};
+use activesense::{BackendChoice, Engine, Plan, Search};
 
 /// Searches with more placements than this get a progress bar.
 const PROGRESS_MIN_PLACEMENTS: u64 = 50_000_000;
 
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn plan(
     path: &std::path::Path,
+    score: &super::ScoreArgs,
     search: Search,
     backend: BackendChoice,
     top: usize,
     json: bool,
     quiet: bool,
 ) -> activesense::Result<()> {
-    let scenario = Scenario::load(path)?;
+    let scenario = score.load(path)?;
     let engine = Engine::new(&scenario, backend)?;
     if let Some(why) = engine.fallback() {
         eprintln!("note: using the cpu backend ({why})");
@@ -47,6 +49,7 @@ pub(crate) fn print_table(engine: &Engine, plan: &Plan) {
     let detection = match cfg.detection {
         activesense::Detection::Certain => "",
         activesense::Detection::Probabilistic => ", probabilistic detection",
+        activesense::Detection::Bearing => ", probabilistic detection (bearing form)",
     };
     let rate = plan.evaluated as f64 / plan.seconds.max(1e-9);
     println!("search     {} on {}", plan.search.name(), engine.backend().describe());

@@ -1,10 +1,11 @@
 //! The `simulate` command: the closed tracking loop and Fig. 2.
 
-use activesense::{BackendChoice, Scenario};
+use activesense::BackendChoice;
 
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn simulate(
     path: &std::path::Path,
+    score: &super::ScoreArgs,
     policy: &str,
     steps: usize,
     seed: u64,
@@ -16,7 +17,7 @@ pub(crate) fn simulate(
 ) -> activesense::Result<()> {
     use activesense::tracking::runs::{CsvSink, RunsSettings, run_all};
     use activesense::tracking::simulate::{self, Policy, Settings};
-    let scenario = Scenario::load(path)?;
+    let scenario = score.load(path)?;
     let policies: Vec<Policy> = if policy == "all" { Policy::ALL.to_vec() } else { vec![policy.parse()?] };
     if runs == 0 || steps == 0 {
         return Err(activesense::Error::invalid(if runs == 0 { "runs" } else { "steps" }, "must be at least 1"));
@@ -60,15 +61,24 @@ pub(crate) fn simulate(
         println!("{}", serde_json::to_string_pretty(&report.to_json(&settings)).expect("serialisable"));
     } else {
         println!("{runs} run(s) × {steps} steps, seed {seed}, planner on {}", created.backend.describe());
-        println!("{:<11} {:>10} {:>10} {:>12} {:>11}", "policy", "mean d", "median d", "assoc. err.", "lost tracks");
+        println!(
+            "{:<11} {:>10} {:>10} {:>12} {:>11}   {}",
+            "policy", "mean d", "median d", "assoc. err.", "lost tracks", "by first cause: view/assoc./gate/range/other"
+        );
         for (p, s) in &report.summary {
+            let c = &s.track_losses;
             println!(
-                "{:<11} {:>10.5} {:>10.5} {:>12} {:>11}",
+                "{:<11} {:>10.5} {:>10.5} {:>12} {:>11}   {}/{}/{}/{}/{}",
                 p.name(),
                 s.mean_d,
                 s.median_d,
                 s.association_errors,
-                s.lost_tracks
+                s.lost_tracks,
+                c.out_of_view,
+                c.association,
+                c.gated_out,
+                c.range,
+                c.other
             );
         }
         println!(

@@ -1,0 +1,122 @@
+//! The score-form ablation of the README: every shipped tracking geometry ×
+//! score form × policy (greedy, exhaustive), closed-loop runs on paired
+//! truths (the same seed gives every form the same truth and noise).
+//!
+//! ```text
+//! cargo run --release --example ablation -- [--runs 30] [--steps 200] [--out docs/ablation.json]
+//! ```
+//!
+//! Prints the README's markdown table and writes every number as JSON.
+
+use activesense::backend::cpu::Cpu;
+use activesense::tracking::runs::{RunsSettings, run_all};
+use activesense::tracking::simulate::{Policy, Settings};
+use activesense::{Detection, Scenario, ScoreForm};
+use std::time::Instant;
+
+const GEOMETRIES: [&str; 6] = [
+    "paper_tracking",
+    "tracking_sides",
+    "tracking_three_objects",
+    "tracking_corner",
+    "tracking_above_right",
+    "tracking_four_objects",
+];
+
+/// A score variant: its label and how it changes the scenario's `score`.
+struct Variant {
+    label: &'static str,
+    form: ScoreForm,
+    lambda: f64,
+    detection: Detection,
+}
+
+const VARIANTS: [Variant; 8] = [
+    Variant { label: "paper, λ = 1", form: ScoreForm::Paper, lambda: 1.0, detection: Detection::Certain },
+    Variant { label: "log, λ = 0.001", form: ScoreForm::Log, lambda: 0.001, detection: Detection::Certain },
+    Variant { label: "log, λ = 0.01", form: ScoreForm::Log, lambda: 0.01, detection: Detection::Certain },
+    Variant { label: "constrained", form: ScoreForm::Constrained, lambda: 0.0, detection: Detection::Certain },
+    Variant {
+        label: "constrained + prob.",
+        form: ScoreForm::Constrained,
+        lambda: 0.0,
+        detection: Detection::Probabilistic,
+    },
+    Variant { label: "log 0.001 + prob.", form: ScoreForm::Log, lambda: 0.001, detection: Detection::Probabilistic },
+    Variant {
+        label: "constrained + bearing",
+        form: ScoreForm::Constrained,
+        lambda: 0.0,
+        detection: Detection::Bearing,
+    },
+    Variant { label: "log 0.001 + bearing", form: ScoreForm::Log, lambda: 0.001, detection: Detection::Bearing },
+];
+
+fn arg(args: &[String], name: &str, default: &str) -> String {
+    args.iter().position(|a| a == name).and_then(|k| args.get(k + 1)).cloned().unwrap_or_else(|| default.to_string())
+}
+
+fn main() -> activesense::Result<()> {
+    let args: Vec<String> = std::env::args().collect();
+    let runs: usize = arg(&args, "--runs", "30").parse().expect("--runs takes a count");
+    let steps: usize = arg(&args, "--steps", "200").parse().expect("--steps takes a count");
+    let out = arg(&args, "--out", "docs/ablation.json");
+    let only = arg(&args, "--geometry", "");
+    let d_safe: f64 = arg(&args, "--d-safe", "13.27").parse().expect("--d-safe takes a number");
+    let backend = Cpu::default();
+    let threads = rayon::current_num_threads() as f64;
+    let mut rows = Vec::new();
+    println!("| geometry | form | policy | mean d | median d | lost | by cause (view/assoc./gate/range/other) | assoc. errors | ms/step |");
+    println!("|---|---|---|---:|---:|---:|---|---:|---:|");
+    for geometry in GEOMETRIES.iter().filter(|g| only.is_empty() || **g == only) {
+        let base = Scenario::load(format!("scenarios/{geometry}.json"))?;
+        for v in &VARIANTS {
+            let mut s = base.clone();
+            s.score.form = v.form;
+            s.score.lambda = v.lambda;
+            s.score.detection = v.detection;
+            s.score.d_safe = d_safe;
+            for policy in [Policy::Greedy, Policy::Exhaustive] {
+                let settings = RunsSettings {
+                    policies: vec![policy],
+                    runs,
+                    seed: 1,
+                    loop_settings: Settings { steps, ..Settings::default() },
+                };
+                let start = Instant::now();
+                let report = run_all(&s, &settings, &backend, &activesense::backend::NoProgress, None)?;
+                // Wall time × threads / steps: about one core's time per step.
+                let ms = start.elapsed().as_secs_f64() * threads * 1e3 / (runs * steps) as f64;
+                let sum = &report.summary[0].1;
+                let c = &sum.track_losses;
+                println!(
+                    "| {geometry} | {} | {} | {:.3} | {:.3} | {} | {}/{}/{}/{}/{} | {} | {:.2} |",
+                    v.label,
+                    policy.name(),
+                    sum.mean_d,
+                    sum.median_d,
+                    sum.lost_tracks,
+                    c.out_of_view,
+                    c.association,
+                    c.gated_out,
+                    c.range,
+                    c.other,
+                    sum.association_errors,
+                    ms
+                );
+                eprintln!("done: {geometry} / {} / {}", v.label, policy.name());
+                rows.push(serde_json::json!({
+                    "geometry": geometry,
+                    "form": v.label,
+                    "policy": policy.name(),
+                    "summary": sum,
+                    "ms_per_step": ms,
+                }));
+            }
+        }
+    }
+    let json = serde_json::json!({ "runs": runs, "steps": steps, "seed": 1, "rows": rows });
+    std::fs::write(&out, serde_json::to_string_pretty(&json).expect("serialisable"))
+        .map_err(|source| activesense::Error::Io { path: out.clone().into(), source })?;
+    Ok(())
+}
