@@ -136,11 +136,47 @@ fn strategies(c: &mut Criterion) {
     }
 }
 
+/// One plan (preparation, which computes the constrained form's allowed
+/// candidates and the detection probabilities, then the search) under each
+/// score form, `cpu` backend: the cost of SPEC 1.7 and 1.8 against the log form.
+fn forms(c: &mut Criterion) {
+    use activesense::{Detection, ScoreForm};
+    let variants = [
+        ("log", ScoreForm::Log, Detection::Certain),
+        ("paper", ScoreForm::Paper, Detection::Certain),
+        ("constrained", ScoreForm::Constrained, Detection::Certain),
+        ("log+probabilistic", ScoreForm::Log, Detection::Probabilistic),
+        ("constrained+probabilistic", ScoreForm::Constrained, Detection::Probabilistic),
+        ("constrained+bearing", ScoreForm::Constrained, Detection::Bearing),
+    ];
+    let cpu = Cpu::default();
+    for path in ["scenarios/paper_tracking.json", "scenarios/tracking_three_objects.json"] {
+        let base = Scenario::load(path).unwrap();
+        let name = std::path::Path::new(path).file_stem().unwrap().to_str().unwrap();
+        for search in [search::Search::Greedy, search::Search::Exhaustive] {
+            let mut g = c.benchmark_group(format!("forms_{name}_{}", search.name()));
+            g.sample_size(20).measurement_time(Duration::from_secs(3));
+            for (label, form, detection) in variants {
+                let mut s = base.clone();
+                (s.score.form, s.score.lambda, s.score.detection) =
+                    (form, if form == ScoreForm::Paper { 1.0 } else { 1e-3 }, detection);
+                g.bench_function(label, |b| {
+                    b.iter(|| {
+                        let p = Problem::new(black_box(&s)).unwrap();
+                        search::run(search, &cpu, &p, 1, &NoProgress).unwrap()
+                    })
+                });
+            }
+            g.finish();
+        }
+    }
+}
+
 // No HTML plots: criterion's plotters backend needs system fonts, which a
 // fresh machine may lack.
 criterion_group! {
     name = benches;
     config = Criterion::default().without_plots();
-    targets = paper, three, batch, strategies
+    targets = paper, three, batch, strategies, forms
 }
 criterion_main!(benches);

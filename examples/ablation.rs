@@ -52,6 +52,14 @@ const VARIANTS: [Variant; 8] = [
     Variant { label: "log 0.001 + bearing", form: ScoreForm::Log, lambda: 0.001, detection: Detection::Bearing },
 ];
 
+/// The mean of `x` and its standard error (`s/√n`).
+fn standard_error(x: &[f64]) -> (f64, f64) {
+    let n = x.len() as f64;
+    let m = x.iter().sum::<f64>() / n;
+    let var = x.iter().map(|v| (v - m).powi(2)).sum::<f64>() / (n - 1.0).max(1.0);
+    (m, (var / n).sqrt())
+}
+
 fn arg(args: &[String], name: &str, default: &str) -> String {
     args.iter().position(|a| a == name).and_then(|k| args.get(k + 1)).cloned().unwrap_or_else(|| default.to_string())
 }
@@ -66,8 +74,11 @@ fn main() -> activesense::Result<()> {
     let backend = Cpu::default();
     let threads = rayon::current_num_threads() as f64;
     let mut rows = Vec::new();
-    println!("| geometry | form | policy | mean d | median d | lost | by cause (view/assoc./gate/range/other) | assoc. errors | ms/step |");
-    println!("|---|---|---|---:|---:|---:|---|---:|---:|");
+    println!(
+        "| geometry | form | policy | mean d ± s.e. | median d | lost | by cause (view/assoc./gate/range/other) \
+         | assoc. errors | ms/step | exhaustive − greedy (paired) |"
+    );
+    println!("|---|---|---|---:|---:|---:|---|---:|---:|---:|");
     for geometry in GEOMETRIES.iter().filter(|g| only.is_empty() || **g == only) {
         let base = Scenario::load(format!("scenarios/{geometry}.json"))?;
         for v in &VARIANTS {
@@ -76,6 +87,8 @@ fn main() -> activesense::Result<()> {
             s.score.lambda = v.lambda;
             s.score.detection = v.detection;
             s.score.d_safe = d_safe;
+            // Per run, the mean of d(t) over steps 1..=N, for the paired spread.
+            let mut greedy_runs: Vec<f64> = Vec::new();
             for policy in [Policy::Greedy, Policy::Exhaustive] {
                 let settings = RunsSettings {
                     policies: vec![policy],
@@ -88,12 +101,23 @@ fn main() -> activesense::Result<()> {
                 // Wall time × threads / steps: about one core's time per step.
                 let ms = start.elapsed().as_secs_f64() * threads * 1e3 / (runs * steps) as f64;
                 let sum = &report.summary[0].1;
+                let per_run: Vec<f64> =
+                    report.traces.iter().map(|t| t.d[1..].iter().sum::<f64>() / (t.d.len() - 1) as f64).collect();
+                let (se, paired) = if policy == Policy::Greedy {
+                    greedy_runs = per_run.clone();
+                    (standard_error(&per_run).1, String::new())
+                } else {
+                    let diff: Vec<f64> = per_run.iter().zip(&greedy_runs).map(|(e, g)| e - g).collect();
+                    let (m, se) = standard_error(&diff);
+                    (standard_error(&per_run).1, format!("{m:+.3} ± {se:.3}"))
+                };
                 let c = &sum.track_losses;
                 println!(
-                    "| {geometry} | {} | {} | {:.3} | {:.3} | {} | {}/{}/{}/{}/{} | {} | {:.2} |",
+                    "| {geometry} | {} | {} | {:.3} ± {:.3} | {:.3} | {} | {}/{}/{}/{}/{} | {} | {:.2} | {paired} |",
                     v.label,
                     policy.name(),
                     sum.mean_d,
+                    se,
                     sum.median_d,
                     sum.lost_tracks,
                     c.out_of_view,
@@ -111,6 +135,7 @@ fn main() -> activesense::Result<()> {
                     "policy": policy.name(),
                     "summary": sum,
                     "ms_per_step": ms,
+                    "run_mean_d": per_run,
                 }));
             }
         }

@@ -6,6 +6,62 @@ fn activesense(args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_activesense")).args(args).output().expect("runs")
 }
 
+/// The score overrides of `plan` and `simulate` (SPEC 1.7–1.8), and the
+/// lost tracks by cause in `simulate --json`.
+#[test]
+fn score_overrides_and_track_losses() {
+    let out = activesense(&[
+        "plan",
+        "scenarios/tracking_three_objects.json",
+        "--form",
+        "constrained",
+        "--detection",
+        "bearing",
+        "--backend",
+        "cpu",
+        "--json",
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["score"], v["ln_e_all"]);
+    assert!(v["unsafe_sensors"].is_array());
+    let out = activesense(&["plan", "scenarios/tracking_sides.json", "--backend", "cpu"]);
+    let table = String::from_utf8_lossy(&out.stdout);
+    assert!(table.contains("where every D_j ≥ d_safe = 13.27") && table.contains("allowed "), "{table}");
+    let out = activesense(&["plan", "scenarios/paper_tracking.json", "--d-safe=-1"]);
+    assert!(!out.status.success());
+    assert_eq!(String::from_utf8_lossy(&out.stderr).trim(), "error: score.d_safe: must be positive, got -1");
+    let dir = std::env::temp_dir().join(format!("activesense-cli-losses-{}", std::process::id()));
+    let out = activesense(&[
+        "simulate",
+        "scenarios/tracking_corner.json",
+        "--runs",
+        "2",
+        "--steps",
+        "60",
+        "--backend",
+        "cpu",
+        "--policy",
+        "greedy",
+        "--json",
+        "--quiet",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let g = &v["policies"]["greedy"];
+    let causes = g["track_losses"].as_object().unwrap();
+    let total: u64 = causes.values().map(|c| c.as_u64().unwrap()).sum();
+    assert_eq!(total, g["lost_tracks"].as_u64().unwrap());
+    assert_eq!(g["lost"].as_array().unwrap().len() as u64, total);
+    for l in g["lost"].as_array().unwrap() {
+        assert!(l["step"].as_u64().unwrap() <= 60 && l["object"].as_u64().unwrap() < 2);
+        assert!(causes.contains_key(l["cause"].as_str().unwrap()));
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}
+
 #[test]
 fn plan_json_follows_the_contract() {
     let out = activesense(&["plan", "scenarios/paper_tracking.json", "--search", "exhaustive", "--json"]);
@@ -16,8 +72,20 @@ fn plan_json_follows_the_contract() {
     keys.sort();
     assert_eq!(
         keys,
-        ["backend", "e_assoc", "evaluated", "ln_e_all", "placement", "score", "search", "seconds", "upper_bound"]
+        [
+            "backend",
+            "e_assoc",
+            "evaluated",
+            "ln_e_all",
+            "placement",
+            "score",
+            "search",
+            "seconds",
+            "unsafe_sensors",
+            "upper_bound"
+        ]
     );
+    assert_eq!(v["unsafe_sensors"], serde_json::json!([]));
     assert!(v["upper_bound"].as_f64().unwrap() >= v["score"].as_f64().unwrap());
     assert_eq!(v["search"], "exhaustive");
     assert_eq!(v["backend"], "cpu");

@@ -79,7 +79,10 @@ fn allowed_sets(p: &Problem, d_safe: f64) -> (Vec<Vec<u32>>, Vec<usize>) {
 fn brute_force(p: &Problem, sets: &[Vec<u32>]) -> Vec<(f64, Vec<u32>)> {
     let mut all = vec![(0.0, Vec::new())];
     for set in sets {
-        all = all.into_iter().flat_map(|(_, pre)| set.iter().map(move |&c| (0.0, [pre.clone(), vec![c]].concat()))).collect();
+        all = all
+            .into_iter()
+            .flat_map(|(_, pre)| set.iter().map(move |&c| (0.0, [pre.clone(), vec![c]].concat())))
+            .collect();
     }
     for (s, pl) in all.iter_mut() {
         *s = Reference::score(p, pl).unwrap().ln_e_all;
@@ -140,8 +143,8 @@ fn constrained_searches_maximise_ln_e_all_over_the_safe_candidates_on_every_back
         cases += 1;
         let (sets, unsafe_sensors) = allowed_sets(&p, s.score.d_safe);
         let what = format!("case {cases} ({sensors} sensors, {objects} objects, d_safe {:.4})", s.score.d_safe);
-        for j in 0..sensors {
-            assert_eq!(p.allowed(j), &sets[j][..], "{what}: allowed set of sensor {j}");
+        for (j, set) in sets.iter().enumerate() {
+            assert_eq!(p.allowed(j), &set[..], "{what}: allowed set of sensor {j}");
         }
         assert_eq!(p.unsafe_sensors(), &unsafe_sensors[..], "{what}: unsafe sensors");
         restricted += sets.iter().zip(p.candidate_counts()).filter(|(a, n)| a.len() < *n).count();
@@ -157,26 +160,44 @@ fn constrained_searches_maximise_ln_e_all_over_the_safe_candidates_on_every_back
             let ex = search::exhaustive(*b, &p, 1, &NoProgress).unwrap();
             let chosen = &ex.ranked[0];
             assert!(chosen.placement.iter().enumerate().all(|(j, c)| sets[j].contains(c)), "{what} {name}: disallowed");
-            assert!(within_tie(chosen.scores.ln_e_all, best), "{what} {name}: exhaustive {} < {best}", chosen.scores.ln_e_all);
+            assert!(
+                within_tie(chosen.scores.ln_e_all, best),
+                "{what} {name}: exhaustive {} < {best}",
+                chosen.scores.ln_e_all
+            );
             assert_eq!(chosen.scores.score, chosen.scores.ln_e_all, "{what} {name}: score is ln E_all");
             let g = search::greedy(*b, &p, 1, &NoProgress).unwrap().ranked[0].clone();
-            assert!(g.placement.iter().enumerate().all(|(j, c)| sets[j].contains(c)), "{what} {name}: greedy disallowed");
-            assert!(within_tie(g.scores.ln_e_all, greedy), "{what} {name}: greedy {} vs oracle {greedy}", g.scores.ln_e_all);
+            assert!(
+                g.placement.iter().enumerate().all(|(j, c)| sets[j].contains(c)),
+                "{what} {name}: greedy disallowed"
+            );
+            assert!(
+                within_tie(g.scores.ln_e_all, greedy),
+                "{what} {name}: greedy {} vs oracle {greedy}",
+                g.scores.ln_e_all
+            );
             let r = search::refine(*b, &p, 1, &NoProgress).unwrap().ranked[0].clone();
-            assert!(r.placement.iter().enumerate().all(|(j, c)| sets[j].contains(c)), "{what} {name}: refine disallowed");
+            assert!(
+                r.placement.iter().enumerate().all(|(j, c)| sets[j].contains(c)),
+                "{what} {name}: refine disallowed"
+            );
             assert!(within_tie(r.scores.ln_e_all, greedy) && r.scores.ln_e_all <= best + LN_TOL * best.abs().max(1.0));
             // Exact with a top-3 list: the brute force's three best scores.
             let k = 3.min(brute.len());
             let (exact, _) = search::exact(*b, &p, k, f64::NEG_INFINITY, &NoProgress).unwrap();
             for (r, (want, _)) in exact.ranked.iter().zip(&brute[..k]) {
                 assert!((r.scores.ln_e_all - want).abs() <= LN_TOL * want.abs().max(1.0), "{what} {name}: exact top-k");
-                assert!(r.placement.iter().enumerate().all(|(j, c)| sets[j].contains(c)), "{what} {name}: exact disallowed");
+                assert!(
+                    r.placement.iter().enumerate().all(|(j, c)| sets[j].contains(c)),
+                    "{what} {name}: exact disallowed"
+                );
             }
         }
         // Batch scoring: a disallowed placement scores −∞, an allowed one ln E_all.
         let counts = p.candidate_counts();
-        let idx: Vec<u32> =
-            (0..64).flat_map(|_| counts.iter().map(|&n| (uniform(&mut rng) * n as f64) as u32).collect::<Vec<_>>()).collect();
+        let idx: Vec<u32> = (0..64)
+            .flat_map(|_| counts.iter().map(|&n| (uniform(&mut rng) * n as f64) as u32).collect::<Vec<_>>())
+            .collect();
         let batch = Batch::new(sensors, &idx);
         let want = Reference.score_batch(&p, batch).unwrap();
         let mut checked: Vec<&dyn Backend> = backends.clone();
@@ -188,12 +209,17 @@ fn constrained_searches_maximise_ln_e_all_over_the_safe_candidates_on_every_back
             for k in 0..batch.len() {
                 let ok = batch.get(k).iter().enumerate().all(|(j, c)| sets[j].contains(c));
                 assert_eq!(got[k].score == f64::NEG_INFINITY, !ok, "{what} {}: batch placement {k}", b.name());
-                assert!(!got[k].ln_e_all.is_nan() && (got[k].ln_e_all - want[k].ln_e_all).abs() <= 1e-4 * want[k].ln_e_all.abs().max(1.0));
+                assert!(
+                    !got[k].ln_e_all.is_nan()
+                        && (got[k].ln_e_all - want[k].ln_e_all).abs() <= 1e-4 * want[k].ln_e_all.abs().max(1.0)
+                );
             }
         }
         if let Some(g) = gpu.filter(|_| !marginal(&p, 1e-4)) {
             on_gpu += 1;
-            for r in [search::exhaustive(g, &p, 1, &NoProgress).unwrap(), search::greedy(g, &p, 1, &NoProgress).unwrap()] {
+            for r in
+                [search::exhaustive(g, &p, 1, &NoProgress).unwrap(), search::greedy(g, &p, 1, &NoProgress).unwrap()]
+            {
                 let pl = &r.ranked[0].placement;
                 assert!(pl.iter().enumerate().all(|(j, c)| sets[j].contains(c)), "{what} gpu: disallowed {pl:?}");
             }
@@ -283,7 +309,9 @@ fn probabilistic_information_is_the_determinant_lemma_with_p() {
                 let h = -f * xi / eta;
                 // ∂h/∂o by the quotient rule on h = −f ξ/η, ∂ξ/∂o = e_l, ∂η/∂o = e_f.
                 let g = [-f * (-sn * eta - xi * cs) / (eta * eta), -f * (cs * eta - xi * sn) / (eta * eta)];
-                let quad = |v: [f64; 2]| v[0] * v[0] * o.cov[0][0] + 2.0 * v[0] * v[1] * o.cov[0][1] + v[1] * v[1] * o.cov[1][1];
+                let quad = |v: [f64; 2]| {
+                    v[0] * v[0] * o.cov[0][0] + 2.0 * v[0] * v[1] * o.cov[0][1] + v[1] * v[1] * o.cov[1][1]
+                };
                 let w = cam.half_width;
                 let in_front = phi((eta - cam.min_depth) / quad([cs, sn]).sqrt());
                 gain = if bearing {
@@ -307,7 +335,11 @@ fn probabilistic_information_is_the_determinant_lemma_with_p() {
             }
             let want = o.ln_det_info + gain;
             for (name, s) in [("reference", &got[c]), ("cpu", &fast[c])] {
-                assert!((s.ln_e_all - want).abs() <= 1e-9 * want.abs().max(1.0), "{name} candidate {c}: {} vs {want}", s.ln_e_all);
+                assert!(
+                    (s.ln_e_all - want).abs() <= 1e-9 * want.abs().max(1.0),
+                    "{name} candidate {c}: {} vs {want}",
+                    s.ln_e_all
+                );
             }
             checked += (gain > 1e-3) as usize;
         }
@@ -339,8 +371,9 @@ fn probabilistic_detection_agrees_with_the_reference_on_every_backend() {
         };
         let what = format!("case {case} ({sensors} sensors, {objects} objects, {form:?}, {:?})", s.score.detection);
         let counts = p.candidate_counts();
-        let idx: Vec<u32> =
-            (0..128).flat_map(|_| counts.iter().map(|&n| (uniform(&mut rng) * n as f64) as u32).collect::<Vec<_>>()).collect();
+        let idx: Vec<u32> = (0..128)
+            .flat_map(|_| counts.iter().map(|&n| (uniform(&mut rng) * n as f64) as u32).collect::<Vec<_>>())
+            .collect();
         let batch = Batch::new(sensors, &idx);
         let want = Reference.score_batch(&p, batch).unwrap();
         for cpu in &cpus {
@@ -360,7 +393,12 @@ fn probabilistic_detection_agrees_with_the_reference_on_every_backend() {
             let got = g.score_batch(&p, batch).unwrap();
             for k in 0..batch.len() {
                 let tol = common::GPU_TOL * want[k].ln_e_all.abs().max(1.0);
-                assert!((got[k].ln_e_all - want[k].ln_e_all).abs() <= tol, "{what} gpu placement {k}: {} vs {}", got[k].ln_e_all, want[k].ln_e_all);
+                assert!(
+                    (got[k].ln_e_all - want[k].ln_e_all).abs() <= tol,
+                    "{what} gpu placement {k}: {} vs {}",
+                    got[k].ln_e_all,
+                    want[k].ln_e_all
+                );
             }
             let best = search::exhaustive(&Reference, &p, 1, &NoProgress).unwrap().ranked[0].scores.score;
             let ex = search::exhaustive(g, &p, 1, &NoProgress).unwrap();

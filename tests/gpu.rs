@@ -129,7 +129,7 @@ fn host_structs_match_the_wgsl_layouts() {
         (
             "stage1",
             "Stage1Params",
-            host!(Stage1Params, n_objects, n_candidates, innovation, row, d_floor, _pad0, _pad1, _pad2),
+            host!(Stage1Params, n_objects, n_candidates, innovation, row, d_floor, detection, _pad1, _pad2),
         ),
         (
             "stage1",

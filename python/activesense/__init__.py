@@ -48,7 +48,9 @@ def plan(scenario: Scenario, search: str = "greedy", backend: str = "auto", top:
     GPU if any, else ``cpu``), ``gpu``, ``cpu`` or ``reference``. Returns the
     keys of ``activesense plan --json``: ``search``, ``backend``, ``score``,
     ``ln_e_all``, ``e_assoc``, ``upper_bound``, ``placement`` (a candidate
-    index per sensor), ``evaluated``, ``seconds`` and, when ``top > 1``,
+    index per sensor), ``evaluated``, ``seconds``, ``unsafe_sensors`` (the
+    sensors with no association-safe candidate under ``score.form:
+    "constrained"``, SPEC 1.7; empty otherwise) and, when ``top > 1``,
     ``top``.
     """
     text, is_path = _source(scenario)
@@ -88,7 +90,9 @@ class Engine:
 
         A C-contiguous ``uint32`` array is read in place; other integer
         arrays are converted (checking the range). The GIL is released while
-        scoring. An index out of range raises ``ValueError``.
+        scoring. An index out of range raises ``ValueError``. Under
+        ``score.form: "constrained"`` a row with a candidate its sensor may not
+        take (SPEC 1.7) scores ``-inf``.
         """
         a = np.asarray(placements)
         if a.ndim != 2:

@@ -76,9 +76,20 @@ pub fn observe(camera: &Camera, pose: &CameraPose, o: [f64; 2]) -> Option<Observ
 
 /// The standard normal CDF `Φ(x) = erfc(−x/√2) / 2` (libm's `erfc`, accurate
 /// in both tails).
+///
+/// Beyond ±8.3 standard deviations `Φ` is 0 or 1 to within half an ulp of
+/// 1 (`1 − Φ(8.3) = 5.2·10⁻¹⁷`), and below −38.6 `erfc` underflows to 0, so
+/// both sides return without calling `erfc` (the common case: an object well
+/// inside the view, or far outside it).
 #[inline]
 pub fn normal_cdf(x: f64) -> f64 {
-    0.5 * libm::erfc(-x * std::f64::consts::FRAC_1_SQRT_2)
+    if x > 8.3 {
+        1.0
+    } else if x < -38.6 {
+        0.0
+    } else {
+        0.5 * libm::erfc(-x * std::f64::consts::FRAC_1_SQRT_2)
+    }
 }
 
 /// `Φ(b) − Φ(a)` for `a ≤ b`, without cancellation: when both lie in the
@@ -239,6 +250,10 @@ mod tests {
         assert_eq!(normal_cdf(0.0), 0.5);
         assert!((normal_cdf(1.959963984540054) - 0.975).abs() < 1e-15);
         assert!((normal_cdf(-8.0) / 6.22096057427178e-16 - 1.0).abs() < 1e-9);
+        // The shortcut above 8.3 is what erfc gives there.
+        for x in [8.3000001, 9.0, 20.0, 1e300, -38.6000001, -40.0, -1e300] {
+            assert_eq!(normal_cdf(x), 0.5 * libm::erfc(-x * std::f64::consts::FRAC_1_SQRT_2), "x = {x}");
+        }
     }
 
     /// SPEC 1.8's `p` against the fraction of samples of `N(o, P_pp)` that
@@ -257,10 +272,17 @@ mod tests {
         // depth limit, well inside and well outside.
         let (s, c) = 0.3f64.sin_cos();
         let at = |eta: f64, xi: f64| [eta * c - xi * s, eta * s + xi * c];
-        let cases = [(at(1.0, 0.5), 1e-4), (at(1.0, -0.47), 4e-4), (at(0.06, 0.0), 1e-4), (at(1.0, 0.0), 1e-3), (at(1.0, 0.8), 1e-3)];
+        let cases = [
+            (at(1.0, 0.5), 1e-4),
+            (at(1.0, -0.47), 4e-4),
+            (at(0.06, 0.0), 1e-4),
+            (at(1.0, 0.0), 1e-3),
+            (at(1.0, 0.8), 1e-3),
+        ];
         for ((o, var), bearing) in cases.into_iter().flat_map(|c| [(c, false), (c, true)]) {
             let p_pp = [var, 0.3 * var, 0.5 * var];
-            let e = if bearing { expected_bearing(&cam, &pose, o, p_pp) } else { expected(&cam, &pose, o, p_pp) }.unwrap();
+            let e =
+                if bearing { expected_bearing(&cam, &pose, o, p_pp) } else { expected(&cam, &pose, o, p_pp) }.unwrap();
             let (l00, l10) = (p_pp[0].sqrt(), p_pp[1] / p_pp[0].sqrt());
             let l11 = (p_pp[2] - l10 * l10).sqrt();
             let n = 200_000;

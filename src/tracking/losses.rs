@@ -180,9 +180,8 @@ impl Watch {
                 let first = |f: &dyn Fn(usize) -> bool| window.clone().find(|&s| f(s));
                 // Out of view for good: the final undetected spell's start.
                 let unseen_from = (0..steps).rev().take_while(|&s| !at(s, i).was_detected()).last();
-                let range = first(&|s| {
-                    s + 1 >= RANGE_SPELL && (s + 1 - RANGE_SPELL..=s).all(|t| at(t, i).own_views() == 1)
-                });
+                let range =
+                    first(&|s| s + 1 >= RANGE_SPELL && (s + 1 - RANGE_SPELL..=s).all(|t| at(t, i).own_views() == 1));
                 let candidates = [
                     (first(&|s| at(s, i).was_confused()), Cause::Association),
                     (first(&|s| at(s, i).was_gated()), Cause::GatedOut),
@@ -229,7 +228,17 @@ mod tests {
     #[test]
     fn each_cause_is_found_and_the_earliest_wins() {
         // Good until step 40, above half from 45, lost from 50.
-        let errors: Vec<f64> = (0..100).map(|s| if s < 45 { 0.01 } else if s < 50 { 0.08 } else { 0.5 }).collect();
+        let errors: Vec<f64> = (0..100)
+            .map(|s| {
+                if s < 45 {
+                    0.01
+                } else if s < 50 {
+                    0.08
+                } else {
+                    0.5
+                }
+            })
+            .collect();
         let w = watch(&errors);
         let last = [0.5];
         // Association at 47.

@@ -287,7 +287,8 @@ fn allowed_candidates(sensors: &[SensorTable], cfg: &crate::scenario::ScoreConfi
             if cfg.form != ScoreForm::Constrained {
                 return all();
             }
-            let safe: Vec<u32> = (0..t.candidates.len() as u32).filter(|&c| t.d_min[c as usize] >= cfg.d_safe).collect();
+            let safe: Vec<u32> =
+                (0..t.candidates.len() as u32).filter(|&c| t.d_min[c as usize] >= cfg.d_safe).collect();
             if safe.is_empty() {
                 unsafe_sensors.push(j);
                 all()

@@ -22,9 +22,9 @@ use crate::model::arm::camera_pose;
 use crate::model::camera::{observe, project};
 use crate::model::motion::{matrix4, reflect_state, transition};
 use crate::scenario::Scenario;
+use crate::tracking::losses::{Loss, LossCounts, StepEvents, Watch};
 use crate::tracking::problem::Problem;
 use crate::tracking::search;
-use crate::tracking::losses::{Loss, LossCounts, StepEvents, Watch};
 use crate::tracking::tracker::{GATE_CHI2_99, Track, associate};
 use rand_chacha::ChaCha8Rng;
 use rand_core::SeedableRng;
@@ -487,7 +487,14 @@ pub fn summarise(runs: &[&RunTrace]) -> PolicySummary {
     let lost_tracks = runs.iter().map(|r| r.lost_tracks).sum();
     let losses: Vec<&Loss> = runs.iter().flat_map(|r| &r.losses).collect();
     let mean_loss_step = losses.iter().map(|l| l.step as f64).sum::<f64>() / losses.len().max(1) as f64;
-    PolicySummary { mean_d, median_d, association_errors, lost_tracks, track_losses: LossCounts::of(losses), mean_loss_step }
+    PolicySummary {
+        mean_d,
+        median_d,
+        association_errors,
+        lost_tracks,
+        track_losses: LossCounts::of(losses),
+        mean_loss_step,
+    }
 }
 
 /// The header line of the trajectory CSV.

@@ -63,6 +63,26 @@ def test_score_batch_agrees_with_the_planner(root):
     assert np.array_equal(engine.score_batch(grid.astype(np.uint32)[::977]), want)  # a strided view
 
 
+def test_constrained_form_reports_unsafe_sensors_and_masks_the_batch(root, cli):
+    path = root / "scenarios" / "tracking_three_objects.json"
+    scenario = json.loads(path.read_text())
+    scenario["score"] = {"form": "constrained", "detection": "bearing"}
+    py = activesense.plan(scenario, search="exhaustive", backend="cpu")
+    assert py["unsafe_sensors"] == [] or all(0 <= j < 2 for j in py["unsafe_sensors"])
+    assert py["score"] == py["ln_e_all"]
+    c = cli("plan", str(path), "--search", "exhaustive", "--backend", "cpu", "--form", "constrained",
+            "--detection", "bearing")
+    same_plan(py, c)
+    engine = activesense.Engine(scenario, backend="cpu")
+    k0, k1 = engine.candidate_counts
+    grid = np.stack(np.meshgrid(np.arange(k0), np.arange(k1), indexing="ij"), axis=-1).reshape(-1, 2)
+    scores = engine.score_batch(grid.astype(np.uint32))
+    assert np.isneginf(scores).any() and np.isfinite(scores).any() and not np.isnan(scores).any()
+    chosen = [c["candidate"] for c in py["placement"]]
+    assert np.isfinite(scores[chosen[0] * k1 + chosen[1]])  # the plan is allowed
+    assert close(scores.max(), py["score"], rel=1e-9)
+
+
 def test_candidates_are_the_joint_vectors_of_the_plan(root):
     engine = activesense.Engine(root / "scenarios" / "paper_tracking.json", backend="cpu")
     plan = engine.plan("greedy")

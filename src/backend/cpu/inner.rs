@@ -94,7 +94,16 @@ impl<'a> Common<'a> {
         let table = problem.sensor(inner_sensor);
         let ea = inner.iter().map(|&c| if with_assoc { -table.inv_d[c as usize] } else { 0.0 }).collect();
         let cfg = &problem.scenario().score;
-        Common { problem, outer_sensors, inner_sensor, inner, lambda: cfg.assoc_weight(), log: cfg.log_space(), ea, with_assoc }
+        Common {
+            problem,
+            outer_sensors,
+            inner_sensor,
+            inner,
+            lambda: cfg.assoc_weight(),
+            log: cfg.log_space(),
+            ea,
+            with_assoc,
+        }
     }
 
     /// `E_a` of the outer sensors.

@@ -62,8 +62,8 @@ pub(crate) fn simulate(
     } else {
         println!("{runs} run(s) × {steps} steps, seed {seed}, planner on {}", created.backend.describe());
         println!(
-            "{:<11} {:>10} {:>10} {:>12} {:>11}   {}",
-            "policy", "mean d", "median d", "assoc. err.", "lost tracks", "by first cause: view/assoc./gate/range/other"
+            "{:<11} {:>10} {:>10} {:>12} {:>11}   by first cause: view/assoc./gate/range/other",
+            "policy", "mean d", "median d", "assoc. err.", "lost tracks"
         );
         for (p, s) in &report.summary {
             let c = &s.track_losses;
