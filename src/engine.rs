@@ -120,9 +120,10 @@ impl Engine {
     }
 
     /// Scores a batch of placements, each a candidate index per sensor
-    /// (the first `len` sensors; all of them for full placements). In the
-    /// constrained form a placement with a candidate its sensor may not take
-    /// scores `−∞` ([`crate::backend::Batch::mask_disallowed`]).
+    /// (the first `len` sensors; all of them for full placements). Every
+    /// placement gets its score, allowed or not: in the constrained form
+    /// (SPEC 1.7) that is `ln E_all`, and whether the placement is feasible is
+    /// [`Problem::allows`] (SPEC 3: no infinity leaves a backend as a score).
     ///
     /// ```
     /// use activesense::{BackendChoice, Engine, Scenario};

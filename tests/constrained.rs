@@ -5,7 +5,8 @@
 //!   (no floor, `+∞` with fewer than two objects in view);
 //! * brute force over the product of those sets, scored by the reference,
 //!   for exhaustive, exact (top-k included), greedy stage by stage, refine
-//!   and the certified bound, on every backend;
+//!   and the certified bound, on every backend, and batch scores (finite for
+//!   every placement, feasibility by `Problem::allows`);
 //! * for SPEC 1.8, the matrix determinant lemma on one camera and one
 //!   object, `det(P⁻¹ + p Hᵀ H / R) = det P⁻¹ · (1 + p H P Hᵀ / R)`, and the
 //!   reference against the fast backends on random scenarios.
@@ -193,7 +194,8 @@ fn constrained_searches_maximise_ln_e_all_over_the_safe_candidates_on_every_back
                 );
             }
         }
-        // Batch scoring: a disallowed placement scores −∞, an allowed one ln E_all.
+        // Batch scoring scores every placement by ln E_all, allowed or not
+        // (SPEC 3: no infinity as a score); `allows` tells which are feasible.
         let counts = p.candidate_counts();
         let idx: Vec<u32> = (0..64)
             .flat_map(|_| counts.iter().map(|&n| (uniform(&mut rng) * n as f64) as u32).collect::<Vec<_>>())
@@ -208,7 +210,12 @@ fn constrained_searches_maximise_ln_e_all_over_the_safe_candidates_on_every_back
             let got = b.score_batch(&p, batch).unwrap();
             for k in 0..batch.len() {
                 let ok = batch.get(k).iter().enumerate().all(|(j, c)| sets[j].contains(c));
-                assert_eq!(got[k].score == f64::NEG_INFINITY, !ok, "{what} {}: batch placement {k}", b.name());
+                assert_eq!(p.allows(batch.get(k)), ok, "{what}: allows placement {k}");
+                assert!(
+                    got[k].score.is_finite() && got[k].score == got[k].ln_e_all,
+                    "{what} {}: batch score",
+                    b.name()
+                );
                 assert!(
                     !got[k].ln_e_all.is_nan()
                         && (got[k].ln_e_all - want[k].ln_e_all).abs() <= 1e-4 * want[k].ln_e_all.abs().max(1.0)
@@ -379,11 +386,7 @@ fn probabilistic_detection_agrees_with_the_reference_on_every_backend() {
         for cpu in &cpus {
             let got = cpu.score_batch(&p, batch).unwrap();
             for k in 0..batch.len() {
-                if want[k].score.is_finite() {
-                    common::assert_scores_close(&got[k], &want[k], &format!("{what} {:?} placement {k}", cpu.kernel));
-                } else {
-                    assert_eq!(got[k].score, want[k].score);
-                }
+                common::assert_scores_close(&got[k], &want[k], &format!("{what} {:?} placement {k}", cpu.kernel));
             }
             let best = search::exhaustive(&Reference, &p, 1, &NoProgress).unwrap().ranked[0].scores.score;
             let got = search::exhaustive(cpu, &p, 1, &NoProgress).unwrap().ranked[0].scores.score;

@@ -90,9 +90,9 @@ class Engine:
 
         A C-contiguous ``uint32`` array is read in place; other integer
         arrays are converted (checking the range). The GIL is released while
-        scoring. An index out of range raises ``ValueError``. Under
-        ``score.form: "constrained"`` a row with a candidate its sensor may not
-        take (SPEC 1.7) scores ``-inf``.
+        scoring. An index out of range raises ``ValueError``. Every row is
+        scored, allowed or not (under ``score.form: "constrained"`` the score
+        is ``ln E_all``); :meth:`allowed` says which candidates are feasible.
         """
         a = np.asarray(placements)
         if a.ndim != 2:
@@ -106,6 +106,12 @@ class Engine:
     def candidates(self, sensor: int) -> np.ndarray:
         """The ``(C, 3)`` joint vectors of ``sensor``'s candidates, in index order."""
         return self._native.candidates(int(sensor))
+
+    def allowed(self, sensor: int) -> np.ndarray:
+        """The sorted ``uint32`` candidate indices ``sensor`` may take: all of
+        them, or under ``score.form: "constrained"`` its association-safe ones
+        (all again when none is safe; SPEC 1.7)."""
+        return self._native.allowed(int(sensor))
 
 
 def simulate(

@@ -146,6 +146,18 @@ impl Engine {
             self.inner.problem().sensor(sensor).candidates.iter().map(|c| c.joints.to_vec()).collect();
         PyArray2::from_vec2(py, &rows).map_err(|e| PyRuntimeError::new_err(e.to_string()))
     }
+
+    /// The candidate indices `sensor` may take (SPEC 1.7: its association-safe
+    /// ones under the constrained form, or all), sorted.
+    fn allowed<'py>(&self, py: Python<'py>, sensor: usize) -> PyResult<Bound<'py, PyArray1<u32>>> {
+        let m = self.inner.problem().n_sensors();
+        if sensor >= m {
+            return Err(PyValueError::new_err(format!(
+                "sensor: {sensor} is out of range (the scenario has {m} sensors)"
+            )));
+        }
+        Ok(self.inner.problem().allowed(sensor).to_vec().into_pyarray(py))
+    }
 }
 
 fn check_width(shape: &[usize], m: usize) -> PyResult<()> {

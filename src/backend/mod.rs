@@ -140,21 +140,6 @@ impl<'a> Batch<'a> {
         &self.indices[k * self.width..(k + 1) * self.width]
     }
 
-    /// Gives every placement with a candidate that `problem` does not allow
-    /// (SPEC 1.7, constrained form) the score `−∞`: it lies outside the
-    /// feasible set, so no maximum over a batch picks it. Its `ln_e_all` and
-    /// `e_assoc` are kept. Every backend's [`Backend::score_batch`] ends here.
-    pub fn mask_disallowed(&self, problem: &Problem, scores: &mut [Scores]) {
-        if problem.scenario().score.form != crate::scenario::ScoreForm::Constrained {
-            return;
-        }
-        for (k, s) in scores.iter_mut().enumerate() {
-            if self.get(k).iter().enumerate().any(|(j, &c)| !problem.is_allowed(j, c)) {
-                s.score = f64::NEG_INFINITY;
-            }
-        }
-    }
-
     /// Checks shape and every index against `problem`.
     pub fn validate(&self, problem: &Problem) -> Result<()> {
         if self.width == 0 || self.width > problem.n_sensors() {

@@ -66,7 +66,9 @@ pub struct ObjectEntry {
     /// Zero when invisible. Then `det J_i = det P⁻¹ · det(I₂ + Σ_j w wᵀ)`
     /// (Sylvester's determinant identity), which the fast paths use.
     /// With probabilistic detection (SPEC 1.8) it is `p · w wᵀ`, `w` taken at
-    /// the mean whenever `η > 0` and `R` at the clamped `h`.
+    /// the mean whenever `η > min_depth` and `R` at the clamped `h`
+    /// ([`crate::model::camera::expected`]; the bearing form:
+    /// [`crate::model::camera::expected_bearing`]).
     pub white: [f64; 3],
     /// `A_ij = weight · Hᵀ H` as `(∂h/∂o, weight)`: `1/R` when visible (or
     /// `p/R` at the clamped `h` under SPEC 1.8), weight 0 when the camera
@@ -216,6 +218,13 @@ impl Problem {
     /// Whether candidate `c` of sensor `j` is allowed.
     pub fn is_allowed(&self, j: usize, c: u32) -> bool {
         self.allowed[j].binary_search(&c).is_ok()
+    }
+
+    /// Whether every candidate of `placement` (sensors `0..len`) is allowed:
+    /// whether the constrained form's searches could return it (SPEC 1.7).
+    /// Batch scoring scores every placement; this says which are feasible.
+    pub fn allows(&self, placement: &[u32]) -> bool {
+        placement.iter().enumerate().all(|(j, &c)| j < self.allowed.len() && self.is_allowed(j, c))
     }
 
     /// The sensors that had no association-safe candidate (constrained form;

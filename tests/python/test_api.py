@@ -77,10 +77,15 @@ def test_constrained_form_reports_unsafe_sensors_and_masks_the_batch(root, cli):
     k0, k1 = engine.candidate_counts
     grid = np.stack(np.meshgrid(np.arange(k0), np.arange(k1), indexing="ij"), axis=-1).reshape(-1, 2)
     scores = engine.score_batch(grid.astype(np.uint32))
-    assert np.isneginf(scores).any() and np.isfinite(scores).any() and not np.isnan(scores).any()
+    assert np.isfinite(scores).all()
+    a0, a1 = engine.allowed(0), engine.allowed(1)
+    assert a0.dtype == np.uint32 and 0 < len(a0) <= k0 and 0 < len(a1) <= k1
+    feasible = np.isin(grid[:, 0], a0) & np.isin(grid[:, 1], a1)
     chosen = [c["candidate"] for c in py["placement"]]
-    assert np.isfinite(scores[chosen[0] * k1 + chosen[1]])  # the plan is allowed
-    assert close(scores.max(), py["score"], rel=1e-9)
+    assert feasible[chosen[0] * k1 + chosen[1]]  # the plan is allowed
+    assert close(scores[feasible].max(), py["score"], rel=1e-9)  # and the best of the allowed ones
+    with pytest.raises(ValueError, match="sensor: 2 is out of range"):
+        engine.allowed(2)
 
 
 def test_candidates_are_the_joint_vectors_of_the_plan(root):

@@ -243,10 +243,7 @@ impl Backend for Cpu {
     fn score_batch(&self, problem: &Problem, batch: Batch<'_>) -> Result<Vec<Scores>> {
         batch.validate(problem)?;
         let score = self.scorer(problem);
-        let mut out: Vec<Scores> =
-            (0..batch.len()).into_par_iter().with_min_len(4096).map(|k| score(batch.get(k))).collect();
-        batch.mask_disallowed(problem, &mut out);
-        Ok(out)
+        Ok((0..batch.len()).into_par_iter().with_min_len(4096).map(|k| score(batch.get(k))).collect())
     }
 
     fn best(&self, problem: &Problem, space: &SearchSpace, top_k: usize, progress: &dyn Progress) -> Result<Best> {

@@ -210,7 +210,6 @@ impl Backend for Gpu {
                 Scores { score: combine(ln_e_all, e_assoc, &cfg), ln_e_all, e_assoc }
             }));
         }
-        batch.mask_disallowed(problem, &mut out);
         Ok(out)
     }
 

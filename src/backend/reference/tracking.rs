@@ -121,10 +121,7 @@ impl Backend for Reference {
     fn score_batch(&self, problem: &Problem, batch: Batch<'_>) -> Result<Vec<Scores>> {
         batch.validate(problem)?;
         let priors = Priors::new(problem)?;
-        let mut out =
-            (0..batch.len()).map(|k| Self::score_one(problem, &priors, batch.get(k))).collect::<Result<Vec<_>>>()?;
-        batch.mask_disallowed(problem, &mut out);
-        Ok(out)
+        (0..batch.len()).map(|k| Self::score_one(problem, &priors, batch.get(k))).collect()
     }
 
     fn best(&self, problem: &Problem, space: &SearchSpace, top_k: usize, progress: &dyn Progress) -> Result<Best> {
