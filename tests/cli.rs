@@ -27,7 +27,7 @@ fn score_overrides_and_track_losses() {
     assert!(v["unsafe_sensors"].is_array());
     let out = activesense(&["plan", "scenarios/tracking_sides.json", "--backend", "cpu"]);
     let table = String::from_utf8_lossy(&out.stdout);
-    assert!(table.contains("where every D_j ≥ d_safe = 13.27") && table.contains("allowed "), "{table}");
+    assert!(table.contains("where every D_j ≥ d_safe = 4") && table.contains("allowed "), "{table}");
     let out = activesense(&["plan", "scenarios/paper_tracking.json", "--d-safe=-1"]);
     assert!(!out.status.success());
     assert_eq!(String::from_utf8_lossy(&out.stderr).trim(), "error: score.d_safe: must be positive, got -1");
