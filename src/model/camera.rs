@@ -23,19 +23,45 @@ impl Observation {
 
     /// `H P Hᵀ` for a 4×4 covariance `P` (only its position block matters).
     pub fn predicted_variance(&self, p: &[[f64; 4]; 4]) -> f64 {
-        let g = self.grad;
-        g[0] * g[0] * p[0][0] + 2.0 * g[0] * g[1] * p[0][1] + g[1] * g[1] * p[1][1]
+        quad_form(self.grad, [p[0][0], p[0][1], p[1][1]])
     }
+}
+
+/// `v P vᵀ` for a 2-vector `v` and a packed symmetric `P = [p00, p01, p11]`.
+#[inline]
+fn quad_form(v: [f64; 2], p: [f64; 3]) -> f64 {
+    v[0] * v[0] * p[0] + 2.0 * v[0] * v[1] * p[1] + v[1] * v[1] * p[2]
+}
+
+/// Depth `η` and lateral offset `ξ` of point `o` in the camera frame, and
+/// the forward axis `e_f = (cos θ3, sin θ3)` (one `sin_cos` for all three).
+#[inline]
+fn frame(pose: &CameraPose, o: [f64; 2]) -> (f64, f64, [f64; 2]) {
+    let (s, c) = pose.heading.sin_cos();
+    let d = [o[0] - pose.position[0], o[1] - pose.position[1]];
+    let eta = d[0] * c + d[1] * s; // d · e_f
+    let xi = -d[0] * s + d[1] * c; // d · e_l
+    (eta, xi, [c, s])
 }
 
 /// Depth `η` and lateral offset `ξ` of point `o` in the camera frame.
 #[inline]
 pub fn camera_frame(pose: &CameraPose, o: [f64; 2]) -> (f64, f64) {
-    let (s, c) = pose.heading.sin_cos();
-    let d = [o[0] - pose.position[0], o[1] - pose.position[1]];
-    let eta = d[0] * c + d[1] * s; // d · e_f
-    let xi = -d[0] * s + d[1] * c; // d · e_l
+    let (eta, xi, _) = frame(pose, o);
     (eta, xi)
+}
+
+/// SPEC 1.2's `h`, `∂h/∂o = −(f/η²)(η e_l − ξ e_f)` and `R` at a point of
+/// the camera frame (`e_l` is `e_f` turned by 90°).
+#[inline]
+fn linearise(camera: &Camera, eta: f64, xi: f64, e_f: [f64; 2]) -> Observation {
+    let f = camera.focal_length;
+    let h = -f * xi / eta;
+    let e_l = [-e_f[1], e_f[0]];
+    let k = -f / (eta * eta);
+    let grad = [k * (eta * e_l[0] - xi * e_f[0]), k * (eta * e_l[1] - xi * e_f[1])];
+    let sigma = camera.c1 + camera.c2 * h * h;
+    Observation { h, grad, variance: sigma * sigma }
 }
 
 /// Projects `o` whenever it is in front of the camera (`η > min_depth`),
@@ -44,18 +70,8 @@ pub fn camera_frame(pose: &CameraPose, o: [f64; 2]) -> (f64, f64) {
 /// field-of-view test.
 #[inline]
 pub fn project(camera: &Camera, pose: &CameraPose, o: [f64; 2]) -> Option<Observation> {
-    let (eta, xi) = camera_frame(pose, o);
-    if !(eta > camera.min_depth) {
-        return None;
-    }
-    let f = camera.focal_length;
-    let h = -f * xi / eta;
-    let (s, c) = pose.heading.sin_cos();
-    let (e_f, e_l) = ([c, s], [-s, c]);
-    let k = -f / (eta * eta);
-    let grad = [k * (eta * e_l[0] - xi * e_f[0]), k * (eta * e_l[1] - xi * e_f[1])];
-    let sigma = camera.c1 + camera.c2 * h * h;
-    Some(Observation { h, grad, variance: sigma * sigma })
+    let (eta, xi, e_f) = frame(pose, o);
+    (eta > camera.min_depth).then(|| linearise(camera, eta, xi, e_f))
 }
 
 /// Projects `o`: `Some` iff visible (`η > min_depth` and `|h| ≤ half_width`).
@@ -130,12 +146,12 @@ pub struct Expected {
 /// treat them as independent (the paper's cameras have no depth noise model,
 /// this is the simplest product that is exact in each limit).
 pub fn expected(camera: &Camera, pose: &CameraPose, o: [f64; 2], p_pp: [f64; 3]) -> Option<Expected> {
-    let obs = project(camera, pose, o)?;
-    let (eta, _) = camera_frame(pose, o);
-    let (h, grad) = (obs.h, obs.grad);
-    let e_f = pose.forward();
-    let quad = |v: [f64; 2]| v[0] * v[0] * p_pp[0] + 2.0 * v[0] * v[1] * p_pp[1] + v[1] * v[1] * p_pp[2];
-    let (sigma_h, sigma_eta) = (quad(grad).sqrt(), quad(e_f).sqrt());
+    let (eta, xi, e_f) = frame(pose, o);
+    if !(eta > camera.min_depth) {
+        return None;
+    }
+    let Observation { h, grad, .. } = linearise(camera, eta, xi, e_f);
+    let (sigma_h, sigma_eta) = (quad_form(grad, p_pp).sqrt(), quad_form(e_f, p_pp).sqrt());
     let w = camera.half_width;
     let in_image = normal_interval((-w - h) / sigma_h, (w - h) / sigma_h);
     let in_front = normal_cdf((eta - camera.min_depth) / sigma_eta);
@@ -167,16 +183,14 @@ pub fn expected(camera: &Camera, pose: &CameraPose, o: [f64; 2], p_pp: [f64; 3])
 /// `−(f/η²)(η e_l − ξ e_f)`), and `p` agrees with SPEC 1.8's to first order
 /// in the spread. `None` when `η ≤ min_depth`, as in [`expected`].
 pub fn expected_bearing(camera: &Camera, pose: &CameraPose, o: [f64; 2], p_pp: [f64; 3]) -> Option<Expected> {
-    let (eta, xi) = camera_frame(pose, o);
+    let (eta, xi, e_f) = frame(pose, o);
     if !(eta > camera.min_depth) {
         return None;
     }
-    let e_f = pose.forward();
     let e_l = [-e_f[1], e_f[0]];
-    let quad = |v: [f64; 2]| v[0] * v[0] * p_pp[0] + 2.0 * v[0] * v[1] * p_pp[1] + v[1] * v[1] * p_pp[2];
     let r2 = eta * eta + xi * xi;
     let grad_alpha = [(eta * e_l[0] - xi * e_f[0]) / r2, (eta * e_l[1] - xi * e_f[1]) / r2];
-    let (sigma_alpha, sigma_eta) = (quad(grad_alpha).sqrt(), quad(e_f).sqrt());
+    let (sigma_alpha, sigma_eta) = (quad_form(grad_alpha, p_pp).sqrt(), quad_form(e_f, p_pp).sqrt());
     let alpha = xi.atan2(eta);
     let f = camera.focal_length;
     let a_w = (camera.half_width / f).atan();

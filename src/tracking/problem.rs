@@ -332,20 +332,21 @@ fn sensor_table(scenario: &Scenario, sensor: &Sensor, objects: &[Predicted], whi
         seen.clear();
         for (obj, l) in objects.iter().zip(whiteners) {
             let obs = observe(&sensor.camera, &pose, obj.position());
-            let mut white = [0.0; 3];
-            let mut info = ([0.0; 2], 0.0);
             if let Some(o) = obs {
-                white = packed(l, o.grad, o.variance, 1.0);
-                info = (o.grad, 1.0 / o.variance);
                 let var = association_variance(o.predicted_variance(&obj.cov), o.variance, cfg.association_noise);
                 seen.push((o.h, var));
             }
-            if cfg.detection != Detection::Certain {
+            // What the camera contributes: (∂h/∂o, R, p), p = 1 when visible
+            // under certain detection (eq. 22), SPEC 1.8 otherwise.
+            let contribution = if cfg.detection == Detection::Certain {
+                obs.map(|o| (o.grad, o.variance, 1.0))
+            } else {
                 let p_pp = [obj.cov[0][0], obj.cov[0][1], obj.cov[1][1]];
-                let e = expected_for(cfg.detection, &sensor.camera, &pose, obj.position(), p_pp);
-                white = e.map_or([0.0; 3], |e| packed(l, e.grad, e.variance, e.p));
-                info = e.map_or(([0.0; 2], 0.0), |e| (e.grad, e.p / e.variance));
-            }
+                expected_for(cfg.detection, &sensor.camera, &pose, obj.position(), p_pp)
+                    .map(|e| (e.grad, e.variance, e.p))
+            };
+            let (white, info) =
+                contribution.map_or(([0.0; 3], ([0.0; 2], 0.0)), |(g, var, p)| (packed(l, g, var, p), (g, p / var)));
             entries.push(ObjectEntry { obs, white, info });
         }
         let d = min_distance(&seen);
