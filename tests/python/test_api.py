@@ -66,7 +66,8 @@ def test_score_batch_agrees_with_the_planner(root):
 def test_constrained_form_reports_unsafe_sensors_and_masks_the_batch(root, cli):
     path = root / "scenarios" / "tracking_three_objects.json"
     scenario = json.loads(path.read_text())
-    scenario["score"] = {"form": "constrained", "detection": "bearing"}
+    # The file's own score settings (its d_safe included), with the form and detection the CLI overrides.
+    scenario["score"] = {**scenario.get("score", {}), "form": "constrained", "detection": "bearing"}
     py = activesense.plan(scenario, search="exhaustive", backend="cpu")
     assert py["unsafe_sensors"] == [] or all(0 <= j < 2 for j in py["unsafe_sensors"])
     assert py["score"] == py["ln_e_all"]
