@@ -4,7 +4,7 @@
 //! accumulating and factoring the packed 4×4 information ([`FactorKernel`]).
 //! See [`super::tracking`] for the mathematics.
 
-use crate::backend::SearchSpace;
+use crate::backend::{SearchSpace, TopK};
 use crate::backend::cpu::packed::Sym4;
 use crate::tracking::problem::Problem;
 
@@ -63,6 +63,36 @@ pub(super) trait InnerKernel: Sync {
     /// the score. `outer` holds the candidates of the outer sensors; `scratch`
     /// is the kernel's own reusable buffer.
     fn fill(&self, outer: &[u32], out: &mut [f64], scratch: &mut Vec<f64>) -> Proxy;
+
+    /// Scores every inner candidate after `outer` and offers to `top` those
+    /// that reach `need` (a score below which nothing is kept; −∞ for none).
+    /// `base_key` is the first inner candidate's key; `buf` has one slot per
+    /// inner candidate. By default [`Self::fill`], then a filter.
+    #[inline]
+    fn offer(&self, outer: &[u32], base_key: u64, top: &mut TopK, need: f64, buf: &mut [f64], scratch: &mut Vec<f64>) {
+        offer_filtered(self, outer, base_key, top, need, buf, scratch)
+    }
+}
+
+/// [`InnerKernel::offer`] by [`InnerKernel::fill`] (a division per
+/// placement), then a filter on the proxy's threshold.
+#[inline]
+fn offer_filtered<K: InnerKernel + ?Sized>(
+    kernel: &K,
+    outer: &[u32],
+    base_key: u64,
+    top: &mut TopK,
+    need: f64,
+    buf: &mut [f64],
+    scratch: &mut Vec<f64>,
+) {
+    let proxy = kernel.fill(outer, buf, scratch);
+    let thr = if need == f64::NEG_INFINITY { f64::NEG_INFINITY } else { proxy.threshold(need) };
+    for (k, &v) in buf.iter().enumerate() {
+        if v >= thr {
+            top.offer(proxy.score(v), base_key + k as u64);
+        }
+    }
 }
 
 /// Per-search constants shared by both kernels.
@@ -127,6 +157,10 @@ pub(super) struct LemmaKernel<'a> {
     /// Whether `Π_i det(I + W_i)` is sure to stay finite, so the fused
     /// single-division loop may be used.
     pub(super) product_safe: bool,
+    /// `λ ea_k` per inner candidate (the paper form's margin).
+    lam_ea: Vec<f64>,
+    /// The division-free offer's comparison, when the fused loop applies.
+    margin: Option<Margin>,
 }
 
 impl<'a> LemmaKernel<'a> {
@@ -154,13 +188,21 @@ impl<'a> LemmaKernel<'a> {
             let hi = c.ea.iter().fold(f64::NEG_INFINITY, |m, &v| m.max(v));
             let lo = c.ea.iter().fold(f64::INFINITY, |m, &v| m.min(v));
             // exp(λ (lo − hi)) must stay far from underflow for the proxy to be exact.
-            (c.lambda * (hi - lo) < 600.0).then(|| (c.ea.iter().map(|&v| (c.lambda * (v - hi)).exp()).collect(), hi))
+            (c.lambda * (hi - lo) < 600.0).then(|| (c.ea.iter().map(|&v| (c.lambda * (v - hi)).exp()).collect::<Vec<f64>>(), hi))
         } else {
             None
         };
         let product_safe =
             n <= MAX_FUSED_OBJECTS && (0..n).map(|i| problem.ln_gain_upper_bound(i)).sum::<f64>() < 600.0;
-        LemmaKernel { c, white, prior: Prior::new(problem), exp_ea, product_safe }
+        let prior = Prior::new(problem);
+        let lam_ea = c.ea.iter().map(|&v| c.lambda * v).collect();
+        let margin = match (product_safe, c.log, &exp_ea) {
+            (false, _, _) => None,
+            (true, false, _) => Some(prior.shift.exp()).filter(|s| s.is_finite()).map(|scale| Margin::Paper { scale }),
+            (true, true, Some((e, hi))) => Some(Margin::Log { exp_ea: e.clone(), hi: *hi }),
+            (true, true, None) => None,
+        };
+        LemmaKernel { c, white, prior, exp_ea, product_safe, lam_ea, margin }
     }
 
     /// `det(I + W_i)` of the outer sensors as `(det M₀, adj coefficients)`.
@@ -176,32 +218,88 @@ impl<'a> LemmaKernel<'a> {
         (m00 * m11 - m01 * m01, [m11, -2.0 * m01, m00])
     }
 
+    /// The prefix's part of the fused loop for `N` objects: per object the
+    /// outer sensors' `det M₀` and adjugate, its prior weight and the inner
+    /// candidates' packed `w wᵀ`.
+    #[inline(always)]
+    fn prepare<const N: usize>(&self, outer: &[u32], len: usize) -> Fused<'_, N> {
+        let mut f = Fused { det0: [0.0; N], coef: [[0.0; 3]; N], wt: [0.0; N], a: [[&[]; 3]; N] };
+        for i in 0..N {
+            (f.det0[i], f.coef[i]) = self.prefix(outer, i);
+            f.wt[i] = self.prior.weight[i];
+            let base = i * 3 * len;
+            for t in 0..3 {
+                f.a[i][t] = &self.white[base + t * len..base + (t + 1) * len];
+            }
+        }
+        f
+    }
+
     /// The fused loop for `N` objects: `out[k] = Π_i d_i / Σ_i wt_i Π_{l≠i} d_l
     /// = e^shift / E_all⁻¹`, one division per placement, everything in registers.
     #[inline(always)]
     pub(super) fn fused<const N: usize>(&self, outer: &[u32], out: &mut [f64]) {
-        let len = out.len();
-        let mut det0 = [0.0; N];
-        let mut coef = [[0.0; 3]; N];
-        let mut wt = [0.0; N];
-        let mut a: [[&[f64]; 3]; N] = [[&[]; 3]; N];
-        for i in 0..N {
-            (det0[i], coef[i]) = self.prefix(outer, i);
-            wt[i] = self.prior.weight[i];
-            let base = i * 3 * len;
-            for t in 0..3 {
-                a[i][t] = &self.white[base + t * len..base + (t + 1) * len];
-            }
+        let f = self.prepare::<N>(outer, out.len());
+        for (k, o) in out.iter_mut().enumerate() {
+            let (den, num) = f.parts(k);
+            *o = den / num;
         }
-        for k in 0..len {
-            let (mut num, mut den) = (0.0, 1.0);
-            for i in 0..N {
-                // det(M₀ + w wᵀ) = det M₀ + wᵀ adj(M₀) w (determinant lemma)
-                let d = det0[i] + coef[i][0] * a[i][0][k] + coef[i][1] * a[i][1][k] + coef[i][2] * a[i][2][k];
-                num = num * d + wt[i] * den;
-                den *= d;
+    }
+
+    /// The division-free offer for `N` objects (see [`Margin`]): one pass
+    /// computes the sign of `score − need` by cross-multiplication and
+    /// counts the candidates that reach it; only those (after the top-k
+    /// filled, a few per thousand prefixes) are divided and offered.
+    #[inline(always)]
+    fn offer_fused<const N: usize>(&self, margin: &Margin, outer: &[u32], key: u64, top: &mut TopK, need: f64, buf: &mut [f64]) {
+        let f = self.prepare::<N>(outer, buf.len());
+        let ea0 = self.c.prefix_assoc(outer);
+        let lam = self.c.lambda;
+        let mut hits = 0usize;
+        // The cross-multiplied comparison rounds differently from the score:
+        // let through what is within 10⁻¹² of `need`, then decide exactly.
+        let need_s = need - 1e-12 * need.abs();
+        match *margin {
+            Margin::Paper { scale } => {
+                // scale·den/num + λ(ea0 + ea_k) ≥ need ⇔ scale·den + (λ ea_k + λ ea0 − need)·num ≥ 0 (num > 0).
+                let off = lam * ea0 - need_s;
+                let lam_ea = &self.lam_ea[..buf.len()];
+                for (k, m) in buf.iter_mut().enumerate() {
+                    let (den, num) = f.parts(k);
+                    *m = scale * den + (lam_ea[k] + off) * num;
+                    hits += (*m >= 0.0) as usize;
+                }
+                if hits > 0 {
+                    for k in (0..buf.len()).filter(|&k| buf[k] >= 0.0) {
+                        let (den, num) = f.parts(k);
+                        let score = scale * (den / num) + lam * (ea0 + self.c.ea[k]);
+                        if score >= need {
+                            top.offer(score, key + k as u64);
+                        }
+                    }
+                }
             }
-            out[k] = den / num;
+            Margin::Log { ref exp_ea, hi } => {
+                // b + ln(den/num · e_k) ≥ need ⇔ den·e_k − e^(need − b)·num ≥ 0; den < e^600
+                // (`product_safe`), so an overflowing e^(need − b) rightly lets nothing through.
+                let b = self.prior.shift + lam * (ea0 + hi);
+                let thr = if need == f64::NEG_INFINITY { f64::NEG_INFINITY } else { (need_s - b).exp() };
+                let e = &exp_ea[..buf.len()];
+                for (k, m) in buf.iter_mut().enumerate() {
+                    let (den, num) = f.parts(k);
+                    *m = den * e[k] - thr * num;
+                    hits += (*m >= 0.0) as usize;
+                }
+                if hits > 0 {
+                    for k in (0..buf.len()).filter(|&k| buf[k] >= 0.0) {
+                        let (den, num) = f.parts(k);
+                        let score = b + (den / num * e[k]).ln();
+                        if score >= need {
+                            top.offer(score, key + k as u64);
+                        }
+                    }
+                }
+            }
         }
     }
 
@@ -230,7 +328,59 @@ impl<'a> LemmaKernel<'a> {
 /// Object counts with a fused, register-resident inner loop.
 pub(super) const MAX_FUSED_OBJECTS: usize = 4;
 
+/// The fused loop's per-prefix constants for `N` objects.
+struct Fused<'s, const N: usize> {
+    det0: [f64; N],
+    coef: [[f64; 3]; N],
+    wt: [f64; N],
+    a: [[&'s [f64]; 3]; N],
+}
+
+impl<const N: usize> Fused<'_, N> {
+    /// `(den, num) = (Π_i d_i, Σ_i wt_i Π_{l≠i} d_l)` of inner candidate `k`,
+    /// with `d_i = det M₀ + wᵀ adj(M₀) w` (determinant lemma): `den / num =
+    /// e^shift · E_all`, and `num > 0` because every `d_i ≥ 1` and `wt_i > 0`.
+    #[inline(always)]
+    fn parts(&self, k: usize) -> (f64, f64) {
+        let d = |i: usize| {
+            let (a, c) = (&self.a[i], &self.coef[i]);
+            self.det0[i] + c[0] * a[0][k] + c[1] * a[1][k] + c[2] * a[2][k]
+        };
+        // Object 0 opens the running fraction as `wt_0 / d_0`.
+        let (mut num, mut den) = (self.wt[0], d(0));
+        for i in 1..N {
+            let d = d(i);
+            num = num * d + self.wt[i] * den;
+            den *= d;
+        }
+        (den, num)
+    }
+}
+
+/// How the fused offer decides `score ≥ need` without dividing: the score is
+/// a monotone function of `den / num` with `num > 0`, so the comparison is a
+/// cross-multiplication.
+enum Margin {
+    /// Paper form: `score = scale · den/num + λ E_a` (`scale = e^shift`, finite).
+    Paper { scale: f64 },
+    /// Log form with `exp(λ (ea_k − hi))` safe: `score = b + ln(den/num · e_k)`.
+    Log { exp_ea: Vec<f64>, hi: f64 },
+}
+
 impl InnerKernel for LemmaKernel<'_> {
+    #[inline]
+    fn offer(&self, outer: &[u32], key: u64, top: &mut TopK, need: f64, buf: &mut [f64], scratch: &mut Vec<f64>) {
+        let Some(margin) = &self.margin else {
+            return offer_filtered(self, outer, key, top, need, buf, scratch);
+        };
+        match self.c.problem.n_objects() {
+            1 => self.offer_fused::<1>(margin, outer, key, top, need, buf),
+            2 => self.offer_fused::<2>(margin, outer, key, top, need, buf),
+            3 => self.offer_fused::<3>(margin, outer, key, top, need, buf),
+            _ => self.offer_fused::<4>(margin, outer, key, top, need, buf),
+        }
+    }
+
     fn fill(&self, outer: &[u32], out: &mut [f64], _: &mut Vec<f64>) -> Proxy {
         // out[k] = E_all · e^−shift, the shifted estimate term of eq. 19.
         match (self.product_safe, self.c.problem.n_objects()) {
@@ -321,6 +471,61 @@ mod tests {
     use super::*;
     use crate::generate::{RandomSpec, random_scenario};
     use crate::scenario::ScoreForm;
+
+    /// The division-free offer keeps exactly what scoring every candidate
+    /// (one division each) and filtering by `need` keeps: same entries,
+    /// same f64 scores, ties at `need` included, for 1–4 objects, the paper,
+    /// log and constrained forms and several k.
+    #[test]
+    fn division_free_offer_equals_divide_then_filter() {
+        let seed = crate::generate::test_seed("division_free_offer_equals_divide_then_filter");
+        let mut checked = 0;
+        for objects in 1..=4 {
+            for s_i in 0..12u64 {
+                let form = [ScoreForm::Paper, ScoreForm::Log, ScoreForm::Constrained][(s_i % 3) as usize];
+                let mut s = random_scenario(
+                    seed.wrapping_add(s_i * 31 + objects as u64),
+                    &RandomSpec { sensors: 2, objects, max_pitches: 2, form },
+                );
+                if form == ScoreForm::Log {
+                    s.score.lambda = [1e-3, 0.1, 1.0][(s_i / 3 % 3) as usize];
+                }
+                let p = Problem::new(&s).unwrap();
+                let space = SearchSpace::full(&p);
+                let k = LemmaKernel::new(&p, &space, None);
+                // (A log form whose λ·E_a range overflows exp keeps the filtered offer.)
+                if k.margin.is_none() {
+                    assert!(form == ScoreForm::Log && s.score.lambda >= 0.1, "{form:?}, λ {}", s.score.lambda);
+                    continue;
+                }
+                let len = space.sensors[1].len();
+                let mut buf = vec![0.0; len];
+                for outer in [0u32, (s_i as u32 * 97) % 729, 728] {
+                    let outer = [space.sensors[0][outer as usize % space.sensors[0].len()]];
+                    let proxy = k.fill(&outer, &mut buf, &mut Vec::new());
+                    let all: Vec<f64> = buf.iter().map(|&v| proxy.score(v)).collect();
+                    let mut sorted = all.clone();
+                    sorted.sort_by(|a, b| b.total_cmp(a));
+                    // −∞, an exact tie with a candidate's score, and the median.
+                    for need in [f64::NEG_INFINITY, sorted[len / 20], sorted[len / 2]] {
+                        for top_k in [1, 3, 40] {
+                            let mut want = TopK::new(top_k);
+                            for (c, &v) in all.iter().enumerate() {
+                                if v >= need {
+                                    want.offer(v, 5000 + c as u64);
+                                }
+                            }
+                            let mut got = TopK::new(top_k);
+                            k.offer(&outer, 5000, &mut got, need, &mut buf, &mut Vec::new());
+                            assert_eq!(got.sorted(), want.sorted(), "{objects} objects, {form:?}, need {need}, k {top_k}");
+                            checked += 1;
+                        }
+                    }
+                }
+            }
+        }
+        assert!(checked >= 4 * 9 * 3 * 3 * 3, "{checked} cases");
+    }
 
     /// The fused single-division loop and the general loop are the same function.
     #[test]

@@ -100,14 +100,8 @@ fn offer_inner<K: InnerKernel>(
     buf: &mut [f64],
     scratch: &mut Vec<f64>,
 ) {
-    let proxy = kernel.fill(outer, buf, scratch);
     let need = if top.len() < top_k { floor } else { top.threshold().max(floor) };
-    let thr = if need == f64::NEG_INFINITY { f64::NEG_INFINITY } else { proxy.threshold(need) };
-    for (k, &v) in buf.iter().enumerate() {
-        if v >= thr {
-            top.offer(proxy.score(v), base_key + k as u64);
-        }
-    }
+    kernel.offer(outer, base_key, top, need, buf, scratch);
 }
 
 /// The streaming exhaustive enumeration shared by both kernels.
