@@ -304,6 +304,7 @@ impl<'a> LemmaKernel<'a> {
     }
 
     /// The general loop: `out[k] = 1 / Σ_i wt_i / d_i`, one division per object.
+    #[inline(always)]
     pub(super) fn general(&self, outer: &[u32], out: &mut [f64]) {
         let len = out.len();
         out.fill(0.0);
@@ -327,6 +328,47 @@ impl<'a> LemmaKernel<'a> {
 
 /// Object counts with a fused, register-resident inner loop.
 pub(super) const MAX_FUSED_OBJECTS: usize = 4;
+
+// Runtime CPU dispatch of the hot loops (no `target-cpu` at build time, so
+// a binary or wheel runs on any x86-64 and a dependent crate gets the same
+// speed): each is compiled for AVX-512, AVX2 + FMA and the baseline, and the
+// first call picks the best the CPU has. The loop bodies are
+// `#[inline(always)]` so that each clone vectorises with its own features.
+
+/// [`LemmaKernel::offer_fused`], dispatched.
+#[multiversion::multiversion(targets(
+    "x86_64+avx+avx2+avx512f+avx512vl+avx512dq+avx512bw+avx512cd+fma+bmi1+bmi2+lzcnt+popcnt",
+    "x86_64+avx+avx2+fma+bmi1+bmi2+lzcnt+popcnt"
+))]
+fn offer_fused<const N: usize>(
+    kernel: &LemmaKernel<'_>,
+    margin: &Margin,
+    outer: &[u32],
+    key: u64,
+    top: &mut TopK,
+    need: f64,
+    buf: &mut [f64],
+) {
+    kernel.offer_fused::<N>(margin, outer, key, top, need, buf)
+}
+
+/// [`LemmaKernel::fused`], dispatched.
+#[multiversion::multiversion(targets(
+    "x86_64+avx+avx2+avx512f+avx512vl+avx512dq+avx512bw+avx512cd+fma+bmi1+bmi2+lzcnt+popcnt",
+    "x86_64+avx+avx2+fma+bmi1+bmi2+lzcnt+popcnt"
+))]
+fn fused<const N: usize>(kernel: &LemmaKernel<'_>, outer: &[u32], out: &mut [f64]) {
+    kernel.fused::<N>(outer, out)
+}
+
+/// [`LemmaKernel::general`], dispatched.
+#[multiversion::multiversion(targets(
+    "x86_64+avx+avx2+avx512f+avx512vl+avx512dq+avx512bw+avx512cd+fma+bmi1+bmi2+lzcnt+popcnt",
+    "x86_64+avx+avx2+fma+bmi1+bmi2+lzcnt+popcnt"
+))]
+fn general(kernel: &LemmaKernel<'_>, outer: &[u32], out: &mut [f64]) {
+    kernel.general(outer, out)
+}
 
 /// The fused loop's per-prefix constants for `N` objects.
 struct Fused<'s, const N: usize> {
@@ -374,21 +416,21 @@ impl InnerKernel for LemmaKernel<'_> {
             return offer_filtered(self, outer, key, top, need, buf, scratch);
         };
         match self.c.problem.n_objects() {
-            1 => self.offer_fused::<1>(margin, outer, key, top, need, buf),
-            2 => self.offer_fused::<2>(margin, outer, key, top, need, buf),
-            3 => self.offer_fused::<3>(margin, outer, key, top, need, buf),
-            _ => self.offer_fused::<4>(margin, outer, key, top, need, buf),
+            1 => offer_fused::<1>(self, margin, outer, key, top, need, buf),
+            2 => offer_fused::<2>(self, margin, outer, key, top, need, buf),
+            3 => offer_fused::<3>(self, margin, outer, key, top, need, buf),
+            _ => offer_fused::<4>(self, margin, outer, key, top, need, buf),
         }
     }
 
     fn fill(&self, outer: &[u32], out: &mut [f64], _: &mut Vec<f64>) -> Proxy {
         // out[k] = E_all · e^−shift, the shifted estimate term of eq. 19.
         match (self.product_safe, self.c.problem.n_objects()) {
-            (true, 1) => self.fused::<1>(outer, out),
-            (true, 2) => self.fused::<2>(outer, out),
-            (true, 3) => self.fused::<3>(outer, out),
-            (true, 4) => self.fused::<4>(outer, out),
-            _ => self.general(outer, out),
+            (true, 1) => fused::<1>(self, outer, out),
+            (true, 2) => fused::<2>(self, outer, out),
+            (true, 3) => fused::<3>(self, outer, out),
+            (true, 4) => fused::<4>(self, outer, out),
+            _ => general(self, outer, out),
         }
         let ea0 = self.c.prefix_assoc(outer);
         let lam = self.c.lambda;
