@@ -42,11 +42,18 @@ pub struct Plan {
     pub top: Vec<Ranked>,
     /// Placements evaluated.
     pub evaluated: u64,
-    /// A certified upper bound on the best full placement's score
-    /// ([`crate::tracking::bound::Bounder::upper_bound`]): whatever the search, no
+    /// A certified upper bound on the best full placement's score: no
     /// placement scores more, so `upper_bound − score` bounds what a better
-    /// search could still gain.
+    /// search could still gain. The smaller of
+    /// [`crate::tracking::bound::Bounder::upper_bound`] and what the search
+    /// proved ([`search::Outcome::bound`]): the score itself when optimal.
     pub upper_bound: f64,
+    /// The relative gap `(upper_bound − score) / |upper_bound|` (0 when
+    /// optimal).
+    pub gap: f64,
+    /// Whether the placement is proved optimal (exhaustive search, exact
+    /// search that finished, any search with one sensor).
+    pub optimal: bool,
     /// Wall time of the search, seconds (the bound not included).
     pub seconds: f64,
     /// The sensors that had no association-safe candidate (constrained
@@ -57,8 +64,8 @@ pub struct Plan {
 
 impl Plan {
     /// The JSON object of `activesense plan --json`:
-    /// `{"search", "backend", "score", "ln_e_all", "e_assoc", "upper_bound", "placement", "evaluated", "seconds",
-    /// "unsafe_sensors"}`,
+    /// `{"search", "backend", "score", "ln_e_all", "e_assoc", "upper_bound", "gap", "optimal", "placement",
+    /// "evaluated", "seconds", "unsafe_sensors"}`,
     /// plus `"top"` when more than one placement was requested.
     pub fn to_json(&self) -> serde_json::Value {
         let mut v = serde_json::json!({
@@ -68,6 +75,8 @@ impl Plan {
             "ln_e_all": self.scores.ln_e_all,
             "e_assoc": self.scores.e_assoc,
             "upper_bound": self.upper_bound,
+            "gap": self.gap,
+            "optimal": self.optimal,
             "placement": self.placement,
             "evaluated": self.evaluated,
             "seconds": self.seconds,
@@ -158,10 +167,35 @@ impl Engine {
 
     /// Plans with a top-k list and a progress sink.
     pub fn plan_with(&self, search: Search, top_k: usize, progress: &dyn Progress) -> Result<Plan> {
+        self.plan_until(search, top_k, search::Deadline::NONE, progress)
+    }
+
+    /// Plans with a deadline (refine and exact; [`search::run_until`]): the
+    /// best placement found by then, with the certified bound and the gap.
+    ///
+    /// ```
+    /// use activesense::{BackendChoice, Engine, Scenario, Search};
+    /// use activesense::tracking::search::Deadline;
+    /// let engine = Engine::new(&Scenario::load("scenarios/three_cameras.json")?, BackendChoice::Cpu)?;
+    /// let plan = engine.plan_until(Search::Exact, 1, Deadline::after(0.01)?, &activesense::backend::NoProgress)?;
+    /// assert!(plan.upper_bound >= plan.scores.score && plan.gap >= 0.0);
+    /// # Ok::<(), activesense::Error>(())
+    /// ```
+    pub fn plan_until(
+        &self,
+        search: Search,
+        top_k: usize,
+        deadline: search::Deadline,
+        progress: &dyn Progress,
+    ) -> Result<Plan> {
         let start = Instant::now();
-        let best = search::run(search, self.backend.as_ref(), &self.problem, top_k, progress)?;
+        let outcome = search::run_until(search, self.backend.as_ref(), &self.problem, top_k, deadline, progress)?;
         let seconds = start.elapsed().as_secs_f64();
-        let upper_bound = crate::tracking::bound::Bounder::new(&self.problem).upper_bound();
+        let best = outcome.best;
+        let root = crate::tracking::bound::Bounder::new(&self.problem).upper_bound();
+        let upper_bound = outcome.bound.map_or(root, |b| b.min(root));
+        let score = best.ranked[0].scores.score;
+        let gap = if outcome.optimal { 0.0 } else { ((upper_bound - score) / upper_bound.abs().max(f64::MIN_POSITIVE)).max(0.0) };
         let first = &best.ranked[0];
         let placement = first
             .placement
@@ -181,6 +215,8 @@ impl Engine {
             top: best.ranked,
             evaluated: best.evaluated,
             upper_bound,
+            gap,
+            optimal: outcome.optimal,
             seconds,
             unsafe_sensors: self.problem.unsafe_sensors().to_vec(),
         })

@@ -91,6 +91,7 @@ fn color(p: Policy) -> RGBColor {
         Policy::Random => RGBColor(150, 150, 150),
         Policy::Greedy => RGBColor(40, 110, 200),
         Policy::Exhaustive => RGBColor(30, 160, 80),
+        Policy::Exact => RGBColor(140, 60, 170),
     }
 }
 
@@ -99,7 +100,7 @@ fn color(p: Policy) -> RGBColor {
 pub fn fig2(path: &Path, runs: &[RunTrace], title: &str) -> Result<()> {
     fonts();
     let steps = runs.iter().map(|r| r.d.len()).max().unwrap_or(1);
-    let policies: Vec<Policy> = Policy::ALL.into_iter().filter(|p| runs.iter().any(|r| r.policy == *p)).collect();
+    let policies: Vec<Policy> = Policy::EVERY.into_iter().filter(|p| runs.iter().any(|r| r.policy == *p)).collect();
     let mut curves = Vec::new();
     let mut y_max: f64 = 0.0;
     for &p in &policies {

@@ -76,7 +76,9 @@ fn plan_json_follows_the_contract() {
             "backend",
             "e_assoc",
             "evaluated",
+            "gap",
             "ln_e_all",
+            "optimal",
             "placement",
             "score",
             "search",
@@ -86,7 +88,9 @@ fn plan_json_follows_the_contract() {
         ]
     );
     assert_eq!(v["unsafe_sensors"], serde_json::json!([]));
-    assert!(v["upper_bound"].as_f64().unwrap() >= v["score"].as_f64().unwrap());
+    // Exhaustive search proves its placement optimal: the bound is its score.
+    assert_eq!(v["upper_bound"], v["score"]);
+    assert_eq!((v["gap"].as_f64(), v["optimal"].as_bool()), (Some(0.0), Some(true)));
     assert_eq!(v["search"], "exhaustive");
     assert_eq!(v["backend"], "cpu");
     assert_eq!(v["evaluated"], 729 * 729);
@@ -220,6 +224,45 @@ fn exact_and_refine_plans_match_exhaustive_on_the_paper_scenario() {
     assert!(exact["evaluated"].as_u64().unwrap() < 729 * 729, "branch and bound pruned nothing");
     assert!(refine["score"].as_f64().unwrap() <= brute["score"].as_f64().unwrap());
     assert_eq!(refine["search"], "refine");
+}
+
+/// `plan --deadline` (anytime exact and refine) and the `exact` policy of
+/// `simulate` with `--deadline-per-step`.
+#[test]
+fn deadlines_on_plan_and_simulate() {
+    let plan = |extra: &[&str]| {
+        let mut args = vec!["plan", "scenarios/three_cameras.json", "--backend", "cpu"];
+        args.extend_from_slice(extra);
+        activesense(&args)
+    };
+    let out = plan(&["--search", "exact", "--deadline", "0.01", "--json"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let (score, bound, gap) = (v["score"].as_f64().unwrap(), v["upper_bound"].as_f64().unwrap(), v["gap"].as_f64().unwrap());
+    assert!(bound >= score && (gap - (bound - score) / bound.abs()).abs() < 1e-12, "{v}");
+    assert!(v["seconds"].as_f64().unwrap() < 0.011 + 0.05, "{v}");
+    let table = String::from_utf8_lossy(&plan(&["--search", "exact"]).stdout).into_owned();
+    assert!(table.contains("(optimal: no placement scores more)"), "{table}");
+    let table = String::from_utf8_lossy(&plan(&["--search", "refine", "--deadline", "5"]).stdout).into_owned();
+    assert!(table.contains("gap "), "{table}");
+    let out = plan(&["--search", "greedy", "--deadline", "1"]);
+    assert_eq!(String::from_utf8_lossy(&out.stderr).trim(), "error: deadline: applies to refine and exact search, not greedy");
+    let dir = std::env::temp_dir().join(format!("activesense-cli-deadline-{}", std::process::id()));
+    let d = dir.to_str().unwrap();
+    let sim = |extra: &[&str]| {
+        let mut args = vec!["simulate", "scenarios/paper_tracking.json", "--steps", "5", "--out", d, "--quiet", "--backend", "cpu"];
+        args.extend_from_slice(extra);
+        activesense(&args)
+    };
+    let out = sim(&["--policy", "exact", "--deadline-per-step", "0.01", "--json"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(v.to_string().contains("\"exact\""), "{v}");
+    let out = sim(&["--policy", "greedy", "--deadline-per-step", "0.01"]);
+    assert_eq!(String::from_utf8_lossy(&out.stderr).trim(), "error: deadline-per-step: applies to the exact policy only");
+    let out = sim(&["--policy", "exact", "--deadline-per-step=-2"]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("deadline-per-step"));
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]

@@ -11,6 +11,7 @@ use activesense::tracking::bound::Bounder;
 use activesense::tracking::search;
 use activesense::{Problem, ScoreForm};
 use proptest::prelude::*;
+use std::time::Duration;
 
 fn problem(seed: u64, sensors: usize, objects: usize, form: ScoreForm, max_pitches: u32) -> Option<Problem> {
     // A paper-form draw can be out of the f64 range; such draws are rejected by Problem::new.
@@ -106,6 +107,69 @@ proptest! {
             }
         }
     }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+
+    /// Stopped at any point, anytime exact search (and refine) returns a real
+    /// placement with its true score, and a bound no placement beats; when
+    /// it says optimal, it has exhaustive search's optimum.
+    #[test]
+    fn anytime_search_is_honest(seed in any::<u64>(), sensors in 2usize..=3, objects in 1usize..=3,
+                                form in forms(), stop in 0usize..4, refine in any::<bool>()) {
+        let Some(p) = problem(seed, sensors, objects, form, if sensors == 3 { 1 } else { 2 }) else { return Ok(()) };
+        let all = all_scores(&p);
+        let optimum = all.iter().map(|(_, s)| *s).fold(f64::NEG_INFINITY, f64::max);
+        let now = std::time::Instant::now();
+        // Passed at once (the search stops at its first clock read), soon, later, never.
+        let deadline = [Some(now), Some(now + Duration::from_micros(50)), Some(now + Duration::from_micros(400)), None][stop];
+        let search = if refine { search::Search::Refine } else { search::Search::Exact };
+        let out = search::run_until(search, &Cpu::default(), &p, 1, search::Deadline(deadline), &NoProgress).unwrap();
+        let got = &out.best.ranked[0];
+        let truth = all.iter().find(|(pl, _)| *pl == got.placement).unwrap().1;
+        let tol = 1e-12 * optimum.abs().max(1e-300);
+        prop_assert!((got.scores.score - truth).abs() <= tol, "reported {} vs true {truth}", got.scores.score);
+        prop_assert!(truth <= optimum + tol);
+        let bound = out.bound.map_or_else(|| Bounder::new(&p).upper_bound(), |b| b);
+        prop_assert!(bound >= optimum - tol, "bound {bound} below the optimum {optimum} ({search:?}, stop {stop})");
+        if out.optimal {
+            prop_assert!((truth - optimum).abs() <= tol, "called optimal at {truth}, optimum {optimum}");
+        }
+        if search == search::Search::Exact && deadline.is_none() {
+            prop_assert!(out.optimal);
+        }
+    }
+}
+
+/// A deadline is kept (within 10 % and a scheduling allowance) on a
+/// four-sensor search that would take far longer, and the plan's gap is
+/// honest against the best placement known.
+#[test]
+fn deadlines_are_kept_and_the_gap_is_honest() {
+    let s = random_scenario(3, &RandomSpec { sensors: 4, objects: 3, max_pitches: 4, form: ScoreForm::Paper });
+    let engine = activesense::Engine::new(&s, activesense::BackendChoice::Cpu).unwrap();
+    // Greedy always completes inside both: the floor of any answer.
+    let greedy = engine.plan(search::Search::Greedy).unwrap();
+    for seconds in [0.0, 0.05, 0.3] {
+        for what in [search::Search::Exact, search::Search::Refine] {
+            let t = std::time::Instant::now();
+            let plan = engine.plan_until(what, 1, search::Deadline::after(seconds).unwrap(), &NoProgress).unwrap();
+            let took = t.elapsed().as_secs_f64();
+            // The root bound (about a millisecond) is computed after the search.
+            assert!(took <= 1.1 * seconds + 0.05, "{what:?} with {seconds} s took {took} s");
+            assert!(plan.scores.score >= greedy.scores.score, "{plan:?}");
+            assert!(plan.upper_bound >= plan.scores.score && plan.gap >= 0.0, "{plan:?}");
+            let gap = (plan.upper_bound - plan.scores.score) / plan.upper_bound.abs();
+            assert!(plan.optimal || (plan.gap - gap).abs() <= 1e-12, "{} vs {gap}", plan.gap);
+        }
+    }
+    for bad in [-1.0, f64::NAN, f64::INFINITY, 1e30] {
+        let e = search::Deadline::after(bad).unwrap_err().to_string();
+        assert!(e.contains("deadline"), "{e}");
+    }
+    let e = engine.plan_until(search::Search::Greedy, 1, search::Deadline::after(1.0).unwrap(), &NoProgress).unwrap_err();
+    assert!(e.to_string().contains("refine and exact"), "{e}");
 }
 
 #[test]

@@ -40,21 +40,36 @@ def _source(scenario: Scenario) -> Tuple[str, bool]:
     raise TypeError(f"scenario: expected a path or a dict, got {type(scenario).__name__}")
 
 
-def plan(scenario: Scenario, search: str = "greedy", backend: str = "auto", top: int = 1) -> Dict[str, Any]:
+def plan(
+    scenario: Scenario,
+    search: str = "greedy",
+    backend: str = "auto",
+    top: int = 1,
+    deadline: Optional[float] = None,
+) -> Dict[str, Any]:
     """Plans the next placement of every sensor.
 
     ``search``: ``greedy`` (the paper's), ``refine``, ``exact`` (branch and
     bound, the optimum) or ``exhaustive``. ``backend``: ``auto`` (a hardware
     GPU if any, else ``cpu``), ``gpu``, ``cpu`` or ``reference``. Returns the
     keys of ``activesense plan --json``: ``search``, ``backend``, ``score``,
-    ``ln_e_all``, ``e_assoc``, ``upper_bound``, ``placement`` (a candidate
-    index per sensor), ``evaluated``, ``seconds``, ``unsafe_sensors`` (the
-    sensors with no association-safe candidate under ``score.form:
-    "constrained"``, SPEC 1.7; empty otherwise) and, when ``top > 1``,
-    ``top``.
+    ``ln_e_all``, ``e_assoc``, ``upper_bound`` (certified: no placement
+    scores more), ``gap`` (``(upper_bound - score) / |upper_bound|``),
+    ``optimal``, ``placement`` (a candidate index per sensor),
+    ``evaluated``, ``seconds``, ``unsafe_sensors`` (the sensors with no
+    association-safe candidate under ``score.form: "constrained"``, SPEC
+    1.7; empty otherwise) and, when ``top > 1``, ``top``.
+
+    ``deadline`` (seconds; ``refine`` and ``exact`` only) makes the search
+    anytime: it returns by then with the best placement found, the bound and
+    the gap (``plan --deadline``).
     """
     text, is_path = _source(scenario)
-    return json.loads(_native.plan(text, is_path, search, backend, int(top)))
+    return json.loads(_native.plan(text, is_path, search, backend, int(top), _seconds(deadline)))
+
+
+def _seconds(deadline: Optional[float]) -> Optional[float]:
+    return None if deadline is None else float(deadline)
 
 
 class Engine:
@@ -80,9 +95,9 @@ class Engine:
         """Candidates per sensor."""
         return list(self._native.candidate_counts())
 
-    def plan(self, search: str = "greedy", top: int = 1) -> Dict[str, Any]:
+    def plan(self, search: str = "greedy", top: int = 1, deadline: Optional[float] = None) -> Dict[str, Any]:
         """Like :func:`plan`, on this engine's prepared scenario."""
-        return json.loads(self._native.plan(search, int(top)))
+        return json.loads(self._native.plan(search, int(top), _seconds(deadline)))
 
     def score_batch(self, placements: np.ndarray) -> np.ndarray:
         """The score ``I`` (SPEC 1.4) of each row of an ``(n, M)`` integer

@@ -14,6 +14,7 @@ use activesense::backend::NoProgress;
 use activesense::scenario::Scenario;
 use activesense::tactile::{Setup, select::Strategy, trial};
 use activesense::tracking::runs::{RunsSettings, run_all};
+use activesense::tracking::search::Deadline;
 use activesense::tracking::simulate::{Policy, Settings};
 use activesense::{BackendChoice, Search};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray2, PyUntypedArrayMethods};
@@ -47,14 +48,28 @@ fn json_text(v: &serde_json::Value) -> String {
     serde_json::to_string(v).expect("serialisable")
 }
 
+/// The deadline of `plan --deadline SECONDS` (`None`: none).
+fn deadline(seconds: Option<f64>) -> activesense::Result<Deadline> {
+    seconds.map_or(Ok(Deadline::NONE), Deadline::after)
+}
+
 /// `plan --json` of a scenario.
 #[pyfunction]
-#[pyo3(signature = (source, is_path, search, backend, top))]
-fn plan(py: Python<'_>, source: &str, is_path: bool, search: &str, backend: &str, top: usize) -> PyResult<String> {
+#[pyo3(signature = (source, is_path, search, backend, top, deadline_s=None))]
+fn plan(
+    py: Python<'_>,
+    source: &str,
+    is_path: bool,
+    search: &str,
+    backend: &str,
+    top: usize,
+    deadline_s: Option<f64>,
+) -> PyResult<String> {
     py.detach(|| {
         guarded(|| {
+            let until = deadline(deadline_s)?;
             let engine = activesense::Engine::new(&tracking_scenario(source, is_path)?, backend.parse()?)?;
-            let plan = engine.plan_with(search.parse::<Search>()?, top, &NoProgress)?;
+            let plan = engine.plan_until(search.parse::<Search>()?, top, until, &NoProgress)?;
             Ok(json_text(&plan.to_json()))
         })
     })
@@ -80,8 +95,14 @@ impl Engine {
     }
 
     /// `plan --json` on this engine.
-    fn plan(&self, py: Python<'_>, search: &str, top: usize) -> PyResult<String> {
-        py.detach(|| guarded(|| Ok(json_text(&self.inner.plan_with(search.parse()?, top, &NoProgress)?.to_json()))))
+    #[pyo3(signature = (search, top, deadline_s=None))]
+    fn plan(&self, py: Python<'_>, search: &str, top: usize, deadline_s: Option<f64>) -> PyResult<String> {
+        py.detach(|| {
+            guarded(|| {
+                let until = deadline(deadline_s)?;
+                Ok(json_text(&self.inner.plan_until(search.parse()?, top, until, &NoProgress)?.to_json()))
+            })
+        })
     }
 
     /// The backend's name and description.

@@ -183,6 +183,10 @@ pub struct Best {
 pub trait Progress: Sync {
     /// `n` more placements have been evaluated.
     fn advance(&self, n: u64);
+
+    /// An anytime search's standing: the best score found so far and a
+    /// certified upper bound on every score. By default ignored.
+    fn standing(&self, _incumbent: f64, _bound: f64) {}
 }
 
 /// A [`Progress`] that ignores everything.

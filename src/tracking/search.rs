@@ -12,6 +12,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 use std::str::FromStr;
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::{Duration, Instant};
 
 /// A search strategy.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -117,6 +118,18 @@ pub fn coordinate_ascent(
     start: Ranked,
     progress: &dyn Progress,
 ) -> Result<(Ranked, u64)> {
+    coordinate_ascent_until(backend, problem, start, Deadline::NONE, progress)
+}
+
+/// [`coordinate_ascent`] that stops moving at `deadline` (checked before
+/// each single-sensor search).
+pub fn coordinate_ascent_until(
+    backend: &dyn Backend,
+    problem: &Problem,
+    start: Ranked,
+    deadline: Deadline,
+    progress: &dyn Progress,
+) -> Result<(Ranked, u64)> {
     let m = problem.n_sensors();
     let (mut current, mut evaluated) = (start, 0);
     // The sensor whose move was last accepted (or that is known optimal
@@ -125,7 +138,7 @@ pub fn coordinate_ascent(
     let mut last_change = Some(m - 1);
     'sweeps: for _ in 0..MAX_REFINE_SWEEPS {
         for j in 0..m {
-            if last_change == Some(j) {
+            if last_change == Some(j) || deadline.passed() {
                 break 'sweeps;
             }
             let mut sensors: Vec<Vec<u32>> = current.placement.iter().map(|&c| vec![c]).collect();
@@ -153,6 +166,19 @@ pub fn coordinate_ascent(
 /// The `top_k` list holds the best placements that differ from the result in
 /// the last sensor only.
 pub fn refine(backend: &dyn Backend, problem: &Problem, top_k: usize, progress: &dyn Progress) -> Result<Best> {
+    refine_until(backend, problem, top_k, Deadline::NONE, progress)
+}
+
+/// [`refine`] that stops at `deadline`: greedy always completes (it is the
+/// first answer); the ascents and restarts stop when it passes, keeping the
+/// best local optimum so far.
+pub fn refine_until(
+    backend: &dyn Backend,
+    problem: &Problem,
+    top_k: usize,
+    deadline: Deadline,
+    progress: &dyn Progress,
+) -> Result<Best> {
     let g = greedy(backend, problem, top_k, progress)?;
     let m = problem.n_sensors();
     if m == 1 {
@@ -160,7 +186,7 @@ pub fn refine(backend: &dyn Backend, problem: &Problem, top_k: usize, progress: 
     }
     let first = &g.ranked[0];
     let mut evaluated = g.evaluated;
-    let (mut best, e) = coordinate_ascent(backend, problem, first.clone(), progress)?;
+    let (mut best, e) = coordinate_ascent_until(backend, problem, first.clone(), deadline, progress)?;
     evaluated += e;
     let mut starts: Vec<u32> = Vec::new();
     for i in 0..problem.n_objects() {
@@ -175,9 +201,12 @@ pub fn refine(backend: &dyn Backend, problem: &Problem, top_k: usize, progress: 
         }
     }
     for c in starts {
+        if deadline.passed() {
+            break;
+        }
         let start = greedy_from(backend, problem, vec![c], 1, progress)?;
         evaluated += start.evaluated;
-        let (local, e) = coordinate_ascent(backend, problem, start.ranked[0].clone(), progress)?;
+        let (local, e) = coordinate_ascent_until(backend, problem, start.ranked[0].clone(), deadline, progress)?;
         evaluated += e;
         if local.scores.score > best.scores.score {
             best = local;
@@ -196,7 +225,7 @@ pub fn refine(backend: &dyn Backend, problem: &Problem, top_k: usize, progress: 
 }
 
 /// What branch and bound did.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct ExactStats {
     /// Full placements scored at the leaves.
     pub evaluated: u64,
@@ -204,6 +233,51 @@ pub struct ExactStats {
     pub bounded: u64,
     /// Subtrees pruned by their bound.
     pub pruned: u64,
+    /// The largest certified bound of the subtrees left unexplored when the
+    /// deadline passed; −∞ when the search finished (the result is then the
+    /// optimum).
+    pub open_bound: f64,
+}
+
+impl Default for ExactStats {
+    fn default() -> ExactStats {
+        ExactStats { evaluated: 0, bounded: 0, pruned: 0, open_bound: f64::NEG_INFINITY }
+    }
+}
+
+impl ExactStats {
+    /// Whether every subtree was scored or pruned: the result is optimal.
+    pub fn finished(&self) -> bool {
+        self.open_bound == f64::NEG_INFINITY
+    }
+}
+
+/// A wall-clock deadline for the anytime searches (refine and exact): `None`
+/// runs to the end.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Deadline(pub Option<Instant>);
+
+impl Deadline {
+    /// No deadline.
+    pub const NONE: Deadline = Deadline(None);
+
+    /// `seconds` from now; an error for a negative, non-finite or absurd
+    /// (over a year) number.
+    pub fn after(seconds: f64) -> Result<Deadline> {
+        if !(seconds.is_finite() && (0.0..=3.2e7).contains(&seconds)) {
+            return Err(crate::Error::invalid(
+                "deadline",
+                format!("must be a number of seconds in [0, 3.2e7], got {seconds}"),
+            ));
+        }
+        Ok(Deadline(Some(Instant::now() + Duration::from_secs_f64(seconds))))
+    }
+
+    /// Whether the deadline has passed.
+    #[inline]
+    pub fn passed(&self) -> bool {
+        self.0.is_some_and(|t| Instant::now() >= t)
+    }
 }
 
 /// Per-thread state of the branch-and-bound search.
@@ -214,6 +288,30 @@ struct Walk {
     ln_e: Vec<f64>,
     prefix: Vec<u32>,
     stats: ExactStats,
+    /// Leaves visited since the clock was last read.
+    ticks: u32,
+    /// The deadline passed (sticky).
+    expired: bool,
+}
+
+/// Leaves between two reads of the clock (a leaf costs about a microsecond,
+/// a clock read some tens of nanoseconds).
+const LEAVES_PER_CLOCK_READ: u32 = 16;
+
+impl Walk {
+    /// Whether the deadline has passed, reading the clock every
+    /// [`LEAVES_PER_CLOCK_READ`] calls.
+    #[inline]
+    fn expired(&mut self, deadline: &Deadline) -> bool {
+        if !self.expired && deadline.0.is_some() {
+            self.ticks += 1;
+            if self.ticks >= LEAVES_PER_CLOCK_READ {
+                self.ticks = 0;
+                self.expired = deadline.passed();
+            }
+        }
+        self.expired
+    }
 }
 
 /// An `f64` maximum shared between threads (the incumbent score).
@@ -226,14 +324,16 @@ impl SharedMax {
     fn get(&self) -> f64 {
         f64::from_bits(self.0.load(Ordering::Relaxed))
     }
-    fn raise(&self, v: f64) {
+    /// Raises the maximum to `v`; whether it rose.
+    fn raise(&self, v: f64) -> bool {
         let mut cur = self.0.load(Ordering::Relaxed);
         while v > f64::from_bits(cur) {
             match self.0.compare_exchange_weak(cur, v.to_bits(), Ordering::Relaxed, Ordering::Relaxed) {
-                Ok(_) => return,
+                Ok(_) => return true,
                 Err(now) => cur = now,
             }
         }
+        false
     }
 }
 
@@ -259,6 +359,22 @@ pub fn exact(
     incumbent: f64,
     progress: &dyn Progress,
 ) -> Result<(Best, ExactStats)> {
+    exact_until(backend, problem, top_k, incumbent, Deadline::NONE, progress)
+}
+
+/// [`exact`] that stops at `deadline`: the subtrees not yet explored then
+/// keep only their certified bounds, whose maximum is
+/// [`ExactStats::open_bound`]. No placement outside the explored part
+/// scores more than `max(open_bound, incumbent, the best found)`. The best
+/// found may be below `incumbent` then (the caller holds that placement).
+pub fn exact_until(
+    backend: &dyn Backend,
+    problem: &Problem,
+    top_k: usize,
+    incumbent: f64,
+    deadline: Deadline,
+    progress: &dyn Progress,
+) -> Result<(Best, ExactStats)> {
     let space = SearchSpace::full(problem);
     let total = crate::backend::check_best_args(problem, &space, top_k)?;
     if incumbent.is_nan() || incumbent == f64::INFINITY {
@@ -282,14 +398,16 @@ pub fn exact(
         ln_e: Vec::new(),
         prefix: Vec::with_capacity(m),
         stats: ExactStats::default(),
+        ticks: 0,
+        expired: false,
     };
     let root = bounder.root();
-    let visit = |w: &mut Walk, node: &crate::tracking::bound::Node, key: u64| {
-        walk(&bounder, leaves, &shared, &below, progress, w, node, key);
-    };
+    let root_bound = if deadline.0.is_some() { bounder.upper_bound() } else { f64::INFINITY };
+    progress.standing(incumbent, root_bound);
+    let ctx = Ctx { bounder: &bounder, leaves, shared: &shared, below: &below, progress, deadline, root_bound };
     let walks: Vec<Walk> = if m == 1 {
         let mut w = fresh();
-        visit(&mut w, &root, 0);
+        w.stats.open_bound = walk(&ctx, &mut w, &root, 0, f64::INFINITY);
         vec![w]
     } else {
         let relax = bounder.relax(&root, true);
@@ -302,9 +420,13 @@ pub fn exact(
                 if Bounder::prunes(b, threshold(&w.top, top_k, &shared)) {
                     w.stats.pruned += 1;
                     progress.advance(below[1]);
+                } else if w.expired || deadline.passed() {
+                    w.expired = true;
+                    w.stats.open_bound = w.stats.open_bound.max(b);
                 } else {
                     w.prefix.push(c);
-                    visit(&mut w, &bounder.child(&root, c), pos as u64);
+                    let open = walk(&ctx, &mut w, &bounder.child(&root, c), pos as u64, b);
+                    w.stats.open_bound = w.stats.open_bound.max(open);
                     w.prefix.pop();
                 }
                 w
@@ -318,8 +440,9 @@ pub fn exact(
         stats.evaluated += w.stats.evaluated;
         stats.bounded += w.stats.bounded;
         stats.pruned += w.stats.pruned;
+        stats.open_bound = stats.open_bound.max(w.stats.open_bound);
     }
-    if top.is_empty() {
+    if top.is_empty() && stats.finished() {
         // Unreachable with an incumbent that some placement reaches; kept
         // as an error rather than a panic should a caller pass a bad one.
         return Err(crate::Error::SearchSpace(format!(
@@ -336,38 +459,48 @@ fn threshold(top: &TopK, top_k: usize, shared: &SharedMax) -> f64 {
     if top_k == 1 { own.max(shared.get()) } else { own }
 }
 
+/// What every node of one exact search shares.
+struct Ctx<'a> {
+    bounder: &'a Bounder<'a>,
+    leaves: &'a dyn Leaves,
+    shared: &'a SharedMax,
+    below: &'a [u64],
+    progress: &'a dyn Progress,
+    deadline: Deadline,
+    /// The root's certified bound (shown with the incumbent).
+    root_bound: f64,
+}
+
 /// The depth-first walk below `node` (whose fixed sensors are `w.prefix`,
-/// with mixed-radix key `key`).
-#[allow(clippy::too_many_arguments)]
-fn walk(
-    bounder: &Bounder<'_>,
-    leaves: &dyn Leaves,
-    shared: &SharedMax,
-    below: &[u64],
-    progress: &dyn Progress,
-    w: &mut Walk,
-    node: &crate::tracking::bound::Node,
-    key: u64,
-) {
+/// with mixed-radix key `key` and certified bound `bound`). Returns the
+/// largest bound of what it left unexplored because the deadline passed
+/// (−∞ when it finished): a subtree not entered keeps its own bound.
+fn walk(ctx: &Ctx<'_>, w: &mut Walk, node: &crate::tracking::bound::Node, key: u64, bound: f64) -> f64 {
+    let (bounder, shared, below) = (ctx.bounder, ctx.shared, ctx.below);
     let m = below.len() - 1;
     let top_k = w.top_k;
+    if w.expired(&ctx.deadline) {
+        return bound;
+    }
     if node.depth + 1 == m {
         // Only the last sensor is free: score its candidates exactly.
         let floor = threshold(&w.top, top_k, shared);
         let floor = floor - crate::tracking::bound::PRUNE_MARGIN * floor.abs();
-        leaves.offer(&w.prefix, key, &mut w.top, floor, &mut w.buf);
+        ctx.leaves.offer(&w.prefix, key, &mut w.top, floor, &mut w.buf);
         w.stats.evaluated += below[m - 1];
-        progress.advance(below[m - 1]);
+        ctx.progress.advance(below[m - 1]);
         if top_k == 1
             && let Some((s, _)) = w.top.best()
+            && shared.raise(s)
         {
-            shared.raise(s);
+            ctx.progress.standing(s, ctx.root_bound);
         }
-        return;
+        return f64::NEG_INFINITY;
     }
     let relax = bounder.relax(node, node.depth + 2 < m);
     let allowed = bounder.problem().allowed(node.depth);
     let k = allowed.len() as u64;
+    let mut open = f64::NEG_INFINITY;
     for (pos, &c) in allowed.iter().enumerate() {
         w.stats.bounded += 1;
         let thr = threshold(&w.top, top_k, shared);
@@ -375,14 +508,36 @@ fn walk(
         let b = bounder.child_bound(node, &relax, c, thr, node.depth + 2 < m, &mut w.ln_e);
         if Bounder::prunes(b, thr) {
             w.stats.pruned += 1;
-            progress.advance(below[node.depth + 1]);
+            ctx.progress.advance(below[node.depth + 1]);
+            continue;
+        }
+        if w.expired {
+            // Past the deadline the rest only contribute their bounds.
+            open = open.max(b);
             continue;
         }
         w.prefix.push(c);
         let child = bounder.child(node, c);
-        walk(bounder, leaves, shared, below, progress, w, &child, key * k + pos as u64);
+        open = open.max(walk(ctx, w, &child, key * k + pos as u64, b));
         w.prefix.pop();
     }
+    open
+}
+
+/// What an anytime search returns: the placements found, and what it
+/// proved about the optimum.
+#[derive(Debug, Clone)]
+pub struct Outcome {
+    /// The best placements found, best first.
+    pub best: Best,
+    /// A certified upper bound the search itself established on every
+    /// full placement's score, where it has one: the optimum for exhaustive
+    /// search and finished exact search, the bound of the unexplored
+    /// subtrees for exact search stopped by its deadline; `None` for greedy
+    /// and refine (the caller has [`Bounder::upper_bound`]).
+    pub bound: Option<f64>,
+    /// Whether `best` is proved optimal.
+    pub optimal: bool,
 }
 
 /// Runs `search`.
@@ -393,14 +548,58 @@ pub fn run(
     top_k: usize,
     progress: &dyn Progress,
 ) -> Result<Best> {
+    Ok(run_until(search, backend, problem, top_k, Deadline::NONE, progress)?.best)
+}
+
+/// Runs `search` with a deadline, which refine and exact honour (greedy
+/// always completes inside them); greedy and exhaustive take none.
+///
+/// Exact search under a deadline is anytime: it starts from refine's
+/// placement, and when the deadline passes it returns the better of that and
+/// the best it has scored, with the bound of what it left unexplored.
+pub fn run_until(
+    search: Search,
+    backend: &dyn Backend,
+    problem: &Problem,
+    top_k: usize,
+    deadline: Deadline,
+    progress: &dyn Progress,
+) -> Result<Outcome> {
+    if deadline.0.is_some() && matches!(search, Search::Greedy | Search::Exhaustive) {
+        return Err(crate::Error::invalid(
+            "deadline",
+            format!("applies to refine and exact search, not {}", search.name()),
+        ));
+    }
+    let single = problem.n_sensors() == 1;
     match search {
-        Search::Greedy => greedy(backend, problem, top_k, progress),
-        Search::Exhaustive => exhaustive(backend, problem, top_k, progress),
-        Search::Refine => refine(backend, problem, top_k, progress),
+        Search::Greedy => Ok(Outcome { best: greedy(backend, problem, top_k, progress)?, bound: None, optimal: single }),
+        Search::Exhaustive => {
+            let best = exhaustive(backend, problem, top_k, progress)?;
+            let bound = Some(best.ranked[0].scores.score);
+            Ok(Outcome { best, bound, optimal: true })
+        }
+        Search::Refine => {
+            let best = refine_until(backend, problem, top_k, deadline, progress)?;
+            Ok(Outcome { best, bound: None, optimal: single })
+        }
         Search::Exact => {
-            let start = refine(backend, problem, 1, progress)?;
-            let (best, _) = exact(backend, problem, top_k, start.ranked[0].scores.score, progress)?;
-            Ok(Best { ranked: best.ranked, evaluated: best.evaluated + start.evaluated })
+            let start = refine_until(backend, problem, 1, deadline, progress)?;
+            let incumbent = start.ranked[0].scores.score;
+            let (best, stats) = exact_until(backend, problem, top_k, incumbent, deadline, progress)?;
+            let evaluated = best.evaluated + start.evaluated;
+            if stats.finished() {
+                let bound = Some(best.ranked[0].scores.score);
+                return Ok(Outcome { best: Best { ranked: best.ranked, evaluated }, bound, optimal: true });
+            }
+            // Stopped: pruned subtrees score below the incumbent or the best
+            // found, the rest below their bounds (rounded outward as
+            // `Bounder::upper_bound` is).
+            let found = best.ranked.first().map_or(f64::NEG_INFINITY, |r| r.scores.score);
+            let ranked = if found >= incumbent { best.ranked } else { start.ranked };
+            let b = stats.open_bound.max(found).max(incumbent);
+            let bound = Some(b + crate::tracking::bound::PRUNE_MARGIN * b.abs().max(f64::MIN_POSITIVE));
+            Ok(Outcome { best: Best { ranked, evaluated }, bound, optimal: false })
         }
     }
 }

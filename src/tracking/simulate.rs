@@ -43,11 +43,17 @@ pub enum Policy {
     Greedy,
     /// Exhaustive placement search.
     Exhaustive,
+    /// Exact search (branch and bound), anytime under
+    /// [`Settings::deadline_per_step`]: the same placement as exhaustive
+    /// when it finishes, refine's or better when the deadline passes.
+    Exact,
 }
 
 impl Policy {
-    /// Every policy, in report order.
+    /// The policies of `--policy all` (Fig. 2), in report order.
     pub const ALL: [Policy; 4] = [Policy::Fixed, Policy::Random, Policy::Greedy, Policy::Exhaustive];
+    /// Every policy, in report order.
+    pub const EVERY: [Policy; 5] = [Policy::Fixed, Policy::Random, Policy::Greedy, Policy::Exhaustive, Policy::Exact];
 
     /// The lowercase name.
     pub fn name(self) -> &'static str {
@@ -56,6 +62,7 @@ impl Policy {
             Policy::Random => "random",
             Policy::Greedy => "greedy",
             Policy::Exhaustive => "exhaustive",
+            Policy::Exact => "exact",
         }
     }
 }
@@ -63,8 +70,8 @@ impl Policy {
 impl FromStr for Policy {
     type Err = Error;
     fn from_str(s: &str) -> Result<Policy> {
-        Policy::ALL.into_iter().find(|p| p.name() == s).ok_or_else(|| {
-            Error::invalid("policy", format!("unknown policy {s:?}; expected fixed, random, greedy or exhaustive"))
+        Policy::EVERY.into_iter().find(|p| p.name() == s).ok_or_else(|| {
+            Error::invalid("policy", format!("unknown policy {s:?}; expected fixed, random, greedy, exhaustive or exact"))
         })
     }
 }
@@ -78,11 +85,13 @@ pub struct Settings {
     pub gate: f64,
     /// An object counts as lost when its final position error exceeds this.
     pub lost_distance: f64,
+    /// Seconds the `exact` policy may plan each step (`None`: to the end).
+    pub deadline_per_step: Option<f64>,
 }
 
 impl Default for Settings {
     fn default() -> Settings {
-        Settings { steps: 200, gate: GATE_CHI2_99, lost_distance: 0.1 }
+        Settings { steps: 200, gate: GATE_CHI2_99, lost_distance: 0.1, deadline_per_step: None }
     }
 }
 
@@ -298,7 +307,7 @@ pub fn run_streamed(
     for step in 1..=settings.steps {
         // 1. Plan from x̂(t|t), P(t|t) and the current joints.
         let problem = Problem::new(&planning_scenario(scenario, &last))?;
-        let planned = plan(policy, backend, &problem, &mut policy_rng)?;
+        let planned = plan(policy, backend, &problem, settings, &mut policy_rng)?;
         // 2. Move the truth (eq. 10), reflected by the walls.
         move_truth(scenario, &mut truth, &mut rng);
         // 3. Move the arms.
@@ -363,7 +372,13 @@ fn record(
 }
 
 /// The policy's next candidate per sensor (none: the arms stay).
-fn plan(policy: Policy, backend: &dyn Backend, problem: &Problem, rng: &mut ChaCha8Rng) -> Result<Vec<u32>> {
+fn plan(
+    policy: Policy,
+    backend: &dyn Backend,
+    problem: &Problem,
+    settings: &Settings,
+    rng: &mut ChaCha8Rng,
+) -> Result<Vec<u32>> {
     Ok(match policy {
         Policy::Fixed => Vec::new(),
         Policy::Random => {
@@ -371,6 +386,11 @@ fn plan(policy: Policy, backend: &dyn Backend, problem: &Problem, rng: &mut ChaC
         }
         Policy::Greedy => search::greedy(backend, problem, 1, &NoProgress)?.ranked[0].placement.clone(),
         Policy::Exhaustive => search::exhaustive(backend, problem, 1, &NoProgress)?.ranked[0].placement.clone(),
+        Policy::Exact => {
+            let deadline = settings.deadline_per_step.map_or(Ok(search::Deadline::NONE), search::Deadline::after)?;
+            let outcome = search::run_until(search::Search::Exact, backend, problem, 1, deadline, &NoProgress)?;
+            outcome.best.ranked[0].placement.clone()
+        }
     })
 }
 

@@ -34,6 +34,20 @@ def test_plan_matches_the_cli(root, cli, name, search):
     same_plan(py, cli("plan", path, "--search", search, "--backend", "cpu"))
 
 
+def test_anytime_plan_reports_a_certified_gap(root):
+    path = str(root / "scenarios" / "three_cameras.json")
+    engine = activesense.Engine(path, backend="cpu")
+    done = engine.plan("exact")
+    assert done["optimal"] and done["gap"] == 0.0 and done["upper_bound"] == done["score"]
+    for plan in [engine.plan("exact", deadline=0.005), activesense.plan(path, "refine", "cpu", deadline=1.0)]:
+        assert plan["upper_bound"] >= done["score"] >= plan["score"]
+        assert plan["gap"] == pytest.approx((plan["upper_bound"] - plan["score"]) / abs(plan["upper_bound"]))
+    with pytest.raises(ValueError, match="deadline"):
+        engine.plan("exact", deadline=-1)
+    with pytest.raises(ValueError, match="deadline"):
+        engine.plan("greedy", deadline=1)
+
+
 def test_plan_takes_a_dict_and_top_k(root, cli):
     path = root / "scenarios" / "paper_tracking.json"
     scenario = json.loads(path.read_text())

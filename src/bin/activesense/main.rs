@@ -37,6 +37,10 @@ enum Command {
         /// Also list the K best placements.
         #[arg(long, default_value_t = 1, value_name = "K")]
         top: usize,
+        /// Stop refine or exact search after this many seconds with the best
+        /// placement found, the certified bound and the gap (anytime search).
+        #[arg(long, value_name = "SECONDS")]
+        deadline: Option<f64>,
         #[command(flatten)]
         score: commands::ScoreArgs,
         /// Print one JSON object instead of a table.
@@ -50,7 +54,8 @@ enum Command {
     Simulate {
         /// Scenario file (JSON, version 1).
         scenario: PathBuf,
-        /// Camera policy, or `all`.
+        /// Camera policy (fixed, random, greedy, exhaustive, exact), or `all`
+        /// (every one but exact).
         #[arg(long, default_value = "all")]
         policy: String,
         /// Steps per run.
@@ -62,6 +67,9 @@ enum Command {
         /// Runs per policy.
         #[arg(long, default_value_t = 1)]
         runs: usize,
+        /// Seconds the `exact` policy may plan each step (anytime search).
+        #[arg(long, value_name = "SECONDS")]
+        deadline_per_step: Option<f64>,
         /// Scoring backend of the planner.
         #[arg(long, value_enum, default_value = "auto")]
         backend: BackendChoice,
@@ -185,7 +193,7 @@ fn bar(show: bool, total: u64, what: &str) -> Bar {
     }
     let pb = ProgressBar::new(total.max(1));
     pb.set_style(
-        ProgressStyle::with_template(&format!("{{spinner}} {{bar:40}} {{percent}}% {what}, eta {{eta}}"))
+        ProgressStyle::with_template(&format!("{{spinner}} {{bar:40}} {{percent}}% {what}, eta {{eta}} {{msg}}"))
             .expect("valid template"),
     );
     Bar(pb)
@@ -194,6 +202,10 @@ fn bar(show: bool, total: u64, what: &str) -> Bar {
 impl Progress for Bar {
     fn advance(&self, n: u64) {
         self.0.inc(n);
+    }
+
+    fn standing(&self, incumbent: f64, bound: f64) {
+        self.0.set_message(format!("best {incumbent:.6e}, bound {bound:.6e}"));
     }
 }
 
@@ -240,11 +252,12 @@ fn main() -> ExitCode {
 
 fn run(cli: Cli) -> activesense::Result<()> {
     match cli.command {
-        Command::Plan { scenario, search, backend, top, score, json, quiet } => {
-            commands::plan::plan(&scenario, &score, search, backend, top, json, quiet)
+        Command::Plan { scenario, search, backend, top, deadline, score, json, quiet } => {
+            commands::plan::plan(&scenario, &score, search, backend, top, deadline, json, quiet)
         }
-        Command::Simulate { scenario, policy, steps, seed, runs, backend, score, out, json, quiet } => {
-            commands::simulate::simulate(&scenario, &score, &policy, steps, seed, runs, backend, &out, json, quiet)
+        Command::Simulate { scenario, policy, steps, seed, runs, deadline_per_step, backend, score, out, json, quiet } => {
+            let settings = commands::simulate::LoopArgs { steps, seed, runs, deadline_per_step };
+            commands::simulate::simulate(&scenario, &score, &policy, settings, backend, &out, json, quiet)
         }
         Command::Bench { json, backends, quick } => commands::bench::bench(backends, quick, json),
         Command::Study {

@@ -12,9 +12,14 @@ pub(crate) fn plan(
     search: Search,
     backend: BackendChoice,
     top: usize,
+    deadline: Option<f64>,
     json: bool,
     quiet: bool,
 ) -> activesense::Result<()> {
+    let deadline = match deadline {
+        Some(s) => activesense::tracking::search::Deadline::after(s)?,
+        None => activesense::tracking::search::Deadline::NONE,
+    };
     let scenario = score.load(path)?;
     let engine = Engine::new(&scenario, backend)?;
     if let Some(why) = engine.fallback() {
@@ -28,8 +33,9 @@ pub(crate) fn plan(
             counts.iter().try_fold(1u64, |a, &c| a.checked_mul(c as u64)).unwrap_or(u64::MAX)
         }
     };
-    let progress = crate::bar(!quiet && total >= PROGRESS_MIN_PLACEMENTS, total, "{human_pos}/{human_len} placements");
-    let plan = engine.plan_with(search, top, &progress)?;
+    let long = total >= PROGRESS_MIN_PLACEMENTS || deadline.0.is_some_and(|_| total > 1 << 20);
+    let progress = crate::bar(!quiet && long, total, "{human_pos}/{human_len} placements");
+    let plan = engine.plan_until(search, top, deadline, &progress)?;
     progress.0.finish_and_clear();
     if json {
         println!("{}", serde_json::to_string_pretty(&plan.to_json()).expect("serialisable"));
@@ -67,11 +73,15 @@ pub(crate) fn print_table(engine: &Engine, plan: &Plan) {
     }
     println!("ln E_all   {:.6}", plan.scores.ln_e_all);
     println!("E_a        {:.6e}", plan.scores.e_assoc);
-    println!(
-        "bound      {:.6e}   (no placement scores more; this one is within {:.3} % of it)",
-        plan.upper_bound,
-        100.0 * (plan.upper_bound - plan.scores.score) / plan.upper_bound.abs().max(f64::MIN_POSITIVE)
-    );
+    if plan.optimal {
+        println!("bound      {:.6e}   (optimal: no placement scores more)", plan.upper_bound);
+    } else {
+        println!(
+            "bound      {:.6e}   (no placement scores more; gap {:.3} %)",
+            plan.upper_bound,
+            100.0 * plan.gap
+        );
+    }
     println!("evaluated  {} placements in {:.3} ms ({rate:.3e} placements/s)", plan.evaluated, plan.seconds * 1e3);
     println!();
     println!("sensor  candidate  pitches        joints [rad]");

@@ -2,14 +2,19 @@
 
 use activesense::BackendChoice;
 
-#[allow(clippy::too_many_arguments)]
+/// The loop's settings from the command line.
+pub(crate) struct LoopArgs {
+    pub(crate) steps: usize,
+    pub(crate) seed: u64,
+    pub(crate) runs: usize,
+    pub(crate) deadline_per_step: Option<f64>,
+}
+
 pub(crate) fn simulate(
     path: &std::path::Path,
     score: &super::ScoreArgs,
     policy: &str,
-    steps: usize,
-    seed: u64,
-    runs: usize,
+    args: LoopArgs,
     backend: BackendChoice,
     out: &std::path::Path,
     json: bool,
@@ -18,7 +23,16 @@ pub(crate) fn simulate(
     use activesense::tracking::runs::{CsvSink, RunsSettings, run_all};
     use activesense::tracking::simulate::{self, Policy, Settings};
     let scenario = score.load(path)?;
+    let LoopArgs { steps, seed, runs, deadline_per_step } = args;
     let policies: Vec<Policy> = if policy == "all" { Policy::ALL.to_vec() } else { vec![policy.parse()?] };
+    if let Some(d) = deadline_per_step {
+        // Checked here, before the runs, with the library's own rule.
+        activesense::tracking::search::Deadline::after(d)
+            .map_err(|e| activesense::Error::invalid("deadline-per-step", e.to_string()))?;
+        if !policies.contains(&Policy::Exact) {
+            return Err(activesense::Error::invalid("deadline-per-step", "applies to the exact policy only"));
+        }
+    }
     if runs == 0 || steps == 0 {
         return Err(activesense::Error::invalid(if runs == 0 { "runs" } else { "steps" }, "must be at least 1"));
     }
@@ -35,7 +49,7 @@ pub(crate) fn simulate(
         policies: policies.clone(),
         runs,
         seed,
-        loop_settings: Settings { steps, ..Settings::default() },
+        loop_settings: Settings { steps, deadline_per_step, ..Settings::default() },
     };
     let progress = crate::bar(!quiet, (policies.len() * runs * steps) as u64, "{pos}/{len} steps");
     let report = run_all(
