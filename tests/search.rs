@@ -131,7 +131,7 @@ proptest! {
         let tol = 1e-12 * optimum.abs().max(1e-300);
         prop_assert!((got.scores.score - truth).abs() <= tol, "reported {} vs true {truth}", got.scores.score);
         prop_assert!(truth <= optimum + tol);
-        let bound = out.bound.map_or_else(|| Bounder::new(&p).upper_bound(), |b| b);
+        let bound = out.bound.unwrap_or_else(|| Bounder::new(&p).upper_bound());
         prop_assert!(bound >= optimum - tol, "bound {bound} below the optimum {optimum} ({search:?}, stop {stop})");
         if out.optimal {
             prop_assert!((truth - optimum).abs() <= tol, "called optimal at {truth}, optimum {optimum}");

@@ -416,12 +416,14 @@ pub fn exact_until(
             .fold(fresh, |mut w, pos| {
                 let c = space.sensors[0][pos as usize];
                 w.stats.bounded += 1;
-                let b = bounder.child_bound(&root, &relax, c, threshold(&w.top, top_k, &shared), m > 2, &mut w.ln_e);
+                w.expired = w.expired || deadline.passed();
+                // Past the deadline only the cheap bound: the rest must return soon.
+                let thorough = m > 2 && !w.expired;
+                let b = bounder.child_bound(&root, &relax, c, threshold(&w.top, top_k, &shared), thorough, &mut w.ln_e);
                 if Bounder::prunes(b, threshold(&w.top, top_k, &shared)) {
                     w.stats.pruned += 1;
                     progress.advance(below[1]);
-                } else if w.expired || deadline.passed() {
-                    w.expired = true;
+                } else if w.expired {
                     w.stats.open_bound = w.stats.open_bound.max(b);
                 } else {
                     w.prefix.push(c);
@@ -504,8 +506,9 @@ fn walk(ctx: &Ctx<'_>, w: &mut Walk, node: &crate::tracking::bound::Node, key: u
     for (pos, &c) in allowed.iter().enumerate() {
         w.stats.bounded += 1;
         let thr = threshold(&w.top, top_k, shared);
-        // A leaf child costs one inner loop: not worth the Pareto set.
-        let b = bounder.child_bound(node, &relax, c, thr, node.depth + 2 < m, &mut w.ln_e);
+        // A leaf child costs one inner loop: not worth the Pareto set (nor
+        // is any child past the deadline).
+        let b = bounder.child_bound(node, &relax, c, thr, node.depth + 2 < m && !w.expired, &mut w.ln_e);
         if Bounder::prunes(b, thr) {
             w.stats.pruned += 1;
             ctx.progress.advance(below[node.depth + 1]);

@@ -255,50 +255,31 @@ impl<'a> LemmaKernel<'a> {
         let f = self.prepare::<N>(outer, buf.len());
         let ea0 = self.c.prefix_assoc(outer);
         let lam = self.c.lambda;
-        let mut hits = 0usize;
         // The cross-multiplied comparison rounds differently from the score:
         // let through what is within 10⁻¹² of `need`, then decide exactly.
         let need_s = need - 1e-12 * need.abs();
+        let len = buf.len();
         match *margin {
             Margin::Paper { scale } => {
                 // scale·den/num + λ(ea0 + ea_k) ≥ need ⇔ scale·den + (λ ea_k + λ ea0 − need)·num ≥ 0 (num > 0).
                 let off = lam * ea0 - need_s;
-                let lam_ea = &self.lam_ea[..buf.len()];
-                for (k, m) in buf.iter_mut().enumerate() {
-                    let (den, num) = f.parts(k);
-                    *m = scale * den + (lam_ea[k] + off) * num;
-                    hits += (*m >= 0.0) as usize;
-                }
-                if hits > 0 {
-                    for k in (0..buf.len()).filter(|&k| buf[k] >= 0.0) {
-                        let (den, num) = f.parts(k);
-                        let score = scale * (den / num) + lam * (ea0 + self.c.ea[k]);
-                        if score >= need {
-                            top.offer(score, key + k as u64);
-                        }
-                    }
-                }
+                let (lam_ea, ea) = (&self.lam_ea[..len], &self.c.ea[..len]);
+                f.sweep(
+                    buf,
+                    |k, den, num| scale * den + (lam_ea[k] + off) * num,
+                    |k, den, num| scale * (den / num) + lam * (ea0 + ea[k]),
+                    need,
+                    key,
+                    top,
+                );
             }
             Margin::Log { ref exp_ea, hi } => {
                 // b + ln(den/num · e_k) ≥ need ⇔ den·e_k − e^(need − b)·num ≥ 0; den < e^600
                 // (`product_safe`), so an overflowing e^(need − b) rightly lets nothing through.
                 let b = self.prior.shift + lam * (ea0 + hi);
                 let thr = if need == f64::NEG_INFINITY { f64::NEG_INFINITY } else { (need_s - b).exp() };
-                let e = &exp_ea[..buf.len()];
-                for (k, m) in buf.iter_mut().enumerate() {
-                    let (den, num) = f.parts(k);
-                    *m = den * e[k] - thr * num;
-                    hits += (*m >= 0.0) as usize;
-                }
-                if hits > 0 {
-                    for k in (0..buf.len()).filter(|&k| buf[k] >= 0.0) {
-                        let (den, num) = f.parts(k);
-                        let score = b + (den / num * e[k]).ln();
-                        if score >= need {
-                            top.offer(score, key + k as u64);
-                        }
-                    }
-                }
+                let e = &exp_ea[..len];
+                f.sweep(buf, |k, den, num| den * e[k] - thr * num, |k, den, num| b + (den / num * e[k]).ln(), need, key, top);
             }
         }
     }
@@ -399,6 +380,40 @@ impl<const N: usize> Fused<'_, N> {
     }
 }
 
+impl<const N: usize> Fused<'_, N> {
+    /// One division-free pass: `buf[k] = margin(k, den, num)`, whose sign is
+    /// that of `score − need`, counting the non-negative ones; then, only
+    /// if there are any, their exact `score(k, den, num)` offered to `top`
+    /// when it reaches `need`.
+    #[inline(always)]
+    fn sweep(
+        &self,
+        buf: &mut [f64],
+        margin: impl Fn(usize, f64, f64) -> f64,
+        score: impl Fn(usize, f64, f64) -> f64,
+        need: f64,
+        key: u64,
+        top: &mut TopK,
+    ) {
+        let mut hits = 0usize;
+        for (k, m) in buf.iter_mut().enumerate() {
+            let (den, num) = self.parts(k);
+            *m = margin(k, den, num);
+            hits += (*m >= 0.0) as usize;
+        }
+        if hits == 0 {
+            return;
+        }
+        for k in (0..buf.len()).filter(|&k| buf[k] >= 0.0) {
+            let (den, num) = self.parts(k);
+            let s = score(k, den, num);
+            if s >= need {
+                top.offer(s, key + k as u64);
+            }
+        }
+    }
+}
+
 /// How the fused offer decides `score ≥ need` without dividing: the score is
 /// a monotone function of `den / num` with `num > 0`, so the comparison is a
 /// cross-multiplication.
@@ -412,7 +427,9 @@ enum Margin {
 impl InnerKernel for LemmaKernel<'_> {
     #[inline]
     fn offer(&self, outer: &[u32], key: u64, top: &mut TopK, need: f64, buf: &mut [f64], scratch: &mut Vec<f64>) {
-        let Some(margin) = &self.margin else {
+        // With nothing to compare against yet (the top-k not full, as in every
+        // greedy stage) every candidate enters: divide them all, vectorised.
+        let Some(margin) = self.margin.as_ref().filter(|_| need != f64::NEG_INFINITY) else {
             return offer_filtered(self, outer, key, top, need, buf, scratch);
         };
         match self.c.problem.n_objects() {

@@ -35,8 +35,22 @@ const PARALLEL_MIN_PLACEMENTS: u64 = 1 << 16;
 /// Outer prefixes per parallel work item.
 const OUTER_CHUNK: u64 = 16;
 
+/// [`lemma_scores`] of placements `first..first + out.len()` of `batch`,
+/// dispatched at run time for AVX-512, AVX2 + FMA or the baseline (see
+/// `inner.rs`).
+#[multiversion::multiversion(targets(
+    "x86_64+avx+avx2+avx512f+avx512vl+avx512dq+avx512bw+avx512cd+fma+bmi1+bmi2+lzcnt+popcnt",
+    "x86_64+avx+avx2+fma+bmi1+bmi2+lzcnt+popcnt"
+))]
+fn lemma_chunk(problem: &Problem, prior: &Prior, batch: Batch<'_>, first: usize, out: &mut [Scores]) {
+    for (k, o) in out.iter_mut().enumerate() {
+        *o = lemma_scores(problem, prior, batch.get(first + k));
+    }
+}
+
 /// Scores of one placement by the whitened 2×2 form (see the module docs):
 /// one `ln` per placement, no 4×4 algebra.
+#[inline(always)]
 fn lemma_scores(problem: &Problem, prior: &Prior, placement: &[u32]) -> Scores {
     let mut inv = 0.0;
     for (i, wt) in prior.weight.iter().enumerate() {
@@ -236,6 +250,12 @@ impl Backend for Cpu {
 
     fn score_batch(&self, problem: &Problem, batch: Batch<'_>) -> Result<Vec<Scores>> {
         batch.validate(problem)?;
+        if self.kernel == Kernel::Lemma {
+            let prior = Prior::new(problem);
+            let mut out = vec![Scores { score: 0.0, ln_e_all: 0.0, e_assoc: 0.0 }; batch.len()];
+            out.par_chunks_mut(4096).enumerate().for_each(|(ch, chunk)| lemma_chunk(problem, &prior, batch, ch * 4096, chunk));
+            return Ok(out);
+        }
         let score = self.scorer(problem);
         Ok((0..batch.len()).into_par_iter().with_min_len(4096).map(|k| score(batch.get(k))).collect())
     }

@@ -10,6 +10,7 @@ pub(crate) struct LoopArgs {
     pub(crate) deadline_per_step: Option<f64>,
 }
 
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn simulate(
     path: &std::path::Path,
     score: &super::ScoreArgs,
