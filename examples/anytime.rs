@@ -67,7 +67,9 @@ fn main() -> activesense::Result<()> {
         v.sort_by(f64::total_cmp);
         if v.is_empty() { f64::NAN } else { v[v.len() / 2] }
     };
-    println!("| deadline | score / optimum (mean, min) | optimum found | proved optimal | certified gap (median, max) | time (max) |");
+    println!(
+        "| deadline | score / optimum (mean, min) | optimum found | proved optimal | certified gap (median, max) | time (max) |"
+    );
     println!("|---|---|---|---|---|---|");
     for (d, r) in deadlines.iter().zip(&rows) {
         let n = r.len() as f64;

@@ -195,7 +195,11 @@ impl Engine {
         let root = crate::tracking::bound::Bounder::new(&self.problem).upper_bound();
         let upper_bound = outcome.bound.map_or(root, |b| b.min(root));
         let score = best.ranked[0].scores.score;
-        let gap = if outcome.optimal { 0.0 } else { ((upper_bound - score) / upper_bound.abs().max(f64::MIN_POSITIVE)).max(0.0) };
+        let gap = if outcome.optimal {
+            0.0
+        } else {
+            ((upper_bound - score) / upper_bound.abs().max(f64::MIN_POSITIVE)).max(0.0)
+        };
         let first = &best.ranked[0];
         let placement = first
             .placement

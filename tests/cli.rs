@@ -238,7 +238,8 @@ fn deadlines_on_plan_and_simulate() {
     let out = plan(&["--search", "exact", "--deadline", "0.01", "--json"]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    let (score, bound, gap) = (v["score"].as_f64().unwrap(), v["upper_bound"].as_f64().unwrap(), v["gap"].as_f64().unwrap());
+    let (score, bound, gap) =
+        (v["score"].as_f64().unwrap(), v["upper_bound"].as_f64().unwrap(), v["gap"].as_f64().unwrap());
     assert!(bound >= score && (gap - (bound - score) / bound.abs()).abs() < 1e-12, "{v}");
     assert!(v["seconds"].as_f64().unwrap() < 0.011 + 0.05, "{v}");
     let table = String::from_utf8_lossy(&plan(&["--search", "exact"]).stdout).into_owned();
@@ -246,11 +247,24 @@ fn deadlines_on_plan_and_simulate() {
     let table = String::from_utf8_lossy(&plan(&["--search", "refine", "--deadline", "5"]).stdout).into_owned();
     assert!(table.contains("gap "), "{table}");
     let out = plan(&["--search", "greedy", "--deadline", "1"]);
-    assert_eq!(String::from_utf8_lossy(&out.stderr).trim(), "error: deadline: applies to refine and exact search, not greedy");
+    assert_eq!(
+        String::from_utf8_lossy(&out.stderr).trim(),
+        "error: deadline: applies to refine and exact search, not greedy"
+    );
     let dir = std::env::temp_dir().join(format!("activesense-cli-deadline-{}", std::process::id()));
     let d = dir.to_str().unwrap();
     let sim = |extra: &[&str]| {
-        let mut args = vec!["simulate", "scenarios/paper_tracking.json", "--steps", "5", "--out", d, "--quiet", "--backend", "cpu"];
+        let mut args = vec![
+            "simulate",
+            "scenarios/paper_tracking.json",
+            "--steps",
+            "5",
+            "--out",
+            d,
+            "--quiet",
+            "--backend",
+            "cpu",
+        ];
         args.extend_from_slice(extra);
         activesense(&args)
     };
@@ -259,7 +273,10 @@ fn deadlines_on_plan_and_simulate() {
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert!(v.to_string().contains("\"exact\""), "{v}");
     let out = sim(&["--policy", "greedy", "--deadline-per-step", "0.01"]);
-    assert_eq!(String::from_utf8_lossy(&out.stderr).trim(), "error: deadline-per-step: applies to the exact policy only");
+    assert_eq!(
+        String::from_utf8_lossy(&out.stderr).trim(),
+        "error: deadline-per-step: applies to the exact policy only"
+    );
     let out = sim(&["--policy", "exact", "--deadline-per-step=-2"]);
     assert!(String::from_utf8_lossy(&out.stderr).contains("deadline-per-step"));
     let _ = std::fs::remove_dir_all(&dir);

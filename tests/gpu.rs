@@ -358,8 +358,9 @@ fn refine_and_exact_with_a_gpu_incumbent() {
     let Some(g) = gpu() else { return };
     let cpu = activesense::backend::cpu::Cpu::default();
     let seed = common::fresh_seed("refine_and_exact_with_a_gpu_incumbent");
-    for k in 0..6u64 {
-        let spec = RandomSpec { sensors: 3, objects: 2, max_pitches: 1, form: ScoreForm::Log };
+    for k in 0..8u64 {
+        // Three and four sensors: exact search's leaves batched on the device.
+        let spec = RandomSpec { sensors: 3 + (k % 2) as usize, objects: 2, max_pitches: 1, form: ScoreForm::Log };
         let p = Problem::new(&random_scenario(seed.wrapping_add(k), &spec)).unwrap();
         if marginal(&p, 1e-4) {
             continue;
@@ -371,9 +372,16 @@ fn refine_and_exact_with_a_gpu_incumbent() {
             within(refined, greedy) || refined >= greedy,
             "scenario {k}: gpu refine {refined} < cpu greedy {greedy}"
         );
-        let (exact, _) = search::exact(g, &p, 1, refine.ranked[0].scores.score, &NoProgress).unwrap();
+        let (exact, stats) = search::exact(g, &p, 1, refine.ranked[0].scores.score, &NoProgress).unwrap();
         let brute = search::exhaustive(&cpu, &p, 1, &NoProgress).unwrap();
         assert_eq!(exact.ranked[0].placement, brute.ranked[0].placement, "scenario {k}");
+        assert!(stats.evaluated > 0 && stats.evaluated < brute.evaluated, "scenario {k}: {stats:?}");
+        // Top-3 from no incumbent: every leaf batch goes through the device.
+        let (exact, _) = search::exact(g, &p, 3, f64::NEG_INFINITY, &NoProgress).unwrap();
+        let (cpu_exact, _) = search::exact(&cpu, &p, 3, f64::NEG_INFINITY, &NoProgress).unwrap();
+        let placements =
+            |b: &activesense::backend::Best| b.ranked.iter().map(|r| r.placement.clone()).collect::<Vec<_>>();
+        assert_eq!(placements(&exact), placements(&cpu_exact), "scenario {k}, top 3");
     }
 }
 

@@ -168,7 +168,8 @@ fn deadlines_are_kept_and_the_gap_is_honest() {
         let e = search::Deadline::after(bad).unwrap_err().to_string();
         assert!(e.contains("deadline"), "{e}");
     }
-    let e = engine.plan_until(search::Search::Greedy, 1, search::Deadline::after(1.0).unwrap(), &NoProgress).unwrap_err();
+    let e =
+        engine.plan_until(search::Search::Greedy, 1, search::Deadline::after(1.0).unwrap(), &NoProgress).unwrap_err();
     assert!(e.to_string().contains("refine and exact"), "{e}");
 }
 

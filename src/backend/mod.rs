@@ -214,8 +214,9 @@ pub trait Backend: Send + Sync {
 
     /// The innermost loop of exact search over `space` (branch and bound
     /// fixes every other sensor). A backend without a loop of its own lends
-    /// the cpu backend's, which scores in f64.
-    fn leaves<'a>(&self, problem: &'a Problem, space: &'a SearchSpace, top_k: usize) -> Box<dyn Leaves + 'a> {
+    /// the cpu backend's, which scores in f64; `gpu` batches them
+    /// ([`Leaves::offer_children`]).
+    fn leaves<'a>(&'a self, problem: &'a Problem, space: &'a SearchSpace, top_k: usize) -> Box<dyn Leaves + 'a> {
         Box::new(cpu::tracking::CpuLeaves::new(problem, space, top_k))
     }
 }
@@ -239,6 +240,40 @@ pub trait Leaves: Sync {
 
     /// The ranked placements of `top`, rescored exactly.
     fn ranked(&self, top: &TopK) -> Vec<Ranked>;
+
+    /// Whether [`Self::offer_children`] is worth a batch: branch and bound
+    /// then bounds every child of a node whose children are leaves first
+    /// and hands the survivors over at once (a device dispatch per batch),
+    /// instead of scoring each as soon as it is bounded (which lets the
+    /// threshold rise between them).
+    fn batches(&self) -> bool {
+        false
+    }
+
+    /// Scores the leaves of the children `children` (`(position in the
+    /// allowed list, candidate)` of the second-to-last sensor) of the node
+    /// whose fixed sensors are `prefix` and whose key is `node_key`, and
+    /// offers those reaching `floor` to `top`. `radix` is the number of
+    /// allowed candidates of the second-to-last sensor. By default one
+    /// [`Self::offer`] per child.
+    #[allow(clippy::too_many_arguments)]
+    fn offer_children(
+        &self,
+        prefix: &mut Vec<u32>,
+        node_key: u64,
+        children: &[(u32, u32)],
+        radix: u64,
+        top: &mut TopK,
+        floor: f64,
+        buf: &mut Vec<f64>,
+    ) -> Result<()> {
+        for &(pos, c) in children {
+            prefix.push(c);
+            self.offer(prefix, node_key * radix + pos as u64, top, floor, buf);
+            prefix.pop();
+        }
+        Ok(())
+    }
 }
 
 /// A backend that scores sets of contact sites.

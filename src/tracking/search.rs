@@ -292,6 +292,10 @@ struct Walk {
     ticks: u32,
     /// The deadline passed (sticky).
     expired: bool,
+    /// A backend error at the leaves (the walk stops).
+    error: Option<crate::Error>,
+    /// Batched leaf children of the current node (reused).
+    children: Vec<(u32, u32)>,
 }
 
 /// Leaves between two reads of the clock (a leaf costs about a microsecond,
@@ -347,8 +351,10 @@ impl SharedMax {
 ///
 /// The tree runs on the host: branch and bound is sequential decision
 /// making on tiny problems, which a GPU dispatch per node would only slow
-/// down. The leaves are `backend`'s [`Backend::leaves`] (every backend here
-/// lends the cpu's f64 loop); the backends also come in through the
+/// down. The leaves are `backend`'s [`Backend::leaves`]: the cpu's f64
+/// loop, one prefix at a time, or on `gpu` (three sensors or more) every
+/// surviving child of a node whose children are leaves in one device
+/// search, rescored in f64. The backends also come in through the
 /// incumbent (`refine`).
 /// With several threads the counts in [`ExactStats`] depend on timing; the
 /// result does not.
@@ -400,6 +406,8 @@ pub fn exact_until(
         stats: ExactStats::default(),
         ticks: 0,
         expired: false,
+        error: None,
+        children: Vec::new(),
     };
     let root = bounder.root();
     let root_bound = if deadline.0.is_some() { bounder.upper_bound() } else { f64::INFINITY };
@@ -437,6 +445,10 @@ pub fn exact_until(
     };
     let mut top = TopK::new(top_k);
     let mut stats = ExactStats::default();
+    let mut walks = walks;
+    if let Some(e) = walks.iter_mut().find_map(|w| w.error.take()) {
+        return Err(e);
+    }
     for w in walks {
         top = top.merge(w.top);
         stats.evaluated += w.stats.evaluated;
@@ -502,6 +514,9 @@ fn walk(ctx: &Ctx<'_>, w: &mut Walk, node: &crate::tracking::bound::Node, key: u
     let relax = bounder.relax(node, node.depth + 2 < m);
     let allowed = bounder.problem().allowed(node.depth);
     let k = allowed.len() as u64;
+    if node.depth + 2 == m && ctx.leaves.batches() {
+        return walk_batched(ctx, w, node, key, &relax);
+    }
     let mut open = f64::NEG_INFINITY;
     for (pos, &c) in allowed.iter().enumerate() {
         w.stats.bounded += 1;
@@ -543,6 +558,52 @@ pub struct Outcome {
     pub optimal: bool,
 }
 
+/// [`walk`] of a node whose children are leaves, for leaves that batch:
+/// bound every child first, then score the survivors at once.
+fn walk_batched(
+    ctx: &Ctx<'_>,
+    w: &mut Walk,
+    node: &crate::tracking::bound::Node,
+    key: u64,
+    relax: &crate::tracking::bound::Relaxation,
+) -> f64 {
+    let (bounder, below) = (ctx.bounder, ctx.below);
+    let m = below.len() - 1;
+    let allowed = bounder.problem().allowed(node.depth);
+    let thr = threshold(&w.top, w.top_k, ctx.shared);
+    let mut children = std::mem::take(&mut w.children);
+    children.clear();
+    for (pos, &c) in allowed.iter().enumerate() {
+        w.stats.bounded += 1;
+        let b = bounder.child_bound(node, relax, c, thr, false, &mut w.ln_e);
+        if Bounder::prunes(b, thr) {
+            w.stats.pruned += 1;
+            ctx.progress.advance(below[m - 1]);
+        } else {
+            children.push((pos as u32, c));
+        }
+    }
+    let floor = thr - crate::tracking::bound::PRUNE_MARGIN * thr.abs();
+    let offered =
+        ctx.leaves.offer_children(&mut w.prefix, key, &children, allowed.len() as u64, &mut w.top, floor, &mut w.buf);
+    let scored = children.len() as u64 * below[m - 1];
+    w.children = children;
+    if let Err(e) = offered {
+        w.error = Some(e);
+        w.expired = true;
+        return f64::INFINITY;
+    }
+    w.stats.evaluated += scored;
+    ctx.progress.advance(scored);
+    if w.top_k == 1
+        && let Some((s, _)) = w.top.best()
+        && ctx.shared.raise(s)
+    {
+        ctx.progress.standing(s, ctx.root_bound);
+    }
+    f64::NEG_INFINITY
+}
+
 /// Runs `search`.
 pub fn run(
     search: Search,
@@ -576,7 +637,9 @@ pub fn run_until(
     }
     let single = problem.n_sensors() == 1;
     match search {
-        Search::Greedy => Ok(Outcome { best: greedy(backend, problem, top_k, progress)?, bound: None, optimal: single }),
+        Search::Greedy => {
+            Ok(Outcome { best: greedy(backend, problem, top_k, progress)?, bound: None, optimal: single })
+        }
         Search::Exhaustive => {
             let best = exhaustive(backend, problem, top_k, progress)?;
             let bound = Some(best.ranked[0].scores.score);

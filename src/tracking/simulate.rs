@@ -71,7 +71,10 @@ impl FromStr for Policy {
     type Err = Error;
     fn from_str(s: &str) -> Result<Policy> {
         Policy::EVERY.into_iter().find(|p| p.name() == s).ok_or_else(|| {
-            Error::invalid("policy", format!("unknown policy {s:?}; expected fixed, random, greedy, exhaustive or exact"))
+            Error::invalid(
+                "policy",
+                format!("unknown policy {s:?}; expected fixed, random, greedy, exhaustive or exact"),
+            )
         })
     }
 }

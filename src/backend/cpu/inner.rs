@@ -4,8 +4,8 @@
 //! accumulating and factoring the packed 4×4 information ([`FactorKernel`]).
 //! See [`super::tracking`] for the mathematics.
 
-use crate::backend::{SearchSpace, TopK};
 use crate::backend::cpu::packed::Sym4;
+use crate::backend::{SearchSpace, TopK};
 use crate::tracking::problem::Problem;
 
 /// The objects' prior information in shifted form: `shift = min_i ln det P_i⁻¹`
@@ -188,7 +188,8 @@ impl<'a> LemmaKernel<'a> {
             let hi = c.ea.iter().fold(f64::NEG_INFINITY, |m, &v| m.max(v));
             let lo = c.ea.iter().fold(f64::INFINITY, |m, &v| m.min(v));
             // exp(λ (lo − hi)) must stay far from underflow for the proxy to be exact.
-            (c.lambda * (hi - lo) < 600.0).then(|| (c.ea.iter().map(|&v| (c.lambda * (v - hi)).exp()).collect::<Vec<f64>>(), hi))
+            (c.lambda * (hi - lo) < 600.0)
+                .then(|| (c.ea.iter().map(|&v| (c.lambda * (v - hi)).exp()).collect::<Vec<f64>>(), hi))
         } else {
             None
         };
@@ -251,7 +252,15 @@ impl<'a> LemmaKernel<'a> {
     /// counts the candidates that reach it; only those (after the top-k
     /// filled, a few per thousand prefixes) are divided and offered.
     #[inline(always)]
-    fn offer_fused<const N: usize>(&self, margin: &Margin, outer: &[u32], key: u64, top: &mut TopK, need: f64, buf: &mut [f64]) {
+    fn offer_fused<const N: usize>(
+        &self,
+        margin: &Margin,
+        outer: &[u32],
+        key: u64,
+        top: &mut TopK,
+        need: f64,
+        buf: &mut [f64],
+    ) {
         let f = self.prepare::<N>(outer, buf.len());
         let ea0 = self.c.prefix_assoc(outer);
         let lam = self.c.lambda;
@@ -279,7 +288,14 @@ impl<'a> LemmaKernel<'a> {
                 let b = self.prior.shift + lam * (ea0 + hi);
                 let thr = if need == f64::NEG_INFINITY { f64::NEG_INFINITY } else { (need_s - b).exp() };
                 let e = &exp_ea[..len];
-                f.sweep(buf, |k, den, num| den * e[k] - thr * num, |k, den, num| b + (den / num * e[k]).ln(), need, key, top);
+                f.sweep(
+                    buf,
+                    |k, den, num| den * e[k] - thr * num,
+                    |k, den, num| b + (den / num * e[k]).ln(),
+                    need,
+                    key,
+                    top,
+                );
             }
         }
     }
@@ -576,7 +592,11 @@ mod tests {
                             }
                             let mut got = TopK::new(top_k);
                             k.offer(&outer, 5000, &mut got, need, &mut buf, &mut Vec::new());
-                            assert_eq!(got.sorted(), want.sorted(), "{objects} objects, {form:?}, need {need}, k {top_k}");
+                            assert_eq!(
+                                got.sorted(),
+                                want.sorted(),
+                                "{objects} objects, {form:?}, need {need}, k {top_k}"
+                            );
                             checked += 1;
                         }
                     }

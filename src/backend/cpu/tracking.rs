@@ -253,7 +253,9 @@ impl Backend for Cpu {
         if self.kernel == Kernel::Lemma {
             let prior = Prior::new(problem);
             let mut out = vec![Scores { score: 0.0, ln_e_all: 0.0, e_assoc: 0.0 }; batch.len()];
-            out.par_chunks_mut(4096).enumerate().for_each(|(ch, chunk)| lemma_chunk(problem, &prior, batch, ch * 4096, chunk));
+            out.par_chunks_mut(4096)
+                .enumerate()
+                .for_each(|(ch, chunk)| lemma_chunk(problem, &prior, batch, ch * 4096, chunk));
             return Ok(out);
         }
         let score = self.scorer(problem);

@@ -3,6 +3,7 @@
 //! (`batch.wgsl`) and searches (`search.wgsl`) over its device-resident table.
 
 use super::*;
+use crate::backend::{Leaves, TopK};
 
 /// Device-resident data of one problem.
 pub(super) struct Prepared {
@@ -156,9 +157,89 @@ impl Gpu {
     }
 }
 
+/// Placements beyond the top-k that each batch of exact search's leaves
+/// brings back from the device to be rescored in f64.
+const LEAF_EXTRA: usize = 7;
+
+/// Exact search's leaves on the device ([`Backend::leaves`]): the children
+/// of a node whose children are leaves, batched, are one search space (the
+/// node's sensors fixed, the surviving candidates of the second-to-last
+/// sensor, every allowed candidate of the last), which stage 2 enumerates
+/// like any other; its top `k + LEAF_EXTRA`, rescored in f64, goes into the
+/// walk's top-k. So the result is exhaustive search's to SPEC 3's f32
+/// tolerance, as the device's own exhaustive search is.
+/// Single leaves (one or two sensors) stay on the cpu's f64 loop.
+pub struct GpuLeaves<'a> {
+    gpu: &'a Gpu,
+    problem: &'a Problem,
+    space: &'a SearchSpace,
+    top_k: usize,
+    cpu: crate::backend::cpu::tracking::CpuLeaves<'a>,
+}
+
+impl Leaves for GpuLeaves<'_> {
+    fn len(&self) -> usize {
+        self.cpu.len()
+    }
+
+    fn offer(&self, outer: &[u32], outer_key: u64, top: &mut TopK, floor: f64, buf: &mut Vec<f64>) {
+        self.cpu.offer(outer, outer_key, top, floor, buf)
+    }
+
+    fn ranked(&self, top: &TopK) -> Vec<Ranked> {
+        self.cpu.ranked(top)
+    }
+
+    fn batches(&self) -> bool {
+        self.top_k <= MAX_TOP_K
+    }
+
+    fn offer_children(
+        &self,
+        prefix: &mut Vec<u32>,
+        node_key: u64,
+        children: &[(u32, u32)],
+        radix: u64,
+        top: &mut TopK,
+        floor: f64,
+        _buf: &mut Vec<f64>,
+    ) -> Result<()> {
+        if children.is_empty() {
+            return Ok(());
+        }
+        let m = self.space.sensors.len();
+        let mut sensors: Vec<Vec<u32>> = prefix.iter().map(|&c| vec![c]).collect();
+        sensors.push(children.iter().map(|&(_, c)| c).collect());
+        sensors.push(self.space.sensors[m - 1].clone());
+        let batch = SearchSpace { sensors };
+        // A few more than k from the device: its f32 ranking may order
+        // near-ties differently, and the f64 rescores decide among them.
+        let k = (self.top_k + LEAF_EXTRA).min(MAX_TOP_K);
+        let best = self.gpu.best(self.problem, &batch, k, &crate::backend::NoProgress)?;
+        let last = &self.space.sensors[m - 1];
+        for r in best.ranked {
+            let (c_mid, c_last) = (r.placement[m - 2], r.placement[m - 1]);
+            let mid = children.iter().find(|&&(_, c)| c == c_mid).map(|&(pos, _)| pos as u64);
+            let pos_last = last.iter().position(|&c| c == c_last).map(|q| q as u64);
+            let (Some(mid), Some(pos_last)) = (mid, pos_last) else {
+                return Err(backend_error("the device returned a placement outside the batch".to_string()));
+            };
+            if r.scores.score >= floor {
+                top.offer(r.scores.score, (node_key * radix + mid) * last.len() as u64 + pos_last);
+            }
+        }
+        Ok(())
+    }
+}
+
 impl Backend for Gpu {
     fn name(&self) -> &'static str {
         "gpu"
+    }
+
+    fn leaves<'a>(&'a self, problem: &'a Problem, space: &'a SearchSpace, top_k: usize) -> Box<dyn Leaves + 'a> {
+        let cpu = crate::backend::cpu::tracking::CpuLeaves::new(problem, space, top_k);
+        Box::new(GpuLeaves { gpu: self, problem, space, top_k, cpu })
     }
 
     fn describe(&self) -> String {

@@ -255,7 +255,19 @@ fn run(cli: Cli) -> activesense::Result<()> {
         Command::Plan { scenario, search, backend, top, deadline, score, json, quiet } => {
             commands::plan::plan(&scenario, &score, search, backend, top, deadline, json, quiet)
         }
-        Command::Simulate { scenario, policy, steps, seed, runs, deadline_per_step, backend, score, out, json, quiet } => {
+        Command::Simulate {
+            scenario,
+            policy,
+            steps,
+            seed,
+            runs,
+            deadline_per_step,
+            backend,
+            score,
+            out,
+            json,
+            quiet,
+        } => {
             let settings = commands::simulate::LoopArgs { steps, seed, runs, deadline_per_step };
             commands::simulate::simulate(&scenario, &score, &policy, settings, backend, &out, json, quiet)
         }

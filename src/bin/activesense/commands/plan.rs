@@ -76,11 +76,7 @@ pub(crate) fn print_table(engine: &Engine, plan: &Plan) {
     if plan.optimal {
         println!("bound      {:.6e}   (optimal: no placement scores more)", plan.upper_bound);
     } else {
-        println!(
-            "bound      {:.6e}   (no placement scores more; gap {:.3} %)",
-            plan.upper_bound,
-            100.0 * plan.gap
-        );
+        println!("bound      {:.6e}   (no placement scores more; gap {:.3} %)", plan.upper_bound, 100.0 * plan.gap);
     }
     println!("evaluated  {} placements in {:.3} ms ({rate:.3e} placements/s)", plan.evaluated, plan.seconds * 1e3);
     println!();
