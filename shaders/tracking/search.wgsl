@@ -23,7 +23,7 @@ struct SearchParams {
     n_groups: u32,    // workgroups of the search pass
     chunk: u32,       // chunk number (second half of the key)
     row: u32,         // workgroups per row of the 2-D grid
-    _pad0: u32,
+    fused: u32,       // 1: E_all as one running fraction (products within f32, host-checked)
     _pad1: u32,
 }
 
@@ -51,10 +51,12 @@ fn loop_cut() {
     atomicOr(&status[0], 1u);
 }
 
-// The shifted score of placement (slot, a_pos, b_pos): for the log form
-// ln E_all − shift + λ E_a, for the paper form (E_all + λ E_a)·e^−shift,
-// both monotone in I (the host adds the shift back in f64).
-fn shifted_score(slot: u32, a_pos: u32, b_pos: u32) -> f32 {
+// The parts of the shifted score of placement (slot, a_pos, b_pos):
+// (den, num, E_a) with e^−shift E_all = den / num. With `fused`, den = Π_i d_i
+// and num = Σ_i weight_i Π_{l≠i} d_l, accumulated without dividing (d_i ≥ 1
+// and the host bounds Π_i d_i below e^80, so both stay finite in f32);
+// otherwise den = 1 and num = Σ_i weight_i / d_i.
+fn score_parts(slot: u32, a_pos: u32, b_pos: u32) -> vec3<f32> {
     let n = S.n_objects;
     let gb = list_b[b_pos];
     var ga = 0u;
@@ -63,7 +65,8 @@ fn shifted_score(slot: u32, a_pos: u32, b_pos: u32) -> f32 {
     }
     let base = (slot - S.slot_base) * S.stride;
     let wbase = base + n + 1u;
-    var inv = 0.0;
+    var num = 0.0;
+    var den = 1.0;
     var i = 0u;
     for (; i < n; i = i + 1u) {
         let wb = wtab[gb * n + i];
@@ -79,7 +82,12 @@ fn shifted_score(slot: u32, a_pos: u32, b_pos: u32) -> f32 {
             let wj = vec2<f32>(prefix[o], prefix[o + 1u]);
             d = d + lemma_term(wb, wj) + lemma_term(wa, wj);
         }
-        inv = inv + weight[i] / d;
+        if (S.fused == 1u) {
+            num = num * d + weight[i] * den;
+            den = den * d;
+        } else {
+            num = num + weight[i] / d;
+        }
     }
     if (i != n) {
         loop_cut();
@@ -91,10 +99,29 @@ fn shifted_score(slot: u32, a_pos: u32, b_pos: u32) -> f32 {
             ea = ea - invd[ga];
         }
     }
+    return vec3<f32>(den, num, ea);
+}
+
+// The shifted score from its parts: for the log form ln E_all − shift + λ E_a,
+// for the paper form (E_all + λ E_a)·e^−shift, both monotone in I (the host
+// adds the shift back in f64).
+fn shifted_score(p: vec3<f32>) -> f32 {
     if (S.log_form == 1u) {
-        return -log(inv) + S.lambda * ea;
+        return log(p.x / p.y) + S.lambda * p.z;
     }
-    return 1.0 / inv + S.lambda * ea;
+    return p.x / p.y + S.lambda * p.z;
+}
+
+// Whether a placement can reach `threshold`, without dividing where the
+// score allows it: the paper form's den/num + λ E_a ≥ t is
+// den + (λ E_a − t)·num ≥ 0 (num > 0); the log form needs its logarithm.
+fn may_reach(p: vec3<f32>, threshold: f32) -> bool {
+    if (S.log_form == 1u || threshold == LOWEST) {
+        return true;
+    }
+    let margin = p.x + (S.lambda * p.z - threshold) * p.y;
+    // A rounding slack of a few ulps of the larger term; the score decides.
+    return margin >= -1e-6 * abs(p.x);
 }
 
 // Each thread scores a contiguous run of `per_thread` placements, walking the
@@ -117,11 +144,14 @@ fn search(@builtin(local_invocation_index) lid: u32, @builtin(workgroup_id) wid:
             let n_a = S.inner / S.n_b;
             var threshold = LOWEST;
             loop {
-                let s = shifted_score(slot, a_pos, b_pos);
-                // `s == s`: a NaN can never win (and never occurs for valid input).
-                if (s >= threshold && s == s) {
-                    topk_offer(&top, S.k, s, vec2<u32>(local, S.chunk));
-                    threshold = top.score[S.k - 1u];
+                let parts = score_parts(slot, a_pos, b_pos);
+                if (may_reach(parts, threshold)) {
+                    let s = shifted_score(parts);
+                    // `s == s`: a NaN can never win (and never occurs for valid input).
+                    if (s >= threshold && s == s) {
+                        topk_offer(&top, S.k, s, vec2<u32>(local, S.chunk));
+                        threshold = top.score[S.k - 1u];
+                    }
                 }
                 local = local + 1u;
                 if (local >= end) { break; }

@@ -160,9 +160,10 @@ pub struct SearchParams {
     pub chunk: u32,
     /// Workgroups per row of the 2-D grid.
     pub row: u32,
+    /// 1: `E_all` as one running fraction, compared without dividing (the
+    /// host has shown that its products stay within f32).
+    pub fused: u32,
     /// Padding to 80 bytes.
-    pub _pad0: u32,
-    /// Padding.
     pub _pad1: u32,
 }
 

@@ -462,6 +462,8 @@ impl Gpu {
             log_form: cfg.log_space() as u32,
             lambda,
             stride: stride as u32,
+            // Π_i det(I + W_i) < e^80 < f32::MAX over every placement.
+            fused: ((0..n).map(|i| problem.ln_gain_upper_bound(i)).sum::<f64>() < 80.0) as u32,
             ..Default::default()
         };
         Ok(SearchPlan {
