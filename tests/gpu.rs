@@ -372,16 +372,31 @@ fn refine_and_exact_with_a_gpu_incumbent() {
             within(refined, greedy) || refined >= greedy,
             "scenario {k}: gpu refine {refined} < cpu greedy {greedy}"
         );
+        // The leaves are the device's (f32 ranking, f64 rescores of its best
+        // k + 7 per batch): exhaustive search's result to SPEC 3's tolerance,
+        // as the device's own exhaustive search is.
         let (exact, stats) = search::exact(g, &p, 1, refine.ranked[0].scores.score, &NoProgress).unwrap();
         let brute = search::exhaustive(&cpu, &p, 1, &NoProgress).unwrap();
-        assert_eq!(exact.ranked[0].placement, brute.ranked[0].placement, "scenario {k}");
+        let best = brute.ranked[0].scores.score;
+        let got = Reference::score(&p, &exact.ranked[0].placement).unwrap().score;
+        assert!(within(got, best) && got <= best + 1e-9 * best.abs(), "scenario {k}: gpu exact {got} vs {best}");
         assert!(stats.evaluated > 0 && stats.evaluated <= brute.evaluated, "scenario {k}: {stats:?}");
         // Top-3 from no incumbent: every leaf batch goes through the device.
         let (exact, _) = search::exact(g, &p, 3, f64::NEG_INFINITY, &NoProgress).unwrap();
         let (cpu_exact, _) = search::exact(&cpu, &p, 3, f64::NEG_INFINITY, &NoProgress).unwrap();
-        let placements =
-            |b: &activesense::backend::Best| b.ranked.iter().map(|r| r.placement.clone()).collect::<Vec<_>>();
-        assert_eq!(placements(&exact), placements(&cpu_exact), "scenario {k}, top 3");
+        assert_eq!(exact.ranked.len(), 3, "scenario {k}");
+        for (r, (a, b)) in exact.ranked.iter().zip(&cpu_exact.ranked).enumerate() {
+            let (got, want) = (a.scores.score, b.scores.score);
+            assert!(
+                within(got, want) && got <= want + 1e-9 * want.abs(),
+                "scenario {k}, rank {r}: gpu {got} ({:?}) vs cpu {want} ({:?})",
+                a.placement,
+                b.placement
+            );
+        }
+        let mut distinct: Vec<_> = exact.ranked.iter().map(|r| r.placement.clone()).collect();
+        distinct.dedup();
+        assert_eq!(distinct.len(), 3, "scenario {k}: {distinct:?}");
     }
 }
 
