@@ -19,7 +19,7 @@ fn problem(seed: u64, sensors: usize, objects: usize, form: ScoreForm, max_pitch
 }
 
 fn forms() -> impl Strategy<Value = ScoreForm> {
-    prop_oneof![Just(ScoreForm::Paper), Just(ScoreForm::Log)]
+    prop_oneof![Just(ScoreForm::Paper), Just(ScoreForm::Log), Just(ScoreForm::Constrained)]
 }
 
 /// Every full placement's score, by brute force through the batch API.
@@ -51,24 +51,36 @@ proptest! {
     }
 
     /// At every node of the branch-and-bound tree (a fixed prefix), every
-    /// child's bound is at least the best completion of that child.
+    /// child's bound is at least the best completion of that child: three
+    /// sensors (children with one and two sensors free) and four (two and
+    /// three free, which the Cauchy–Binet bound covers).
     #[test]
-    fn node_bounds_cover_every_completion(seed in any::<u64>(), objects in 1usize..=3, form in forms(),
-                                          thorough in any::<bool>(), pareto in any::<bool>()) {
-        let Some(p) = problem(seed, 3, objects, form, 1) else { return Ok(()) };
-        let all = all_scores(&p);
+    fn node_bounds_cover_every_completion(seed in any::<u64>(), sensors in 3usize..=4, objects in 1usize..=3,
+                                          form in forms(), thorough in any::<bool>(), pareto in any::<bool>()) {
+        let Some(p) = problem(seed, sensors, objects, form, 1) else { return Ok(()) };
+        // The best completion of every prefix of one and two sensors.
+        let mut best_of: std::collections::HashMap<Vec<u32>, f64> = std::collections::HashMap::new();
+        for (pl, s) in all_scores(&p) {
+            // The bound covers the placements a search may return (SPEC 1.7's allowed candidates).
+            if !pl.iter().enumerate().all(|(j, &c)| p.is_allowed(j, c)) {
+                continue;
+            }
+            for len in 1..=2 {
+                let e = best_of.entry(pl[..len].to_vec()).or_insert(f64::NEG_INFINITY);
+                *e = e.max(s);
+            }
+        }
         let b = Bounder::new(&p);
         let mut buf = Vec::new();
-        for c0 in [0u32, 13, 26] {
+        for c0 in [0u32, 13, 26].into_iter().filter(|&c| p.is_allowed(0, c)) {
             let root = b.root();
             for (node, prefix) in [(root.clone(), vec![]), (b.child(&root, c0), vec![c0])] {
                 let relax = b.relax(&node, thorough);
-                for c in 0..27u32 {
+                for &c in p.allowed(node.depth) {
                     let bound = b.child_bound(&node, &relax, c, f64::NEG_INFINITY, pareto, &mut buf);
                     let mut fixed = prefix.clone();
                     fixed.push(c);
-                    let best = all.iter().filter(|(pl, _)| pl.starts_with(&fixed)).map(|(_, s)| *s)
-                        .fold(f64::NEG_INFINITY, f64::max);
+                    let best = best_of.get(&fixed).copied().unwrap_or(f64::NEG_INFINITY);
                     prop_assert!(bound >= best - 1e-9 * best.abs(), "prefix {fixed:?}: bound {bound} < best {best}");
                 }
             }

@@ -39,6 +39,38 @@
 //! sensor fixed) is bounded by fixing that sensor exactly and relaxing the
 //! rest with the parent's `M⁰` (valid by fact 1, since the child's `M⁰` is
 //! larger).
+//!
+//! **Exact last-sensor bound.** A child whose subtree is one free sensor
+//! (the last) is the most numerous node and the loosest under the two
+//! relaxations above: they measure the last sensor's gain against the
+//! parent's `M⁰`, so a view that triangulates with the sensor just fixed is
+//! counted as if that sensor were absent (sampled on a random four-camera
+//! scenario, the surviving leaves' true maxima were 0.1–0.7 of the bound's
+//! threshold). For 2 × 2 information the determinant lemma is exact against
+//! the child's own `M' = M⁰ + W_j(c)`:
+//! `det(M' + w wᵀ) = det M' + wᵀ adj(M') w`, and `q(w) = wᵀ adj(M') w` is a
+//! convex quadratic form of `w` (`adj M' ⪰ 0`). Its maximum over a set of
+//! candidates is therefore attained at a vertex of the convex hull of their
+//! `±w` (a convex function is maximised over a polytope at a vertex), so
+//! each object's best gain over a set of candidates costs one quadratic form
+//! per hull vertex, the hulls computed once per problem. The last sensor's
+//! candidates are grouped by which objects they see (`w ≠ 0`): a group's
+//! bound is the score with every object's exact best gain within the group
+//! (still possibly from different candidates), and the child's bound is the
+//! maximum over groups. It is never above the one-point relaxation (each
+//! gain is against the larger `M'`, each maximum over a subset).
+//!
+//! **Cauchy–Binet bound.** With two or more sensors `F` free after the
+//! child, the same exactness extends: for 2 × 2 matrices
+//! `det(A + B) = det A + tr(adj(A) B) + det B`, and by Cauchy–Binet
+//! `det Σ_j w_j w_jᵀ = Σ_{a<b} (w_a × w_b)²`, so
+//! `det(M' + Σ_{j∈F} w_j w_jᵀ) = det M' + Σ_j q(w_j) + Σ_{a<b} (w_a × w_b)²`
+//! exactly. Each term is bounded by its own maximum: `q` over sensor `j`'s
+//! hull vertices as above, and `(w_a × w_b)²` (`|w_a × w_b|` is linear in
+//! each argument) over pairs of the two sensors' hull vertices, once per
+//! problem. Unlike the trace bound's cross term it charges the free sensors
+//! for triangulating with each other, not for what the fixed sensors
+//! already measure.
 
 use crate::tracking::problem::Problem;
 
@@ -49,6 +81,21 @@ pub const PRUNE_MARGIN: f64 = 1e-9;
 /// A Pareto set larger than this is replaced by its coordinate-wise maximum
 /// (one point, still a valid bound, looser).
 const MAX_PARETO: usize = 256;
+
+/// More visibility patterns than this among the last sensor's candidates
+/// (possible only with many objects) are merged into one group.
+const MAX_GROUPS: usize = 16;
+
+/// Candidates of the last sensor that see the same objects (see the module
+/// docs, exact last-sensor bound).
+#[derive(Debug, Clone)]
+struct Group {
+    /// Per object, the packed `w wᵀ` of the candidates at the vertices of
+    /// the convex hull of the group's `±w` (empty when none sees it).
+    hull: Vec<Vec<[f64; 3]>>,
+    /// The group's largest `e_j(c)`.
+    e_max: f64,
+}
 
 /// The fixed sensors of a branch-and-bound node.
 #[derive(Debug, Clone)]
@@ -96,6 +143,23 @@ pub struct Bounder<'a> {
     lambda: f64,
     /// Log-space score (log and constrained forms).
     log: bool,
+    /// The last sensor's allowed candidates by visibility pattern (empty
+    /// with one sensor).
+    last: Vec<Group>,
+    /// `hulls[j][i]`: the packed `w wᵀ` at the hull vertices of sensor
+    /// `j`'s allowed candidates' `±w_ij` (module docs, Cauchy–Binet bound).
+    hulls: Vec<Vec<Vec<[f64; 3]>>>,
+    /// `cross_suffix[j][i] = Σ_{j ≤ a < b} max_{c, c'} (w_ia(c) × w_ib(c'))²`
+    /// over every pair but the last two sensors `(M − 2, M − 1)`, which
+    /// [`Bounder::pair_cross`] bounds group by group.
+    cross_suffix: Vec<Vec<f64>>,
+    /// The second-to-last sensor's candidates by visibility pattern.
+    penultimate: Vec<Group>,
+    /// `pair_cross[g · |last| + h][i]`: the largest `(w × v)²` of object `i`
+    /// over group `g` of the second-to-last sensor and group `h` of the last.
+    pair_cross: Vec<Vec<f64>>,
+    /// `e_suffix[j] = Σ_{k ≥ j} max_c e_k(c)`.
+    e_suffix: Vec<f64>,
 }
 
 /// `ln(det(M + w wᵀ) / det M)` for packed `M` and packed `w wᵀ` (the
@@ -114,7 +178,7 @@ impl<'a> Bounder<'a> {
     /// Prepares the per-candidate association terms.
     pub fn new(problem: &'a Problem) -> Bounder<'a> {
         let with_assoc = problem.n_objects() > 1;
-        let e = (0..problem.n_sensors())
+        let e: Vec<Vec<f64>> = (0..problem.n_sensors())
             .map(|j| {
                 let t = problem.sensor(j);
                 t.inv_d.iter().map(|&v| if with_assoc { -v } else { 0.0 }).collect()
@@ -136,7 +200,60 @@ impl<'a> Bounder<'a> {
                 abs_suffix[j][i] = abs_suffix[j + 1][i] + best;
             }
         }
-        Bounder { problem, abs_suffix, e, lambda: cfg.assoc_weight(), log: cfg.log_space() }
+        let last = if m >= 2 { groups(problem, m - 1, &e[m - 1]) } else { Vec::new() };
+        let hulls: Vec<Vec<Vec<[f64; 3]>>> = (0..m)
+            .map(|j| {
+                (0..n)
+                    .map(|i| {
+                        let white: Vec<[f64; 3]> =
+                            problem.allowed(j).iter().map(|&c| problem.entry(j, c as usize, i).white).collect();
+                        hull_vertices(&white).into_iter().map(|k| white[k]).collect()
+                    })
+                    .collect()
+            })
+            .collect();
+        // max (w × v)² over two sets is attained at hull vertices (|w × v| is
+        // linear in each argument), and (w × v)² = w0² v1² − 2 w0w1 v0v1 + w1² v0²
+        // in the packed entries.
+        let cross_max = |a: &[[f64; 3]], b: &[[f64; 3]]| {
+            a.iter()
+                .flat_map(|u| b.iter().map(move |v| u[0] * v[2] - 2.0 * u[1] * v[1] + u[2] * v[0]))
+                .fold(0.0, f64::max)
+        };
+        let mut cross_suffix = vec![vec![0.0; n]; m + 1];
+        for a in (0..m).rev() {
+            for i in 0..n {
+                let with_a: f64 = (a + 1..m)
+                    .filter(|&b| !(a + 2 == m && b + 1 == m))
+                    .map(|b| cross_max(&hulls[a][i], &hulls[b][i]))
+                    .sum();
+                cross_suffix[a][i] = cross_suffix[a + 1][i] + with_a;
+            }
+        }
+        let penultimate = if m >= 2 { groups(problem, m - 2, &e[m - 2]) } else { Vec::new() };
+        let pair_cross = penultimate
+            .iter()
+            .flat_map(|g| last.iter().map(move |h| (g, h)))
+            .map(|(g, h)| (0..n).map(|i| cross_max(&g.hull[i], &h.hull[i])).collect())
+            .collect();
+        let mut e_suffix = vec![0.0; m + 1];
+        for j in (0..m).rev() {
+            let best = problem.allowed(j).iter().map(|&c| e[j][c as usize]).fold(f64::NEG_INFINITY, f64::max);
+            e_suffix[j] = e_suffix[j + 1] + best;
+        }
+        Bounder {
+            problem,
+            abs_suffix,
+            e,
+            lambda: cfg.assoc_weight(),
+            log: cfg.log_space(),
+            last,
+            hulls,
+            cross_suffix,
+            penultimate,
+            pair_cross,
+            e_suffix,
+        }
     }
 
     /// The problem bounded.
@@ -324,9 +441,10 @@ impl<'a> Bounder<'a> {
         let with_assoc = n > 1;
         // The child exactly: ln E_i and det M⁰'_i with sensor j fixed.
         buf.clear();
-        buf.resize(3 * n, 0.0);
+        buf.resize(3 * n + n * (3 + self.penultimate.len() + self.last.len()), 0.0);
         let (ln_e, rest) = buf.split_at_mut(n);
-        let (det_child, scratch) = rest.split_at_mut(n);
+        let (det_child, rest) = rest.split_at_mut(n);
+        let (scratch, extra) = rest.split_at_mut(n);
         let mut lagrange = relax.alpha_const;
         for i in 0..n {
             let w = p.entry(j, c as usize, i).white;
@@ -349,6 +467,16 @@ impl<'a> Bounder<'a> {
         };
         if Self::prunes(lagrange, threshold) {
             return lagrange;
+        }
+        if j + 2 == p.n_sensors() && !self.last.is_empty() {
+            // 2'. Only the last sensor is free: its exact per-group bound
+            //    (module docs), which is never above the trace bound's.
+            return self.last_sensor_bound(node, c, ln_e, e_fixed).min(lagrange);
+        }
+        // 2''. Two or more free sensors: the Cauchy–Binet bound (module docs).
+        let binet = self.binet_bound(node, c, ln_e, e_fixed, extra).min(lagrange);
+        if Self::prunes(binet, threshold) {
+            return binet;
         }
         // 2. The trace bound (module docs): per object
         //    det M(s) / det M⁰' ≤ 1 + X + min(κ X², κ A² / det M⁰'),
@@ -375,11 +503,100 @@ impl<'a> Bounder<'a> {
         };
         // The one-point relaxation of the last sensor first; the Pareto set
         // only when that does not prune.
-        let loose = eval(&relax.pareto_max).min(lagrange);
+        let loose = eval(&relax.pareto_max).min(binet);
         if !pareto || relax.pareto.len() == n + 1 || Self::prunes(loose, threshold) {
             return loose;
         }
         relax.pareto.chunks_exact(n + 1).map(eval).fold(f64::NEG_INFINITY, f64::max).min(loose)
+    }
+
+    /// The exact last-sensor bound of the child `node` + (sensor
+    /// `node.depth` = `c`), whose `ln E_i` are `ln_e` and whose fixed
+    /// association terms sum to `e_fixed` (module docs).
+    fn last_sensor_bound(&self, node: &Node, c: u32, ln_e: &[f64], e_fixed: f64) -> f64 {
+        let p = self.problem;
+        let j = node.depth;
+        let n = p.n_objects();
+        let with_assoc = n > 1;
+        // Per object: adj(M') packed as the quadratic form's coefficients,
+        // 1/det M', and the weight e^{shift − ln E_i} of 1/E_i.
+        let shift = ln_e.iter().fold(f64::INFINITY, |m, &v| m.min(v));
+        let mut best = f64::NEG_INFINITY;
+        let mut coef = [[0.0; 4]; 8];
+        let mut coef_vec;
+        let coef: &mut [[f64; 4]] = if n <= 8 {
+            &mut coef[..n]
+        } else {
+            coef_vec = vec![[0.0; 4]; n];
+            &mut coef_vec
+        };
+        for (i, k) in coef.iter_mut().enumerate() {
+            let w = p.entry(j, c as usize, i).white;
+            let m = &node.m[i];
+            let mc = [m[0] + w[0], m[1] + w[1], m[2] + w[2]];
+            let inv_det = 1.0 / det2(&mc);
+            // q/det M' = (m'11 v0 − 2 m'01 v1 + m'00 v2) / det M'.
+            *k = [mc[2] * inv_det, -2.0 * mc[1] * inv_det, mc[0] * inv_det, (shift - ln_e[i]).exp()];
+        }
+        for group in &self.last {
+            let mut sum = 0.0;
+            for (k, hull) in coef.iter().zip(&group.hull) {
+                let q = hull.iter().map(|v| k[0] * v[0] + k[1] * v[1] + k[2] * v[2]).fold(0.0, f64::max);
+                sum += k[3] / (1.0 + q);
+            }
+            let e = if with_assoc { e_fixed + group.e_max } else { 0.0 };
+            let value = if self.log { shift - sum.ln() + self.lambda * e } else { shift.exp() / sum + self.lambda * e };
+            best = best.max(value);
+        }
+        best
+    }
+
+    /// The Cauchy–Binet bound of the child `node` + (sensor `node.depth` =
+    /// `c`) with two or more sensors free after it (module docs).
+    fn binet_bound(&self, node: &Node, c: u32, ln_e: &[f64], e_fixed: f64, scratch: &mut [f64]) -> f64 {
+        let p = self.problem;
+        let (j, m) = (node.depth, p.n_sensors());
+        let n = p.n_objects();
+        let shift = ln_e.iter().fold(f64::INFINITY, |m, &v| m.min(v));
+        // Per object: the child's M' packed, the weight of 1/E_i, the terms
+        // of the free sensors before the last two (hull maxima and cross
+        // terms), and per group of the last two sensors its hull maximum.
+        let (g2, g3) = (self.penultimate.len(), self.last.len());
+        let (fixed, groups) = scratch.split_at_mut(3 * n);
+        for i in 0..n {
+            let w = p.entry(j, c as usize, i).white;
+            let m0 = &node.m[i];
+            let mc = [m0[0] + w[0], m0[1] + w[1], m0[2] + w[2]];
+            let q = |v: &[f64; 3]| mc[2] * v[0] - 2.0 * mc[1] * v[1] + mc[0] * v[2];
+            let mut grow = self.cross_suffix[j + 1][i];
+            for hull in &self.hulls[j + 1..m - 2] {
+                grow += hull[i].iter().map(q).fold(0.0, f64::max);
+            }
+            let inv_det = 1.0 / det2(&mc);
+            fixed[3 * i] = (shift - ln_e[i]).exp();
+            fixed[3 * i + 1] = 1.0 + grow * inv_det;
+            fixed[3 * i + 2] = inv_det;
+            for (k, g) in self.penultimate.iter().chain(&self.last).enumerate() {
+                groups[k * n + i] = g.hull[i].iter().map(q).fold(0.0, f64::max);
+            }
+        }
+        let e_rest = if n > 1 { e_fixed + self.e_suffix[j + 1] - self.e_suffix[m - 2] } else { 0.0 };
+        let mut best = f64::NEG_INFINITY;
+        for (a, ga) in self.penultimate.iter().enumerate() {
+            for (b, gb) in self.last.iter().enumerate() {
+                let cross = &self.pair_cross[a * g3 + b];
+                let mut sum = 0.0;
+                for i in 0..n {
+                    let lin = groups[a * n + i] + groups[(g2 + b) * n + i] + cross[i];
+                    sum += fixed[3 * i] / (fixed[3 * i + 1] + lin * fixed[3 * i + 2]);
+                }
+                let e = if n > 1 { e_rest + ga.e_max + gb.e_max } else { 0.0 };
+                let value =
+                    if self.log { shift - sum.ln() + self.lambda * e } else { shift.exp() / sum + self.lambda * e };
+                best = best.max(value);
+            }
+        }
+        best
     }
 
     /// Whether `bound` proves that no completion beats `threshold`.
@@ -445,6 +662,81 @@ fn softmax_neg(ell: &[f64]) -> Vec<f64> {
     w.into_iter().map(|v| v / z).collect()
 }
 
+/// The allowed candidates of sensor `j` grouped by the set of objects they
+/// see, each group with its per-object hull vertices and its largest `e`.
+fn groups(problem: &Problem, j: usize, e: &[f64]) -> Vec<Group> {
+    let n = problem.n_objects();
+    let sees = |c: u32, i: usize| {
+        let w = problem.entry(j, c as usize, i).white;
+        w[0] + w[2] > 0.0
+    };
+    let mut members: Vec<(Vec<bool>, Vec<u32>)> = Vec::new();
+    for &c in problem.allowed(j) {
+        let pattern: Vec<bool> = (0..n).map(|i| sees(c, i)).collect();
+        match members.iter_mut().find(|(p, _)| *p == pattern) {
+            Some((_, list)) => list.push(c),
+            None => members.push((pattern, vec![c])),
+        }
+    }
+    if members.len() > MAX_GROUPS {
+        let all = problem.allowed(j).to_vec();
+        members = vec![(vec![true; n], all)];
+    }
+    members
+        .into_iter()
+        .map(|(_, list)| Group {
+            hull: (0..n)
+                .map(|i| {
+                    let white: Vec<[f64; 3]> = list.iter().map(|&c| problem.entry(j, c as usize, i).white).collect();
+                    hull_vertices(&white).into_iter().map(|k| white[k]).collect()
+                })
+                .collect(),
+            e_max: list.iter().map(|&c| e[c as usize]).fold(f64::NEG_INFINITY, f64::max),
+        })
+        .collect()
+}
+
+/// The indices of the packed `w wᵀ` in `white` whose `±w` are vertices of
+/// the convex hull of all of them (`w = (√v0, sgn(v1)·√v2)`; zero vectors
+/// are left out, their quadratic form is 0). Andrew's monotone chain; a
+/// point dropped by a rounded orientation test lies within a few ulps of a
+/// hull edge, so its quadratic form exceeds the vertices' maximum by a few
+/// ulps at most, far inside [`PRUNE_MARGIN`]. Each index appears once.
+fn hull_vertices(white: &[[f64; 3]]) -> Vec<usize> {
+    let mut pts: Vec<([f64; 2], usize)> = Vec::with_capacity(2 * white.len());
+    for (k, v) in white.iter().enumerate() {
+        if v[0] + v[2] > 0.0 {
+            let w = [v[0].sqrt(), if v[1] < 0.0 { -v[2].sqrt() } else { v[2].sqrt() }];
+            pts.push((w, k));
+            pts.push(([-w[0], -w[1]], k));
+        }
+    }
+    pts.sort_unstable_by(|a, b| a.0[0].total_cmp(&b.0[0]).then(a.0[1].total_cmp(&b.0[1])));
+    if pts.len() <= 2 {
+        let mut ks: Vec<usize> = pts.iter().map(|p| p.1).collect();
+        ks.dedup();
+        return ks;
+    }
+    let cross = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]);
+    let mut chain: Vec<([f64; 2], usize)> = Vec::with_capacity(pts.len());
+    for pass in 0..2 {
+        let start = chain.len();
+        let iter: Box<dyn Iterator<Item = &([f64; 2], usize)>> =
+            if pass == 0 { Box::new(pts.iter()) } else { Box::new(pts.iter().rev()) };
+        for &p in iter {
+            while chain.len() >= start + 2 && cross(chain[chain.len() - 2].0, chain[chain.len() - 1].0, p.0) <= 0.0 {
+                chain.pop();
+            }
+            chain.push(p);
+        }
+        chain.pop();
+    }
+    let mut ks: Vec<usize> = chain.into_iter().map(|p| p.1).collect();
+    ks.sort_unstable();
+    ks.dedup();
+    ks
+}
+
 /// The points of `points` (flat, `dim` numbers each) not dominated by
 /// another (`a` dominates `b` when `a ≥ b` in every coordinate); of equal
 /// points one is kept. Flat output.
@@ -472,6 +764,44 @@ mod tests {
         let mut front: Vec<Vec<f64>> = pareto_front(&pts, 2).chunks(2).map(|c| c.to_vec()).collect();
         front.sort_by(|a, b| a[0].total_cmp(&b[0]));
         assert_eq!(front, vec![vec![0.0, 1.0], vec![0.5, 0.5], vec![1.0, 0.0]]);
+    }
+
+    /// The maximum of a PSD quadratic form over the hull vertices is its
+    /// maximum over every point, by brute force, on random point sets
+    /// (duplicates, zeros, collinear and sign-flipped points included).
+    #[test]
+    fn hull_vertices_carry_every_quadratic_maximum() {
+        use rand::RngExt;
+        use rand_core::SeedableRng;
+        let seed = crate::generate::test_seed("hull_vertices_carry_every_quadratic_maximum");
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        for trial in 0..300 {
+            let n = 1 + trial % 40;
+            let white: Vec<[f64; 3]> = (0..n)
+                .map(|k| {
+                    let (a, b): (f64, f64) = match k % 7 {
+                        0 => (0.0, 0.0),
+                        1 => (1.0, 2.0),
+                        2 => (-1.0, -2.0),
+                        3 => (2.0, 4.0),
+                        _ => (rng.random_range(-3.0..3.0), rng.random_range(-3.0..3.0)),
+                    };
+                    [a * a, a * b, b * b]
+                })
+                .collect();
+            let hull = hull_vertices(&white);
+            assert!(hull.windows(2).all(|w| w[0] < w[1]), "indices once each");
+            for _ in 0..20 {
+                let (x, y, z): (f64, f64, f64) =
+                    (rng.random_range(-2.0..2.0), rng.random_range(-2.0..2.0), rng.random_range(-2.0..2.0));
+                // adj of an SPD matrix is SPD: B = L Lᵀ + ε I, packed as the form's coefficients.
+                let b = [x * x + 1e-3, x * y, y * y + z * z + 1e-3];
+                let q = |v: &[f64; 3]| b[0] * v[0] + 2.0 * b[1] * v[1] + b[2] * v[2];
+                let all = white.iter().map(q).fold(0.0, f64::max);
+                let top = hull.iter().map(|&k| q(&white[k])).fold(0.0, f64::max);
+                assert!(top >= all * (1.0 - 1e-14), "seed {seed} trial {trial}: hull max {top} < max {all}");
+            }
+        }
     }
 
     #[test]
