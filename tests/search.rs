@@ -82,6 +82,19 @@ proptest! {
                     fixed.push(c);
                     let best = best_of.get(&fixed).copied().unwrap_or(f64::NEG_INFINITY);
                     prop_assert!(bound >= best - 1e-9 * best.abs(), "prefix {fixed:?}: bound {bound} < best {best}");
+                    if node.depth + 2 == sensors {
+                        // The box tree never proves a leaf child below its own best
+                        // completion, and what it proves is a bound.
+                        let light = b.leaf_relax(&node).expect("a box tree");
+                        for r in [&light, &relax] {
+                            prop_assert!(b.leaf_bound(&node, r, c, best).is_none(), "prefix {fixed:?} pruned at its best {best}");
+                            let above = best + 0.5 * best.abs().max(1e-300);
+                            if let Some(proved) = b.leaf_bound(&node, r, c, above) {
+                                prop_assert!(proved >= best - 1e-9 * best.abs() && proved < above,
+                                             "prefix {fixed:?}: tree bound {proved} vs best {best}");
+                            }
+                        }
+                    }
                 }
             }
         }

@@ -130,6 +130,12 @@ pub struct Relaxation {
     pareto: Vec<f64>,
     /// The coordinate-wise maximum of `pareto` (a one-point relaxation).
     pareto_max: Vec<f64>,
+    /// For a node whose children are leaves: `e^{s − ln E_i} det M⁰_i` per
+    /// object with `s = min_i ln E_i` (the box tree's weights, so that a
+    /// child needs no logarithm); empty otherwise.
+    leaf: Vec<f64>,
+    /// That `s`.
+    leaf_shift: f64,
 }
 
 /// Computes bounds for one problem.
@@ -146,6 +152,8 @@ pub struct Bounder<'a> {
     /// The last sensor's allowed candidates by visibility pattern (empty
     /// with one sensor).
     last: Vec<Group>,
+    /// The last sensor's candidates in a tree of boxes (module docs).
+    tree: BoxTree,
     /// `hulls[j][i]`: the packed `w wᵀ` at the hull vertices of sensor
     /// `j`'s allowed candidates' `±w_ij` (module docs, Cauchy–Binet bound).
     hulls: Vec<Vec<Vec<[f64; 3]>>>,
@@ -201,6 +209,7 @@ impl<'a> Bounder<'a> {
             }
         }
         let last = if m >= 2 { groups(problem, m - 1, &e[m - 1]) } else { Vec::new() };
+        let tree = if m >= 2 { BoxTree::new(problem, m - 1, &e[m - 1]) } else { BoxTree::default() };
         let hulls: Vec<Vec<Vec<[f64; 3]>>> = (0..m)
             .map(|j| {
                 (0..n)
@@ -248,6 +257,7 @@ impl<'a> Bounder<'a> {
             lambda: cfg.assoc_weight(),
             log: cfg.log_space(),
             last,
+            tree,
             hulls,
             cross_suffix,
             penultimate,
@@ -294,6 +304,35 @@ impl<'a> Bounder<'a> {
         crate::tracking::score::combine(crate::tracking::score::ln_e_all(ln_e), e_assoc, &self.problem.scenario().score)
     }
 
+    /// The box tree's part of [`Bounder::relax`] alone, for a node whose
+    /// children are leaves: enough for [`Bounder::leaf_bound`], which
+    /// prunes most of them; `None` where there is no box tree.
+    pub fn leaf_relax(&self, node: &Node) -> Option<Relaxation> {
+        let n = self.problem.n_objects();
+        if node.depth + 2 != self.problem.n_sensors() || self.tree.nodes.is_empty() {
+            return None;
+        }
+        let s = node.ln_e.iter().fold(f64::INFINITY, |a, &v| a.min(v));
+        Some(Relaxation {
+            alpha: Vec::new(),
+            alpha_const: 0.0,
+            alpha_e_rest: 0.0,
+            lin: Vec::new(),
+            e_assoc: 0.0,
+            pareto: Vec::new(),
+            pareto_max: Vec::new(),
+            leaf: (0..n).map(|i| (s - node.ln_e[i]).exp() * det2(&node.m[i])).collect(),
+            leaf_shift: s,
+        })
+    }
+
+    /// The box tree's bound of a leaf child (module docs) when it proves
+    /// the child below `threshold`; `relax` from [`Bounder::leaf_relax`] or
+    /// [`Bounder::relax`].
+    pub fn leaf_bound(&self, node: &Node, relax: &Relaxation, c: u32, threshold: f64) -> Option<f64> {
+        self.tree_bound(node, relax, c, threshold)
+    }
+
     /// The relaxation of the sensors after `node.depth` (which must not be
     /// the last sensor): gains relative to the node's `M⁰`. With
     /// `thorough`, `α` comes from mirror descent and the last sensor keeps
@@ -335,7 +374,14 @@ impl<'a> Bounder<'a> {
             e_assoc: 0.0,
             pareto: Vec::new(),
             pareto_max: Vec::new(),
+            leaf: Vec::new(),
+            leaf_shift: 0.0,
         };
+        if node.depth + 2 == m && !self.tree.nodes.is_empty() {
+            let s = node.ln_e.iter().fold(f64::INFINITY, |a, &v| a.min(v));
+            relax.leaf = (0..n).map(|i| (s - node.ln_e[i]).exp() * dets[i]).collect();
+            relax.leaf_shift = s;
+        }
         for best in maxima.iter().take(maxima.len().saturating_sub(1)).skip(1) {
             for i in 0..n {
                 relax.lin[i] += best[i].exp_m1();
@@ -439,6 +485,11 @@ impl<'a> Bounder<'a> {
         let j = node.depth;
         let n = p.n_objects();
         let with_assoc = n > 1;
+        if !relax.leaf.is_empty()
+            && let Some(b) = self.tree_bound(node, relax, c, threshold)
+        {
+            return b;
+        }
         // The child exactly: ln E_i and det M⁰'_i with sensor j fixed.
         buf.clear();
         buf.resize(3 * n + n * (3 + self.penultimate.len() + self.last.len()), 0.0);
@@ -469,8 +520,9 @@ impl<'a> Bounder<'a> {
             return lagrange;
         }
         if j + 2 == p.n_sensors() && !self.last.is_empty() {
-            // 2'. Only the last sensor is free: its exact per-group bound
-            //    (module docs), which is never above the trace bound's.
+            // 2'. Only the last sensor is free (and the box tree, above, did
+            //    not prove it below the threshold): the exact per-group bound
+            //    (module docs), never above the trace bound's.
             return self.last_sensor_bound(node, c, ln_e, e_fixed).min(lagrange);
         }
         // 2''. Two or more free sensors: the Cauchy–Binet bound (module docs).
@@ -599,6 +651,60 @@ impl<'a> Bounder<'a> {
         best
     }
 
+    /// The box tree's bound of the child `node` + (sensor `node.depth` =
+    /// `c`), whose children are leaves, when it proves every completion
+    /// below `threshold` (the largest bound of the boxes that did), `None`
+    /// when a leaf box does not. In the linear domain: with
+    /// `D_i = det(M'_i + w wᵀ) = det M'_i + wᵀ adj(M'_i) w`,
+    /// `Σ_i 1/E_i = e^{−s} Σ_i relax.leaf_i / D_i`, no logarithm per child.
+    fn tree_bound(&self, node: &Node, relax: &Relaxation, c: u32, threshold: f64) -> Option<f64> {
+        let p = self.problem;
+        let j = node.depth;
+        let n = p.n_objects();
+        let tree = &self.tree;
+        let with_assoc = n > 1;
+        let s = relax.leaf_shift;
+        let scale = s.exp();
+        let e_fixed = if with_assoc { node.e_assoc + self.e[j][c as usize] } else { 0.0 };
+        // Per object: adj(M') as the linear form's coefficients, det M'.
+        let mut coef = [[0.0; 4]; MAX_TREE_OBJECTS];
+        for (i, k) in coef.iter_mut().enumerate().take(n) {
+            let w = p.entry(j, c as usize, i).white;
+            let m = &node.m[i];
+            let mc = [m[0] + w[0], m[1] + w[1], m[2] + w[2]];
+            *k = [mc[2], -2.0 * mc[1], mc[0], det2(&mc)];
+        }
+        let mut stack = [0u32; 2 * MAX_TREE_DEPTH + 2];
+        let mut top = 1;
+        let mut proved = f64::NEG_INFINITY;
+        while top > 0 {
+            top -= 1;
+            let b = &tree.nodes[stack[top] as usize];
+            let mut sum = 0.0;
+            for i in 0..n {
+                let (lo, hi, k) = (&b.lo[i], &b.hi[i], &coef[i]);
+                // max of the linear form k·v over the box [lo, hi] (≥ 0: the
+                // box holds PSD points, whose form is ≥ 0).
+                let q = (k[0] * lo[0]).max(k[0] * hi[0])
+                    + (k[1] * lo[1]).max(k[1] * hi[1])
+                    + (k[2] * lo[2]).max(k[2] * hi[2]);
+                sum += relax.leaf[i] / (k[3] + q.max(0.0));
+            }
+            let e = if with_assoc { e_fixed + b.e_max } else { 0.0 };
+            let value = if self.log { s - sum.ln() + self.lambda * e } else { scale / sum + self.lambda * e };
+            if Self::prunes(value, threshold) {
+                proved = proved.max(value);
+            } else if b.children == 0 {
+                return None;
+            } else {
+                stack[top] = b.children;
+                stack[top + 1] = b.children + 1;
+                top += 2;
+            }
+        }
+        Some(proved)
+    }
+
     /// Whether `bound` proves that no completion beats `threshold`.
     #[inline]
     pub fn prunes(bound: f64, threshold: f64) -> bool {
@@ -660,6 +766,107 @@ fn softmax_neg(ell: &[f64]) -> Vec<f64> {
     let w: Vec<f64> = ell.iter().map(|&v| (lo - v).exp()).collect();
     let z: f64 = w.iter().sum();
     w.into_iter().map(|v| v / z).collect()
+}
+
+/// The box tree is built for at most this many objects (its per-child
+/// coefficients live on the stack).
+const MAX_TREE_OBJECTS: usize = 8;
+/// Candidates per leaf box.
+const TREE_LEAF: usize = 2;
+/// Depth limit of the box tree (a split halves a box: 2^24 candidates).
+const MAX_TREE_DEPTH: usize = 24;
+
+/// A node of [`BoxTree`]: per object the coordinate-wise bounds of its
+/// candidates' packed `w wᵀ`, their largest `e`, and its two children at
+/// `children`, `children + 1` (0 for a leaf box).
+#[derive(Debug, Clone)]
+struct TreeNode {
+    lo: Vec<[f64; 3]>,
+    hi: Vec<[f64; 3]>,
+    e_max: f64,
+    children: u32,
+}
+
+/// The last sensor's allowed candidates split recursively in halves along
+/// the packed coordinate (of any object) they spread most in. The gain of
+/// a candidate over the child's `M'` is a linear form in its packed `w wᵀ`
+/// (`q = adj(M') · v`), so its maximum over a box is at a corner: one
+/// bound per box, a few multiplications per object. A child whose every
+/// completion is proved below the threshold by the boxes (most of them
+/// after the first levels) is pruned without its inner loop; where a leaf
+/// box (at most [`TREE_LEAF`] candidates) does not prove it, the inner loop
+/// scores the child.
+#[derive(Debug, Clone, Default)]
+struct BoxTree {
+    nodes: Vec<TreeNode>,
+}
+
+impl BoxTree {
+    fn new(problem: &Problem, j: usize, e: &[f64]) -> BoxTree {
+        let n = problem.n_objects();
+        if n > MAX_TREE_OBJECTS || problem.allowed(j).is_empty() {
+            return BoxTree::default();
+        }
+        let mut cands: Vec<u32> = problem.allowed(j).to_vec();
+        let mut tree = BoxTree { nodes: Vec::new() };
+        tree.nodes.push(tree.leaf(problem, j, e, &cands));
+        tree.split(problem, j, e, &mut cands, 0, 0);
+        tree
+    }
+
+    fn leaf(&self, problem: &Problem, j: usize, e: &[f64], cands: &[u32]) -> TreeNode {
+        let n = problem.n_objects();
+        let mut node = TreeNode {
+            lo: vec![[f64::INFINITY; 3]; n],
+            hi: vec![[f64::NEG_INFINITY; 3]; n],
+            e_max: f64::NEG_INFINITY,
+            children: 0,
+        };
+        for &c in cands {
+            for i in 0..n {
+                let v = problem.entry(j, c as usize, i).white;
+                for t in 0..3 {
+                    node.lo[i][t] = node.lo[i][t].min(v[t]);
+                    node.hi[i][t] = node.hi[i][t].max(v[t]);
+                }
+            }
+            node.e_max = node.e_max.max(e[c as usize]);
+        }
+        node
+    }
+
+    /// Splits node `at` (whose candidates are `cands`) and its halves, to `depth`.
+    fn split(&mut self, problem: &Problem, j: usize, e: &[f64], cands: &mut [u32], at: usize, depth: usize) {
+        if cands.len() <= TREE_LEAF || depth >= MAX_TREE_DEPTH {
+            return;
+        }
+        let n = problem.n_objects();
+        // The coordinate of largest spread relative to the whole set's.
+        let (root_lo, root_hi) = (self.nodes[0].lo.clone(), self.nodes[0].hi.clone());
+        let (lo, hi) = (&self.nodes[at].lo, &self.nodes[at].hi);
+        let mut axis = (0, 0);
+        let mut widest = -1.0;
+        for i in 0..n {
+            for t in 0..3 {
+                let full = root_hi[i][t] - root_lo[i][t];
+                let spread = if full > 0.0 { (hi[i][t] - lo[i][t]) / full } else { 0.0 };
+                if spread > widest {
+                    (widest, axis) = (spread, (i, t));
+                }
+            }
+        }
+        let key = |c: u32| problem.entry(j, c as usize, axis.0).white[axis.1];
+        cands.sort_unstable_by(|&a, &b| key(a).total_cmp(&key(b)).then(a.cmp(&b)));
+        let half = cands.len() / 2;
+        let (left, right) = cands.split_at_mut(half);
+        let first = self.nodes.len();
+        self.nodes[at].children = first as u32;
+        let (l, r) = (self.leaf(problem, j, e, left), self.leaf(problem, j, e, right));
+        self.nodes.push(l);
+        self.nodes.push(r);
+        self.split(problem, j, e, left, first, depth + 1);
+        self.split(problem, j, e, right, first + 1, depth + 1);
+    }
 }
 
 /// The allowed candidates of sensor `j` grouped by the set of objects they

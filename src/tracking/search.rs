@@ -511,19 +511,29 @@ fn walk(ctx: &Ctx<'_>, w: &mut Walk, node: &crate::tracking::bound::Node, key: u
         }
         return f64::NEG_INFINITY;
     }
-    let relax = bounder.relax(node, node.depth + 2 < m);
     let allowed = bounder.problem().allowed(node.depth);
     let k = allowed.len() as u64;
     if node.depth + 2 == m && ctx.leaves.batches() {
-        return walk_batched(ctx, w, node, key, &relax);
+        return walk_batched(ctx, w, node, key, &bounder.relax(node, false));
     }
+    // A node whose children are leaves starts from the box tree's weights
+    // alone; the whole relaxation only when a child passes the tree.
+    let light = bounder.leaf_relax(node);
+    let mut relax = if light.is_some() { None } else { Some(bounder.relax(node, node.depth + 2 < m)) };
     let mut open = f64::NEG_INFINITY;
     for (pos, &c) in allowed.iter().enumerate() {
         w.stats.bounded += 1;
         let thr = threshold(&w.top, top_k, shared);
+        if light.as_ref().is_some_and(|l| bounder.leaf_bound(node, l, c, thr).is_some()) {
+            // Most leaf children end here, on the box tree alone.
+            w.stats.pruned += 1;
+            ctx.progress.advance(below[node.depth + 1]);
+            continue;
+        }
+        let relax = relax.get_or_insert_with(|| bounder.relax(node, node.depth + 2 < m));
         // A leaf child costs one inner loop: not worth the Pareto set (nor
         // is any child past the deadline).
-        let b = bounder.child_bound(node, &relax, c, thr, node.depth + 2 < m && !w.expired, &mut w.ln_e);
+        let b = bounder.child_bound(node, relax, c, thr, node.depth + 2 < m && !w.expired, &mut w.ln_e);
         if Bounder::prunes(b, thr) {
             w.stats.pruned += 1;
             ctx.progress.advance(below[node.depth + 1]);
