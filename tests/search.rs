@@ -72,10 +72,32 @@ proptest! {
         }
         let b = Bounder::new(&p);
         let mut buf = Vec::new();
+        let (mut sum, mut kept) = (Vec::new(), Vec::new());
         for c0 in [0u32, 13, 26].into_iter().filter(|&c| p.is_allowed(0, c)) {
             let root = b.root();
             for (node, prefix) in [(root.clone(), vec![]), (b.child(&root, c0), vec![c0])] {
                 let relax = b.relax(&node, thorough);
+                if node.depth + 2 == sensors {
+                    // The leaf screen only drops children whose best completion is
+                    // below its threshold (here: each child's best in turn).
+                    let light = b.leaf_relax(&node).expect("a box tree");
+                    let allowed = p.allowed(node.depth);
+                    let best_of_child = |c: u32| {
+                        let mut fixed = prefix.clone();
+                        fixed.push(c);
+                        best_of.get(&fixed).copied().unwrap_or(f64::NEG_INFINITY)
+                    };
+                    for &t in allowed.iter() {
+                        let t = best_of_child(t);
+                        b.leaf_screen(&node, &light, t, &mut sum, &mut kept);
+                        for (pos, &c) in allowed.iter().enumerate() {
+                            if !kept.contains(&(pos as u32)) {
+                                let best = best_of_child(c);
+                                prop_assert!(best < t, "prefix {prefix:?} + {c}: screened out at {t}, best {best}");
+                            }
+                        }
+                    }
+                }
                 for &c in p.allowed(node.depth) {
                     let bound = b.child_bound(&node, &relax, c, f64::NEG_INFINITY, pareto, &mut buf);
                     let mut fixed = prefix.clone();
@@ -87,9 +109,12 @@ proptest! {
                         // completion, and what it proves is a bound.
                         let light = b.leaf_relax(&node).expect("a box tree");
                         for r in [&light, &relax] {
-                            prop_assert!(b.leaf_bound(&node, r, c, best).is_none(), "prefix {fixed:?} pruned at its best {best}");
+                            let at_best = b.leaf_bound(&node, r, c, best);
+                            prop_assert!(at_best.is_err(), "prefix {fixed:?} pruned at its best {best}");
+                            let whole = at_best.unwrap_err();
+                            prop_assert!(whole >= best - 1e-9 * best.abs(), "prefix {fixed:?}: root box {whole} < best {best}");
                             let above = best + 0.5 * best.abs().max(1e-300);
-                            if let Some(proved) = b.leaf_bound(&node, r, c, above) {
+                            if let Ok(proved) = b.leaf_bound(&node, r, c, above) {
                                 prop_assert!(proved >= best - 1e-9 * best.abs() && proved < above,
                                              "prefix {fixed:?}: tree bound {proved} vs best {best}");
                             }

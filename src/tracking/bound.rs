@@ -134,8 +134,9 @@ pub struct Relaxation {
     /// object with `s = min_i ln E_i` (the box tree's weights, so that a
     /// child needs no logarithm); empty otherwise.
     leaf: Vec<f64>,
-    /// That `s`.
+    /// That `s`, and `e^s`.
     leaf_shift: f64,
+    leaf_scale: f64,
 }
 
 /// Computes bounds for one problem.
@@ -154,6 +155,10 @@ pub struct Bounder<'a> {
     last: Vec<Group>,
     /// The last sensor's candidates in a tree of boxes (module docs).
     tree: BoxTree,
+    /// The second-to-last sensor's allowed candidates' packed `w wᵀ`, one
+    /// column per object and entry (`[i][t][position]`), for
+    /// [`Bounder::leaf_screen`].
+    screen_white: Vec<[Vec<f64>; 3]>,
     /// `hulls[j][i]`: the packed `w wᵀ` at the hull vertices of sensor
     /// `j`'s allowed candidates' `±w_ij` (module docs, Cauchy–Binet bound).
     hulls: Vec<Vec<Vec<[f64; 3]>>>,
@@ -210,6 +215,18 @@ impl<'a> Bounder<'a> {
         }
         let last = if m >= 2 { groups(problem, m - 1, &e[m - 1]) } else { Vec::new() };
         let tree = if m >= 2 { BoxTree::new(problem, m - 1, &e[m - 1]) } else { BoxTree::default() };
+        let screen_white = if m >= 2 {
+            (0..n)
+                .map(|i| {
+                    let col = |t: usize| {
+                        problem.allowed(m - 2).iter().map(|&c| problem.entry(m - 2, c as usize, i).white[t]).collect()
+                    };
+                    [col(0), col(1), col(2)]
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
         let hulls: Vec<Vec<Vec<[f64; 3]>>> = (0..m)
             .map(|j| {
                 (0..n)
@@ -258,6 +275,7 @@ impl<'a> Bounder<'a> {
             log: cfg.log_space(),
             last,
             tree,
+            screen_white,
             hulls,
             cross_suffix,
             penultimate,
@@ -309,7 +327,7 @@ impl<'a> Bounder<'a> {
     /// prunes most of them; `None` where there is no box tree.
     pub fn leaf_relax(&self, node: &Node) -> Option<Relaxation> {
         let n = self.problem.n_objects();
-        if node.depth + 2 != self.problem.n_sensors() || self.tree.nodes.is_empty() {
+        if node.depth + 2 != self.problem.n_sensors() || self.tree.is_empty() {
             return None;
         }
         let s = node.ln_e.iter().fold(f64::INFINITY, |a, &v| a.min(v));
@@ -323,13 +341,58 @@ impl<'a> Bounder<'a> {
             pareto_max: Vec::new(),
             leaf: (0..n).map(|i| (s - node.ln_e[i]).exp() * det2(&node.m[i])).collect(),
             leaf_shift: s,
+            leaf_scale: s.exp(),
         })
     }
 
-    /// The box tree's bound of a leaf child (module docs) when it proves
-    /// the child below `threshold`; `relax` from [`Bounder::leaf_relax`] or
-    /// [`Bounder::relax`].
-    pub fn leaf_bound(&self, node: &Node, relax: &Relaxation, c: u32, threshold: f64) -> Option<f64> {
+    /// The box tree's root box for every child of `node` (whose children
+    /// are leaves) at once, `relax` from [`Bounder::leaf_relax`]: the
+    /// positions in `allowed(node.depth)` of the children it does not prove
+    /// below `threshold`, in order, into `out` (`sum` is scratch). One
+    /// vectorisable pass per object; the same bound as the root box of
+    /// [`Bounder::leaf_bound`], which prunes most leaf children alone.
+    pub fn leaf_screen(&self, node: &Node, relax: &Relaxation, threshold: f64, sum: &mut Vec<f64>, out: &mut Vec<u32>) {
+        let p = self.problem;
+        let j = node.depth;
+        let n = p.n_objects();
+        let allowed = p.allowed(j);
+        out.clear();
+        sum.clear();
+        sum.resize(allowed.len(), 0.0);
+        let root = &self.tree.data[..self.tree.stride];
+        for i in 0..n {
+            let [v0, v1, v2] = &self.screen_white[i];
+            let m = node.m[i];
+            let (h0, l1, h1, h2) = (root[4 * i], root[4 * i + 1], root[4 * i + 2], root[4 * i + 3]);
+            let r = relax.leaf[i];
+            for (a, s) in sum.iter_mut().enumerate() {
+                let (a0, a1, a2) = (m[0] + v0[a], m[1] + v1[a], m[2] + v2[a]);
+                let det = a0 * a2 - a1 * a1;
+                let sel = if a1 <= 0.0 { h1 } else { l1 };
+                let q = a2 * h0 - 2.0 * a1 * sel + a0 * h2;
+                *s += r / (det + q);
+            }
+        }
+        let with_assoc = n > 1;
+        let e_box = root[4 * n];
+        for (a, (&c, &s)) in allowed.iter().zip(sum.iter()).enumerate() {
+            let e = if with_assoc { node.e_assoc + self.e[j][c as usize] + e_box } else { 0.0 };
+            let value = if self.log {
+                relax.leaf_shift - s.ln() + self.lambda * e
+            } else {
+                relax.leaf_scale / s + self.lambda * e
+            };
+            if !Self::prunes(value, threshold) {
+                out.push(a as u32);
+            }
+        }
+    }
+
+    /// The box tree's bound of a leaf child (module docs): `Ok(bound)`
+    /// when it proves the child below `threshold`, else `Err(bound)` with
+    /// the root box's (looser) bound; `relax` from [`Bounder::leaf_relax`]
+    /// or [`Bounder::relax`].
+    pub fn leaf_bound(&self, node: &Node, relax: &Relaxation, c: u32, threshold: f64) -> Result<f64, f64> {
         self.tree_bound(node, relax, c, threshold)
     }
 
@@ -376,11 +439,13 @@ impl<'a> Bounder<'a> {
             pareto_max: Vec::new(),
             leaf: Vec::new(),
             leaf_shift: 0.0,
+            leaf_scale: 1.0,
         };
-        if node.depth + 2 == m && !self.tree.nodes.is_empty() {
+        if node.depth + 2 == m && !self.tree.is_empty() {
             let s = node.ln_e.iter().fold(f64::INFINITY, |a, &v| a.min(v));
             relax.leaf = (0..n).map(|i| (s - node.ln_e[i]).exp() * dets[i]).collect();
             relax.leaf_shift = s;
+            relax.leaf_scale = s.exp();
         }
         for best in maxima.iter().take(maxima.len().saturating_sub(1)).skip(1) {
             for i in 0..n {
@@ -486,7 +551,7 @@ impl<'a> Bounder<'a> {
         let n = p.n_objects();
         let with_assoc = n > 1;
         if !relax.leaf.is_empty()
-            && let Some(b) = self.tree_bound(node, relax, c, threshold)
+            && let Ok(b) = self.tree_bound(node, relax, c, threshold)
         {
             return b;
         }
@@ -657,52 +722,59 @@ impl<'a> Bounder<'a> {
     /// when a leaf box does not. In the linear domain: with
     /// `D_i = det(M'_i + w wᵀ) = det M'_i + wᵀ adj(M'_i) w`,
     /// `Σ_i 1/E_i = e^{−s} Σ_i relax.leaf_i / D_i`, no logarithm per child.
-    fn tree_bound(&self, node: &Node, relax: &Relaxation, c: u32, threshold: f64) -> Option<f64> {
+    fn tree_bound(&self, node: &Node, relax: &Relaxation, c: u32, threshold: f64) -> Result<f64, f64> {
         let p = self.problem;
         let j = node.depth;
         let n = p.n_objects();
         let tree = &self.tree;
         let with_assoc = n > 1;
         let s = relax.leaf_shift;
-        let scale = s.exp();
+        let scale = relax.leaf_scale;
         let e_fixed = if with_assoc { node.e_assoc + self.e[j][c as usize] } else { 0.0 };
-        // Per object: adj(M') as the linear form's coefficients, det M'.
+        // Per object: the form's coefficients (m'11, −2 m'01, m'00), the
+        // column of the box's v1 (lower or upper end) and det M'.
         let mut coef = [[0.0; 4]; MAX_TREE_OBJECTS];
-        for (i, k) in coef.iter_mut().enumerate().take(n) {
+        let mut col = [0usize; MAX_TREE_OBJECTS];
+        for i in 0..n {
             let w = p.entry(j, c as usize, i).white;
             let m = &node.m[i];
             let mc = [m[0] + w[0], m[1] + w[1], m[2] + w[2]];
-            *k = [mc[2], -2.0 * mc[1], mc[0], det2(&mc)];
+            coef[i] = [mc[2], -2.0 * mc[1], mc[0], det2(&mc)];
+            col[i] = if mc[1] <= 0.0 { 2 } else { 1 };
         }
+        let stride = tree.stride;
         let mut stack = [0u32; 2 * MAX_TREE_DEPTH + 2];
         let mut top = 1;
         let mut proved = f64::NEG_INFINITY;
+        let mut whole = f64::INFINITY;
         while top > 0 {
             top -= 1;
-            let b = &tree.nodes[stack[top] as usize];
+            let at = stack[top] as usize;
+            let bx = &tree.data[at * stride..(at + 1) * stride];
             let mut sum = 0.0;
             for i in 0..n {
-                let (lo, hi, k) = (&b.lo[i], &b.hi[i], &coef[i]);
-                // max of the linear form k·v over the box [lo, hi] (≥ 0: the
-                // box holds PSD points, whose form is ≥ 0).
-                let q = (k[0] * lo[0]).max(k[0] * hi[0])
-                    + (k[1] * lo[1]).max(k[1] * hi[1])
-                    + (k[2] * lo[2]).max(k[2] * hi[2]);
-                sum += relax.leaf[i] / (k[3] + q.max(0.0));
+                let (v, k) = (&bx[4 * i..4 * i + 4], &coef[i]);
+                let q = k[0] * v[0] + k[1] * v[col[i]] + k[2] * v[3];
+                sum += relax.leaf[i] / (k[3] + q);
             }
-            let e = if with_assoc { e_fixed + b.e_max } else { 0.0 };
+            let e = if with_assoc { e_fixed + bx[4 * n] } else { 0.0 };
             let value = if self.log { s - sum.ln() + self.lambda * e } else { scale / sum + self.lambda * e };
+            if whole == f64::INFINITY {
+                // The root box: a bound on the whole child.
+                whole = value;
+            }
+            let children = tree.children[at];
             if Self::prunes(value, threshold) {
                 proved = proved.max(value);
-            } else if b.children == 0 {
-                return None;
+            } else if children == 0 {
+                return Err(whole);
             } else {
-                stack[top] = b.children;
-                stack[top + 1] = b.children + 1;
+                stack[top] = children;
+                stack[top + 1] = children + 1;
                 top += 2;
             }
         }
-        Some(proved)
+        Ok(proved)
     }
 
     /// Whether `bound` proves that no completion beats `threshold`.
@@ -776,29 +848,27 @@ const TREE_LEAF: usize = 2;
 /// Depth limit of the box tree (a split halves a box: 2^24 candidates).
 const MAX_TREE_DEPTH: usize = 24;
 
-/// A node of [`BoxTree`]: per object the coordinate-wise bounds of its
-/// candidates' packed `w wᵀ`, their largest `e`, and its two children at
-/// `children`, `children + 1` (0 for a leaf box).
-#[derive(Debug, Clone)]
-struct TreeNode {
-    lo: Vec<[f64; 3]>,
-    hi: Vec<[f64; 3]>,
-    e_max: f64,
-    children: u32,
-}
-
 /// The last sensor's allowed candidates split recursively in halves along
 /// the packed coordinate (of any object) they spread most in. The gain of
 /// a candidate over the child's `M'` is a linear form in its packed `w wᵀ`
 /// (`q = adj(M') · v`), so its maximum over a box is at a corner: one
-/// bound per box, a few multiplications per object. A child whose every
+/// bound per box, three multiplications per object. A child whose every
 /// completion is proved below the threshold by the boxes (most of them
 /// after the first levels) is pruned without its inner loop; where a leaf
 /// box (at most [`TREE_LEAF`] candidates) does not prove it, the inner loop
 /// scores the child.
+///
+/// Of the form's coefficients `(m'11, −2 m'01, m'00)` the first and last
+/// are positive (`M'` is SPD), so the corner takes the box's upper `v0` and
+/// `v2`, and `v1`'s upper or lower end by the sign of `m'01`: a box keeps
+/// per object `[hi v0, lo v1, hi v1, hi v2]`, then its largest `e`
+/// (`stride = 4N + 1` numbers, flat).
 #[derive(Debug, Clone, Default)]
 struct BoxTree {
-    nodes: Vec<TreeNode>,
+    data: Vec<f64>,
+    /// The first of a box's two children (0 for a leaf box).
+    children: Vec<u32>,
+    stride: usize,
 }
 
 impl BoxTree {
@@ -808,48 +878,69 @@ impl BoxTree {
             return BoxTree::default();
         }
         let mut cands: Vec<u32> = problem.allowed(j).to_vec();
-        let mut tree = BoxTree { nodes: Vec::new() };
-        tree.nodes.push(tree.leaf(problem, j, e, &cands));
-        tree.split(problem, j, e, &mut cands, 0, 0);
+        let mut tree = BoxTree { data: Vec::new(), children: Vec::new(), stride: 4 * n + 1 };
+        let root = tree.bounds(problem, j, &cands);
+        tree.push(problem, j, e, &cands);
+        tree.split(problem, j, e, &mut cands, 0, 0, &root);
         tree
     }
 
-    fn leaf(&self, problem: &Problem, j: usize, e: &[f64], cands: &[u32]) -> TreeNode {
-        let n = problem.n_objects();
-        let mut node = TreeNode {
-            lo: vec![[f64::INFINITY; 3]; n],
-            hi: vec![[f64::NEG_INFINITY; 3]; n],
-            e_max: f64::NEG_INFINITY,
-            children: 0,
-        };
-        for &c in cands {
-            for i in 0..n {
-                let v = problem.entry(j, c as usize, i).white;
-                for t in 0..3 {
-                    node.lo[i][t] = node.lo[i][t].min(v[t]);
-                    node.hi[i][t] = node.hi[i][t].max(v[t]);
-                }
-            }
-            node.e_max = node.e_max.max(e[c as usize]);
-        }
-        node
+    fn len(&self) -> usize {
+        self.children.len()
     }
 
-    /// Splits node `at` (whose candidates are `cands`) and its halves, to `depth`.
-    fn split(&mut self, problem: &Problem, j: usize, e: &[f64], cands: &mut [u32], at: usize, depth: usize) {
+    fn is_empty(&self) -> bool {
+        self.children.is_empty()
+    }
+
+    /// Per object the coordinate-wise `[lo; 3]`, `[hi; 3]` of `cands`.
+    fn bounds(&self, problem: &Problem, j: usize, cands: &[u32]) -> Vec<([f64; 3], [f64; 3])> {
+        let n = problem.n_objects();
+        let mut out = vec![([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]); n];
+        for &c in cands {
+            for (i, (lo, hi)) in out.iter_mut().enumerate() {
+                let v = problem.entry(j, c as usize, i).white;
+                for t in 0..3 {
+                    lo[t] = lo[t].min(v[t]);
+                    hi[t] = hi[t].max(v[t]);
+                }
+            }
+        }
+        out
+    }
+
+    /// Appends the box of `cands` (a leaf until split).
+    fn push(&mut self, problem: &Problem, j: usize, e: &[f64], cands: &[u32]) {
+        for (lo, hi) in self.bounds(problem, j, cands) {
+            self.data.extend_from_slice(&[hi[0], lo[1], hi[1], hi[2]]);
+        }
+        self.data.push(cands.iter().map(|&c| e[c as usize]).fold(f64::NEG_INFINITY, f64::max));
+        self.children.push(0);
+    }
+
+    /// Splits box `at` (whose candidates are `cands`) and its halves, to
+    /// `depth`; `root` is the whole set's bounds (the spreads are relative to it).
+    #[allow(clippy::too_many_arguments)]
+    fn split(
+        &mut self,
+        problem: &Problem,
+        j: usize,
+        e: &[f64],
+        cands: &mut [u32],
+        at: usize,
+        depth: usize,
+        root: &[([f64; 3], [f64; 3])],
+    ) {
         if cands.len() <= TREE_LEAF || depth >= MAX_TREE_DEPTH {
             return;
         }
-        let n = problem.n_objects();
-        // The coordinate of largest spread relative to the whole set's.
-        let (root_lo, root_hi) = (self.nodes[0].lo.clone(), self.nodes[0].hi.clone());
-        let (lo, hi) = (&self.nodes[at].lo, &self.nodes[at].hi);
+        let here = self.bounds(problem, j, cands);
         let mut axis = (0, 0);
         let mut widest = -1.0;
-        for i in 0..n {
+        for (i, ((lo, hi), (root_lo, root_hi))) in here.iter().zip(root).enumerate() {
             for t in 0..3 {
-                let full = root_hi[i][t] - root_lo[i][t];
-                let spread = if full > 0.0 { (hi[i][t] - lo[i][t]) / full } else { 0.0 };
+                let full = root_hi[t] - root_lo[t];
+                let spread = if full > 0.0 { (hi[t] - lo[t]) / full } else { 0.0 };
                 if spread > widest {
                     (widest, axis) = (spread, (i, t));
                 }
@@ -859,13 +950,12 @@ impl BoxTree {
         cands.sort_unstable_by(|&a, &b| key(a).total_cmp(&key(b)).then(a.cmp(&b)));
         let half = cands.len() / 2;
         let (left, right) = cands.split_at_mut(half);
-        let first = self.nodes.len();
-        self.nodes[at].children = first as u32;
-        let (l, r) = (self.leaf(problem, j, e, left), self.leaf(problem, j, e, right));
-        self.nodes.push(l);
-        self.nodes.push(r);
-        self.split(problem, j, e, left, first, depth + 1);
-        self.split(problem, j, e, right, first + 1, depth + 1);
+        let first = self.len();
+        self.children[at] = first as u32;
+        self.push(problem, j, e, left);
+        self.push(problem, j, e, right);
+        self.split(problem, j, e, left, first, depth + 1, root);
+        self.split(problem, j, e, right, first + 1, depth + 1, root);
     }
 }
 

@@ -296,6 +296,9 @@ struct Walk {
     error: Option<crate::Error>,
     /// Batched leaf children of the current node (reused).
     children: Vec<(u32, u32)>,
+    /// Scratch of the leaf screen, and the children it leaves to visit.
+    screen: Vec<f64>,
+    visit: Vec<u32>,
 }
 
 /// Leaves between two reads of the clock (a leaf costs about a microsecond,
@@ -408,6 +411,8 @@ pub fn exact_until(
         expired: false,
         error: None,
         children: Vec::new(),
+        screen: Vec::new(),
+        visit: Vec::new(),
     };
     let root = bounder.root();
     let root_bound = if deadline.0.is_some() { bounder.upper_bound() } else { f64::INFINITY };
@@ -516,24 +521,42 @@ fn walk(ctx: &Ctx<'_>, w: &mut Walk, node: &crate::tracking::bound::Node, key: u
     if node.depth + 2 == m && ctx.leaves.batches() {
         return walk_batched(ctx, w, node, key, &bounder.relax(node, false));
     }
-    // A node whose children are leaves starts from the box tree's weights
-    // alone; the whole relaxation only when a child passes the tree.
+    // A node whose children are leaves needs only the box tree: a child it
+    // cannot prove below the threshold costs one inner loop, less than any
+    // relaxation would. Its root box screens every child first.
     let light = bounder.leaf_relax(node);
-    let mut relax = if light.is_some() { None } else { Some(bounder.relax(node, node.depth + 2 < m)) };
+    let relax = if light.is_some() { None } else { Some(bounder.relax(node, node.depth + 2 < m)) };
+    let mut visit = std::mem::take(&mut w.visit);
+    match &light {
+        Some(light) => {
+            bounder.leaf_screen(node, light, threshold(&w.top, top_k, shared), &mut w.screen, &mut visit);
+            let screened = allowed.len() - visit.len();
+            w.stats.bounded += screened as u64;
+            w.stats.pruned += screened as u64;
+            ctx.progress.advance(screened as u64 * below[node.depth + 1]);
+        }
+        None => {
+            visit.clear();
+            visit.extend(0..allowed.len() as u32);
+        }
+    }
     let mut open = f64::NEG_INFINITY;
-    for (pos, &c) in allowed.iter().enumerate() {
+    for &pos in &visit {
+        let c = allowed[pos as usize];
         w.stats.bounded += 1;
         let thr = threshold(&w.top, top_k, shared);
-        if light.as_ref().is_some_and(|l| bounder.leaf_bound(node, l, c, thr).is_some()) {
-            // Most leaf children end here, on the box tree alone.
-            w.stats.pruned += 1;
-            ctx.progress.advance(below[node.depth + 1]);
-            continue;
-        }
-        let relax = relax.get_or_insert_with(|| bounder.relax(node, node.depth + 2 < m));
-        // A leaf child costs one inner loop: not worth the Pareto set (nor
-        // is any child past the deadline).
-        let b = bounder.child_bound(node, relax, c, thr, node.depth + 2 < m && !w.expired, &mut w.ln_e);
+        let b = match (&light, &relax) {
+            (Some(light), _) => match bounder.leaf_bound(node, light, c, thr) {
+                Ok(b) => b,
+                Err(whole) => whole,
+            },
+            // A leaf child costs one inner loop: not worth the Pareto set
+            // (nor is any child past the deadline).
+            (None, Some(relax)) => {
+                bounder.child_bound(node, relax, c, thr, node.depth + 2 < m && !w.expired, &mut w.ln_e)
+            }
+            (None, None) => unreachable!("one of the two relaxations is computed"),
+        };
         if Bounder::prunes(b, thr) {
             w.stats.pruned += 1;
             ctx.progress.advance(below[node.depth + 1]);
@@ -549,6 +572,7 @@ fn walk(ctx: &Ctx<'_>, w: &mut Walk, node: &crate::tracking::bound::Node, key: u
         open = open.max(walk(ctx, w, &child, key * k + pos as u64, b));
         w.prefix.pop();
     }
+    w.visit = visit;
     open
 }
 
