@@ -227,9 +227,12 @@ impl<'a> Bounder<'a> {
         } else {
             Vec::new()
         };
+        // Only the Cauchy–Binet bound (children with two or more free
+        // sensors, M ≥ 3) needs hulls, and only from four sensors on any
+        // but the last two's groups: sensors 1..M when M ≥ 4.
         let hulls: Vec<Vec<Vec<[f64; 3]>>> = (0..m)
             .map(|j| {
-                (0..n)
+                (0..if m >= 4 && j >= 1 { n } else { 0 })
                     .map(|i| {
                         let white: Vec<[f64; 3]> =
                             problem.allowed(j).iter().map(|&c| problem.entry(j, c as usize, i).white).collect();
@@ -246,8 +249,9 @@ impl<'a> Bounder<'a> {
                 .flat_map(|u| b.iter().map(move |v| u[0] * v[2] - 2.0 * u[1] * v[1] + u[2] * v[0]))
                 .fold(0.0, f64::max)
         };
+        // `cross_suffix[0]` is never read (sensor 0 is fixed at the root's children).
         let mut cross_suffix = vec![vec![0.0; n]; m + 1];
-        for a in (0..m).rev() {
+        for a in (1..if m >= 4 { m } else { 0 }).rev() {
             for i in 0..n {
                 let with_a: f64 = (a + 1..m)
                     .filter(|&b| !(a + 2 == m && b + 1 == m))
@@ -256,7 +260,7 @@ impl<'a> Bounder<'a> {
                 cross_suffix[a][i] = cross_suffix[a + 1][i] + with_a;
             }
         }
-        let penultimate = if m >= 2 { groups(problem, m - 2, &e[m - 2]) } else { Vec::new() };
+        let penultimate = if m >= 3 { groups(problem, m - 2, &e[m - 2]) } else { Vec::new() };
         let pair_cross = penultimate
             .iter()
             .flat_map(|g| last.iter().map(move |h| (g, h)))
@@ -874,15 +878,21 @@ struct BoxTree {
 impl BoxTree {
     fn new(problem: &Problem, j: usize, e: &[f64]) -> BoxTree {
         let n = problem.n_objects();
-        if n > MAX_TREE_OBJECTS || problem.allowed(j).is_empty() {
+        let allowed = problem.allowed(j);
+        if n > MAX_TREE_OBJECTS || allowed.is_empty() {
             return BoxTree::default();
         }
-        let mut cands: Vec<u32> = problem.allowed(j).to_vec();
-        let mut tree = BoxTree { data: Vec::new(), children: Vec::new(), stride: 4 * n + 1 };
-        let root = tree.bounds(problem, j, &cands);
-        tree.push(problem, j, e, &cands);
-        tree.split(problem, j, e, &mut cands, 0, 0, &root);
-        tree
+        // Each allowed candidate's packed w wᵀ for every object, flat (3N per candidate).
+        let feat: Vec<f64> =
+            allowed.iter().flat_map(|&c| (0..n).flat_map(move |i| problem.entry(j, c as usize, i).white)).collect();
+        let e: Vec<f64> = allowed.iter().map(|&c| e[c as usize]).collect();
+        let mut build = Build { feat: &feat, e: &e, dim: 3 * n, tree: BoxTree::default(), full: Vec::new() };
+        build.tree.stride = 4 * n + 1;
+        let mut cands: Vec<u32> = (0..allowed.len() as u32).collect();
+        build.push(&cands);
+        let root = build.full[0].clone();
+        build.split(&mut cands, 0, 0, &root);
+        build.tree
     }
 
     fn len(&self) -> usize {
@@ -892,70 +902,67 @@ impl BoxTree {
     fn is_empty(&self) -> bool {
         self.children.is_empty()
     }
+}
 
-    /// Per object the coordinate-wise `[lo; 3]`, `[hi; 3]` of `cands`.
-    fn bounds(&self, problem: &Problem, j: usize, cands: &[u32]) -> Vec<([f64; 3], [f64; 3])> {
-        let n = problem.n_objects();
-        let mut out = vec![([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]); n];
+/// A [`BoxTree`] under construction.
+struct Build<'a> {
+    /// Packed `w wᵀ` per candidate (`dim = 3N` numbers each).
+    feat: &'a [f64],
+    /// `e` per candidate.
+    e: &'a [f64],
+    dim: usize,
+    tree: BoxTree,
+    /// Per box, the lower and upper bounds of every feature.
+    full: Vec<(Vec<f64>, Vec<f64>)>,
+}
+
+impl Build<'_> {
+    /// Appends the box of `cands` (a leaf until split).
+    fn push(&mut self, cands: &[u32]) {
+        let (mut lo, mut hi) = (vec![f64::INFINITY; self.dim], vec![f64::NEG_INFINITY; self.dim]);
         for &c in cands {
-            for (i, (lo, hi)) in out.iter_mut().enumerate() {
-                let v = problem.entry(j, c as usize, i).white;
-                for t in 0..3 {
-                    lo[t] = lo[t].min(v[t]);
-                    hi[t] = hi[t].max(v[t]);
-                }
+            let f = &self.feat[c as usize * self.dim..(c as usize + 1) * self.dim];
+            for t in 0..self.dim {
+                lo[t] = lo[t].min(f[t]);
+                hi[t] = hi[t].max(f[t]);
             }
         }
-        out
-    }
-
-    /// Appends the box of `cands` (a leaf until split).
-    fn push(&mut self, problem: &Problem, j: usize, e: &[f64], cands: &[u32]) {
-        for (lo, hi) in self.bounds(problem, j, cands) {
-            self.data.extend_from_slice(&[hi[0], lo[1], hi[1], hi[2]]);
+        for i in 0..self.dim / 3 {
+            self.tree.data.extend_from_slice(&[hi[3 * i], lo[3 * i + 1], hi[3 * i + 1], hi[3 * i + 2]]);
         }
-        self.data.push(cands.iter().map(|&c| e[c as usize]).fold(f64::NEG_INFINITY, f64::max));
-        self.children.push(0);
+        self.tree.data.push(cands.iter().map(|&c| self.e[c as usize]).fold(f64::NEG_INFINITY, f64::max));
+        self.tree.children.push(0);
+        self.full.push((lo, hi));
     }
 
-    /// Splits box `at` (whose candidates are `cands`) and its halves, to
-    /// `depth`; `root` is the whole set's bounds (the spreads are relative to it).
-    #[allow(clippy::too_many_arguments)]
-    fn split(
-        &mut self,
-        problem: &Problem,
-        j: usize,
-        e: &[f64],
-        cands: &mut [u32],
-        at: usize,
-        depth: usize,
-        root: &[([f64; 3], [f64; 3])],
-    ) {
+    /// Splits box `at` (whose candidates are `cands`) and its halves at the
+    /// median of the feature of largest spread relative to the whole set's
+    /// (`root`), to `depth`.
+    fn split(&mut self, cands: &mut [u32], at: usize, depth: usize, root: &(Vec<f64>, Vec<f64>)) {
         if cands.len() <= TREE_LEAF || depth >= MAX_TREE_DEPTH {
             return;
         }
-        let here = self.bounds(problem, j, cands);
-        let mut axis = (0, 0);
+        let (lo, hi) = &self.full[at];
+        let mut axis = 0;
         let mut widest = -1.0;
-        for (i, ((lo, hi), (root_lo, root_hi))) in here.iter().zip(root).enumerate() {
-            for t in 0..3 {
-                let full = root_hi[t] - root_lo[t];
-                let spread = if full > 0.0 { (hi[t] - lo[t]) / full } else { 0.0 };
-                if spread > widest {
-                    (widest, axis) = (spread, (i, t));
-                }
+        for t in 0..self.dim {
+            let full = root.1[t] - root.0[t];
+            let spread = if full > 0.0 { (hi[t] - lo[t]) / full } else { 0.0 };
+            if spread > widest {
+                (widest, axis) = (spread, t);
             }
         }
-        let key = |c: u32| problem.entry(j, c as usize, axis.0).white[axis.1];
-        cands.sort_unstable_by(|&a, &b| key(a).total_cmp(&key(b)).then(a.cmp(&b)));
+        let (feat, dim) = (self.feat, self.dim);
+        let key = |c: u32| feat[c as usize * dim + axis];
         let half = cands.len() / 2;
+        cands.select_nth_unstable_by(half, |&a, &b| key(a).total_cmp(&key(b)).then(a.cmp(&b)));
         let (left, right) = cands.split_at_mut(half);
-        let first = self.len();
-        self.children[at] = first as u32;
-        self.push(problem, j, e, left);
-        self.push(problem, j, e, right);
-        self.split(problem, j, e, left, first, depth + 1, root);
-        self.split(problem, j, e, right, first + 1, depth + 1, root);
+        let first = self.tree.len();
+        self.tree.children[at] = first as u32;
+        self.push(left);
+        self.push(right);
+        self.split(left, first, depth + 1, root);
+        self.split(right, first + 1, depth + 1, root);
     }
 }
 
