@@ -244,3 +244,25 @@ fn a_wrong_incumbent_is_an_error_not_a_panic() {
         assert!(e.contains("incumbent"), "{bad}: {e}");
     }
 }
+
+/// More objects than the box tree takes (8) and more visibility patterns
+/// than the groups keep apart (16): the fallbacks (no tree, one merged
+/// group) still give exhaustive search's top-k, and the bound covers it.
+#[test]
+fn exact_search_with_many_objects_uses_the_fallback_bounds() {
+    let mut seed = common::fresh_seed("exact_search_with_many_objects_uses_the_fallback_bounds");
+    let mut checked = 0;
+    while checked < 3 {
+        seed = seed.wrapping_add(1);
+        let Some(p) = problem(seed, 3, 10, ScoreForm::Log, 1) else { continue };
+        checked += 1;
+        let cpu = Cpu::default();
+        let brute = search::exhaustive(&cpu, &p, 3, &NoProgress).unwrap();
+        let (exact, _) = search::exact(&cpu, &p, 3, f64::NEG_INFINITY, &NoProgress).unwrap();
+        let placements =
+            |b: &activesense::backend::Best| b.ranked.iter().map(|r| r.placement.clone()).collect::<Vec<_>>();
+        assert_eq!(placements(&exact), placements(&brute), "seed {seed}");
+        let best = brute.ranked[0].scores.score;
+        assert!(Bounder::new(&p).upper_bound() >= best - 1e-9 * best.abs(), "seed {seed}");
+    }
+}
