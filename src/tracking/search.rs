@@ -524,18 +524,20 @@ fn walk(ctx: &Ctx<'_>, w: &mut Walk, node: &crate::tracking::bound::Node, key: u
     // A node whose children are leaves needs only the box tree: a child it
     // cannot prove below the threshold costs one inner loop, less than any
     // relaxation would. Its root box screens every child first.
-    let light = bounder.leaf_relax(node);
-    let relax = if light.is_some() { None } else { Some(bounder.relax(node, node.depth + 2 < m)) };
+    let relax = match bounder.leaf_relax(node) {
+        Some(light) => NodeRelax::Leaf(light),
+        None => NodeRelax::Full(bounder.relax(node, node.depth + 2 < m)),
+    };
     let mut visit = std::mem::take(&mut w.visit);
-    match &light {
-        Some(light) => {
+    match &relax {
+        NodeRelax::Leaf(light) => {
             bounder.leaf_screen(node, light, threshold(&w.top, top_k, shared), &mut w.screen, &mut visit);
             let screened = allowed.len() - visit.len();
             w.stats.bounded += screened as u64;
             w.stats.pruned += screened as u64;
             ctx.progress.advance(screened as u64 * below[node.depth + 1]);
         }
-        None => {
+        NodeRelax::Full(_) => {
             visit.clear();
             visit.extend(0..allowed.len() as u32);
         }
@@ -545,17 +547,16 @@ fn walk(ctx: &Ctx<'_>, w: &mut Walk, node: &crate::tracking::bound::Node, key: u
         let c = allowed[pos as usize];
         w.stats.bounded += 1;
         let thr = threshold(&w.top, top_k, shared);
-        let b = match (&light, &relax) {
-            (Some(light), _) => match bounder.leaf_bound(node, light, c, thr) {
+        let b = match &relax {
+            NodeRelax::Leaf(light) => match bounder.leaf_bound(node, light, c, thr) {
                 Ok(b) => b,
                 Err(whole) => whole,
             },
             // A leaf child costs one inner loop: not worth the Pareto set
             // (nor is any child past the deadline).
-            (None, Some(relax)) => {
+            NodeRelax::Full(relax) => {
                 bounder.child_bound(node, relax, c, thr, node.depth + 2 < m && !w.expired, &mut w.ln_e)
             }
-            (None, None) => unreachable!("one of the two relaxations is computed"),
         };
         if Bounder::prunes(b, thr) {
             w.stats.pruned += 1;
@@ -574,6 +575,14 @@ fn walk(ctx: &Ctx<'_>, w: &mut Walk, node: &crate::tracking::bound::Node, key: u
     }
     w.visit = visit;
     open
+}
+
+/// How [`walk`] bounds a node's children: by the box tree alone, when they
+/// are leaves and there is one ([`Bounder::leaf_relax`]), or by the full
+/// relaxation ([`Bounder::relax`]).
+enum NodeRelax {
+    Leaf(crate::tracking::bound::Relaxation),
+    Full(crate::tracking::bound::Relaxation),
 }
 
 /// What an anytime search returns: the placements found, and what it

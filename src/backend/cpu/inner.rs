@@ -72,6 +72,12 @@ pub(super) trait InnerKernel: Sync {
     fn offer(&self, outer: &[u32], base_key: u64, top: &mut TopK, need: f64, buf: &mut [f64], scratch: &mut Vec<f64>) {
         offer_filtered(self, outer, base_key, top, need, buf, scratch)
     }
+
+    /// An upper bound on the score of every inner candidate after `outer`,
+    /// where the kernel has one (used to visit promising prefixes first).
+    fn bound(&self, _outer: &[u32]) -> Option<f64> {
+        None
+    }
 }
 
 /// [`InnerKernel::offer`] by [`InnerKernel::fill`] (a division per
@@ -161,7 +167,44 @@ pub(super) struct LemmaKernel<'a> {
     lam_ea: Vec<f64>,
     /// The division-free offer's comparison, when the fused loop applies.
     margin: Option<Margin>,
+    /// Boxes over blocks of consecutive inner candidates (see [`Blocks`]),
+    /// when the fused loop applies.
+    blocks: Option<Blocks>,
 }
+
+/// Upper bounds over blocks of [`INNER_BLOCK`] inner candidates, so that the
+/// division-free offer skips a block none of whose placements can reach
+/// `need`. The candidates are reordered so that a block's are alike (a k-d
+/// split of their packed `w wᵀ`, [`Blocks::order`]); row `b` holds, per
+/// object `i`, the box `[max a₀, min a₁, max a₁, max a₂]` of the packed
+/// `w wᵀ = (a₀, a₁, a₂)` over the block, then the block's largest
+/// association factor (`λ ea_k` in the paper form, `exp(λ (ea_k − hi))` in
+/// the log form). A last row boxes every candidate.
+///
+/// Why it bounds (eq. 19 in the form of the determinant lemma): for the
+/// prefix's `M₀ = I + W₀`, `d_i(k) = det M₀ + c₀ a₀ + c₁ a₁ + c₂ a₂` with
+/// `c₀ = m₁₁ ≥ 1`, `c₂ = m₀₀ ≥ 1` and `c₁ = −2 m₀₁` of either sign, so each
+/// term is at most its box corner (`max a₁` if `c₁ ≥ 0`, else `min a₁`);
+/// `E_all ∝ 1 / Σ_i wt_i / d_i` increases in every `d_i`, and the score
+/// increases in `E_all` and in the association factor.
+struct Blocks {
+    /// Candidates per block (the last block may be shorter).
+    size: usize,
+    /// `4 N + 1` values per block, then the root row.
+    rows: Vec<f64>,
+    /// `perm[q]`: the inner candidate at block position `q`.
+    perm: Vec<u32>,
+    /// The kernel's `white`, `factor` and `ea` in block order.
+    white: Vec<f64>,
+    factor: Vec<f64>,
+    ea: Vec<f64>,
+}
+
+/// Inner candidates per block of [`Blocks`]: a multiple of the vector width,
+/// small enough that a block's box stays tight (consecutive candidates are
+/// neighbouring arm poses), large enough that its bound (`≈ 4 N` operations)
+/// costs little against its sweep (`≈ 32 · 5.5 N`).
+const INNER_BLOCK: usize = 32;
 
 impl<'a> LemmaKernel<'a> {
     pub(super) fn new(problem: &'a Problem, space: &'a SearchSpace, order: Option<&[usize]>) -> LemmaKernel<'a> {
@@ -196,14 +239,29 @@ impl<'a> LemmaKernel<'a> {
         let product_safe =
             n <= MAX_FUSED_OBJECTS && (0..n).map(|i| problem.ln_gain_upper_bound(i)).sum::<f64>() < 600.0;
         let prior = Prior::new(problem);
-        let lam_ea = c.ea.iter().map(|&v| c.lambda * v).collect();
+        let lam_ea: Vec<f64> = c.ea.iter().map(|&v| c.lambda * v).collect();
         let margin = match (product_safe, c.log, &exp_ea) {
             (false, _, _) => None,
             (true, false, _) => Some(prior.shift.exp()).filter(|s| s.is_finite()).map(|scale| Margin::Paper { scale }),
             (true, true, Some((e, hi))) => Some(Margin::Log { exp_ea: e.clone(), hi: *hi }),
             (true, true, None) => None,
         };
-        LemmaKernel { c, white, prior, exp_ea, product_safe, lam_ea, margin }
+        let mut kernel = LemmaKernel { c, white, prior, exp_ea, product_safe, lam_ea, margin, blocks: None };
+        kernel.set_block_size(INNER_BLOCK);
+        kernel
+    }
+
+    /// (Re)builds the [`Blocks`] of the fused offer with `size` candidates
+    /// per block (tests force it small).
+    fn set_block_size(&mut self, size: usize) {
+        let (n, len) = (self.c.problem.n_objects(), self.c.inner.len());
+        self.blocks = self.margin.as_ref().map(|m| {
+            let factor = match m {
+                Margin::Paper { .. } => &self.lam_ea[..],
+                Margin::Log { exp_ea, .. } => &exp_ea[..],
+            };
+            Blocks::new(&self.white, n, len, factor, &self.c.ea, size)
+        });
     }
 
     /// `det(I + W_i)` of the outer sensors as `(det M₀, adj coefficients)`.
@@ -223,14 +281,14 @@ impl<'a> LemmaKernel<'a> {
     /// outer sensors' `det M₀` and adjugate, its prior weight and the inner
     /// candidates' packed `w wᵀ`.
     #[inline(always)]
-    fn prepare<const N: usize>(&self, outer: &[u32], len: usize) -> Fused<'_, N> {
+    fn prepare<'s, const N: usize>(&self, outer: &[u32], len: usize, white: &'s [f64]) -> Fused<'s, N> {
         let mut f = Fused { det0: [0.0; N], coef: [[0.0; 3]; N], wt: [0.0; N], a: [[&[]; 3]; N] };
         for i in 0..N {
             (f.det0[i], f.coef[i]) = self.prefix(outer, i);
             f.wt[i] = self.prior.weight[i];
             let base = i * 3 * len;
             for t in 0..3 {
-                f.a[i][t] = &self.white[base + t * len..base + (t + 1) * len];
+                f.a[i][t] = &white[base + t * len..base + (t + 1) * len];
             }
         }
         f
@@ -240,7 +298,7 @@ impl<'a> LemmaKernel<'a> {
     /// = e^shift / E_all⁻¹`, one division per placement, everything in registers.
     #[inline(always)]
     pub(super) fn fused<const N: usize>(&self, outer: &[u32], out: &mut [f64]) {
-        let f = self.prepare::<N>(outer, out.len());
+        let f = self.prepare::<N>(outer, out.len(), &self.white);
         for (k, o) in out.iter_mut().enumerate() {
             let (den, num) = f.parts(k);
             *o = den / num;
@@ -261,20 +319,31 @@ impl<'a> LemmaKernel<'a> {
         need: f64,
         buf: &mut [f64],
     ) {
-        let f = self.prepare::<N>(outer, buf.len());
+        let blocks = self.blocks.as_ref().expect("blocks exist with the margin");
+        let f = self.prepare::<N>(outer, buf.len(), &blocks.white);
         let ea0 = self.c.prefix_assoc(outer);
         let lam = self.c.lambda;
         // The cross-multiplied comparison rounds differently from the score:
         // let through what is within 10⁻¹² of `need`, then decide exactly.
         let need_s = need - 1e-12 * need.abs();
+        // A block is skipped only when its corner's margin is below −10⁻⁹ of
+        // the magnitudes it is made of: far beyond the few ulps by which the
+        // corner's and a candidate's rounding may differ (the candidate's
+        // terms are no larger than the corner's: `den`, `num` increase in
+        // every `d_i`).
+        const SLACK: f64 = 1e-9;
         let len = buf.len();
         match *margin {
             Margin::Paper { scale } => {
                 // scale·den/num + λ(ea0 + ea_k) ≥ need ⇔ scale·den + (λ ea_k + λ ea0 − need)·num ≥ 0 (num > 0).
                 let off = lam * ea0 - need_s;
-                let (lam_ea, ea) = (&self.lam_ea[..len], &self.c.ea[..len]);
+                let size = (lam * ea0).abs() + need.abs();
+                // (In block order, as everything the sweep reads.)
+                let (lam_ea, ea) = (&blocks.factor[..len], &blocks.ea[..len]);
                 f.sweep(
                     buf,
+                    blocks,
+                    |fa, den, num| scale * den + (fa + off) * num >= -SLACK * (scale * den + (fa.abs() + size) * num),
                     |k, den, num| scale * den + (lam_ea[k] + off) * num,
                     |k, den, num| scale * (den / num) + lam * (ea0 + ea[k]),
                     need,
@@ -282,14 +351,16 @@ impl<'a> LemmaKernel<'a> {
                     top,
                 );
             }
-            Margin::Log { ref exp_ea, hi } => {
+            Margin::Log { hi, .. } => {
                 // b + ln(den/num · e_k) ≥ need ⇔ den·e_k − e^(need − b)·num ≥ 0; den < e^600
                 // (`product_safe`), so an overflowing e^(need − b) rightly lets nothing through.
                 let b = self.prior.shift + lam * (ea0 + hi);
                 let thr = if need == f64::NEG_INFINITY { f64::NEG_INFINITY } else { (need_s - b).exp() };
-                let e = &exp_ea[..len];
+                let e = &blocks.factor[..len];
                 f.sweep(
                     buf,
+                    blocks,
+                    |fa, den, num| den * fa - thr * num >= -SLACK * (den * fa + thr * num),
                     |k, den, num| den * e[k] - thr * num,
                     |k, den, num| b + (den / num * e[k]).ln(),
                     need,
@@ -297,6 +368,21 @@ impl<'a> LemmaKernel<'a> {
                     top,
                 );
             }
+        }
+    }
+
+    /// An upper bound on the score of every inner candidate after `outer`:
+    /// the score at the corner of the [`Blocks`] root box.
+    #[inline(always)]
+    fn root_bound<const N: usize>(&self, outer: &[u32]) -> f64 {
+        let (Some(margin), Some(blocks)) = (&self.margin, &self.blocks) else { return f64::INFINITY };
+        let f = self.prepare::<N>(outer, self.c.inner.len(), &blocks.white);
+        let root = blocks.root(N);
+        let (den, num) = f.upper(root);
+        let ea0 = self.c.prefix_assoc(outer);
+        match *margin {
+            Margin::Paper { scale } => scale * (den / num) + self.c.lambda * ea0 + root[4 * N],
+            Margin::Log { hi, .. } => self.prior.shift + self.c.lambda * (ea0 + hi) + (den / num * root[4 * N]).ln(),
         }
     }
 
@@ -381,10 +467,27 @@ impl<const N: usize> Fused<'_, N> {
     /// e^shift · E_all`, and `num > 0` because every `d_i ≥ 1` and `wt_i > 0`.
     #[inline(always)]
     fn parts(&self, k: usize) -> (f64, f64) {
-        let d = |i: usize| {
+        self.fraction(|i| {
             let (a, c) = (&self.a[i], &self.coef[i]);
             self.det0[i] + c[0] * a[0][k] + c[1] * a[1][k] + c[2] * a[2][k]
-        };
+        })
+    }
+
+    /// [`Self::parts`] at the corner of a [`Blocks`] row's box: every `d_i`
+    /// at its largest over the block, so `den / num` at least any of its
+    /// candidates'.
+    #[inline(always)]
+    fn upper(&self, row: &[f64]) -> (f64, f64) {
+        self.fraction(|i| {
+            let (b, c) = (&row[4 * i..4 * i + 4], &self.coef[i]);
+            let a1 = if c[1] >= 0.0 { b[2] } else { b[1] };
+            self.det0[i] + c[0] * b[0] + c[1] * a1 + c[2] * b[3]
+        })
+    }
+
+    /// The running fraction `(Π_i d_i, Σ_i wt_i Π_{l≠i} d_l)` of the `d_i`.
+    #[inline(always)]
+    fn fraction(&self, d: impl Fn(usize) -> f64) -> (f64, f64) {
         // Object 0 opens the running fraction as `wt_0 / d_0`.
         let (mut num, mut den) = (self.wt[0], d(0));
         for i in 1..N {
@@ -394,39 +497,124 @@ impl<const N: usize> Fused<'_, N> {
         }
         (den, num)
     }
-}
 
-impl<const N: usize> Fused<'_, N> {
-    /// One division-free pass: `buf[k] = margin(k, den, num)`, whose sign is
-    /// that of `score − need`, counting the non-negative ones; then, only
-    /// if there are any, their exact `score(k, den, num)` offered to `top`
-    /// when it reaches `need`.
+    /// One division-free pass per block of `blocks` whose box may reach
+    /// `need` (`reach(factor, den, num)` on the block's corner):
+    /// `buf[k] = margin(k, den, num)`, whose sign is that of `score − need`,
+    /// counting the non-negative ones; then, only if there are any, their
+    /// exact `score(k, den, num)` offered to `top` when it reaches `need`.
     #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
     fn sweep(
         &self,
         buf: &mut [f64],
+        blocks: &Blocks,
+        reach: impl Fn(f64, f64, f64) -> bool,
         margin: impl Fn(usize, f64, f64) -> f64,
         score: impl Fn(usize, f64, f64) -> f64,
         need: f64,
         key: u64,
         top: &mut TopK,
     ) {
-        let mut hits = 0usize;
-        for (k, m) in buf.iter_mut().enumerate() {
-            let (den, num) = self.parts(k);
-            *m = margin(k, den, num);
-            hits += (*m >= 0.0) as usize;
-        }
-        if hits == 0 {
+        let len = buf.len();
+        let root = blocks.root(N);
+        let (den, num) = self.upper(root);
+        if !reach(root[4 * N], den, num) {
             return;
         }
-        for k in (0..buf.len()).filter(|&k| buf[k] >= 0.0) {
-            let (den, num) = self.parts(k);
-            let s = score(k, den, num);
-            if s >= need {
-                top.offer(s, key + k as u64);
+        for (b, lo) in (0..len).step_by(blocks.size).enumerate() {
+            let row = blocks.row(b, N);
+            let (den, num) = self.upper(row);
+            if !reach(row[4 * N], den, num) {
+                continue;
+            }
+
+            let hi = (lo + blocks.size).min(len);
+            let mut hits = 0usize;
+            for (k, m) in buf[lo..hi].iter_mut().enumerate() {
+                let (den, num) = self.parts(lo + k);
+                *m = margin(lo + k, den, num);
+                hits += (*m >= 0.0) as usize;
+            }
+            if hits == 0 {
+                continue;
+            }
+            for k in (lo..hi).filter(|&k| buf[k] >= 0.0) {
+                let (den, num) = self.parts(k);
+                let s = score(k, den, num);
+                if s >= need {
+                    top.offer(s, key + blocks.perm[k] as u64);
+                }
             }
         }
+    }
+}
+
+impl Blocks {
+    /// The blocks of `white` (`[(i·3 + t)·len + k]`, `n` objects) with the
+    /// association factor `factor[k]` and `ea[k]`, `size` candidates each.
+    fn new(white: &[f64], n: usize, len: usize, factor: &[f64], ea: &[f64], size: usize) -> Blocks {
+        let feature = |f: usize, k: u32| white[f * len + k as usize];
+        let mut perm: Vec<u32> = (0..len as u32).collect();
+        Blocks::order(&mut perm, 3 * n, &feature, size);
+        let white: Vec<f64> = (0..3 * n).flat_map(|f| perm.iter().map(move |&k| feature(f, k))).collect::<Vec<f64>>();
+        let factor: Vec<f64> = perm.iter().map(|&k| factor[k as usize]).collect();
+        let ea = perm.iter().map(|&k| ea[k as usize]).collect();
+        let stride = 4 * n + 1;
+        let max = |v: &[f64]| v.iter().fold(f64::NEG_INFINITY, |m, &x| m.max(x));
+        let min = |v: &[f64]| v.iter().fold(f64::INFINITY, |m, &x| m.min(x));
+        let mut rows = Vec::with_capacity((len.div_ceil(size) + 1) * stride);
+        for lo in (0..len).step_by(size) {
+            let hi = (lo + size).min(len);
+            for i in 0..n {
+                let a = |t: usize| &white[(i * 3 + t) * len + lo..(i * 3 + t) * len + hi];
+                rows.extend([max(a(0)), min(a(1)), max(a(1)), max(a(2))]);
+            }
+            rows.push(max(&factor[lo..hi]));
+        }
+        // The root row: the box of every block, appended last.
+        let n_blocks = rows.len() / stride;
+        for t in 0..stride {
+            let col = (0..n_blocks).map(|b| rows[b * stride + t]);
+            let is_min = t < 4 * n && t % 4 == 1;
+            rows.push(if is_min { col.fold(f64::INFINITY, f64::min) } else { col.fold(f64::NEG_INFINITY, f64::max) });
+        }
+        Blocks { size, rows, perm, white, factor, ea }
+    }
+
+    /// Orders `ids` so that each run of `size` is a cell of a k-d split:
+    /// halve (at a multiple of `size`) by the median of the feature with the
+    /// widest range, and recurse. `O(len log len)`, once per kernel.
+    fn order(ids: &mut [u32], features: usize, feature: &dyn Fn(usize, u32) -> f64, size: usize) {
+        if ids.len() <= size {
+            return;
+        }
+        let range = |f: usize| {
+            let (lo, hi) = ids.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &k| {
+                let v = feature(f, k);
+                (lo.min(v), hi.max(v))
+            });
+            hi - lo
+        };
+        let f = (0..features).max_by(|&a, &b| range(a).total_cmp(&range(b))).unwrap_or(0);
+        let mid = ids.len().div_ceil(size).div_ceil(2) * size;
+        ids.select_nth_unstable_by(mid, |&a, &b| feature(f, a).total_cmp(&feature(f, b)));
+        let (left, right) = ids.split_at_mut(mid);
+        Blocks::order(left, features, feature, size);
+        Blocks::order(right, features, feature, size);
+    }
+
+    /// The row of block `b` with `n` objects.
+    #[inline(always)]
+    fn row(&self, b: usize, n: usize) -> &[f64] {
+        let stride = 4 * n + 1;
+        &self.rows[b * stride..(b + 1) * stride]
+    }
+
+    /// The row of the box over every candidate.
+    #[inline(always)]
+    fn root(&self, n: usize) -> &[f64] {
+        &self.rows[self.rows.len() - (4 * n + 1)..]
     }
 }
 
@@ -454,6 +642,16 @@ impl InnerKernel for LemmaKernel<'_> {
             3 => offer_fused::<3>(self, margin, outer, key, top, need, buf),
             _ => offer_fused::<4>(self, margin, outer, key, top, need, buf),
         }
+    }
+
+    fn bound(&self, outer: &[u32]) -> Option<f64> {
+        self.margin.as_ref()?;
+        Some(match self.c.problem.n_objects() {
+            1 => self.root_bound::<1>(outer),
+            2 => self.root_bound::<2>(outer),
+            3 => self.root_bound::<3>(outer),
+            _ => self.root_bound::<4>(outer),
+        })
     }
 
     fn fill(&self, outer: &[u32], out: &mut [f64], _: &mut Vec<f64>) -> Proxy {
@@ -547,10 +745,11 @@ mod tests {
     use crate::generate::{RandomSpec, random_scenario};
     use crate::scenario::ScoreForm;
 
-    /// The division-free offer keeps exactly what scoring every candidate
-    /// (one division each) and filtering by `need` keeps: same entries,
-    /// same f64 scores, ties at `need` included, for 1–4 objects, the paper,
-    /// log and constrained forms and several k.
+    /// The division-free offer, with its block bounds, keeps exactly what
+    /// scoring every candidate (one division each) and filtering by `need`
+    /// keeps: same entries, same f64 scores, ties at `need` included, for
+    /// 1–4 objects, the paper, log and constrained forms, several k and
+    /// block sizes.
     #[test]
     fn division_free_offer_equals_divide_then_filter() {
         let seed = crate::generate::test_seed("division_free_offer_equals_divide_then_filter");
@@ -567,7 +766,10 @@ mod tests {
                 }
                 let p = Problem::new(&s).unwrap();
                 let space = SearchSpace::full(&p);
-                let k = LemmaKernel::new(&p, &space, None);
+                let mut k = LemmaKernel::new(&p, &space, None);
+                // Blocks of the shipped size, of one, of a size that is not a
+                // multiple of the vector width, and of more than all candidates.
+                k.set_block_size([INNER_BLOCK, 1, 5, 4096][(s_i % 4) as usize]);
                 // (A log form whose λ·E_a range overflows exp keeps the filtered offer.)
                 if k.margin.is_none() {
                     assert!(form == ScoreForm::Log && s.score.lambda >= 0.1, "{form:?}, λ {}", s.score.lambda);
@@ -581,8 +783,8 @@ mod tests {
                     let all: Vec<f64> = buf.iter().map(|&v| proxy.score(v)).collect();
                     let mut sorted = all.clone();
                     sorted.sort_by(|a, b| b.total_cmp(a));
-                    // −∞, an exact tie with a candidate's score, and the median.
-                    for need in [f64::NEG_INFINITY, sorted[len / 20], sorted[len / 2]] {
+                    // −∞, exact ties with the best, the fourth and the 5 % quantile, and the median.
+                    for need in [f64::NEG_INFINITY, sorted[0], sorted[3], sorted[len / 20], sorted[len / 2]] {
                         for top_k in [1, 3, 40] {
                             let mut want = TopK::new(top_k);
                             for (c, &v) in all.iter().enumerate() {
@@ -603,7 +805,7 @@ mod tests {
                 }
             }
         }
-        assert!(checked >= 4 * 9 * 3 * 3 * 3, "{checked} cases");
+        assert!(checked >= 4 * 9 * 3 * 5 * 3, "{checked} cases");
     }
 
     /// The fused single-division loop and the general loop are the same function.

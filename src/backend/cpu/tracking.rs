@@ -130,11 +130,12 @@ fn enumerate<K: InnerKernel>(
     let inner_len = space.sensors[m - 1].len();
     let outer_space = SearchSpace { sensors: space.sensors[..m - 1].to_vec() };
     let n_outer = total / inner_len as u64;
+    let floor = seed_floor(kernel, &outer_space, n_outer, inner_len, top_k);
     let run = |range: std::ops::Range<u64>, top: &mut TopK, buf: &mut Vec<f64>, scratch: &mut Vec<f64>| {
         let mut outer = vec![0u32; m - 1];
         for okey in range {
             outer_space.decode_into(okey, &mut outer);
-            offer_inner(kernel, &outer, okey * inner_len as u64, top, top_k, f64::NEG_INFINITY, buf, scratch);
+            offer_inner(kernel, &outer, okey * inner_len as u64, top, top_k, floor, buf, scratch);
         }
     };
     let fresh = || (TopK::new(top_k), vec![0.0; inner_len], Vec::new());
@@ -156,6 +157,62 @@ fn enumerate<K: InnerKernel>(
         })
         .map(|(top, _, _)| top)
         .reduce(|| TopK::new(top_k), TopK::merge)
+}
+
+/// Prefixes whose bounds [`seed_floor`] computes at most.
+const SEED_SCAN: u64 = 1 << 20;
+/// Prefixes [`seed_floor`] scores.
+const SEED_PREFIXES: usize = 4;
+
+/// A floor for [`enumerate`]: the k-th best score over the few prefixes with
+/// the highest [`InnerKernel::bound`], so that the division-free offer and its
+/// block bounds have a high `need` from the first prefix on. Every one of the
+/// true top k scores at least the k-th best of any k placements, so the
+/// enumeration under this floor still finds them all (ties at it included:
+/// the offer keeps `score ≥ need`). −∞ without bounds, with fewer than `k`
+/// placements among the seeds, or with more than [`SEED_SCAN`] prefixes.
+fn seed_floor<K: InnerKernel>(
+    kernel: &K,
+    outer_space: &SearchSpace,
+    n_outer: u64,
+    inner_len: usize,
+    top_k: usize,
+) -> f64 {
+    if !(2..=SEED_SCAN).contains(&n_outer) {
+        return f64::NEG_INFINITY;
+    }
+    let m = outer_space.sensors.len();
+    let bounds: Option<Vec<f64>> = (0..n_outer as usize)
+        .into_par_iter()
+        .with_min_len(1024)
+        .map_init(
+            || vec![0u32; m],
+            |outer, okey| {
+                outer_space.decode_into(okey as u64, outer);
+                kernel.bound(outer)
+            },
+        )
+        .collect();
+    let Some(bounds) = bounds else { return f64::NEG_INFINITY };
+    let mut order: Vec<u64> = (0..n_outer).collect();
+    let s = SEED_PREFIXES.min(order.len());
+    order.select_nth_unstable_by(s - 1, |&a, &b| bounds[b as usize].total_cmp(&bounds[a as usize]));
+    let (mut top, mut buf, mut scratch, mut outer) =
+        (TopK::new(top_k), vec![0.0; inner_len], Vec::new(), vec![0u32; m]);
+    for &okey in &order[..s] {
+        outer_space.decode_into(okey, &mut outer);
+        offer_inner(
+            kernel,
+            &outer,
+            okey * inner_len as u64,
+            &mut top,
+            top_k,
+            f64::NEG_INFINITY,
+            &mut buf,
+            &mut scratch,
+        );
+    }
+    if top.len() < top_k { f64::NEG_INFINITY } else { top.threshold() }
 }
 
 /// The cpu backend's [`Leaves`]: the lemma kernel's loop over the last
