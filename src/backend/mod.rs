@@ -19,6 +19,7 @@ pub mod gpu;
 pub mod reference;
 mod topk;
 
+pub(crate) use topk::SharedMax;
 pub use topk::TopK;
 
 use crate::error::{Error, Result};

@@ -1,5 +1,7 @@
 //! The streamed top-k of every search (SPEC 1.5's tie rule).
 
+use std::sync::atomic::{AtomicU64, Ordering};
+
 /// The k best `(score, key)` pairs seen so far; "better" is a higher score,
 /// then a smaller key (the lexicographic tie rule of SPEC 1.5).
 ///
@@ -96,6 +98,30 @@ impl TopK {
         v.sort_unstable_by(Self::order);
         v.truncate(self.k);
         v
+    }
+}
+
+/// An `f64` maximum shared between threads (an incumbent score, or a floor
+/// every thread may prune below).
+pub(crate) struct SharedMax(AtomicU64);
+
+impl SharedMax {
+    pub(crate) fn new(v: f64) -> SharedMax {
+        SharedMax(AtomicU64::new(v.to_bits()))
+    }
+    pub(crate) fn get(&self) -> f64 {
+        f64::from_bits(self.0.load(Ordering::Relaxed))
+    }
+    /// Raises the maximum to `v`; whether it rose.
+    pub(crate) fn raise(&self, v: f64) -> bool {
+        let mut cur = self.0.load(Ordering::Relaxed);
+        while v > f64::from_bits(cur) {
+            match self.0.compare_exchange_weak(cur, v.to_bits(), Ordering::Relaxed, Ordering::Relaxed) {
+                Ok(_) => return true,
+                Err(now) => cur = now,
+            }
+        }
+        false
     }
 }
 

@@ -4,6 +4,7 @@
 //! `refine` (greedy, then coordinate ascent) and `exact` (branch and bound
 //! on the certified bound of [`crate::tracking::bound`]).
 
+use crate::backend::SharedMax;
 use crate::backend::{Backend, Best, Leaves, Progress, Ranked, SearchSpace, TopK};
 use crate::error::Result;
 use crate::tracking::bound::Bounder;
@@ -11,7 +12,6 @@ use crate::tracking::problem::Problem;
 use rayon::prelude::*;
 use serde::Serialize;
 use std::str::FromStr;
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 /// A search strategy.
@@ -318,29 +318,6 @@ impl Walk {
             }
         }
         self.expired
-    }
-}
-
-/// An `f64` maximum shared between threads (the incumbent score).
-struct SharedMax(AtomicU64);
-
-impl SharedMax {
-    fn new(v: f64) -> SharedMax {
-        SharedMax(AtomicU64::new(v.to_bits()))
-    }
-    fn get(&self) -> f64 {
-        f64::from_bits(self.0.load(Ordering::Relaxed))
-    }
-    /// Raises the maximum to `v`; whether it rose.
-    fn raise(&self, v: f64) -> bool {
-        let mut cur = self.0.load(Ordering::Relaxed);
-        while v > f64::from_bits(cur) {
-            match self.0.compare_exchange_weak(cur, v.to_bits(), Ordering::Relaxed, Ordering::Relaxed) {
-                Ok(_) => return true,
-                Err(now) => cur = now,
-            }
-        }
-        false
     }
 }
 

@@ -167,9 +167,11 @@ pub(super) struct LemmaKernel<'a> {
     lam_ea: Vec<f64>,
     /// The division-free offer's comparison, when the fused loop applies.
     margin: Option<Margin>,
-    /// Boxes over blocks of consecutive inner candidates (see [`Blocks`]),
-    /// when the fused loop applies.
-    blocks: Option<Blocks>,
+    /// Candidates per block of [`Blocks`].
+    block_size: usize,
+    /// Boxes over blocks of inner candidates (see [`Blocks`]), when the
+    /// fused loop applies; built on first use.
+    blocks: std::sync::OnceLock<Blocks>,
 }
 
 /// Upper bounds over blocks of [`INNER_BLOCK`] inner candidates, so that the
@@ -190,8 +192,12 @@ pub(super) struct LemmaKernel<'a> {
 struct Blocks {
     /// Candidates per block (the last block may be shorter).
     size: usize,
+    /// Blocks: `⌈len / size⌉`.
+    n_blocks: usize,
     /// `4 N + 1` values per block, then the root row.
     rows: Vec<f64>,
+    /// The blocks' rows by column: `[t · n_blocks + b]`.
+    cols: Vec<f64>,
     /// `perm[q]`: the inner candidate at block position `q`.
     perm: Vec<u32>,
     /// The kernel's `white`, `factor` and `ea` in block order.
@@ -200,11 +206,16 @@ struct Blocks {
     ea: Vec<f64>,
 }
 
+/// A block (or a prefix) is skipped only when its corner misses `need` by
+/// more than this much of the magnitudes its score is made of: far beyond
+/// the few ulps by which the corner's and a candidate's rounding may differ.
+const BLOCK_SLACK: f64 = 1e-9;
+
 /// Inner candidates per block of [`Blocks`]: a multiple of the vector width,
 /// small enough that a block's box stays tight (consecutive candidates are
 /// neighbouring arm poses), large enough that its bound (`≈ 4 N` operations)
 /// costs little against its sweep (`≈ 32 · 5.5 N`).
-const INNER_BLOCK: usize = 32;
+pub(super) const INNER_BLOCK: usize = 32;
 
 impl<'a> LemmaKernel<'a> {
     pub(super) fn new(problem: &'a Problem, space: &'a SearchSpace, order: Option<&[usize]>) -> LemmaKernel<'a> {
@@ -246,22 +257,47 @@ impl<'a> LemmaKernel<'a> {
             (true, true, Some((e, hi))) => Some(Margin::Log { exp_ea: e.clone(), hi: *hi }),
             (true, true, None) => None,
         };
-        let mut kernel = LemmaKernel { c, white, prior, exp_ea, product_safe, lam_ea, margin, blocks: None };
-        kernel.set_block_size(INNER_BLOCK);
-        kernel
+        LemmaKernel {
+            c,
+            white,
+            prior,
+            exp_ea,
+            product_safe,
+            lam_ea,
+            margin,
+            block_size: INNER_BLOCK,
+            blocks: std::sync::OnceLock::new(),
+        }
     }
 
-    /// (Re)builds the [`Blocks`] of the fused offer with `size` candidates
-    /// per block (tests force it small).
-    fn set_block_size(&mut self, size: usize) {
-        let (n, len) = (self.c.problem.n_objects(), self.c.inner.len());
-        self.blocks = self.margin.as_ref().map(|m| {
+    /// The [`Blocks`] of the fused offer, built on first use (a greedy stage,
+    /// whose offers all start from an empty top-k, never builds them).
+    /// `None` without the fused offer.
+    fn blocks(&self) -> Option<&Blocks> {
+        let m = self.margin.as_ref()?;
+        Some(self.blocks.get_or_init(|| {
             let factor = match m {
                 Margin::Paper { .. } => &self.lam_ea[..],
                 Margin::Log { exp_ea, .. } => &exp_ea[..],
             };
-            Blocks::new(&self.white, n, len, factor, &self.c.ea, size)
-        });
+            let (n, len) = (self.c.problem.n_objects(), self.c.inner.len());
+            Blocks::new(&self.white, n, len, factor, &self.c.ea, self.block_size)
+        }))
+    }
+
+    /// Sets the candidates per block (tests force it small).
+    #[cfg(test)]
+    fn set_block_size(&mut self, size: usize) {
+        self.block_size = size;
+        self.blocks = std::sync::OnceLock::new();
+    }
+
+    /// [`LemmaKernel::new`] with `size` candidates per block (tests).
+    #[cfg(test)]
+    pub(super) fn with_block_size(problem: &'a Problem, space: &'a SearchSpace, size: usize) -> LemmaKernel<'a> {
+        let mut kernel = LemmaKernel::new(problem, space, None);
+        kernel.set_block_size(size);
+        kernel
     }
 
     /// `det(I + W_i)` of the outer sensors as `(det M₀, adj coefficients)`.
@@ -310,6 +346,7 @@ impl<'a> LemmaKernel<'a> {
     /// counts the candidates that reach it; only those (after the top-k
     /// filled, a few per thousand prefixes) are divided and offered.
     #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
     fn offer_fused<const N: usize>(
         &self,
         margin: &Margin,
@@ -318,8 +355,9 @@ impl<'a> LemmaKernel<'a> {
         top: &mut TopK,
         need: f64,
         buf: &mut [f64],
+        screen: &mut Vec<f64>,
     ) {
-        let blocks = self.blocks.as_ref().expect("blocks exist with the margin");
+        let blocks = self.blocks().expect("blocks exist with the margin");
         let f = self.prepare::<N>(outer, buf.len(), &blocks.white);
         let ea0 = self.c.prefix_assoc(outer);
         let lam = self.c.lambda;
@@ -331,7 +369,6 @@ impl<'a> LemmaKernel<'a> {
         // corner's and a candidate's rounding may differ (the candidate's
         // terms are no larger than the corner's: `den`, `num` increase in
         // every `d_i`).
-        const SLACK: f64 = 1e-9;
         let len = buf.len();
         match *margin {
             Margin::Paper { scale } => {
@@ -342,8 +379,11 @@ impl<'a> LemmaKernel<'a> {
                 let (lam_ea, ea) = (&blocks.factor[..len], &blocks.ea[..len]);
                 f.sweep(
                     buf,
+                    screen,
                     blocks,
-                    |fa, den, num| scale * den + (fa + off) * num >= -SLACK * (scale * den + (fa.abs() + size) * num),
+                    |fa, den, num| {
+                        scale * den + (fa + off) * num + BLOCK_SLACK * (scale * den + (fa.abs() + size) * num)
+                    },
                     |k, den, num| scale * den + (lam_ea[k] + off) * num,
                     |k, den, num| scale * (den / num) + lam * (ea0 + ea[k]),
                     need,
@@ -359,8 +399,9 @@ impl<'a> LemmaKernel<'a> {
                 let e = &blocks.factor[..len];
                 f.sweep(
                     buf,
+                    screen,
                     blocks,
-                    |fa, den, num| den * fa - thr * num >= -SLACK * (den * fa + thr * num),
+                    |fa, den, num| den * fa - thr * num + BLOCK_SLACK * (den * fa + thr * num),
                     |k, den, num| den * e[k] - thr * num,
                     |k, den, num| b + (den / num * e[k]).ln(),
                     need,
@@ -372,18 +413,23 @@ impl<'a> LemmaKernel<'a> {
     }
 
     /// An upper bound on the score of every inner candidate after `outer`:
-    /// the score at the corner of the [`Blocks`] root box.
+    /// the score at the corner of the [`Blocks`] root box, raised by 10⁻⁹ of
+    /// the magnitudes it is made of (as the blocks' own test, so that it is
+    /// a bound after rounding too: a prefix whose bound is below `need` has
+    /// no placement that reaches it).
     #[inline(always)]
     fn root_bound<const N: usize>(&self, outer: &[u32]) -> f64 {
-        let (Some(margin), Some(blocks)) = (&self.margin, &self.blocks) else { return f64::INFINITY };
+        let (Some(margin), Some(blocks)) = (&self.margin, self.blocks()) else { return f64::INFINITY };
         let f = self.prepare::<N>(outer, self.c.inner.len(), &blocks.white);
         let root = blocks.root(N);
         let (den, num) = f.upper(root);
-        let ea0 = self.c.prefix_assoc(outer);
-        match *margin {
-            Margin::Paper { scale } => scale * (den / num) + self.c.lambda * ea0 + root[4 * N],
-            Margin::Log { hi, .. } => self.prior.shift + self.c.lambda * (ea0 + hi) + (den / num * root[4 * N]).ln(),
-        }
+        let ea0 = self.c.lambda * self.c.prefix_assoc(outer);
+        let terms = match *margin {
+            Margin::Paper { scale } => [scale * (den / num), ea0, root[4 * N]],
+            Margin::Log { hi, .. } => [self.prior.shift, ea0 + self.c.lambda * hi, (den / num * root[4 * N]).ln()],
+        };
+        let size = terms.iter().map(|t| t.abs()).sum::<f64>();
+        terms.iter().sum::<f64>() + BLOCK_SLACK * size
     }
 
     /// The general loop: `out[k] = 1 / Σ_i wt_i / d_i`, one division per object.
@@ -423,6 +469,7 @@ pub(super) const MAX_FUSED_OBJECTS: usize = 4;
     "x86_64+avx+avx2+avx512f+avx512vl+avx512dq+avx512bw+avx512cd+fma+bmi1+bmi2+lzcnt+popcnt",
     "x86_64+avx+avx2+fma+bmi1+bmi2+lzcnt+popcnt"
 ))]
+#[allow(clippy::too_many_arguments)]
 fn offer_fused<const N: usize>(
     kernel: &LemmaKernel<'_>,
     margin: &Margin,
@@ -431,8 +478,9 @@ fn offer_fused<const N: usize>(
     top: &mut TopK,
     need: f64,
     buf: &mut [f64],
+    screen: &mut Vec<f64>,
 ) {
-    kernel.offer_fused::<N>(margin, outer, key, top, need, buf)
+    kernel.offer_fused::<N>(margin, outer, key, top, need, buf, screen)
 }
 
 /// [`LemmaKernel::fused`], dispatched.
@@ -498,18 +546,35 @@ impl<const N: usize> Fused<'_, N> {
         (den, num)
     }
 
-    /// One division-free pass per block of `blocks` whose box may reach
-    /// `need` (`reach(factor, den, num)` on the block's corner):
-    /// `buf[k] = margin(k, den, num)`, whose sign is that of `score − need`,
-    /// counting the non-negative ones; then, only if there are any, their
-    /// exact `score(k, den, num)` offered to `top` when it reaches `need`.
+    /// The prefix's [`Fused`] at the blocks' box corners: per object the
+    /// columns `max a₀`, `max a₁` or `min a₁` (by the sign of `c₁`) and
+    /// `max a₂` of every block, so that `corner.parts(b)` is
+    /// [`Self::upper`] of block `b`.
+    #[inline(always)]
+    fn corner<'b>(&self, blocks: &'b Blocks) -> Fused<'b, N> {
+        let mut c = Fused { det0: self.det0, coef: self.coef, wt: self.wt, a: [[&[]; 3]; N] };
+        for i in 0..N {
+            let a1 = if self.coef[i][1] >= 0.0 { 4 * i + 2 } else { 4 * i + 1 };
+            c.a[i] = [blocks.col(4 * i), blocks.col(a1), blocks.col(4 * i + 3)];
+        }
+        c
+    }
+
+    /// The division-free offer with block bounds. First the box of every
+    /// candidate, then one vectorised pass over the blocks' corners
+    /// (`reach(factor, den, num) ≥ 0` when a block may reach `need`, into
+    /// `screen`), then per block that may: `buf[k] = margin(k, den, num)`,
+    /// whose sign is that of `score − need`, counting the non-negative ones;
+    /// then, only if there are any, their exact `score(k, den, num)`
+    /// offered to `top` when it reaches `need`.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
     fn sweep(
         &self,
         buf: &mut [f64],
+        screen: &mut Vec<f64>,
         blocks: &Blocks,
-        reach: impl Fn(f64, f64, f64) -> bool,
+        reach: impl Fn(f64, f64, f64) -> f64,
         margin: impl Fn(usize, f64, f64) -> f64,
         score: impl Fn(usize, f64, f64) -> f64,
         need: f64,
@@ -519,16 +584,23 @@ impl<const N: usize> Fused<'_, N> {
         let len = buf.len();
         let root = blocks.root(N);
         let (den, num) = self.upper(root);
-        if !reach(root[4 * N], den, num) {
+        if !(reach(root[4 * N], den, num) >= 0.0) {
             return;
         }
+        let corner = self.corner(blocks);
+        let factor = blocks.col(4 * N);
+        screen.clear();
+        screen.resize(blocks.n_blocks, 0.0);
+        for (b, m) in screen.iter_mut().enumerate() {
+            let (den, num) = corner.parts(b);
+            *m = reach(factor[b], den, num);
+        }
         for (b, lo) in (0..len).step_by(blocks.size).enumerate() {
-            let row = blocks.row(b, N);
-            let (den, num) = self.upper(row);
-            if !reach(row[4 * N], den, num) {
+            // (A NaN margin, from an overflowing threshold, skips the block:
+            // nothing reaches such a `need`.)
+            if !(screen[b] >= 0.0) {
                 continue;
             }
-
             let hi = (lo + blocks.size).min(len);
             let mut hits = 0usize;
             for (k, m) in buf[lo..hi].iter_mut().enumerate() {
@@ -556,7 +628,7 @@ impl Blocks {
     fn new(white: &[f64], n: usize, len: usize, factor: &[f64], ea: &[f64], size: usize) -> Blocks {
         let feature = |f: usize, k: u32| white[f * len + k as usize];
         let mut perm: Vec<u32> = (0..len as u32).collect();
-        Blocks::order(&mut perm, 3 * n, &feature, size);
+        Blocks::order(&mut perm, white, len, 3 * n, size);
         let white: Vec<f64> = (0..3 * n).flat_map(|f| perm.iter().map(move |&k| feature(f, k))).collect::<Vec<f64>>();
         let factor: Vec<f64> = perm.iter().map(|&k| factor[k as usize]).collect();
         let ea = perm.iter().map(|&k| ea[k as usize]).collect();
@@ -579,36 +651,42 @@ impl Blocks {
             let is_min = t < 4 * n && t % 4 == 1;
             rows.push(if is_min { col.fold(f64::INFINITY, f64::min) } else { col.fold(f64::NEG_INFINITY, f64::max) });
         }
-        Blocks { size, rows, perm, white, factor, ea }
+        let cols =
+            (0..stride).flat_map(|t| (0..n_blocks).map(move |b| (b, t))).map(|(b, t)| rows[b * stride + t]).collect();
+        Blocks { size, n_blocks, rows, cols, perm, white, factor, ea }
     }
 
     /// Orders `ids` so that each run of `size` is a cell of a k-d split:
     /// halve (at a multiple of `size`) by the median of the feature with the
-    /// widest range, and recurse. `O(len log len)`, once per kernel.
-    fn order(ids: &mut [u32], features: usize, feature: &dyn Fn(usize, u32) -> f64, size: usize) {
+    /// widest range, and recurse. `white` holds `features` columns of `len`
+    /// (`[f·len + k]`). `O(len log len)`, once per kernel.
+    fn order(ids: &mut [u32], white: &[f64], len: usize, features: usize, size: usize) {
         if ids.len() <= size {
             return;
         }
+        let col = |f: usize| &white[f * len..(f + 1) * len];
         let range = |f: usize| {
+            let c = col(f);
             let (lo, hi) = ids.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &k| {
-                let v = feature(f, k);
+                let v = c[k as usize];
                 (lo.min(v), hi.max(v))
             });
             hi - lo
         };
-        let f = (0..features).max_by(|&a, &b| range(a).total_cmp(&range(b))).unwrap_or(0);
+        let widest =
+            (0..features).map(|f| (range(f), f)).fold((f64::NEG_INFINITY, 0), |a, b| if b.0 > a.0 { b } else { a });
+        let c = col(widest.1);
         let mid = ids.len().div_ceil(size).div_ceil(2) * size;
-        ids.select_nth_unstable_by(mid, |&a, &b| feature(f, a).total_cmp(&feature(f, b)));
+        ids.select_nth_unstable_by(mid, |&a, &b| c[a as usize].total_cmp(&c[b as usize]));
         let (left, right) = ids.split_at_mut(mid);
-        Blocks::order(left, features, feature, size);
-        Blocks::order(right, features, feature, size);
+        Blocks::order(left, white, len, features, size);
+        Blocks::order(right, white, len, features, size);
     }
 
-    /// The row of block `b` with `n` objects.
+    /// Column `t` of the blocks' rows.
     #[inline(always)]
-    fn row(&self, b: usize, n: usize) -> &[f64] {
-        let stride = 4 * n + 1;
-        &self.rows[b * stride..(b + 1) * stride]
+    fn col(&self, t: usize) -> &[f64] {
+        &self.cols[t * self.n_blocks..(t + 1) * self.n_blocks]
     }
 
     /// The row of the box over every candidate.
@@ -637,10 +715,10 @@ impl InnerKernel for LemmaKernel<'_> {
             return offer_filtered(self, outer, key, top, need, buf, scratch);
         };
         match self.c.problem.n_objects() {
-            1 => offer_fused::<1>(self, margin, outer, key, top, need, buf),
-            2 => offer_fused::<2>(self, margin, outer, key, top, need, buf),
-            3 => offer_fused::<3>(self, margin, outer, key, top, need, buf),
-            _ => offer_fused::<4>(self, margin, outer, key, top, need, buf),
+            1 => offer_fused::<1>(self, margin, outer, key, top, need, buf, scratch),
+            2 => offer_fused::<2>(self, margin, outer, key, top, need, buf, scratch),
+            3 => offer_fused::<3>(self, margin, outer, key, top, need, buf, scratch),
+            _ => offer_fused::<4>(self, margin, outer, key, top, need, buf, scratch),
         }
     }
 
@@ -784,7 +862,9 @@ mod tests {
                     let mut sorted = all.clone();
                     sorted.sort_by(|a, b| b.total_cmp(a));
                     // −∞, exact ties with the best, the fourth and the 5 % quantile, and the median.
-                    for need in [f64::NEG_INFINITY, sorted[0], sorted[3], sorted[len / 20], sorted[len / 2]] {
+                    for need in
+                        [f64::NEG_INFINITY, sorted[0], sorted[3.min(len - 1)], sorted[len / 20], sorted[len / 2]]
+                    {
                         for top_k in [1, 3, 40] {
                             let mut want = TopK::new(top_k);
                             for (c, &v) in all.iter().enumerate() {

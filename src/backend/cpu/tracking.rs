@@ -22,6 +22,7 @@
 
 use super::inner::{FactorKernel, InnerKernel, LemmaKernel, Prior, information};
 use super::{Cpu, Kernel};
+use crate::backend::SharedMax;
 use crate::backend::cpu::packed::Sym4;
 use crate::backend::{Backend, Batch, Best, Leaves, Progress, Ranked, SearchSpace, TopK, check_best_args};
 use crate::error::Result;
@@ -126,16 +127,43 @@ fn enumerate<K: InnerKernel>(
     total: u64,
     progress: &dyn Progress,
 ) -> TopK {
+    enumerate_with(kernel, space, top_k, total, progress, SEED_SORT)
+}
+
+/// [`enumerate`], visiting the prefixes highest bound first when there are
+/// at most `seed_sort` of them (tests force either order).
+fn enumerate_with<K: InnerKernel>(
+    kernel: &K,
+    space: &SearchSpace,
+    top_k: usize,
+    total: u64,
+    progress: &dyn Progress,
+    seed_sort: u64,
+) -> TopK {
     let m = space.sensors.len();
     let inner_len = space.sensors[m - 1].len();
     let outer_space = SearchSpace { sensors: space.sensors[..m - 1].to_vec() };
     let n_outer = total / inner_len as u64;
-    let floor = seed_floor(kernel, &outer_space, n_outer, inner_len, top_k);
+    let seed = seed(kernel, &outer_space, n_outer, inner_len, top_k, seed_sort);
+    // Any thread's k-th best is a floor for every thread (the global k-th
+    // best is at least it).
+    let shared = SharedMax::new(seed.floor);
     let run = |range: std::ops::Range<u64>, top: &mut TopK, buf: &mut Vec<f64>, scratch: &mut Vec<f64>| {
         let mut outer = vec![0u32; m - 1];
-        for okey in range {
+        for pos in range {
+            let okey = seed.order.as_ref().map_or(pos, |o| o[pos as usize]);
+            if let Some(bounds) = &seed.bounds {
+                let floor = shared.get();
+                let need = if top.len() < top_k { floor } else { top.threshold().max(floor) };
+                if bounds[okey as usize] < need {
+                    continue;
+                }
+            }
             outer_space.decode_into(okey, &mut outer);
-            offer_inner(kernel, &outer, okey * inner_len as u64, top, top_k, floor, buf, scratch);
+            offer_inner(kernel, &outer, okey * inner_len as u64, top, top_k, shared.get(), buf, scratch);
+            if top.len() == top_k {
+                shared.raise(top.threshold());
+            }
         }
     };
     let fresh = || (TopK::new(top_k), vec![0.0; inner_len], Vec::new());
@@ -159,27 +187,47 @@ fn enumerate<K: InnerKernel>(
         .reduce(|| TopK::new(top_k), TopK::merge)
 }
 
-/// Prefixes whose bounds [`seed_floor`] computes at most.
+/// Prefixes whose bounds [`seed`] computes at most.
 const SEED_SCAN: u64 = 1 << 20;
-/// Prefixes [`seed_floor`] scores.
+/// Prefixes [`seed`] sorts by their bound at most.
+const SEED_SORT: u64 = 1 << 14;
+/// Prefixes [`seed`] scores.
 const SEED_PREFIXES: usize = 4;
 
-/// A floor for [`enumerate`]: the k-th best score over the few prefixes with
-/// the highest [`InnerKernel::bound`], so that the division-free offer and its
-/// block bounds have a high `need` from the first prefix on. Every one of the
-/// true top k scores at least the k-th best of any k placements, so the
-/// enumeration under this floor still finds them all (ties at it included:
-/// the offer keeps `score ≥ need`). −∞ without bounds, with fewer than `k`
-/// placements among the seeds, or with more than [`SEED_SCAN`] prefixes.
-fn seed_floor<K: InnerKernel>(
+/// Where [`enumerate`] starts (with at most [`SEED_SORT`] prefixes sorted).
+struct Seed {
+    /// The k-th best score over the [`SEED_PREFIXES`] prefixes with the
+    /// highest bounds, so that the division-free offer and its block bounds
+    /// have a high `need` from the first prefix on. Every one of the true
+    /// top k scores at least the k-th best of any k placements, so the
+    /// enumeration under this floor still finds them all (ties at it
+    /// included: the offer keeps `score ≥ need`). −∞ with fewer than `k`
+    /// placements among the seeds.
+    floor: f64,
+    /// With at most [`SEED_SORT`] prefixes, the order to visit them in:
+    /// highest bound first, so that the threshold rises early and the rest
+    /// fail their bounds. The keys stay the prefixes' own, so the result
+    /// does not depend on the order.
+    order: Option<Vec<u64>>,
+    /// Every prefix's [`InnerKernel::bound`], by prefix key: a prefix whose
+    /// bound is below `need` is skipped before its inner loop is set up.
+    bounds: Option<Vec<f64>>,
+}
+
+/// The [`Seed`] of an enumeration, from every prefix's
+/// [`InnerKernel::bound`] when the kernel has one and there are
+/// `2..=`[`SEED_SCAN`] prefixes (else none: floor −∞, natural order).
+fn seed<K: InnerKernel>(
     kernel: &K,
     outer_space: &SearchSpace,
     n_outer: u64,
     inner_len: usize,
     top_k: usize,
-) -> f64 {
+    seed_sort: u64,
+) -> Seed {
+    let none = Seed { floor: f64::NEG_INFINITY, order: None, bounds: None };
     if !(2..=SEED_SCAN).contains(&n_outer) {
-        return f64::NEG_INFINITY;
+        return none;
     }
     let m = outer_space.sensors.len();
     let bounds: Option<Vec<f64>> = (0..n_outer as usize)
@@ -193,10 +241,15 @@ fn seed_floor<K: InnerKernel>(
             },
         )
         .collect();
-    let Some(bounds) = bounds else { return f64::NEG_INFINITY };
+    let Some(bounds) = bounds else { return none };
+    let by_bound = |a: &u64, b: &u64| bounds[*b as usize].total_cmp(&bounds[*a as usize]);
     let mut order: Vec<u64> = (0..n_outer).collect();
     let s = SEED_PREFIXES.min(order.len());
-    order.select_nth_unstable_by(s - 1, |&a, &b| bounds[b as usize].total_cmp(&bounds[a as usize]));
+    if n_outer <= seed_sort {
+        order.sort_unstable_by(by_bound);
+    } else {
+        order.select_nth_unstable_by(s - 1, by_bound);
+    }
     let (mut top, mut buf, mut scratch, mut outer) =
         (TopK::new(top_k), vec![0.0; inner_len], Vec::new(), vec![0u32; m]);
     for &okey in &order[..s] {
@@ -212,7 +265,11 @@ fn seed_floor<K: InnerKernel>(
             &mut scratch,
         );
     }
-    if top.len() < top_k { f64::NEG_INFINITY } else { top.threshold() }
+    Seed {
+        floor: if top.len() < top_k { f64::NEG_INFINITY } else { top.threshold() },
+        order: (n_outer <= seed_sort).then_some(order),
+        bounds: Some(bounds),
+    }
 }
 
 /// The cpu backend's [`Leaves`]: the lemma kernel's loop over the last
@@ -337,5 +394,61 @@ impl Backend for Cpu {
             Kernel::Factor => enumerate(&FactorKernel::new(problem, space), space, top_k, total, progress),
         };
         Ok(Best { ranked: ranked(space, &top, self.scorer(problem)), evaluated: total })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::inner::INNER_BLOCK;
+    use super::*;
+    use crate::backend::NoProgress;
+    use crate::generate::{RandomSpec, random_scenario, test_seed};
+    use crate::scenario::ScoreForm;
+
+    /// The enumeration with its seeded floor, its shared floor, its prefix
+    /// bounds and its block bounds, in the natural and the sorted prefix
+    /// order and with blocks of 32 and of 3, keeps exactly the top-k of
+    /// scoring every placement by the plain division loop: the same keys
+    /// and the same f64 scores, ties included. Two and three sensors, 1–4
+    /// objects, the three forms, k = 1, 3, 17.
+    #[test]
+    fn bounded_enumeration_keeps_the_exact_top_k() {
+        let seed = test_seed("bounded_enumeration_keeps_the_exact_top_k");
+        let mut checked = 0;
+        for t in 0..24u64 {
+            let form = [ScoreForm::Paper, ScoreForm::Log, ScoreForm::Constrained][(t % 3) as usize];
+            let spec =
+                RandomSpec { sensors: 2 + (t % 2) as usize, objects: 1 + (t / 2 % 4) as usize, max_pitches: 2, form };
+            let p = Problem::new(&random_scenario(seed.wrapping_add(t * 7919), &spec)).unwrap();
+            let space = SearchSpace::full(&p);
+            let total = check_best_args(&p, &space, 1).unwrap();
+            let m = space.sensors.len();
+            let inner_len = space.sensors[m - 1].len();
+            let outer_space = SearchSpace { sensors: space.sensors[..m - 1].to_vec() };
+            let plain = LemmaKernel::new(&p, &space, None);
+            for top_k in [1, 3, 17] {
+                let mut want = TopK::new(top_k);
+                let (mut outer, mut buf) = (vec![0u32; m - 1], vec![0.0; inner_len]);
+                for okey in 0..total / inner_len as u64 {
+                    outer_space.decode_into(okey, &mut outer);
+                    let proxy = plain.fill(&outer, &mut buf, &mut Vec::new());
+                    for (k, &v) in buf.iter().enumerate() {
+                        want.offer(proxy.score(v), okey * inner_len as u64 + k as u64);
+                    }
+                }
+                for (block, sort) in [(INNER_BLOCK, 0), (INNER_BLOCK, u64::MAX), (3, u64::MAX), (3, 0)] {
+                    let kernel = LemmaKernel::with_block_size(&p, &space, block);
+                    let got = enumerate_with(&kernel, &space, top_k, total, &NoProgress, sort);
+                    assert_eq!(
+                        got.sorted(),
+                        want.sorted(),
+                        "{form:?}, {} sensors, k {top_k}, blocks {block}, sort {sort}",
+                        m
+                    );
+                    checked += 1;
+                }
+            }
+        }
+        assert_eq!(checked, 24 * 3 * 4);
     }
 }
