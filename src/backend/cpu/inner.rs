@@ -212,9 +212,10 @@ struct Blocks {
 const BLOCK_SLACK: f64 = 1e-9;
 
 /// Inner candidates per block of [`Blocks`]: a multiple of the vector width,
-/// small enough that a block's box stays tight (consecutive candidates are
-/// neighbouring arm poses), large enough that its bound (`≈ 4 N` operations)
-/// costs little against its sweep (`≈ 32 · 5.5 N`).
+/// small enough that a block's box stays tight, large enough that its bound
+/// (`≈ 4 N` operations) costs little against its sweep (`≈ 32 · 5.5 N`) and
+/// the k-d order stays shallow. Measured against 8, 16 and 64 on the shipped
+/// scenarios: 8 and 16 are slower (the deeper order), 64 is the same.
 pub(super) const INNER_BLOCK: usize = 32;
 
 impl<'a> LemmaKernel<'a> {
