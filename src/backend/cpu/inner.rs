@@ -78,6 +78,9 @@ pub(super) trait InnerKernel: Sync {
     fn bound(&self, _outer: &[u32]) -> Option<f64> {
         None
     }
+
+    /// Builds what the offer will need (run beside the prefix bounds).
+    fn warm(&self) {}
 }
 
 /// [`InnerKernel::offer`] by [`InnerKernel::fill`] (a division per
@@ -172,6 +175,8 @@ pub(super) struct LemmaKernel<'a> {
     /// Boxes over blocks of inner candidates (see [`Blocks`]), when the
     /// fused loop applies; built on first use.
     blocks: std::sync::OnceLock<Blocks>,
+    /// [`LemmaKernel::root`].
+    root: std::sync::OnceLock<Vec<f64>>,
 }
 
 /// Upper bounds over blocks of [`INNER_BLOCK`] inner candidates, so that the
@@ -268,21 +273,38 @@ impl<'a> LemmaKernel<'a> {
             margin,
             block_size: INNER_BLOCK,
             blocks: std::sync::OnceLock::new(),
+            root: std::sync::OnceLock::new(),
         }
+    }
+
+    /// The association factor the blocks box: `λ ea_k` (paper form) or
+    /// `exp(λ (ea_k − hi))` (log form); `None` without the fused offer.
+    fn factor(&self) -> Option<&[f64]> {
+        Some(match self.margin.as_ref()? {
+            Margin::Paper { .. } => &self.lam_ea[..],
+            Margin::Log { exp_ea, .. } => &exp_ea[..],
+        })
     }
 
     /// The [`Blocks`] of the fused offer, built on first use (a greedy stage,
     /// whose offers all start from an empty top-k, never builds them).
     /// `None` without the fused offer.
     fn blocks(&self) -> Option<&Blocks> {
-        let m = self.margin.as_ref()?;
-        Some(self.blocks.get_or_init(|| {
-            let factor = match m {
-                Margin::Paper { .. } => &self.lam_ea[..],
-                Margin::Log { exp_ea, .. } => &exp_ea[..],
-            };
-            let (n, len) = (self.c.problem.n_objects(), self.c.inner.len());
-            Blocks::new(&self.white, n, len, factor, &self.c.ea, self.block_size)
+        let factor = self.factor()?;
+        let (n, len) = (self.c.problem.n_objects(), self.c.inner.len());
+        Some(self.blocks.get_or_init(|| Blocks::new(&self.white, n, len, factor, &self.c.ea, self.block_size)))
+    }
+
+    /// The [`Blocks`] row of every candidate (the same as the blocks' own
+    /// root row, which the order does not change), built on first use and
+    /// without the blocks, so that prefix bounds need not wait for them.
+    fn root(&self) -> Option<&[f64]> {
+        let factor = self.factor()?;
+        let (n, len) = (self.c.problem.n_objects(), self.c.inner.len());
+        Some(self.root.get_or_init(|| {
+            let mut row = Vec::with_capacity(4 * n + 1);
+            box_row(&self.white, n, len, factor, 0..len, &mut row);
+            row
         }))
     }
 
@@ -420,9 +442,8 @@ impl<'a> LemmaKernel<'a> {
     /// no placement that reaches it).
     #[inline(always)]
     fn root_bound<const N: usize>(&self, outer: &[u32]) -> f64 {
-        let (Some(margin), Some(blocks)) = (&self.margin, self.blocks()) else { return f64::INFINITY };
-        let f = self.prepare::<N>(outer, self.c.inner.len(), &blocks.white);
-        let root = blocks.root(N);
+        let (Some(margin), Some(root)) = (&self.margin, self.root()) else { return f64::INFINITY };
+        let f = self.prepare::<N>(outer, self.c.inner.len(), &self.white);
         let (den, num) = f.upper(root);
         let ea0 = self.c.lambda * self.c.prefix_assoc(outer);
         let terms = match *margin {
@@ -623,6 +644,23 @@ impl<const N: usize> Fused<'_, N> {
     }
 }
 
+/// Whether [`Blocks::order`] splits a cell of `len` candidates in parallel.
+fn ids_len_parallel(len: usize) -> bool {
+    len >= 256
+}
+
+/// Appends the [`Blocks`] row of candidates `range` of `white`
+/// (`[(i·3 + t)·len + k]`, `n` objects) and `factor`.
+fn box_row(white: &[f64], n: usize, len: usize, factor: &[f64], range: std::ops::Range<usize>, rows: &mut Vec<f64>) {
+    let max = |v: &[f64]| v.iter().fold(f64::NEG_INFINITY, |m, &x| m.max(x));
+    let min = |v: &[f64]| v.iter().fold(f64::INFINITY, |m, &x| m.min(x));
+    for i in 0..n {
+        let a = |t: usize| &white[(i * 3 + t) * len + range.start..(i * 3 + t) * len + range.end];
+        rows.extend([max(a(0)), min(a(1)), max(a(1)), max(a(2))]);
+    }
+    rows.push(max(&factor[range]));
+}
+
 impl Blocks {
     /// The blocks of `white` (`[(i·3 + t)·len + k]`, `n` objects) with the
     /// association factor `factor[k]` and `ea[k]`, `size` candidates each.
@@ -634,24 +672,13 @@ impl Blocks {
         let factor: Vec<f64> = perm.iter().map(|&k| factor[k as usize]).collect();
         let ea = perm.iter().map(|&k| ea[k as usize]).collect();
         let stride = 4 * n + 1;
-        let max = |v: &[f64]| v.iter().fold(f64::NEG_INFINITY, |m, &x| m.max(x));
-        let min = |v: &[f64]| v.iter().fold(f64::INFINITY, |m, &x| m.min(x));
         let mut rows = Vec::with_capacity((len.div_ceil(size) + 1) * stride);
         for lo in (0..len).step_by(size) {
-            let hi = (lo + size).min(len);
-            for i in 0..n {
-                let a = |t: usize| &white[(i * 3 + t) * len + lo..(i * 3 + t) * len + hi];
-                rows.extend([max(a(0)), min(a(1)), max(a(1)), max(a(2))]);
-            }
-            rows.push(max(&factor[lo..hi]));
+            box_row(&white, n, len, &factor, lo..(lo + size).min(len), &mut rows);
         }
-        // The root row: the box of every block, appended last.
         let n_blocks = rows.len() / stride;
-        for t in 0..stride {
-            let col = (0..n_blocks).map(|b| rows[b * stride + t]);
-            let is_min = t < 4 * n && t % 4 == 1;
-            rows.push(if is_min { col.fold(f64::INFINITY, f64::min) } else { col.fold(f64::NEG_INFINITY, f64::max) });
-        }
+        // The root row: the box of every candidate, appended last.
+        box_row(&white, n, len, &factor, 0..len, &mut rows);
         let cols =
             (0..stride).flat_map(|t| (0..n_blocks).map(move |b| (b, t))).map(|(b, t)| rows[b * stride + t]).collect();
         Blocks { size, n_blocks, rows, cols, perm, white, factor, ea }
@@ -678,10 +705,21 @@ impl Blocks {
             (0..features).map(|f| (range(f), f)).fold((f64::NEG_INFINITY, 0), |a, b| if b.0 > a.0 { b } else { a });
         let c = col(widest.1);
         let mid = ids.len().div_ceil(size).div_ceil(2) * size;
-        ids.select_nth_unstable_by(mid, |&a, &b| c[a as usize].total_cmp(&c[b as usize]));
+        let mut keyed: Vec<(f64, u32)> = ids.iter().map(|&k| (c[k as usize], k)).collect();
+        keyed.select_nth_unstable_by(mid, |a, b| a.0.total_cmp(&b.0));
+        for (id, &(_, k)) in ids.iter_mut().zip(&keyed) {
+            *id = k;
+        }
         let (left, right) = ids.split_at_mut(mid);
-        Blocks::order(left, white, len, features, size);
-        Blocks::order(right, white, len, features, size);
+        if ids_len_parallel(mid) {
+            rayon::join(
+                || Blocks::order(left, white, len, features, size),
+                || Blocks::order(right, white, len, features, size),
+            );
+        } else {
+            Blocks::order(left, white, len, features, size);
+            Blocks::order(right, white, len, features, size);
+        }
     }
 
     /// Column `t` of the blocks' rows.
@@ -721,6 +759,10 @@ impl InnerKernel for LemmaKernel<'_> {
             3 => offer_fused::<3>(self, margin, outer, key, top, need, buf, scratch),
             _ => offer_fused::<4>(self, margin, outer, key, top, need, buf, scratch),
         }
+    }
+
+    fn warm(&self) {
+        self.blocks();
     }
 
     fn bound(&self, outer: &[u32]) -> Option<f64> {

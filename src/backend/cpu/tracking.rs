@@ -230,26 +230,34 @@ fn seed<K: InnerKernel>(
         return none;
     }
     let m = outer_space.sensors.len();
-    let bounds: Option<Vec<f64>> = (0..n_outer as usize)
-        .into_par_iter()
-        .with_min_len(1024)
-        .map_init(
-            || vec![0u32; m],
-            |outer, okey| {
-                outer_space.decode_into(okey as u64, outer);
-                kernel.bound(outer)
-            },
-        )
-        .collect();
+    // The offer's blocks are built beside the bounds (which need only the
+    // box of all candidates).
+    let ((), bounds) = rayon::join(
+        || kernel.warm(),
+        || -> Option<Vec<f64>> {
+            (0..n_outer as usize)
+                .into_par_iter()
+                .with_min_len(1024)
+                .map_init(
+                    || vec![0u32; m],
+                    |outer, okey| {
+                        outer_space.decode_into(okey as u64, outer);
+                        kernel.bound(outer)
+                    },
+                )
+                .collect()
+        },
+    );
     let Some(bounds) = bounds else { return none };
-    let by_bound = |a: &u64, b: &u64| bounds[*b as usize].total_cmp(&bounds[*a as usize]);
-    let mut order: Vec<u64> = (0..n_outer).collect();
-    let s = SEED_PREFIXES.min(order.len());
+    let mut keyed: Vec<(f64, u64)> = bounds.iter().zip(0..).map(|(&b, k)| (b, k)).collect();
+    let by_bound = |a: &(f64, u64), b: &(f64, u64)| b.0.total_cmp(&a.0);
+    let s = SEED_PREFIXES.min(keyed.len());
     if n_outer <= seed_sort {
-        order.sort_unstable_by(by_bound);
+        keyed.sort_unstable_by(by_bound);
     } else {
-        order.select_nth_unstable_by(s - 1, by_bound);
+        keyed.select_nth_unstable_by(s - 1, by_bound);
     }
+    let order: Vec<u64> = keyed.into_iter().map(|(_, k)| k).collect();
     let (mut top, mut buf, mut scratch, mut outer) =
         (TopK::new(top_k), vec![0.0; inner_len], Vec::new(), vec![0u32; m]);
     for &okey in &order[..s] {
