@@ -292,7 +292,8 @@ impl<'a> LemmaKernel<'a> {
     fn blocks(&self) -> Option<&Blocks> {
         let factor = self.factor()?;
         let (n, len) = (self.c.problem.n_objects(), self.c.inner.len());
-        Some(self.blocks.get_or_init(|| Blocks::new(&self.white, n, len, factor, &self.c.ea, self.block_size)))
+        let root = self.root()?;
+        Some(self.blocks.get_or_init(|| Blocks::new(&self.white, n, len, factor, &self.c.ea, self.block_size, root)))
     }
 
     /// The [`Blocks`] row of every candidate (the same as the blocks' own
@@ -617,12 +618,11 @@ impl<const N: usize> Fused<'_, N> {
             let (den, num) = corner.parts(b);
             *m = reach(factor[b], den, num);
         }
-        for (b, lo) in (0..len).step_by(blocks.size).enumerate() {
-            // (A NaN margin, from an overflowing threshold, skips the block:
-            // nothing reaches such a `need`.)
-            if !(screen[b] >= 0.0) {
-                continue;
-            }
+        // (A NaN margin, from an overflowing threshold, skips the block:
+        // nothing reaches such a `need`.) Most blocks are skipped, so the
+        // loop over them is the test alone.
+        for b in (0..blocks.n_blocks).filter(|&b| screen[b] >= 0.0) {
+            let lo = b * blocks.size;
             let hi = (lo + blocks.size).min(len);
             let mut hits = 0usize;
             for (k, m) in buf[lo..hi].iter_mut().enumerate() {
@@ -649,76 +649,123 @@ fn ids_len_parallel(len: usize) -> bool {
     len >= 256
 }
 
+/// The largest of `v` by eight independent lanes, so that the comparisons
+/// do not wait on one another (a plain fold is one dependent chain of
+/// NaN-aware `max`; the values are finite).
+#[inline]
+fn max_of(v: &[f64]) -> f64 {
+    lanes(v, f64::NEG_INFINITY, |a, x| if x > a { x } else { a })
+}
+
+/// The smallest of `v` (see [`max_of`]).
+#[inline]
+fn min_of(v: &[f64]) -> f64 {
+    lanes(v, f64::INFINITY, |a, x| if x < a { x } else { a })
+}
+
+#[inline(always)]
+fn lanes(v: &[f64], init: f64, pick: impl Fn(f64, f64) -> f64) -> f64 {
+    let mut acc = [init; 8];
+    let mut chunks = v.chunks_exact(8);
+    for c in &mut chunks {
+        for (a, &x) in acc.iter_mut().zip(c) {
+            *a = pick(*a, x);
+        }
+    }
+    chunks.remainder().iter().chain(&acc).fold(init, |a, &x| pick(a, x))
+}
+
 /// Appends the [`Blocks`] row of candidates `range` of `white`
 /// (`[(i·3 + t)·len + k]`, `n` objects) and `factor`.
 fn box_row(white: &[f64], n: usize, len: usize, factor: &[f64], range: std::ops::Range<usize>, rows: &mut Vec<f64>) {
-    let max = |v: &[f64]| v.iter().fold(f64::NEG_INFINITY, |m, &x| m.max(x));
-    let min = |v: &[f64]| v.iter().fold(f64::INFINITY, |m, &x| m.min(x));
     for i in 0..n {
         let a = |t: usize| &white[(i * 3 + t) * len + range.start..(i * 3 + t) * len + range.end];
-        rows.extend([max(a(0)), min(a(1)), max(a(1)), max(a(2))]);
+        rows.extend([max_of(a(0)), min_of(a(1)), max_of(a(1)), max_of(a(2))]);
     }
-    rows.push(max(&factor[range]));
+    rows.push(max_of(&factor[range]));
 }
 
 impl Blocks {
     /// The blocks of `white` (`[(i·3 + t)·len + k]`, `n` objects) with the
-    /// association factor `factor[k]` and `ea[k]`, `size` candidates each.
-    fn new(white: &[f64], n: usize, len: usize, factor: &[f64], ea: &[f64], size: usize) -> Blocks {
-        let feature = |f: usize, k: u32| white[f * len + k as usize];
-        let mut perm: Vec<u32> = (0..len as u32).collect();
-        Blocks::order(&mut perm, white, len, 3 * n, size);
-        let white: Vec<f64> = (0..3 * n).flat_map(|f| perm.iter().map(move |&k| feature(f, k))).collect::<Vec<f64>>();
+    /// association factor `factor[k]` and `ea[k]`, `size` candidates each;
+    /// `root` is the row of every candidate ([`box_row`] over all of them,
+    /// which the order does not change).
+    #[allow(clippy::too_many_arguments)]
+    fn new(white: &[f64], n: usize, len: usize, factor: &[f64], ea: &[f64], size: usize, root: &[f64]) -> Blocks {
+        let features = 3 * n;
+        // Each candidate's features side by side, so that a k-d cell's
+        // ranges are one pass over its candidates.
+        let mut rows_of = vec![0.0; len * features];
+        for f in 0..features {
+            for (k, &v) in white[f * len..(f + 1) * len].iter().enumerate() {
+                rows_of[k * features + f] = v;
+            }
+        }
+        let mut keyed: Vec<(f64, u32)> = (0..len as u32).map(|k| (0.0, k)).collect();
+        Blocks::order(&mut keyed, &rows_of, n, size);
+        let perm: Vec<u32> = keyed.iter().map(|&(_, k)| k).collect();
+        let mut blocked = Vec::with_capacity(features * len);
+        for f in 0..features {
+            blocked.extend(perm.iter().map(|&k| white[f * len + k as usize]));
+        }
         let factor: Vec<f64> = perm.iter().map(|&k| factor[k as usize]).collect();
         let ea = perm.iter().map(|&k| ea[k as usize]).collect();
         let stride = 4 * n + 1;
-        let mut rows = Vec::with_capacity((len.div_ceil(size) + 1) * stride);
+        let n_blocks = len.div_ceil(size);
+        let mut rows = Vec::with_capacity((n_blocks + 1) * stride);
         for lo in (0..len).step_by(size) {
-            box_row(&white, n, len, &factor, lo..(lo + size).min(len), &mut rows);
+            box_row(&blocked, n, len, &factor, lo..(lo + size).min(len), &mut rows);
         }
-        let n_blocks = rows.len() / stride;
         // The root row: the box of every candidate, appended last.
-        box_row(&white, n, len, &factor, 0..len, &mut rows);
-        let cols =
-            (0..stride).flat_map(|t| (0..n_blocks).map(move |b| (b, t))).map(|(b, t)| rows[b * stride + t]).collect();
-        Blocks { size, n_blocks, rows, cols, perm, white, factor, ea }
+        rows.extend_from_slice(root);
+        let mut cols = Vec::with_capacity(stride * n_blocks);
+        for t in 0..stride {
+            cols.extend((0..n_blocks).map(|b| rows[b * stride + t]));
+        }
+        Blocks { size, n_blocks, rows, cols, perm, white: blocked, factor, ea }
     }
 
-    /// Orders `ids` so that each run of `size` is a cell of a k-d split:
-    /// halve (at a multiple of `size`) by the median of the feature with the
-    /// widest range, and recurse. `white` holds `features` columns of `len`
-    /// (`[f·len + k]`). `O(len log len)`, once per kernel.
-    fn order(ids: &mut [u32], white: &[f64], len: usize, features: usize, size: usize) {
-        if ids.len() <= size {
+    /// Orders `keyed` (whose `.1` are candidate ids; `.0` is scratch) so
+    /// that each run of `size` is a cell of a k-d split: halve (at a
+    /// multiple of `size`) by the median of the feature with the widest
+    /// range, and recurse. `rows_of[k · F + f]` is feature `f` of candidate
+    /// `k`, `F = 3 N` for `N` objects. `O(len log len)`, once per kernel.
+    fn order(keyed: &mut [(f64, u32)], rows_of: &[f64], objects: usize, size: usize) {
+        match objects {
+            1 => Blocks::order_by::<3>(keyed, rows_of, size),
+            2 => Blocks::order_by::<6>(keyed, rows_of, size),
+            3 => Blocks::order_by::<9>(keyed, rows_of, size),
+            4 => Blocks::order_by::<12>(keyed, rows_of, size),
+            _ => unreachable!("blocks exist for the fused loop's objects only"),
+        }
+    }
+
+    /// [`Blocks::order`] with `F` features (in registers).
+    fn order_by<const F: usize>(keyed: &mut [(f64, u32)], rows_of: &[f64], size: usize) {
+        if keyed.len() <= size {
             return;
         }
-        let col = |f: usize| &white[f * len..(f + 1) * len];
-        let range = |f: usize| {
-            let c = col(f);
-            let (lo, hi) = ids.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &k| {
-                let v = c[k as usize];
-                (lo.min(v), hi.max(v))
-            });
-            hi - lo
-        };
-        let widest =
-            (0..features).map(|f| (range(f), f)).fold((f64::NEG_INFINITY, 0), |a, b| if b.0 > a.0 { b } else { a });
-        let c = col(widest.1);
-        let mid = ids.len().div_ceil(size).div_ceil(2) * size;
-        let mut keyed: Vec<(f64, u32)> = ids.iter().map(|&k| (c[k as usize], k)).collect();
-        keyed.select_nth_unstable_by(mid, |a, b| a.0.total_cmp(&b.0));
-        for (id, &(_, k)) in ids.iter_mut().zip(&keyed) {
-            *id = k;
+        let row = |k: u32| -> &[f64; F] { rows_of[k as usize * F..(k as usize + 1) * F].try_into().unwrap() };
+        // Every feature's range in one pass (independent comparisons).
+        let (mut lo, mut hi) = ([f64::INFINITY; F], [f64::NEG_INFINITY; F]);
+        for &(_, k) in keyed.iter() {
+            for (f, &v) in row(k).iter().enumerate() {
+                lo[f] = if v < lo[f] { v } else { lo[f] };
+                hi[f] = if v > hi[f] { v } else { hi[f] };
+            }
         }
-        let (left, right) = ids.split_at_mut(mid);
+        let widest = (1..F).fold(0, |w, f| if hi[f] - lo[f] > hi[w] - lo[w] { f } else { w });
+        for e in keyed.iter_mut() {
+            e.0 = row(e.1)[widest];
+        }
+        let mid = keyed.len().div_ceil(size).div_ceil(2) * size;
+        keyed.select_nth_unstable_by(mid, |a, b| a.0.total_cmp(&b.0));
+        let (left, right) = keyed.split_at_mut(mid);
         if ids_len_parallel(mid) {
-            rayon::join(
-                || Blocks::order(left, white, len, features, size),
-                || Blocks::order(right, white, len, features, size),
-            );
+            rayon::join(|| Blocks::order_by::<F>(left, rows_of, size), || Blocks::order_by::<F>(right, rows_of, size));
         } else {
-            Blocks::order(left, white, len, features, size);
-            Blocks::order(right, white, len, features, size);
+            Blocks::order_by::<F>(left, rows_of, size);
+            Blocks::order_by::<F>(right, rows_of, size);
         }
     }
 
@@ -929,6 +976,25 @@ mod tests {
             }
         }
         assert!(checked >= 4 * 9 * 3 * 5 * 3, "{checked} cases");
+    }
+
+    /// The lane folds of the block boxes are the plain extremes, for every
+    /// length around the lane count and for values of either sign.
+    #[test]
+    fn lane_extremes_are_the_plain_extremes() {
+        let mut x = crate::generate::test_seed("lane_extremes_are_the_plain_extremes") | 1;
+        for len in 0..40 {
+            let v: Vec<f64> = (0..len)
+                .map(|_| {
+                    x ^= x << 13;
+                    x ^= x >> 7;
+                    x ^= x << 17;
+                    (x >> 11) as f64 / (1u64 << 53) as f64 * 200.0 - 100.0
+                })
+                .collect();
+            assert_eq!(max_of(&v), v.iter().fold(f64::NEG_INFINITY, |m, &a| m.max(a)), "max of {v:?}");
+            assert_eq!(min_of(&v), v.iter().fold(f64::INFINITY, |m, &a| m.min(a)), "min of {v:?}");
+        }
     }
 
     /// The fused single-division loop and the general loop are the same function.

@@ -127,7 +127,12 @@ fn enumerate<K: InnerKernel>(
     total: u64,
     progress: &dyn Progress,
 ) -> TopK {
-    enumerate_with(kernel, space, top_k, total, progress, SEED_SORT)
+    if total < PARALLEL_MIN_PLACEMENTS {
+        return enumerate_with(kernel, space, top_k, total, progress, SEED_SORT);
+    }
+    // The seed's and the enumeration's parallel parts from one entry into
+    // the pool (from outside it, each would wait on a hand-off of its own).
+    rayon::scope(|_| enumerate_with(kernel, space, top_k, total, progress, SEED_SORT))
 }
 
 /// [`enumerate`], visiting the prefixes highest bound first when there are
@@ -148,6 +153,10 @@ fn enumerate_with<K: InnerKernel>(
     // Any thread's k-th best is a floor for every thread (the global k-th
     // best is at least it).
     let shared = SharedMax::new(seed.floor);
+    // The prefixes to visit: the seed's order, or all of them.
+    let n_visit = seed.order.as_ref().map_or(n_outer, |o| o.len() as u64);
+    // (What the seed's order leaves out is done with.)
+    progress.advance((n_outer - n_visit) * inner_len as u64);
     let run = |range: std::ops::Range<u64>, top: &mut TopK, buf: &mut Vec<f64>, scratch: &mut Vec<f64>| {
         let mut outer = vec![0u32; m - 1];
         for pos in range {
@@ -156,6 +165,11 @@ fn enumerate_with<K: InnerKernel>(
                 let floor = shared.get();
                 let need = if top.len() < top_k { floor } else { top.threshold().max(floor) };
                 if bounds[okey as usize] < need {
+                    // In the seed's order every later bound is lower still
+                    // (and `need` only rises).
+                    if seed.order.is_some() {
+                        break;
+                    }
                     continue;
                 }
             }
@@ -169,16 +183,16 @@ fn enumerate_with<K: InnerKernel>(
     let fresh = || (TopK::new(top_k), vec![0.0; inner_len], Vec::new());
     if total < PARALLEL_MIN_PLACEMENTS {
         let (mut top, mut buf, mut scratch) = fresh();
-        run(0..n_outer, &mut top, &mut buf, &mut scratch);
-        progress.advance(total);
+        run(0..n_visit, &mut top, &mut buf, &mut scratch);
+        progress.advance(n_visit * inner_len as u64);
         return top;
     }
-    let chunks = n_outer.div_ceil(OUTER_CHUNK);
+    let chunks = n_visit.div_ceil(OUTER_CHUNK);
     (0..chunks)
         .into_par_iter()
         .fold(fresh, |(mut top, mut buf, mut scratch), ch| {
             let lo = ch * OUTER_CHUNK;
-            let hi = (lo + OUTER_CHUNK).min(n_outer);
+            let hi = (lo + OUTER_CHUNK).min(n_visit);
             run(lo..hi, &mut top, &mut buf, &mut scratch);
             progress.advance((hi - lo) * inner_len as u64);
             (top, buf, scratch)
@@ -204,10 +218,11 @@ struct Seed {
     /// included: the offer keeps `score ≥ need`). −∞ with fewer than `k`
     /// placements among the seeds.
     floor: f64,
-    /// With at most [`SEED_SORT`] prefixes, the order to visit them in:
-    /// highest bound first, so that the threshold rises early and the rest
-    /// fail their bounds. The keys stay the prefixes' own, so the result
-    /// does not depend on the order.
+    /// With at most [`SEED_SORT`] prefixes, those to visit and their order:
+    /// the prefixes whose bound reaches `floor`, highest bound first, so
+    /// that the threshold rises early and the rest fail their bounds (and
+    /// the walk stops at the first that does). The keys stay the prefixes'
+    /// own, so the result does not depend on the order.
     order: Option<Vec<u64>>,
     /// Every prefix's [`InnerKernel::bound`], by prefix key: a prefix whose
     /// bound is below `need` is skipped before its inner loop is set up.
@@ -252,15 +267,10 @@ fn seed<K: InnerKernel>(
     let mut keyed: Vec<(f64, u64)> = bounds.iter().zip(0..).map(|(&b, k)| (b, k)).collect();
     let by_bound = |a: &(f64, u64), b: &(f64, u64)| b.0.total_cmp(&a.0);
     let s = SEED_PREFIXES.min(keyed.len());
-    if n_outer <= seed_sort {
-        keyed.sort_unstable_by(by_bound);
-    } else {
-        keyed.select_nth_unstable_by(s - 1, by_bound);
-    }
-    let order: Vec<u64> = keyed.into_iter().map(|(_, k)| k).collect();
+    keyed.select_nth_unstable_by(s - 1, by_bound);
     let (mut top, mut buf, mut scratch, mut outer) =
         (TopK::new(top_k), vec![0.0; inner_len], Vec::new(), vec![0u32; m]);
-    for &okey in &order[..s] {
+    for &(_, okey) in &keyed[..s] {
         outer_space.decode_into(okey, &mut outer);
         offer_inner(
             kernel,
@@ -273,11 +283,15 @@ fn seed<K: InnerKernel>(
             &mut scratch,
         );
     }
-    Seed {
-        floor: if top.len() < top_k { f64::NEG_INFINITY } else { top.threshold() },
-        order: (n_outer <= seed_sort).then_some(order),
-        bounds: Some(bounds),
-    }
+    let floor = if top.len() < top_k { f64::NEG_INFINITY } else { top.threshold() };
+    // Only a prefix whose bound reaches the floor can hold a placement the
+    // enumeration keeps: those are sorted (typically under half of them).
+    let order = (n_outer <= seed_sort).then(|| {
+        keyed.retain(|&(b, _)| b >= floor);
+        keyed.sort_unstable_by(by_bound);
+        keyed.into_iter().map(|(_, k)| k).collect()
+    });
+    Seed { floor, order, bounds: Some(bounds) }
 }
 
 /// The cpu backend's [`Leaves`]: the lemma kernel's loop over the last
