@@ -4,13 +4,14 @@
 //!
 //! ```text
 //! cargo run --release --example ablation -- [--runs 30] [--steps 200] [--out docs/ablation.json]
+//!     [--geometry NAME] [--d-safe D] [--association nearest|global]
 //! ```
 //!
 //! Prints the README's markdown table and writes every number as JSON.
 
 use activesense::backend::cpu::Cpu;
 use activesense::tracking::runs::{RunsSettings, run_all};
-use activesense::tracking::simulate::{Policy, Settings};
+use activesense::tracking::simulate::{Association, Policy, Settings};
 use activesense::{Detection, Scenario, ScoreForm};
 use std::time::Instant;
 
@@ -71,6 +72,7 @@ fn main() -> activesense::Result<()> {
     let out = arg(&args, "--out", "docs/ablation.json");
     let only = arg(&args, "--geometry", "");
     let d_safe: f64 = arg(&args, "--d-safe", "13.27").parse().expect("--d-safe takes a number");
+    let association: Association = arg(&args, "--association", "nearest").parse()?;
     let backend = Cpu::default();
     let threads = rayon::current_num_threads() as f64;
     let mut rows = Vec::new();
@@ -94,7 +96,7 @@ fn main() -> activesense::Result<()> {
                     policies: vec![policy],
                     runs,
                     seed: 1,
-                    loop_settings: Settings { steps, ..Settings::default() },
+                    loop_settings: Settings { steps, association, ..Settings::default() },
                 };
                 let start = Instant::now();
                 let report = run_all(&s, &settings, &backend, &activesense::backend::NoProgress, None)?;

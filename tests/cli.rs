@@ -226,8 +226,8 @@ fn exact_and_refine_plans_match_exhaustive_on_the_paper_scenario() {
     assert_eq!(refine["search"], "refine");
 }
 
-/// `plan --deadline` (anytime exact and refine) and the `exact` policy of
-/// `simulate` with `--deadline-per-step`.
+/// `plan --deadline` (anytime exact and refine), the `exact` policy of
+/// `simulate` with `--deadline-per-step`, and `simulate --association`.
 #[test]
 fn deadlines_on_plan_and_simulate() {
     let plan = |extra: &[&str]| {
@@ -279,6 +279,16 @@ fn deadlines_on_plan_and_simulate() {
     );
     let out = sim(&["--policy", "exact", "--deadline-per-step=-2"]);
     assert!(String::from_utf8_lossy(&out.stderr).contains("deadline-per-step"));
+    // The tracker's association rule.
+    let out = sim(&["--policy", "greedy", "--association", "global", "--json"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["association"], "global", "{v}");
+    let out = sim(&["--policy", "greedy", "--association", "hungarian"]);
+    assert_eq!(
+        String::from_utf8_lossy(&out.stderr).trim(),
+        "error: association: unknown rule \"hungarian\"; expected nearest or global"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -8,7 +8,9 @@ import numpy.typing as npt
 __version__: str
 
 def plan(source: str, is_path: bool, search: str, backend: str, top: int, deadline_s: Optional[float] = None) -> str: ...
-def simulate(source: str, is_path: bool, policy: str, runs: int, steps: int, seed: int, backend: str) -> str: ...
+def simulate(
+    source: str, is_path: bool, policy: str, runs: int, steps: int, seed: int, backend: str, association: str
+) -> str: ...
 def tactile(
     source: str,
     is_path: bool,

@@ -204,7 +204,7 @@ fn to_indices(values: &[i64]) -> PyResult<Vec<u32>> {
 
 /// `simulate --json` (without the output files).
 #[pyfunction]
-#[pyo3(signature = (source, is_path, policy, runs, steps, seed, backend))]
+#[pyo3(signature = (source, is_path, policy, runs, steps, seed, backend, association))]
 #[allow(clippy::too_many_arguments)]
 fn simulate(
     py: Python<'_>,
@@ -215,14 +215,16 @@ fn simulate(
     steps: usize,
     seed: u64,
     backend: &str,
+    association: &str,
 ) -> PyResult<String> {
     py.detach(|| {
         guarded(|| {
             let scenario = tracking_scenario(source, is_path)?;
             let policies = if policy == "all" { Policy::ALL.to_vec() } else { vec![policy.parse()?] };
             let created = activesense::backend::create(backend.parse()?)?;
-            let settings =
-                RunsSettings { policies, runs, seed, loop_settings: Settings { steps, ..Settings::default() } };
+            let association = association.parse()?;
+            let loop_settings = Settings { steps, association, ..Settings::default() };
+            let settings = RunsSettings { policies, runs, seed, loop_settings };
             let report = run_all(&scenario, &settings, created.backend.as_ref(), &NoProgress, None)?;
             Ok(json_text(&report.to_json(&settings)))
         })

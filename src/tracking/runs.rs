@@ -63,6 +63,7 @@ impl RunsReport {
             "steps": settings.loop_settings.steps,
             "runs": settings.runs,
             "seed": settings.seed,
+            "association": settings.loop_settings.association.name(),
         })
     }
 }

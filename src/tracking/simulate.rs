@@ -25,7 +25,8 @@ use crate::scenario::Scenario;
 use crate::tracking::losses::{Loss, LossCounts, StepEvents, Watch};
 use crate::tracking::problem::Problem;
 use crate::tracking::search;
-use crate::tracking::tracker::{GATE_CHI2_99, Track, associate};
+pub use crate::tracking::tracker::Association;
+use crate::tracking::tracker::{GATE_CHI2_99, Track};
 use rand_chacha::ChaCha8Rng;
 use rand_core::SeedableRng;
 use serde::Serialize;
@@ -90,11 +91,20 @@ pub struct Settings {
     pub lost_distance: f64,
     /// Seconds the `exact` policy may plan each step (`None`: to the end).
     pub deadline_per_step: Option<f64>,
+    /// How the tracker matches detections to tracks (default: nearest
+    /// neighbour, smallest `μ` first).
+    pub association: Association,
 }
 
 impl Default for Settings {
     fn default() -> Settings {
-        Settings { steps: 200, gate: GATE_CHI2_99, lost_distance: 0.1, deadline_per_step: None }
+        Settings {
+            steps: 200,
+            gate: GATE_CHI2_99,
+            lost_distance: 0.1,
+            deadline_per_step: None,
+            association: Association::Nearest,
+        }
     }
 }
 
@@ -462,7 +472,7 @@ fn track(
         let z: Vec<f64> = detections[j].iter().map(|d| d.0).collect();
         seen[j] = detections[j].iter().map(|d| d.1).collect();
         seen[j].sort_unstable();
-        for (k, a) in associate(&z, &predicted, settings.gate).into_iter().enumerate() {
+        for (k, a) in settings.association.associate(&z, &predicted, settings.gate).into_iter().enumerate() {
             let origin = detections[j][k].1;
             events[origin].detected();
             let Some(i) = a else {

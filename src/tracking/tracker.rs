@@ -79,6 +79,138 @@ pub fn associate(z: &[f64], predicted: &[Option<(f64, f64)>], gate: f64) -> Vec<
     out
 }
 
+/// How one sensor's detections are matched to the tracks; the cost of a
+/// pair is `μ` of eq. 13 and pairs beyond the gate are never taken.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Association {
+    /// Pairs taken in order of increasing `μ` ([`associate`]): the paper's
+    /// nearest neighbour, and the default.
+    #[default]
+    Nearest,
+    /// Global nearest neighbour ([`associate_global`]): the matching of least
+    /// total cost, an unmatched detection costing the gate.
+    Global,
+}
+
+impl Association {
+    /// The command-line and JSON name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Association::Nearest => "nearest",
+            Association::Global => "global",
+        }
+    }
+
+    /// The matching of detections `z` to the tracks `predicted` (see
+    /// [`associate`]) by this rule.
+    pub fn associate(self, z: &[f64], predicted: &[Option<(f64, f64)>], gate: f64) -> Vec<Assignment> {
+        match self {
+            Association::Nearest => associate(z, predicted, gate),
+            Association::Global => associate_global(z, predicted, gate),
+        }
+    }
+}
+
+impl std::str::FromStr for Association {
+    type Err = crate::Error;
+    fn from_str(s: &str) -> crate::Result<Association> {
+        [Association::Nearest, Association::Global].into_iter().find(|a| a.name() == s).ok_or_else(|| {
+            crate::Error::invalid("association", format!("unknown rule {s:?}; expected nearest or global"))
+        })
+    }
+}
+
+/// Global nearest-neighbour association: among the matchings of detections
+/// `z` to tracks `predicted` (as in [`associate`]: each at most once, no
+/// pair with `μ > gate`), the one that minimises `Σ μ` over the pairs plus
+/// `gate` per unmatched detection, so a pair within the gate is never worse
+/// than none. Solved as a square assignment problem of size `|z| + N` by the
+/// Hungarian method (`O((|z| + N)³)`): detection rows against track
+/// columns and one "unmatched" column per detection, with filler rows that
+/// absorb the tracks left over at no cost.
+pub fn associate_global(z: &[f64], predicted: &[Option<(f64, f64)>], gate: f64) -> Vec<Assignment> {
+    let (d, n) = (z.len(), predicted.len());
+    let size = d + n;
+    // Dearer than every matching without it (all unmatched costs d·gate), so
+    // the optimum never takes such an entry.
+    let forbidden = 4.0 * gate * (size as f64 + 1.0) + 1.0;
+    let mut cost = vec![0.0; size * size];
+    for k in 0..d {
+        for c in 0..size {
+            cost[k * size + c] = if c < n {
+                predicted[c].map(|(h, s)| (z[k] - h) * (z[k] - h) / s).filter(|&mu| mu <= gate).unwrap_or(forbidden)
+            } else if c - n == k {
+                gate
+            } else {
+                forbidden
+            };
+        }
+    }
+    let col_of_row = hungarian(&cost, size);
+    (0..d).map(|k| Some(col_of_row[k]).filter(|&c| c < n && cost[k * size + c] < forbidden)).collect()
+}
+
+/// The Hungarian method (Kuhn–Munkres with potentials, `O(size³)`) on the
+/// row-major square `cost`: for each row, its column in a matching of least
+/// total cost.
+fn hungarian(cost: &[f64], size: usize) -> Vec<usize> {
+    // 1-based potentials `u` (rows), `v` (columns); `row[j]`: the row matched
+    // to column j (0: none); column 0 is the search's virtual start.
+    let (mut u, mut v) = (vec![0.0; size + 1], vec![0.0; size + 1]);
+    let (mut row, mut way) = (vec![0usize; size + 1], vec![0usize; size + 1]);
+    for i in 1..=size {
+        row[0] = i;
+        let mut j0 = 0;
+        let mut min_v = vec![f64::INFINITY; size + 1];
+        let mut used = vec![false; size + 1];
+        loop {
+            used[j0] = true;
+            let i0 = row[j0];
+            let (mut delta, mut j1) = (f64::INFINITY, 0);
+            for j in 1..=size {
+                if !used[j] {
+                    let reduced = cost[(i0 - 1) * size + j - 1] - u[i0] - v[j];
+                    if reduced < min_v[j] {
+                        min_v[j] = reduced;
+                        way[j] = j0;
+                    }
+                    if min_v[j] < delta {
+                        delta = min_v[j];
+                        j1 = j;
+                    }
+                }
+            }
+            for j in 0..=size {
+                if used[j] {
+                    u[row[j]] += delta;
+                    v[j] -= delta;
+                } else {
+                    min_v[j] -= delta;
+                }
+            }
+            j0 = j1;
+            if row[j0] == 0 {
+                break;
+            }
+        }
+        // Augment along the alternating path back to the start.
+        loop {
+            let j1 = way[j0];
+            row[j0] = row[j1];
+            j0 = j1;
+            if j0 == 0 {
+                break;
+            }
+        }
+    }
+    let mut col_of_row = vec![0; size];
+    for j in 1..=size {
+        col_of_row[row[j] - 1] = j - 1;
+    }
+    col_of_row
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -140,6 +272,96 @@ mod tests {
             let x: f64 = (0..4).map(|c| jp[r][c] * b[c]).sum();
             assert!((x - t.mean[r]).abs() < 1e-12, "x[{r}]");
         }
+    }
+
+    /// Total cost of a matching as [`associate_global`] counts it.
+    fn matching_cost(z: &[f64], predicted: &[Option<(f64, f64)>], gate: f64, a: &[Assignment]) -> f64 {
+        let mut taken = vec![false; predicted.len()];
+        a.iter()
+            .enumerate()
+            .map(|(k, a)| match *a {
+                None => gate,
+                Some(i) => {
+                    assert!(!taken[i], "track {i} taken twice in {a:?}");
+                    taken[i] = true;
+                    let (h, s) = predicted[i].expect("only tracks in front of the camera are matched");
+                    let mu = (z[k] - h) * (z[k] - h) / s;
+                    assert!(mu <= gate, "pair beyond the gate");
+                    mu
+                }
+            })
+            .sum()
+    }
+
+    /// Every matching of `d` detections to `n` tracks, by counting in base
+    /// `n + 1` (digit `n`: unmatched) and keeping the injective ones.
+    fn every_matching(d: usize, n: usize) -> Vec<Vec<Assignment>> {
+        let mut out = Vec::new();
+        for code in 0..(n + 1).pow(d as u32) {
+            let a: Vec<Assignment> =
+                (0..d).map(|k| Some(code / (n + 1).pow(k as u32) % (n + 1)).filter(|&i| i < n)).collect();
+            let mut seen = vec![false; n];
+            if a.iter().flatten().all(|&i| !std::mem::replace(&mut seen[i], true)) {
+                out.push(a);
+            }
+        }
+        out
+    }
+
+    /// The global association's cost is the least over every gated matching
+    /// (brute force, fresh random detections and tracks every run, tracks
+    /// behind the camera included), and never above the nearest-neighbour
+    /// rule's, up to 40 detections and tracks.
+    #[test]
+    fn global_association_is_the_least_cost_matching() {
+        use rand::RngExt;
+        use rand_core::SeedableRng;
+        let seed = crate::generate::test_seed("global_association_is_the_least_cost_matching");
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        for t in 0..400 {
+            let (d, n) = if t < 300 { (rng.random_range(0..5), rng.random_range(0..5)) } else { (40, 40) };
+            let predicted: Vec<Option<(f64, f64)>> = (0..n)
+                .map(|_| {
+                    (rng.random::<f64>() > 0.15).then(|| (rng.random::<f64>(), 0.001 + 0.01 * rng.random::<f64>()))
+                })
+                .collect();
+            let z: Vec<f64> = (0..d).map(|_| rng.random::<f64>()).collect();
+            let got = associate_global(&z, &predicted, GATE_CHI2_99);
+            let cost = matching_cost(&z, &predicted, GATE_CHI2_99, &got);
+            let nearest = matching_cost(&z, &predicted, GATE_CHI2_99, &associate(&z, &predicted, GATE_CHI2_99));
+            assert!(cost <= nearest + 1e-9 * nearest, "seed {seed}: {cost} above nearest {nearest}");
+            if d <= 4 {
+                let best = every_matching(d, n)
+                    .iter()
+                    .filter(|a| {
+                        a.iter().enumerate().all(|(k, a)| {
+                            a.is_none_or(|i| {
+                                predicted[i].is_some_and(|(h, s)| (z[k] - h) * (z[k] - h) / s <= GATE_CHI2_99)
+                            })
+                        })
+                    })
+                    .map(|a| matching_cost(&z, &predicted, GATE_CHI2_99, a))
+                    .fold(f64::INFINITY, f64::min);
+                assert!((cost - best).abs() <= 1e-9 * best.max(1.0), "seed {seed}: {cost} against the least {best}");
+            }
+        }
+    }
+
+    #[test]
+    fn global_association_beats_smallest_distance_first() {
+        // Tracks at 0 and 1 (S = 1). Smallest μ first pairs detection 0
+        // (0.45) with track 0 (μ 0.2025) and leaves detection 1 (−0.5) track 1
+        // (μ 2.25): 2.4525 in all; the global matching crosses them: 0.3025 +
+        // 0.25.
+        let predicted = [Some((0.0, 1.0)), Some((1.0, 1.0))];
+        assert_eq!(associate(&[0.45, -0.5], &predicted, GATE_CHI2_99), vec![Some(0), Some(1)]);
+        assert_eq!(associate_global(&[0.45, -0.5], &predicted, GATE_CHI2_99), vec![Some(1), Some(0)]);
+        // A detection beyond every gate stays unmatched; so do tracks behind the camera.
+        assert_eq!(associate_global(&[5.0, 0.1], &[None, Some((0.1, 0.01))], GATE_CHI2_99), vec![None, Some(1)]);
+        assert_eq!(associate_global(&[], &predicted, GATE_CHI2_99), vec![]);
+        assert_eq!(associate_global(&[0.3], &[], GATE_CHI2_99), vec![None]);
+        assert_eq!("global".parse::<Association>().unwrap(), Association::Global);
+        assert!("hungarian".parse::<Association>().unwrap_err().to_string().contains("association"));
     }
 
     #[test]

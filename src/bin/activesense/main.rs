@@ -70,6 +70,10 @@ enum Command {
         /// Seconds the `exact` policy may plan each step (anytime search).
         #[arg(long, value_name = "SECONDS")]
         deadline_per_step: Option<f64>,
+        /// How the tracker matches detections to tracks: nearest (smallest
+        /// μ first) or global (least total μ).
+        #[arg(long, default_value = "nearest", value_name = "RULE")]
+        association: String,
         /// Scoring backend of the planner.
         #[arg(long, value_enum, default_value = "auto")]
         backend: BackendChoice,
@@ -262,13 +266,14 @@ fn run(cli: Cli) -> activesense::Result<()> {
             seed,
             runs,
             deadline_per_step,
+            association,
             backend,
             score,
             out,
             json,
             quiet,
         } => {
-            let settings = commands::simulate::LoopArgs { steps, seed, runs, deadline_per_step };
+            let settings = commands::simulate::LoopArgs { steps, seed, runs, deadline_per_step, association };
             commands::simulate::simulate(&scenario, &score, &policy, settings, backend, &out, json, quiet)
         }
         Command::Bench { json, backends, quick } => commands::bench::bench(backends, quick, json),

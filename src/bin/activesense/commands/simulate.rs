@@ -8,6 +8,8 @@ pub(crate) struct LoopArgs {
     pub(crate) seed: u64,
     pub(crate) runs: usize,
     pub(crate) deadline_per_step: Option<f64>,
+    /// The tracker's association rule, as given (`nearest` or `global`).
+    pub(crate) association: String,
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -24,7 +26,8 @@ pub(crate) fn simulate(
     use activesense::tracking::runs::{CsvSink, RunsSettings, run_all};
     use activesense::tracking::simulate::{self, Policy, Settings};
     let scenario = score.load(path)?;
-    let LoopArgs { steps, seed, runs, deadline_per_step } = args;
+    let LoopArgs { steps, seed, runs, deadline_per_step, association } = args;
+    let association: simulate::Association = association.parse()?;
     let policies: Vec<Policy> = if policy == "all" { Policy::ALL.to_vec() } else { vec![policy.parse()?] };
     if let Some(d) = deadline_per_step {
         // Checked here, before the runs, with the library's own rule.
@@ -50,7 +53,7 @@ pub(crate) fn simulate(
         policies: policies.clone(),
         runs,
         seed,
-        loop_settings: Settings { steps, deadline_per_step, ..Settings::default() },
+        loop_settings: Settings { steps, deadline_per_step, association, ..Settings::default() },
     };
     let progress = crate::bar(!quiet, (policies.len() * runs * steps) as u64, "{pos}/{len} steps");
     let report = run_all(
