@@ -4,7 +4,7 @@
 //!
 //! ```text
 //! cargo run --release --example ablation -- [--runs 30] [--steps 200] [--out docs/ablation.json]
-//!     [--geometry NAME] [--d-safe D] [--association nearest|global]
+//!     [--geometry NAME] [--d-safe D] [--association global|nearest]
 //! ```
 //!
 //! Prints the README's markdown table and writes every number as JSON.
@@ -71,8 +71,8 @@ fn main() -> activesense::Result<()> {
     let steps: usize = arg(&args, "--steps", "200").parse().expect("--steps takes a count");
     let out = arg(&args, "--out", "docs/ablation.json");
     let only = arg(&args, "--geometry", "");
-    let d_safe: f64 = arg(&args, "--d-safe", "13.27").parse().expect("--d-safe takes a number");
-    let association: Association = arg(&args, "--association", "nearest").parse()?;
+    let d_safe: f64 = arg(&args, "--d-safe", "2.5").parse().expect("--d-safe takes a number");
+    let association: Association = arg(&args, "--association", "global").parse()?;
     let backend = Cpu::default();
     let threads = rayon::current_num_threads() as f64;
     let mut rows = Vec::new();

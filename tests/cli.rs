@@ -27,7 +27,7 @@ fn score_overrides_and_track_losses() {
     assert!(v["unsafe_sensors"].is_array());
     let out = activesense(&["plan", "scenarios/tracking_sides.json", "--backend", "cpu"]);
     let table = String::from_utf8_lossy(&out.stdout);
-    assert!(table.contains("where every D_j ≥ d_safe = 4") && table.contains("allowed "), "{table}");
+    assert!(table.contains("where every D_j ≥ d_safe = 2.5") && table.contains("allowed "), "{table}");
     let out = activesense(&["plan", "scenarios/paper_tracking.json", "--d-safe=-1"]);
     assert!(!out.status.success());
     assert_eq!(String::from_utf8_lossy(&out.stderr).trim(), "error: score.d_safe: must be positive, got -1");
@@ -280,14 +280,18 @@ fn deadlines_on_plan_and_simulate() {
     let out = sim(&["--policy", "exact", "--deadline-per-step=-2"]);
     assert!(String::from_utf8_lossy(&out.stderr).contains("deadline-per-step"));
     // The tracker's association rule.
-    let out = sim(&["--policy", "greedy", "--association", "global", "--json"]);
+    let out = sim(&["--policy", "greedy", "--json"]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["association"], "global", "{v}");
+    let out = sim(&["--policy", "greedy", "--association", "nearest", "--json"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["association"], "nearest", "{v}");
     let out = sim(&["--policy", "greedy", "--association", "hungarian"]);
     assert_eq!(
         String::from_utf8_lossy(&out.stderr).trim(),
-        "error: association: unknown rule \"hungarian\"; expected nearest or global"
+        "error: association: unknown rule \"hungarian\"; expected global or nearest"
     );
     let _ = std::fs::remove_dir_all(&dir);
 }

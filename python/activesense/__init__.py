@@ -136,14 +136,15 @@ def simulate(
     steps: int = 200,
     seed: int = 1,
     backend: str = "auto",
-    association: str = "nearest",
+    association: str = "global",
 ) -> Dict[str, Any]:
     """The closed tracking loop of paper Section IV (what ``activesense
     simulate --json`` prints, without the files): per policy (``fixed``,
     ``random``, ``greedy``, ``exhaustive`` or ``all``), ``mean_d``,
     ``median_d``, ``association_errors`` and ``lost_tracks``. The tracker
-    matches detections to tracks by ``association``: ``nearest`` (smallest
-    Mahalanobis distance first) or ``global`` (least total distance)."""
+    matches detections to tracks by ``association``: ``global`` (least
+    total Mahalanobis distance, the default) or ``nearest`` (smallest
+    distance first)."""
     text, is_path = _source(scenario)
     return json.loads(
         _native.simulate(text, is_path, policy, int(runs), int(steps), int(seed), backend, association)

@@ -4,7 +4,7 @@
 //! * [`score`] — `E_all`, `D_j`, `E_a`, `I` (eq. 13–20);
 //! * [`search`] — greedy, refine, exact (branch and bound) and exhaustive;
 //! * [`bound`] — the certified upper bound of every plan;
-//! * [`tracker`] — EKF tracks and gated nearest-neighbour association;
+//! * [`tracker`] — EKF tracks and gated (global) nearest-neighbour association;
 //! * [`simulate`] — the closed tracking loop and its truth simulator;
 //! * [`losses`] — when and why the closed loop loses a track;
 //! * [`runs`] — many closed-loop runs, streamed, with their summary;

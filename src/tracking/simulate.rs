@@ -91,8 +91,8 @@ pub struct Settings {
     pub lost_distance: f64,
     /// Seconds the `exact` policy may plan each step (`None`: to the end).
     pub deadline_per_step: Option<f64>,
-    /// How the tracker matches detections to tracks (default: nearest
-    /// neighbour, smallest `μ` first).
+    /// How the tracker matches detections to tracks (default: global
+    /// nearest neighbour, the matching of least total `μ`).
     pub association: Association,
 }
 
@@ -103,7 +103,7 @@ impl Default for Settings {
             gate: GATE_CHI2_99,
             lost_distance: 0.1,
             deadline_per_step: None,
-            association: Association::Nearest,
+            association: Association::Global,
         }
     }
 }
@@ -447,6 +447,14 @@ fn measure(
 /// detections (eq. 13, gated) and update (eq. 32, linearised at the
 /// prediction). Returns each sensor's seen objects, the association errors
 /// and what happened to each object's detections.
+///
+/// Everything is taken at the prediction `x̂(t|t−1)`, `P(t|t−1)`: every
+/// sensor's association sees `h(x̂(t|t−1))` and `S = H P(t|t−1) Hᵀ + R`, as
+/// eq. 13–14 and the planner's `D_j` do, and every scalar update is
+/// linearised there, so the sequence of them is exactly the fused eq. 32
+/// whatever the sensor order. (Linearising a later sensor at the mean an
+/// earlier one had already moved, while the update's innovation still
+/// counted the move from the prediction, took that move twice.)
 fn track(
     scenario: &Scenario,
     settings: &Settings,
@@ -458,15 +466,15 @@ fn track(
     for t in tracks.iter_mut() {
         t.predict(scenario.dt, &scenario.motion, &scenario.walls);
     }
-    let at: Vec<[f64; 4]> = tracks.iter().map(|t| t.mean).collect();
+    let prediction: Vec<Track> = tracks.to_vec();
     let mut errors = 0;
     let mut seen = vec![Vec::new(); scenario.sensors.len()];
     for (j, sensor) in scenario.sensors.iter().enumerate() {
         let pose = camera_pose(sensor, joints[j]);
-        let lin: Vec<_> = tracks.iter().map(|t| project(&sensor.camera, &pose, [t.mean[0], t.mean[1]])).collect();
+        let lin: Vec<_> = prediction.iter().map(|t| project(&sensor.camera, &pose, [t.mean[0], t.mean[1]])).collect();
         let predicted: Vec<Option<(f64, f64)>> = lin
             .iter()
-            .zip(tracks.iter())
+            .zip(&prediction)
             .map(|(o, t)| o.map(|o| (o.h, o.predicted_variance(&t.cov) + o.variance)))
             .collect();
         let z: Vec<f64> = detections[j].iter().map(|d| d.0).collect();
@@ -487,7 +495,7 @@ fn track(
                 events[origin].confused();
             }
             let o = lin[i].expect("associated tracks are in front of the camera");
-            tracks[i].update_scalar(z[k], o.h, o.grad, o.variance, &at[i]);
+            tracks[i].update_scalar(z[k], o.h, o.grad, o.variance, &prediction[i].mean);
         }
     }
     (seen, errors, events)
@@ -601,6 +609,7 @@ mod tests {
         }
     }
     use crate::backend::cpu::Cpu;
+    use nalgebra::Vector4;
 
     fn paper() -> Scenario {
         Scenario::from_json(crate::bench::PAPER_SCENARIO).unwrap()
@@ -658,5 +667,63 @@ mod tests {
         .unwrap();
         assert!(r.steps.iter().all(|st| st.seen.iter().all(|v| v.is_empty())));
         assert!(r.steps.iter().all(|st| st.d.is_finite() && st.estimate.iter().flatten().all(|v| v.is_finite())));
+    }
+
+    /// One tracker step with two cameras is the fused update of eq. 32 at the
+    /// prediction, computed here independently in information form
+    /// (`J = P⁻¹ + Σ Hᵀ H / R`, `x = x̂ + J⁻¹ Σ Hᵀ (z − h(x̂)) / R`) with each
+    /// `H` by central differences of the camera's `h`, whatever the sensor order.
+    #[test]
+    fn a_two_camera_step_is_the_fused_update_of_eq_32_at_the_prediction() {
+        let mut s = paper();
+        s.objects.truncate(1);
+        s.objects[0].covariance =
+            [[0.01, 0.002, 0.0, 0.0], [0.002, 0.008, 0.0, 0.0], [0.0, 0.0, 0.05, 0.0], [0.0, 0.0, 0.0, 0.05]];
+        let joints: Vec<[f64; 3]> = s.sensors.iter().map(|x| x.joints).collect();
+        let start = Track { mean: s.objects[0].mean, cov: s.objects[0].covariance };
+        let mut pred = start;
+        pred.predict(s.dt, &s.motion, &s.walls);
+        let truth = [pred.mean[0] + 0.03, pred.mean[1] - 0.04];
+        let h_at = |j: usize, o: [f64; 2]| {
+            project(&s.sensors[j].camera, &camera_pose(&s.sensors[j], joints[j]), o).expect("in front").h
+        };
+        let detections: Vec<Vec<(f64, usize)>> = (0..2).map(|j| vec![(h_at(j, truth), 0)]).collect();
+        let p0 = matrix4(&pred.cov);
+        let mut info = p0.try_inverse().unwrap();
+        let mut b = Vector4::zeros();
+        for j in 0..2 {
+            let x = [pred.mean[0], pred.mean[1]];
+            let e = 1e-6;
+            let gx = (h_at(j, [x[0] + e, x[1]]) - h_at(j, [x[0] - e, x[1]])) / (2.0 * e);
+            let gy = (h_at(j, [x[0], x[1] + e]) - h_at(j, [x[0], x[1] - e])) / (2.0 * e);
+            let hv = Vector4::new(gx, gy, 0.0, 0.0);
+            let sigma = s.sensors[j].camera.c1 + s.sensors[j].camera.c2 * h_at(j, x).powi(2);
+            let r = sigma * sigma;
+            info += hv * hv.transpose() / r;
+            b += hv * (detections[j][0].0 - h_at(j, x)) / r;
+        }
+        let cov = info.try_inverse().unwrap();
+        let mean = Vector4::from(pred.mean) + cov * b;
+        for order in [[0, 1], [1, 0]] {
+            let mut o = s.clone();
+            o.sensors = order.iter().map(|&j| s.sensors[j].clone()).collect();
+            let det: Vec<_> = order.iter().map(|&j| detections[j].clone()).collect();
+            let jt: Vec<_> = order.iter().map(|&j| joints[j]).collect();
+            let mut tracks = vec![start];
+            let (seen, errors, _) = track(&o, &Settings::default(), &mut tracks, &jt, &det);
+            assert_eq!((seen, errors), (vec![vec![0], vec![0]], 0));
+            for r in 0..4 {
+                assert!(
+                    (tracks[0].mean[r] - mean[r]).abs() < 1e-8,
+                    "order {order:?}: x[{r}] {} against {}",
+                    tracks[0].mean[r],
+                    mean[r]
+                );
+                for c in 0..4 {
+                    let scale = cov[(r, r)].abs().max(cov[(c, c)].abs());
+                    assert!((tracks[0].cov[r][c] - cov[(r, c)]).abs() < 1e-7 * scale, "order {order:?}: P[{r}][{c}]");
+                }
+            }
+        }
     }
 }

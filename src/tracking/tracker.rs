@@ -1,6 +1,7 @@
 //! The multi-target tracker of paper Section IV: one extended Kalman filter
-//! per object (eq. 3–7), nearest-neighbour association of unlabelled
-//! detections by the Mahalanobis distance of eq. 13 with a gate, and the
+//! per object (eq. 3–7), association of unlabelled detections by the
+//! Mahalanobis distance of eq. 13 with a gate (the matching of least total
+//! distance by default, or the paper's smallest distance first), and the
 //! fused update of eq. 32 as sequential scalar updates linearised at the
 //! prediction (Joseph form, so the covariance stays symmetric positive definite).
 
@@ -59,11 +60,8 @@ pub fn associate(z: &[f64], predicted: &[Option<(f64, f64)>], gate: f64) -> Vec<
     let mut pairs = Vec::new();
     for (k, &zk) in z.iter().enumerate() {
         for (i, p) in predicted.iter().enumerate() {
-            if let Some((h, s)) = *p {
-                let mu = (zk - h) * (zk - h) / s;
-                if mu <= gate {
-                    pairs.push((mu, k, i));
-                }
+            if let Some(mu) = gated_mu(zk, *p, gate) {
+                pairs.push((mu, k, i));
             }
         }
     }
@@ -79,17 +77,28 @@ pub fn associate(z: &[f64], predicted: &[Option<(f64, f64)>], gate: f64) -> Vec<
     out
 }
 
+/// `μ = (z − h)² / S` of eq. 13 for detection `z` and a track's predicted
+/// `(h, S)`, or `None` when the track is behind the camera or `μ > gate`.
+#[inline]
+fn gated_mu(z: f64, predicted: Option<(f64, f64)>, gate: f64) -> Option<f64> {
+    predicted.map(|(h, s)| (z - h) * (z - h) / s).filter(|&mu| mu <= gate)
+}
+
 /// How one sensor's detections are matched to the tracks; the cost of a
 /// pair is `μ` of eq. 13 and pairs beyond the gate are never taken.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Association {
     /// Pairs taken in order of increasing `μ` ([`associate`]): the paper's
-    /// nearest neighbour, and the default.
-    #[default]
+    /// nearest neighbour.
     Nearest,
     /// Global nearest neighbour ([`associate_global`]): the matching of least
-    /// total cost, an unmatched detection costing the gate.
+    /// total cost, an unmatched detection costing the gate. The default
+    /// (README, "Global association": lower mean error than [`Nearest`]
+    /// under every score form, on two seeds).
+    ///
+    /// [`Nearest`]: Association::Nearest
+    #[default]
     Global,
 }
 
@@ -116,7 +125,7 @@ impl std::str::FromStr for Association {
     type Err = crate::Error;
     fn from_str(s: &str) -> crate::Result<Association> {
         [Association::Nearest, Association::Global].into_iter().find(|a| a.name() == s).ok_or_else(|| {
-            crate::Error::invalid("association", format!("unknown rule {s:?}; expected nearest or global"))
+            crate::Error::invalid("association", format!("unknown rule {s:?}; expected global or nearest"))
         })
     }
 }
@@ -139,7 +148,7 @@ pub fn associate_global(z: &[f64], predicted: &[Option<(f64, f64)>], gate: f64) 
     for k in 0..d {
         for c in 0..size {
             cost[k * size + c] = if c < n {
-                predicted[c].map(|(h, s)| (z[k] - h) * (z[k] - h) / s).filter(|&mu| mu <= gate).unwrap_or(forbidden)
+                gated_mu(z[k], predicted[c], gate).unwrap_or(forbidden)
             } else if c - n == k {
                 gate
             } else {

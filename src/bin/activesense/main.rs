@@ -70,9 +70,9 @@ enum Command {
         /// Seconds the `exact` policy may plan each step (anytime search).
         #[arg(long, value_name = "SECONDS")]
         deadline_per_step: Option<f64>,
-        /// How the tracker matches detections to tracks: nearest (smallest
-        /// μ first) or global (least total μ).
-        #[arg(long, default_value = "nearest", value_name = "RULE")]
+        /// How the tracker matches detections to tracks: global (least
+        /// total μ, the default) or nearest (smallest μ first).
+        #[arg(long, default_value = "global", value_name = "RULE")]
         association: String,
         /// Scoring backend of the planner.
         #[arg(long, value_enum, default_value = "auto")]
