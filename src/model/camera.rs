@@ -71,6 +71,12 @@ fn linearise(camera: &Camera, eta: f64, xi: f64, e_f: [f64; 2]) -> Observation {
 #[inline]
 pub fn project(camera: &Camera, pose: &CameraPose, o: [f64; 2]) -> Option<Observation> {
     let (eta, xi, e_f) = frame(pose, o);
+    project_in_frame(camera, eta, xi, e_f)
+}
+
+/// [`project`] at a point of the camera frame.
+#[inline]
+fn project_in_frame(camera: &Camera, eta: f64, xi: f64, e_f: [f64; 2]) -> Option<Observation> {
     (eta > camera.min_depth).then(|| linearise(camera, eta, xi, e_f))
 }
 
@@ -110,9 +116,20 @@ pub fn normal_cdf(x: f64) -> f64 {
 
 /// `Φ(b) − Φ(a)` for `a ≤ b`, without cancellation: when both lie in the
 /// upper tail it is computed as `Φ(−a) − Φ(−b)` from the two small tails.
+///
+/// An interval reaching more than 8.3 standard deviations past both ends
+/// (an object well inside the view: the common case) returns 1 without
+/// `erfc`, and that is exactly what the subtraction gives: `Φ(b)` is 1 and
+/// `Φ(a) ≤ Φ(−8.3) = 5.2·10⁻¹⁷ < 2⁻⁵⁴`, so `1 − Φ(a)` rounds to 1.
 #[inline]
 pub fn normal_interval(a: f64, b: f64) -> f64 {
-    if a > 0.0 { normal_cdf(-a) - normal_cdf(-b) } else { normal_cdf(b) - normal_cdf(a) }
+    if a < -8.3 && b > 8.3 {
+        1.0
+    } else if a > 0.0 {
+        normal_cdf(-a) - normal_cdf(-b)
+    } else {
+        normal_cdf(b) - normal_cdf(a)
+    }
 }
 
 /// What a camera expects of an object under probabilistic detection
@@ -147,6 +164,12 @@ pub struct Expected {
 /// this is the simplest product that is exact in each limit).
 pub fn expected(camera: &Camera, pose: &CameraPose, o: [f64; 2], p_pp: [f64; 3]) -> Option<Expected> {
     let (eta, xi, e_f) = frame(pose, o);
+    expected_in_frame(camera, eta, xi, e_f, p_pp)
+}
+
+/// [`expected`] at a point of the camera frame.
+#[inline]
+fn expected_in_frame(camera: &Camera, eta: f64, xi: f64, e_f: [f64; 2], p_pp: [f64; 3]) -> Option<Expected> {
     if !(eta > camera.min_depth) {
         return None;
     }
@@ -184,6 +207,12 @@ pub fn expected(camera: &Camera, pose: &CameraPose, o: [f64; 2], p_pp: [f64; 3])
 /// in the spread. `None` when `η ≤ min_depth`, as in [`expected`].
 pub fn expected_bearing(camera: &Camera, pose: &CameraPose, o: [f64; 2], p_pp: [f64; 3]) -> Option<Expected> {
     let (eta, xi, e_f) = frame(pose, o);
+    expected_bearing_in_frame(camera, eta, xi, e_f, p_pp)
+}
+
+/// [`expected_bearing`] at a point of the camera frame.
+#[inline]
+fn expected_bearing_in_frame(camera: &Camera, eta: f64, xi: f64, e_f: [f64; 2], p_pp: [f64; 3]) -> Option<Expected> {
     if !(eta > camera.min_depth) {
         return None;
     }
@@ -213,12 +242,28 @@ pub fn expected_for(
     o: [f64; 2],
     p_pp: [f64; 3],
 ) -> Option<Expected> {
+    observe_expected(detection, camera, pose, o, p_pp).1
+}
+
+/// [`observe`] and [`expected_for`] at once, from one transformation into
+/// the camera frame (one `sin_cos` of the heading for both).
+#[inline]
+pub fn observe_expected(
+    detection: crate::scenario::Detection,
+    camera: &Camera,
+    pose: &CameraPose,
+    o: [f64; 2],
+    p_pp: [f64; 3],
+) -> (Option<Observation>, Option<Expected>) {
     use crate::scenario::Detection;
-    match detection {
+    let (eta, xi, e_f) = frame(pose, o);
+    let seen = project_in_frame(camera, eta, xi, e_f).filter(|obs| obs.h.abs() <= camera.half_width);
+    let expected = match detection {
         Detection::Certain => None,
-        Detection::Probabilistic => expected(camera, pose, o, p_pp),
-        Detection::Bearing => expected_bearing(camera, pose, o, p_pp),
-    }
+        Detection::Probabilistic => expected_in_frame(camera, eta, xi, e_f, p_pp),
+        Detection::Bearing => expected_bearing_in_frame(camera, eta, xi, e_f, p_pp),
+    };
+    (seen, expected)
 }
 
 #[cfg(test)]
@@ -268,6 +313,17 @@ mod tests {
         for x in [8.3000001, 9.0, 20.0, 1e300, -38.6000001, -40.0, -1e300] {
             assert_eq!(normal_cdf(x), 0.5 * libm::erfc(-x * std::f64::consts::FRAC_1_SQRT_2), "x = {x}");
         }
+        // The interval's shortcut (both ends past 8.3) is the subtraction of
+        // erfc's own values, bit for bit; just inside either end it is not taken.
+        let phi = |x: f64| 0.5 * libm::erfc(-x * std::f64::consts::FRAC_1_SQRT_2);
+        for a in [-8.3000001, -9.0, -20.0, -38.5, -38.7, -1e300] {
+            for b in [8.3000001, 9.0, 30.0, 1e300] {
+                assert_eq!(normal_interval(a, b), phi(b) - phi(a), "[{a}, {b}]");
+            }
+        }
+        assert_eq!(normal_interval(-8.2, 9.0), phi(9.0) - phi(-8.2));
+        assert!(normal_interval(-8.2, 9.0) < 1.0 && normal_interval(-9.0, 8.2) < 1.0);
+        assert_eq!(normal_interval(-9.0, 8.2), phi(8.2) - phi(-9.0));
     }
 
     /// SPEC 1.8's `p` against the fraction of samples of `N(o, P_pp)` that

@@ -6,7 +6,7 @@
 use crate::backend::cpu::packed::cholesky2;
 use crate::error::{Error, Result};
 use crate::model::arm::{Candidate, camera_pose, candidate_joints};
-use crate::model::camera::{Observation, expected_for, observe};
+use crate::model::camera::{Observation, observe_expected};
 use crate::model::motion::Predicted;
 use crate::scenario::{Detection, Scenario, ScoreForm, Sensor};
 use crate::tracking::score::{association_variance, floored_inverse, min_distance};
@@ -331,7 +331,8 @@ fn sensor_table(scenario: &Scenario, sensor: &Sensor, objects: &[Predicted], whi
         let pose = camera_pose(sensor, cand.joints);
         seen.clear();
         for (obj, l) in objects.iter().zip(whiteners) {
-            let obs = observe(&sensor.camera, &pose, obj.position());
+            let p_pp = [obj.cov[0][0], obj.cov[0][1], obj.cov[1][1]];
+            let (obs, expected) = observe_expected(cfg.detection, &sensor.camera, &pose, obj.position(), p_pp);
             if let Some(o) = obs {
                 let var = association_variance(o.predicted_variance(&obj.cov), o.variance, cfg.association_noise);
                 seen.push((o.h, var));
@@ -341,9 +342,7 @@ fn sensor_table(scenario: &Scenario, sensor: &Sensor, objects: &[Predicted], whi
             let contribution = if cfg.detection == Detection::Certain {
                 obs.map(|o| (o.grad, o.variance, 1.0))
             } else {
-                let p_pp = [obj.cov[0][0], obj.cov[0][1], obj.cov[1][1]];
-                expected_for(cfg.detection, &sensor.camera, &pose, obj.position(), p_pp)
-                    .map(|e| (e.grad, e.variance, e.p))
+                expected.map(|e| (e.grad, e.variance, e.p))
             };
             let (white, info) =
                 contribution.map_or(([0.0; 3], ([0.0; 2], 0.0)), |(g, var, p)| (packed(l, g, var, p), (g, p / var)));
