@@ -33,15 +33,40 @@ fn quad_form(v: [f64; 2], p: [f64; 3]) -> f64 {
     v[0] * v[0] * p[0] + 2.0 * v[0] * v[1] * p[1] + v[1] * v[1] * p[2]
 }
 
+/// A camera pose ready to project points: its position and forward axis
+/// `e_f = (cos θ3, sin θ3)`, from one `sin_cos` of the heading shared by
+/// every object the pose looks at (SPEC 1.2).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Frame {
+    position: [f64; 2],
+    e_f: [f64; 2],
+}
+
+impl Frame {
+    /// The frame of `pose`.
+    #[inline]
+    pub fn new(pose: &CameraPose) -> Frame {
+        let (s, c) = pose.heading.sin_cos();
+        Frame { position: pose.position, e_f: [c, s] }
+    }
+
+    /// Depth `η = d · e_f` and lateral offset `ξ = d · e_l` of point `o`,
+    /// `d = o − p`.
+    #[inline]
+    fn point(&self, o: [f64; 2]) -> (f64, f64) {
+        let [c, s] = self.e_f;
+        let d = [o[0] - self.position[0], o[1] - self.position[1]];
+        (d[0] * c + d[1] * s, -d[0] * s + d[1] * c)
+    }
+}
+
 /// Depth `η` and lateral offset `ξ` of point `o` in the camera frame, and
-/// the forward axis `e_f = (cos θ3, sin θ3)` (one `sin_cos` for all three).
+/// the forward axis `e_f`.
 #[inline]
 fn frame(pose: &CameraPose, o: [f64; 2]) -> (f64, f64, [f64; 2]) {
-    let (s, c) = pose.heading.sin_cos();
-    let d = [o[0] - pose.position[0], o[1] - pose.position[1]];
-    let eta = d[0] * c + d[1] * s; // d · e_f
-    let xi = -d[0] * s + d[1] * c; // d · e_l
-    (eta, xi, [c, s])
+    let frame = Frame::new(pose);
+    let (eta, xi) = frame.point(o);
+    (eta, xi, frame.e_f)
 }
 
 /// Depth `η` and lateral offset `ξ` of point `o` in the camera frame.
@@ -60,8 +85,7 @@ fn linearise(camera: &Camera, eta: f64, xi: f64, e_f: [f64; 2]) -> Observation {
     let e_l = [-e_f[1], e_f[0]];
     let k = -f / (eta * eta);
     let grad = [k * (eta * e_l[0] - xi * e_f[0]), k * (eta * e_l[1] - xi * e_f[1])];
-    let sigma = camera.c1 + camera.c2 * h * h;
-    Observation { h, grad, variance: sigma * sigma }
+    Observation { h, grad, variance: camera_variance(camera, h) }
 }
 
 /// Projects `o` whenever it is in front of the camera (`η > min_depth`),
@@ -93,7 +117,13 @@ fn project_in_frame(camera: &Camera, eta: f64, xi: f64, e_f: [f64; 2]) -> Option
 /// ```
 #[inline]
 pub fn observe(camera: &Camera, pose: &CameraPose, o: [f64; 2]) -> Option<Observation> {
-    project(camera, pose, o).filter(|obs| obs.h.abs() <= camera.half_width)
+    project(camera, pose, o).and_then(|obs| in_view(camera, obs))
+}
+
+/// SPEC 1.2's field-of-view test: the projection if `|h| ≤ half_width`.
+#[inline]
+fn in_view(camera: &Camera, obs: Observation) -> Option<Observation> {
+    (obs.h.abs() <= camera.half_width).then_some(obs)
 }
 
 /// The standard normal CDF `Φ(x) = erfc(−x/√2) / 2` (libm's `erfc`, accurate
@@ -116,20 +146,63 @@ pub fn normal_cdf(x: f64) -> f64 {
 
 /// `Φ(b) − Φ(a)` for `a ≤ b`, without cancellation: when both lie in the
 /// upper tail it is computed as `Φ(−a) − Φ(−b)` from the two small tails.
+/// Either way it is `Φ(hi) − Φ(lo)` with `lo < hi` (`hi ≤ 0` or `lo ≤ 0`).
 ///
-/// An interval reaching more than 8.3 standard deviations past both ends
-/// (an object well inside the view: the common case) returns 1 without
-/// `erfc`, and that is exactly what the subtraction gives: `Φ(b)` is 1 and
-/// `Φ(a) ≤ Φ(−8.3) = 5.2·10⁻¹⁷ < 2⁻⁵⁴`, so `1 − Φ(a)` rounds to 1.
+/// Two shortcuts return what the subtraction gives, bit for bit, without
+/// the second `erfc`:
+///
+/// * an interval reaching more than 8.3 standard deviations past both ends
+///   (an object well inside the view: the common case) gives 1, since
+///   `Φ(hi)` is 1 and `Φ(lo) ≤ Φ(−8.3) = 5.2·10⁻¹⁷ < 2⁻⁵⁴` (half the
+///   spacing of the floats below 1), so `1 − Φ(lo)` rounds to 1;
+/// * `Φ(lo)` below `Φ(hi) · 2⁻⁵⁵` is less than half the spacing of the
+///   floats below `Φ(hi)` (for `Φ(hi)` in `[2ᵉ, 2ᵉ⁺¹)` that spacing is at
+///   least `2ᵉ⁻⁵³`, and `Φ(hi) · 2⁻⁵⁵ < 2ᵉ⁻⁵⁴`), so `Φ(hi) − Φ(lo)` rounds to
+///   `Φ(hi)`. That is decided from the Mills-ratio bound
+///   `Φ(x) < φ(x)/|x|` (`x < 0`), taken twice over to cover the rounding of
+///   both it and `erfc`, with one `exp` instead of an `erfc`: an object out
+///   of view, whose far edge lies many of its (wide) spreads away.
 #[inline]
 pub fn normal_interval(a: f64, b: f64) -> f64 {
     if a < -8.3 && b > 8.3 {
-        1.0
-    } else if a > 0.0 {
-        normal_cdf(-a) - normal_cdf(-b)
-    } else {
-        normal_cdf(b) - normal_cdf(a)
+        return 1.0;
     }
+    let (hi, lo) = if a > 0.0 { (-a, -b) } else { (b, a) };
+    let upper = normal_cdf(hi);
+    // Above −37 `Φ(lo)` and the bound are normal numbers (Φ(−37) = 5.7·10⁻³⁰¹),
+    // so the product with 2⁵⁶ is exact.
+    if lo > -37.0 && lo < -8.3 && mills_bound(lo) * TWO_POW_56 < upper {
+        return upper;
+    }
+    upper - normal_cdf(lo)
+}
+
+/// `2⁵⁶`: the `2⁻⁵⁵` of [`normal_interval`] with a factor 2 of margin.
+const TWO_POW_56: f64 = (1u64 << 56) as f64;
+
+/// `φ(x)/|x| = exp(−x²/2) / (|x| √(2π))`, an upper bound on `Φ(x)` for `x < 0`
+/// (the Mills ratio; within 1.5 % of it below −8.3).
+#[inline]
+fn mills_bound(x: f64) -> f64 {
+    const INV_SQRT_2PI: f64 = 0.398_942_280_401_432_7;
+    (-0.5 * x * x).exp() * INV_SQRT_2PI / -x
+}
+
+/// Whether `d > 0` lies more than 8.5 standard deviations `√var` away,
+/// decided without the square root or a division (`d² > 8.5² var`). The
+/// margin over [`normal_interval`]'s and [`normal_cdf`]'s 8.3 covers the
+/// rounding of both forms, so where this holds they return exactly 1.
+#[inline]
+fn far_past(d: f64, var: f64) -> bool {
+    d > 0.0 && d * d > 72.25 * var
+}
+
+/// SPEC 1.8's depth factor `Φ((η − min_depth)/σ_η)` from `depth = η − min_depth`
+/// and `var = σ_η²`: exactly 1 without the root and the division when the
+/// limit lies 8.5σ behind ([`far_past`]), as it nearly always does.
+#[inline]
+fn depth_factor(depth: f64, var: f64) -> f64 {
+    if far_past(depth, var) { 1.0 } else { normal_cdf(depth / var.sqrt()) }
 }
 
 /// What a camera expects of an object under probabilistic detection
@@ -163,24 +236,36 @@ pub struct Expected {
 /// treat them as independent (the paper's cameras have no depth noise model,
 /// this is the simplest product that is exact in each limit).
 pub fn expected(camera: &Camera, pose: &CameraPose, o: [f64; 2], p_pp: [f64; 3]) -> Option<Expected> {
-    let (eta, xi, e_f) = frame(pose, o);
-    expected_in_frame(camera, eta, xi, e_f, p_pp)
+    observe_expected(crate::scenario::Detection::Probabilistic, camera, &Frame::new(pose), o, p_pp).1
 }
 
-/// [`expected`] at a point of the camera frame.
+/// [`expected`] from the projection `obs` at depth `eta` (`η > min_depth`).
 #[inline]
-fn expected_in_frame(camera: &Camera, eta: f64, xi: f64, e_f: [f64; 2], p_pp: [f64; 3]) -> Option<Expected> {
-    if !(eta > camera.min_depth) {
-        return None;
-    }
-    let Observation { h, grad, .. } = linearise(camera, eta, xi, e_f);
-    let (sigma_h, sigma_eta) = (quad_form(grad, p_pp).sqrt(), quad_form(e_f, p_pp).sqrt());
+fn expected_in_frame(camera: &Camera, obs: Observation, eta: f64, e_f: [f64; 2], p_pp: [f64; 3]) -> Expected {
+    let Observation { h, grad, variance } = obs;
     let w = camera.half_width;
-    let in_image = normal_interval((-w - h) / sigma_h, (w - h) / sigma_h);
-    let in_front = normal_cdf((eta - camera.min_depth) / sigma_eta);
-    let hc = h.clamp(-w, w);
-    let sigma = camera.c1 + camera.c2 * hc * hc;
-    Some(Expected { grad, variance: sigma * sigma, p: (in_image * in_front).clamp(0.0, 1.0) })
+    let (var_h, var_eta) = (quad_form(grad, p_pp), quad_form(e_f, p_pp));
+    let depth = eta - camera.min_depth;
+    // The depth factor 1 and both edges 8.5σ away (the common case): p = 1
+    // as below, bit for bit, without the root and the divisions.
+    let in_front = depth_factor(depth, var_eta);
+    let p = if in_front == 1.0 && far_past(w - h.abs(), var_h) {
+        1.0
+    } else {
+        let sigma_h = var_h.sqrt();
+        let in_image = normal_interval((-w - h) / sigma_h, (w - h) / sigma_h);
+        (in_image * in_front).clamp(0.0, 1.0)
+    };
+    // R at h clamped to [−w, w]: the projection's own inside the view.
+    let variance = if h.abs() <= w { variance } else { camera_variance(camera, w) };
+    Expected { grad, variance, p }
+}
+
+/// `R = (c1 + c2 h²)²` (eq. 34).
+#[inline]
+fn camera_variance(camera: &Camera, h: f64) -> f64 {
+    let sigma = camera.c1 + camera.c2 * h * h;
+    sigma * sigma
 }
 
 /// The bearing form of [`expected`] (`detection: "bearing"`, beyond SPEC 1.8).
@@ -200,37 +285,61 @@ fn expected_in_frame(camera: &Camera, eta: f64, xi: f64, e_f: [f64; 2], p_pp: [f
 /// * `H` and `R` at the clamped bearing `α_c = clamp(α, ±a_w)`, where a
 ///   detection would come from: `∂h/∂o = −f sec²α_c ∇α`,
 ///   `R = (c1 + c2 h_c²)²`, `h_c = −f tan α_c` (SPEC 1.8 clamps `h` for `R`
-///   too).
+///   too). Inside the view that is SPEC 1.2's `H` and `R` (`−f sec²α ∇α` is
+///   `−(f/η²)(η e_l − ξ e_f)`), taken from the projection; outside,
+///   `tan α_c = ±w/f`, so `sec²α_c = 1 + (w/f)²` and `h_c = ∓w`.
 ///
-/// Inside the field of view this is SPEC 1.2's `H` (`−f sec²α ∇α` is
-/// `−(f/η²)(η e_l − ξ e_f)`), and `p` agrees with SPEC 1.8's to first order
-/// in the spread. `None` when `η ≤ min_depth`, as in [`expected`].
+/// `p` agrees with SPEC 1.8's to first order in the spread. `None` when
+/// `η ≤ min_depth`, as in [`expected`].
 pub fn expected_bearing(camera: &Camera, pose: &CameraPose, o: [f64; 2], p_pp: [f64; 3]) -> Option<Expected> {
-    let (eta, xi, e_f) = frame(pose, o);
-    expected_bearing_in_frame(camera, eta, xi, e_f, p_pp)
+    observe_expected(crate::scenario::Detection::Bearing, camera, &Frame::new(pose), o, p_pp).1
 }
 
-/// [`expected_bearing`] at a point of the camera frame.
+/// [`expected_bearing`] from the projection `obs` of the point `(η, ξ)` of
+/// the camera frame (`η > min_depth`).
 #[inline]
-fn expected_bearing_in_frame(camera: &Camera, eta: f64, xi: f64, e_f: [f64; 2], p_pp: [f64; 3]) -> Option<Expected> {
-    if !(eta > camera.min_depth) {
-        return None;
-    }
+fn expected_bearing_in_frame(
+    camera: &Camera,
+    obs: Observation,
+    eta: f64,
+    xi: f64,
+    e_f: [f64; 2],
+    p_pp: [f64; 3],
+) -> Expected {
     let e_l = [-e_f[1], e_f[0]];
     let r2 = eta * eta + xi * xi;
     let grad_alpha = [(eta * e_l[0] - xi * e_f[0]) / r2, (eta * e_l[1] - xi * e_f[1]) / r2];
-    let (sigma_alpha, sigma_eta) = (quad_form(grad_alpha, p_pp).sqrt(), quad_form(e_f, p_pp).sqrt());
-    let alpha = xi.atan2(eta);
-    let f = camera.focal_length;
-    let a_w = (camera.half_width / f).atan();
-    let in_image = normal_interval((-a_w - alpha) / sigma_alpha, (a_w - alpha) / sigma_alpha);
-    let in_front = normal_cdf((eta - camera.min_depth) / sigma_eta);
-    let a_c = alpha.clamp(-a_w, a_w);
-    let sec2 = 1.0 / (a_c.cos() * a_c.cos());
-    let grad = [-f * sec2 * grad_alpha[0], -f * sec2 * grad_alpha[1]];
-    let h_c = -f * a_c.tan();
-    let sigma = camera.c1 + camera.c2 * h_c * h_c;
-    Some(Expected { grad, variance: sigma * sigma, p: (in_image * in_front).clamp(0.0, 1.0) })
+    let (var_alpha, var_eta) = (quad_form(grad_alpha, p_pp), quad_form(e_f, p_pp));
+    let (f, w) = (camera.focal_length, camera.half_width);
+    let depth = eta - camera.min_depth;
+    // In view, the bearing's distance to the nearer edge is
+    // a_w − |α| = atan(u), u = (w − |h|) f / (f² + |h| w) (the tangent of a
+    // difference), and atan(u) ≥ u / (1 + u²); that bound 8.5σ_α clear,
+    // u² > 8.5² σ_α² (1 + u²)², is tested times the denominator's fourth
+    // power, without a division. Then, with the depth factor 1, p = 1 as
+    // below, bit for bit.
+    let (num, den) = ((w - obs.h.abs()) * f, f * f + obs.h.abs() * w);
+    let clear = num > 0.0 && {
+        let (n2, d2) = (num * num, den * den);
+        n2 * d2 > 72.25 * var_alpha * (d2 + n2) * (d2 + n2)
+    };
+    let in_front = depth_factor(depth, var_eta);
+    let p = if in_front == 1.0 && clear {
+        1.0
+    } else {
+        let sigma_alpha = var_alpha.sqrt();
+        let alpha = xi.atan2(eta);
+        let a_w = (w / f).atan();
+        let in_image = normal_interval((-a_w - alpha) / sigma_alpha, (a_w - alpha) / sigma_alpha);
+        (in_image * in_front).clamp(0.0, 1.0)
+    };
+    let (grad, variance) = if obs.h.abs() <= w {
+        (obs.grad, obs.variance)
+    } else {
+        let sec2 = 1.0 + (w / f) * (w / f);
+        ([-f * sec2 * grad_alpha[0], -f * sec2 * grad_alpha[1]], camera_variance(camera, w))
+    };
+    Expected { grad, variance, p }
 }
 
 /// What a camera expects of an object under `detection` (SPEC 1.8, or the
@@ -242,28 +351,29 @@ pub fn expected_for(
     o: [f64; 2],
     p_pp: [f64; 3],
 ) -> Option<Expected> {
-    observe_expected(detection, camera, pose, o, p_pp).1
+    observe_expected(detection, camera, &Frame::new(pose), o, p_pp).1
 }
 
-/// [`observe`] and [`expected_for`] at once, from one transformation into
-/// the camera frame (one `sin_cos` of the heading for both).
+/// [`observe`] and [`expected_for`] at once, from one projection into the
+/// camera frame `frame` (one `sin_cos` of the heading per pose, one
+/// linearisation for both).
 #[inline]
 pub fn observe_expected(
     detection: crate::scenario::Detection,
     camera: &Camera,
-    pose: &CameraPose,
+    frame: &Frame,
     o: [f64; 2],
     p_pp: [f64; 3],
 ) -> (Option<Observation>, Option<Expected>) {
     use crate::scenario::Detection;
-    let (eta, xi, e_f) = frame(pose, o);
-    let seen = project_in_frame(camera, eta, xi, e_f).filter(|obs| obs.h.abs() <= camera.half_width);
+    let (eta, xi) = frame.point(o);
+    let Some(obs) = project_in_frame(camera, eta, xi, frame.e_f) else { return (None, None) };
     let expected = match detection {
         Detection::Certain => None,
-        Detection::Probabilistic => expected_in_frame(camera, eta, xi, e_f, p_pp),
-        Detection::Bearing => expected_bearing_in_frame(camera, eta, xi, e_f, p_pp),
+        Detection::Probabilistic => Some(expected_in_frame(camera, obs, eta, frame.e_f, p_pp)),
+        Detection::Bearing => Some(expected_bearing_in_frame(camera, obs, eta, xi, frame.e_f, p_pp)),
     };
-    (seen, expected)
+    (in_view(camera, obs), expected)
 }
 
 #[cfg(test)]
@@ -324,6 +434,44 @@ mod tests {
         assert_eq!(normal_interval(-8.2, 9.0), phi(9.0) - phi(-8.2));
         assert!(normal_interval(-8.2, 9.0) < 1.0 && normal_interval(-9.0, 8.2) < 1.0);
         assert_eq!(normal_interval(-9.0, 8.2), phi(8.2) - phi(-9.0));
+    }
+
+    /// Both shortcuts of [`normal_interval`] (1 past both ends, and the lower
+    /// tail dropped by the Mills-ratio bound) against the plain subtraction
+    /// of libm's `erfc`, bit for bit, on fresh intervals from deep in either
+    /// tail to the middle, with the shortcuts counted so that each is met.
+    #[test]
+    fn normal_interval_is_the_subtraction_bit_for_bit() {
+        use rand::RngExt;
+        use rand_core::SeedableRng;
+        let seed = crate::generate::test_seed("normal_interval_is_the_subtraction_bit_for_bit");
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let e = |x: f64| libm::erfc(x * std::f64::consts::FRAC_1_SQRT_2);
+        let (mut ones, mut dropped) = (0, 0);
+        for _ in 0..200_000 {
+            // Ends spread over ±45 with a fine grain near the tails' thresholds.
+            let mut end = || {
+                let x: f64 = rng.random_range(-45.0..45.0);
+                if rng.random_bool(0.3) { x.signum() * (8.0 + rng.random_range(0.0..1.0)) } else { x }
+            };
+            let (a, b) = {
+                let (x, y) = (end(), end());
+                (x.min(y), x.max(y))
+            };
+            let want = if a > 0.0 { 0.5 * e(a) - 0.5 * e(b) } else { 0.5 * e(-b) - 0.5 * e(-a) };
+            let got = normal_interval(a, b);
+            assert_eq!(got.to_bits(), want.to_bits(), "seed {seed}: [{a}, {b}]: {got:e} vs {want:e}");
+            ones += (a < -8.3 && b > 8.3) as usize;
+            let (hi, lo) = if a > 0.0 { (-a, -b) } else { (b, a) };
+            // Where the shortcut uses it (above −37, clear of the subnormals).
+            if lo < 0.0 && lo > -37.0 {
+                assert!(mills_bound(lo) >= 0.5 * e(-lo), "seed {seed}: the Mills bound at {lo}");
+            }
+            dropped +=
+                (lo > -37.0 && lo < -8.3 && !(a < -8.3 && b > 8.3) && mills_bound(lo) * TWO_POW_56 < normal_cdf(hi))
+                    as usize;
+        }
+        assert!(ones > 1000 && dropped > 1000, "seed {seed}: shortcuts met {ones} and {dropped} times");
     }
 
     /// SPEC 1.8's `p` against the fraction of samples of `N(o, P_pp)` that

@@ -6,7 +6,7 @@
 use crate::backend::cpu::packed::cholesky2;
 use crate::error::{Error, Result};
 use crate::model::arm::{Candidate, camera_pose, candidate_joints};
-use crate::model::camera::{Observation, observe_expected};
+use crate::model::camera::{Frame, Observation, observe_expected};
 use crate::model::motion::Predicted;
 use crate::scenario::{Detection, Scenario, ScoreForm, Sensor};
 use crate::tracking::score::{association_variance, floored_inverse, min_distance};
@@ -328,11 +328,11 @@ fn sensor_table(scenario: &Scenario, sensor: &Sensor, objects: &[Predicted], whi
         [p * w0 * w0, p * w0 * w1, p * w1 * w1]
     };
     for cand in &candidates {
-        let pose = camera_pose(sensor, cand.joints);
+        let frame = Frame::new(&camera_pose(sensor, cand.joints));
         seen.clear();
         for (obj, l) in objects.iter().zip(whiteners) {
             let p_pp = [obj.cov[0][0], obj.cov[0][1], obj.cov[1][1]];
-            let (obs, expected) = observe_expected(cfg.detection, &sensor.camera, &pose, obj.position(), p_pp);
+            let (obs, expected) = observe_expected(cfg.detection, &sensor.camera, &frame, obj.position(), p_pp);
             if let Some(o) = obs {
                 let var = association_variance(o.predicted_variance(&obj.cov), o.variance, cfg.association_noise);
                 seen.push((o.h, var));
