@@ -153,8 +153,7 @@ impl Problem {
             .collect::<Result<Vec<_>>>()?;
         let n = objects.len();
         let cfg = scenario.score;
-        let sensors: Vec<SensorTable> =
-            scenario.sensors.iter().map(|sensor| sensor_table(scenario, sensor, &objects, &whiteners)).collect();
+        let sensors = sensor_tables(scenario, &objects, &whiteners);
         for (j, table) in sensors.iter().enumerate() {
             check_table(j, table, n)?;
         }
@@ -309,52 +308,66 @@ fn allowed_candidates(sensors: &[SensorTable], cfg: &crate::scenario::ScoreConfi
     (allowed, unsafe_sensors)
 }
 
+/// Problems with fewer (sensor, candidate, object) triples than this (an
+/// upper bound before joint limits) fill their stage-1 tables on the calling
+/// thread: below it the hand-off to the pool costs more than the work
+/// (30–100 ns a triple).
+const PARALLEL_MIN_ENTRIES: usize = 1 << 13;
+
+/// Every sensor's stage-1 table. Sensors and candidates are independent, so
+/// a large problem fills them in parallel, each row exactly as on one thread.
+fn sensor_tables(scenario: &Scenario, objects: &[Predicted], whiteners: &[[f64; 3]]) -> Vec<SensorTable> {
+    use rayon::prelude::*;
+    let per_sensor = (2 * scenario.candidates.max_pitches as usize + 1).pow(3);
+    let parallel = scenario.sensors.len() * per_sensor * objects.len() >= PARALLEL_MIN_ENTRIES;
+    let table = |sensor: &Sensor| sensor_table(scenario, sensor, objects, whiteners, parallel);
+    if parallel {
+        scenario.sensors.par_iter().map(table).collect()
+    } else {
+        scenario.sensors.iter().map(table).collect()
+    }
+}
+
 /// Stage 1 on the host for one sensor (SPEC 1.3–1.4): each candidate's
 /// predicted measurement of every object, its whitened information
-/// `w wᵀ` (packed, and in structure-of-arrays order) and `1/D_j`.
-fn sensor_table(scenario: &Scenario, sensor: &Sensor, objects: &[Predicted], whiteners: &[[f64; 3]]) -> SensorTable {
+/// `w wᵀ` (packed, and in structure-of-arrays order) and `1/D_j`; the
+/// candidates on the pool when `parallel`.
+fn sensor_table(
+    scenario: &Scenario,
+    sensor: &Sensor,
+    objects: &[Predicted],
+    whiteners: &[[f64; 3]],
+    parallel: bool,
+) -> SensorTable {
+    use rayon::prelude::*;
     let n = objects.len();
     let cfg = scenario.score;
     let candidates = candidate_joints(sensor, &scenario.candidates);
-    let mut entries = Vec::with_capacity(candidates.len() * n);
-    let mut inv_d = Vec::with_capacity(candidates.len());
-    let mut d_min = Vec::with_capacity(candidates.len());
-    let mut seen = Vec::with_capacity(n);
-    // w = Lᵀ g / σ with L = [[l0, 0], [l1, l2]], packed w wᵀ scaled by p.
-    let packed = |l: &[f64; 3], grad: [f64; 2], variance: f64, p: f64| {
-        let s = 1.0 / variance.sqrt();
-        let w0 = (l[0] * grad[0] + l[1] * grad[1]) * s;
-        let w1 = l[2] * grad[1] * s;
-        [p * w0 * w0, p * w0 * w1, p * w1 * w1]
-    };
-    for cand in &candidates {
+    let k = candidates.len();
+    let mut entries = vec![ObjectEntry::default(); k * n];
+    let mut d_min = vec![0.0; k];
+    // One candidate's row of every object and its D_j (`seen`: scratch).
+    let fill = |seen: &mut Vec<(f64, f64)>, (cand, (row, d)): (&Candidate, (&mut [ObjectEntry], &mut f64))| {
         let frame = Frame::new(&camera_pose(sensor, cand.joints));
         seen.clear();
-        for (obj, l) in objects.iter().zip(whiteners) {
-            let p_pp = [obj.cov[0][0], obj.cov[0][1], obj.cov[1][1]];
-            let (obs, expected) = observe_expected(cfg.detection, &sensor.camera, &frame, obj.position(), p_pp);
-            if let Some(o) = obs {
-                let var = association_variance(o.predicted_variance(&obj.cov), o.variance, cfg.association_noise);
-                seen.push((o.h, var));
-            }
-            // What the camera contributes: (∂h/∂o, R, p), p = 1 when visible
-            // under certain detection (eq. 22), SPEC 1.8 otherwise.
-            let contribution = if cfg.detection == Detection::Certain {
-                obs.map(|o| (o.grad, o.variance, 1.0))
-            } else {
-                expected.map(|e| (e.grad, e.variance, e.p))
-            };
-            let (white, info) =
-                contribution.map_or(([0.0; 3], ([0.0; 2], 0.0)), |(g, var, p)| (packed(l, g, var, p), (g, p / var)));
-            entries.push(ObjectEntry { obs, white, info });
+        for ((obj, l), entry) in objects.iter().zip(whiteners).zip(row.iter_mut()) {
+            *entry = object_entry(cfg, &sensor.camera, &frame, obj, l, seen);
         }
-        let d = min_distance(&seen);
-        d_min.push(d);
-        inv_d.push(floored_inverse(d, cfg.d_floor));
+        *d = min_distance(seen);
+    };
+    let rows = n.max(1);
+    if !parallel {
+        let mut seen = Vec::with_capacity(n);
+        candidates.iter().zip(entries.chunks_mut(rows).zip(d_min.iter_mut())).for_each(|x| fill(&mut seen, x));
+    } else {
+        candidates
+            .par_iter()
+            .zip(entries.par_chunks_mut(rows).zip(d_min.par_iter_mut()))
+            .for_each_init(|| Vec::with_capacity(n), fill);
     }
-    let k = candidates.len();
+    let inv_d = d_min.iter().map(|&d| floored_inverse(d, cfg.d_floor)).collect();
     let mut white_soa = vec![0.0; n * 3 * k];
-    for (c, e) in entries.chunks(n.max(1)).enumerate() {
+    for (c, e) in entries.chunks(rows).enumerate() {
         for (i, e) in e.iter().enumerate() {
             for t in 0..3 {
                 white_soa[(i * 3 + t) * k + c] = e.white[t];
@@ -362,6 +375,41 @@ fn sensor_table(scenario: &Scenario, sensor: &Sensor, objects: &[Predicted], whi
         }
     }
     SensorTable { candidates, entries, inv_d, d_min, white_soa }
+}
+
+/// The stage-1 entry of one object `obj` (whitener `l`, the Cholesky factor
+/// of its position covariance) seen from `frame`, pushing its predicted
+/// measurement and association variance (eq. 14) onto `seen` when visible.
+#[inline]
+fn object_entry(
+    cfg: crate::scenario::ScoreConfig,
+    camera: &crate::scenario::Camera,
+    frame: &Frame,
+    obj: &Predicted,
+    l: &[f64; 3],
+    seen: &mut Vec<(f64, f64)>,
+) -> ObjectEntry {
+    let p_pp = [obj.cov[0][0], obj.cov[0][1], obj.cov[1][1]];
+    let (obs, expected) = observe_expected(cfg.detection, camera, frame, obj.position(), p_pp);
+    if let Some(o) = obs {
+        let var = association_variance(o.predicted_variance(&obj.cov), o.variance, cfg.association_noise);
+        seen.push((o.h, var));
+    }
+    // What the camera contributes: (∂h/∂o, R, p), p = 1 when visible under
+    // certain detection (eq. 22), SPEC 1.8 otherwise.
+    let contribution = if cfg.detection == Detection::Certain {
+        obs.map(|o| (o.grad, o.variance, 1.0))
+    } else {
+        expected.map(|e| (e.grad, e.variance, e.p))
+    };
+    // w = Lᵀ g / σ with L = [[l0, 0], [l1, l2]], packed w wᵀ scaled by p.
+    let (white, info) = contribution.map_or(([0.0; 3], ([0.0; 2], 0.0)), |(g, var, p)| {
+        let s = 1.0 / var.sqrt();
+        let w0 = (l[0] * g[0] + l[1] * g[1]) * s;
+        let w1 = l[2] * g[1] * s;
+        ([p * w0 * w0, p * w0 * w1, p * w1 * w1], (g, p / var))
+    });
+    ObjectEntry { obs, white, info }
 }
 
 /// Every number of `table` (sensor `j`) is finite and within the
@@ -404,4 +452,40 @@ fn check_table(j: usize, table: &SensorTable, n: usize) -> Result<()> {
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::generate::{RandomSpec, random_scenario, test_seed};
+
+    /// The parallel fill of the stage-1 tables is the serial one, bit for bit
+    /// (`{:?}` prints every f64 exactly, signs of zero and infinities
+    /// included), on fresh random problems under every detection model.
+    #[test]
+    fn parallel_stage_1_is_the_serial_one() {
+        let seed = test_seed("parallel_stage_1_is_the_serial_one");
+        let spec = RandomSpec { sensors: 3, objects: 3, max_pitches: 3, form: ScoreForm::Constrained };
+        for (case, detection) in
+            [Detection::Certain, Detection::Probabilistic, Detection::Bearing].into_iter().enumerate()
+        {
+            let mut s = random_scenario(seed.wrapping_add(case as u64), &spec);
+            s.score.detection = detection;
+            let p = Problem::new(&s).unwrap();
+            let whiteners: Vec<[f64; 3]> =
+                p.objects().iter().map(|o| cholesky2(o.cov[0][0], o.cov[0][1], o.cov[1][1]).unwrap()).collect();
+            for sensor in &s.sensors {
+                let (a, b) = (
+                    sensor_table(&s, sensor, p.objects(), &whiteners, true),
+                    sensor_table(&s, sensor, p.objects(), &whiteners, false),
+                );
+                assert!(a.candidates.len() > 100, "seed {seed}: {} candidates", a.candidates.len());
+                assert_eq!(format!("{:?}", a.entries), format!("{:?}", b.entries), "seed {seed} {detection:?}");
+                assert_eq!(
+                    format!("{:?}", (&a.inv_d, &a.d_min, &a.white_soa)),
+                    format!("{:?}", (&b.inv_d, &b.d_min, &b.white_soa))
+                );
+            }
+        }
+    }
 }
