@@ -260,7 +260,7 @@ impl<'a> LemmaKernel<'a> {
         let margin = match (product_safe, c.log, &exp_ea) {
             (false, _, _) => None,
             (true, false, _) => Some(prior.shift.exp()).filter(|s| s.is_finite()).map(|scale| Margin::Paper { scale }),
-            (true, true, Some((e, hi))) => Some(Margin::Log { exp_ea: e.clone(), hi: *hi }),
+            (true, true, Some((_, hi))) => Some(Margin::Log { hi: *hi }),
             (true, true, None) => None,
         };
         LemmaKernel {
@@ -282,7 +282,7 @@ impl<'a> LemmaKernel<'a> {
     fn factor(&self) -> Option<&[f64]> {
         Some(match self.margin.as_ref()? {
             Margin::Paper { .. } => &self.lam_ea[..],
-            Margin::Log { exp_ea, .. } => &exp_ea[..],
+            Margin::Log { .. } => &self.exp_ea.as_ref()?.0[..],
         })
     }
 
@@ -788,8 +788,9 @@ impl Blocks {
 enum Margin {
     /// Paper form: `score = scale · den/num + λ E_a` (`scale = e^shift`, finite).
     Paper { scale: f64 },
-    /// Log form with `exp(λ (ea_k − hi))` safe: `score = b + ln(den/num · e_k)`.
-    Log { exp_ea: Vec<f64>, hi: f64 },
+    /// Log form with `exp(λ (ea_k − hi))` safe (`e_k`, the kernel's
+    /// `exp_ea`): `score = b + ln(den/num · e_k)`.
+    Log { hi: f64 },
 }
 
 impl InnerKernel for LemmaKernel<'_> {
