@@ -236,7 +236,7 @@ pub struct Expected {
 /// treat them as independent (the paper's cameras have no depth noise model,
 /// this is the simplest product that is exact in each limit).
 pub fn expected(camera: &Camera, pose: &CameraPose, o: [f64; 2], p_pp: [f64; 3]) -> Option<Expected> {
-    observe_expected(crate::scenario::Detection::Probabilistic, camera, &Frame::new(pose), o, p_pp).1
+    expected_for(crate::scenario::Detection::Probabilistic, camera, pose, o, p_pp)
 }
 
 /// [`expected`] from the projection `obs` at depth `eta` (`η > min_depth`).
@@ -292,7 +292,7 @@ fn camera_variance(camera: &Camera, h: f64) -> f64 {
 /// `p` agrees with SPEC 1.8's to first order in the spread. `None` when
 /// `η ≤ min_depth`, as in [`expected`].
 pub fn expected_bearing(camera: &Camera, pose: &CameraPose, o: [f64; 2], p_pp: [f64; 3]) -> Option<Expected> {
-    observe_expected(crate::scenario::Detection::Bearing, camera, &Frame::new(pose), o, p_pp).1
+    expected_for(crate::scenario::Detection::Bearing, camera, pose, o, p_pp)
 }
 
 /// [`expected_bearing`] from the projection `obs` of the point `(η, ξ)` of

@@ -153,7 +153,7 @@ impl Problem {
             .collect::<Result<Vec<_>>>()?;
         let n = objects.len();
         let cfg = scenario.score;
-        let sensors = sensor_tables(scenario, &objects, &whiteners);
+        let sensors = sensor_tables(scenario, per_sensor, &objects, &whiteners);
         for (j, table) in sensors.iter().enumerate() {
             check_table(j, table, n)?;
         }
@@ -312,14 +312,21 @@ fn allowed_candidates(sensors: &[SensorTable], cfg: &crate::scenario::ScoreConfi
 /// upper bound before joint limits) fill their stage-1 tables on the calling
 /// thread: below it the hand-off to the pool costs more than the work
 /// (30–100 ns a triple).
-const PARALLEL_MIN_ENTRIES: usize = 1 << 13;
+const PARALLEL_MIN_ENTRIES: u64 = 1 << 13;
 
-/// Every sensor's stage-1 table. Sensors and candidates are independent, so
-/// a large problem fills them in parallel, each row exactly as on one thread.
-fn sensor_tables(scenario: &Scenario, objects: &[Predicted], whiteners: &[[f64; 3]]) -> Vec<SensorTable> {
+/// Every sensor's stage-1 table (`per_sensor`: each sensor's candidates
+/// before joint limits, as [`check_table_bytes`] counted them). Sensors and
+/// candidates are independent, so a large problem fills them in parallel,
+/// each row exactly as on one thread.
+fn sensor_tables(
+    scenario: &Scenario,
+    per_sensor: u64,
+    objects: &[Predicted],
+    whiteners: &[[f64; 3]],
+) -> Vec<SensorTable> {
     use rayon::prelude::*;
-    let per_sensor = (2 * scenario.candidates.max_pitches as usize + 1).pow(3);
-    let parallel = scenario.sensors.len() * per_sensor * objects.len() >= PARALLEL_MIN_ENTRIES;
+    let entries = per_sensor.saturating_mul(scenario.sensors.len() as u64).saturating_mul(objects.len() as u64);
+    let parallel = entries >= PARALLEL_MIN_ENTRIES;
     let table = |sensor: &Sensor| sensor_table(scenario, sensor, objects, whiteners, parallel);
     if parallel {
         scenario.sensors.par_iter().map(table).collect()
