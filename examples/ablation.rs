@@ -3,7 +3,7 @@
 //! truths (the same seed gives every form the same truth and noise).
 //!
 //! ```text
-//! cargo run --release --example ablation -- [--runs 30] [--steps 200] [--out docs/ablation.json]
+//! cargo run --release --example ablation -- [--runs 30] [--steps 200] [--out docs/results/ablation/ablation.json]
 //!     [--geometry NAME] [--d-safe D] [--association global|nearest]
 //! ```
 //!
@@ -69,7 +69,7 @@ fn main() -> activesense::Result<()> {
     let args: Vec<String> = std::env::args().collect();
     let runs: usize = arg(&args, "--runs", "30").parse().expect("--runs takes a count");
     let steps: usize = arg(&args, "--steps", "200").parse().expect("--steps takes a count");
-    let out = arg(&args, "--out", "docs/ablation.json");
+    let out = arg(&args, "--out", "docs/results/ablation/ablation.json");
     let only = arg(&args, "--geometry", "");
     let d_safe: f64 = arg(&args, "--d-safe", "2.5").parse().expect("--d-safe takes a number");
     let association: Association = arg(&args, "--association", "global").parse()?;
@@ -99,7 +99,7 @@ fn main() -> activesense::Result<()> {
                     loop_settings: Settings { steps, association, ..Settings::default() },
                 };
                 let start = Instant::now();
-                let report = run_all(&s, &settings, &backend, &activesense::backend::NoProgress, None)?;
+                let report = run_all(&s, &settings, &backend, &activesense::progress::NoProgress, None)?;
                 // Wall time × threads / steps: about one core's time per step.
                 let ms = start.elapsed().as_secs_f64() * threads * 1e3 / (runs * steps) as f64;
                 let sum = &report.summary[0].1;

@@ -8,11 +8,11 @@
 //!
 //! The scenarios are those of `activesense study greedy-gap --sensors 4
 //! --seed S` (draw `k` has seed `S·2³² + k`); their optima are read from
-//! `docs/study/m4/greedy_gap.csv` when `--seed 1`, else found by exact search
+//! `docs/results/study/m4/greedy_gap.csv` when `--seed 1`, else found by exact search
 //! without a deadline (minutes each).
 
-use activesense::backend::NoProgress;
 use activesense::generate::{RandomSpec, random_scenario};
+use activesense::progress::NoProgress;
 use activesense::tracking::search::{Deadline, Search};
 use activesense::{BackendChoice, Engine, ScoreForm};
 
@@ -22,7 +22,7 @@ fn arg<T: std::str::FromStr>(args: &[String], name: &str, default: T) -> T {
 
 /// The optimum of each draw from the study's CSV (`seed` → `optimum`).
 fn known_optima() -> Vec<(u64, f64)> {
-    let Ok(text) = std::fs::read_to_string("docs/study/m4/greedy_gap.csv") else { return Vec::new() };
+    let Ok(text) = std::fs::read_to_string("docs/results/study/m4/greedy_gap.csv") else { return Vec::new() };
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
     let (Some(s), Some(o)) = (header.iter().position(|&h| h == "seed"), header.iter().position(|&h| h == "optimum"))

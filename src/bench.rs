@@ -3,7 +3,11 @@
 //! scoring of 10⁶ placements, on every available backend, reported as
 //! placements per second. (Criterion benchmarks live in `benches/`.)
 
-use crate::backend::{Backend, Batch, NoProgress, Scorer, cpu::Cpu, open_gpu, reference::Reference};
+use crate::tracking::scorer::{Backend, Batch};
+
+use crate::progress::NoProgress;
+
+use crate::backend::{Scorer, cpu::Cpu, open_gpu, reference::Reference};
 use crate::error::Result;
 use crate::scenario::Scenario;
 use crate::tracking::problem::Problem;

@@ -1,7 +1,11 @@
 //! The library's front door: a scenario, prepared once, with a backend.
 
-use crate::backend::{self, Backend, BackendChoice, Batch, NoProgress, Progress, Ranked};
+use crate::backend::{self, BackendChoice};
+
+use crate::tracking::scorer::{Backend, Batch, Ranked};
+
 use crate::error::{Error, Result};
+use crate::progress::{NoProgress, Progress};
 use crate::scenario::Scenario;
 use crate::tracking::problem::Problem;
 use crate::tracking::score::Scores;
@@ -177,7 +181,7 @@ impl Engine {
     /// use activesense::{BackendChoice, Engine, Scenario, Search};
     /// use activesense::tracking::search::Deadline;
     /// let engine = Engine::new(&Scenario::load("scenarios/three_cameras.json")?, BackendChoice::Cpu)?;
-    /// let plan = engine.plan_until(Search::Exact, 1, Deadline::after(0.01)?, &activesense::backend::NoProgress)?;
+    /// let plan = engine.plan_until(Search::Exact, 1, Deadline::after(0.01)?, &activesense::progress::NoProgress)?;
     /// assert!(plan.upper_bound >= plan.scores.score && plan.gap >= 0.0);
     /// # Ok::<(), activesense::Error>(())
     /// ```

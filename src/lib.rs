@@ -14,11 +14,13 @@ pub mod model;
 pub mod output;
 #[cfg(feature = "plot")]
 pub mod plot;
+pub mod progress;
 pub mod scenario;
+pub mod stats;
 pub mod tactile;
 pub mod tracking;
 
-pub use backend::{Backend, BackendChoice, SearchSpace};
+pub use backend::BackendChoice;
 pub use engine::{Engine, Plan, SensorChoice};
 pub use error::{Error, Result};
 pub use scenario::{
@@ -26,4 +28,5 @@ pub use scenario::{
 };
 pub use tracking::problem::Problem;
 pub use tracking::score::Scores;
+pub use tracking::scorer::{Backend, SearchSpace};
 pub use tracking::search::Search;

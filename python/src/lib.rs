@@ -10,7 +10,7 @@
 
 #![forbid(unsafe_code)]
 
-use activesense::backend::NoProgress;
+use activesense::progress::NoProgress;
 use activesense::scenario::Scenario;
 use activesense::tactile::{Setup, select::Strategy, trial};
 use activesense::tracking::runs::{RunsSettings, run_all};

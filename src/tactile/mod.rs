@@ -9,11 +9,13 @@
 //! * [`problem`] — the selection problem, and [`Setup`]: a scenario checked
 //!   against the representable range;
 //! * [`ekf`] — the information-form pose filter (eq. 48–59);
+//! * [`scorer`] — the contract every backend implements: [`scorer::SubsetScorer`];
 //! * [`select`] — greedy and exhaustive contact selection on any backend;
 //! * [`trial`] — Monte-Carlo trials of the whole pipeline.
 
 pub mod ekf;
 pub mod problem;
+pub mod scorer;
 pub mod select;
 pub mod sites;
 pub mod trial;

@@ -4,8 +4,9 @@
 //! [`SubsetScorer`] backend (see [`crate::backend::create`]).
 
 use super::problem::{ContactProblem, binomial, free_sites, ln_det_reference};
-use crate::backend::{NoProgress, Progress, SubsetScorer};
 use crate::error::{Error, Result};
+use crate::progress::{NoProgress, Progress};
+use crate::tactile::scorer::SubsetScorer;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 

@@ -14,13 +14,13 @@ use super::ekf::PoseEstimate;
 use super::problem::{ContactProblem, Setup};
 use super::select::{Selection, Strategy, select_with};
 use super::sites::{candidate_sites, observe_site};
-use crate::backend::SubsetScorer;
-use crate::backend::{NoProgress, Progress};
 use crate::error::{Error, Result};
 use crate::generate::normal;
 use crate::model::observe::camera_point;
 use crate::model::pose::{Pose, position_error, rotation_error};
+use crate::progress::{NoProgress, Progress};
 use crate::scenario::tactile::{ObjectModel, TactileScenario};
+use crate::tactile::scorer::SubsetScorer;
 use rand_chacha::ChaCha8Rng;
 use rand_core::SeedableRng;
 use serde::Serialize;
@@ -386,7 +386,7 @@ pub fn summarise(records: &[&TrialRecord]) -> StrategySummary {
 
 /// Summarises the kept values of one strategy.
 pub fn summarise_kept(k: &Kept) -> StrategySummary {
-    let stats = |v: &[f64]| crate::tracking::study::Stats::of(v.iter().copied());
+    let stats = |v: &[f64]| crate::stats::Stats::of(v.iter().copied());
     let (position, rotation) = (stats(&k.position_error), stats(&k.rotation_error_deg));
     StrategySummary {
         position_error_mean: position.mean,

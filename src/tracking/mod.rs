@@ -1,5 +1,6 @@
 //! Multi-target tracking with hand-eye cameras (paper Section IV, Fig. 2).
 //!
+//! * [`scorer`] — the contract every backend implements: [`scorer::Backend`];
 //! * [`problem`] — a prepared scenario: predictions and the stage-1 table;
 //! * [`score`] — `E_all`, `D_j`, `E_a`, `I` (eq. 13–20);
 //! * [`search`] — greedy, refine, exact (branch and bound) and exhaustive;
@@ -8,14 +9,17 @@
 //! * [`simulate`] — the closed tracking loop and its truth simulator;
 //! * [`losses`] — when and why the closed loop loses a track;
 //! * [`runs`] — many closed-loop runs, streamed, with their summary;
-//! * [`study`] — greedy against the optimum on random scenarios.
+//! * [`study`] — greedy against the optimum on random scenarios;
+//! * [`topk`] — the k best placements, kept as they are offered.
 
 pub mod bound;
 pub mod losses;
 pub mod problem;
 pub mod runs;
 pub mod score;
+pub mod scorer;
 pub mod search;
 pub mod simulate;
 pub mod study;
+pub mod topk;
 pub mod tracker;

@@ -3,11 +3,11 @@
 //! what the camera would measure (SPEC 1.2–1.4) — "stage 1", which every
 //! fast backend consumes and the GPU recomputes on the device.
 
-use crate::backend::cpu::packed::cholesky2;
 use crate::error::{Error, Result};
 use crate::model::arm::{Candidate, camera_pose, candidate_joints};
 use crate::model::camera::{Frame, Observation, observe_expected};
 use crate::model::motion::Predicted;
+use crate::model::packed::cholesky2;
 use crate::scenario::{Detection, Scenario, ScoreForm, Sensor};
 use crate::tracking::score::{association_variance, floored_inverse, min_distance};
 

@@ -4,10 +4,11 @@
 //! summary of Fig. 2's table.
 
 use super::simulate::{self, Policy, PolicySummary, Run, RunTrace, Settings};
-use crate::backend::{Backend, Progress};
 use crate::error::{Error, Result};
 use crate::output::{Staged, Writer};
+use crate::progress::Progress;
 use crate::scenario::Scenario;
+use crate::tracking::scorer::Backend;
 
 /// What to run.
 #[derive(Debug, Clone)]

@@ -9,10 +9,13 @@
 //! is rejected by [`Problem::new`]; the study skips it and draws the next
 //! index, and reports how many it skipped.
 
-use crate::backend::{Backend, NoProgress};
+use crate::tracking::scorer::Backend;
+
 use crate::error::{Error, Result};
 use crate::generate::{RandomSpec, random_scenario};
+use crate::progress::NoProgress;
 use crate::scenario::ScoreForm;
+use crate::stats::Stats;
 use crate::tracking::bound::Bounder;
 use crate::tracking::problem::Problem;
 use crate::tracking::search;
@@ -77,32 +80,6 @@ pub struct GapRow {
     pub exact_evaluated: u64,
     /// All placements.
     pub placements: u64,
-}
-
-/// Distribution summary of one quantity.
-#[derive(Debug, Clone, Copy, Serialize)]
-pub struct Stats {
-    /// Mean.
-    pub mean: f64,
-    /// Median.
-    pub median: f64,
-    /// Smallest value.
-    pub min: f64,
-    /// Largest value.
-    pub max: f64,
-}
-
-impl Stats {
-    /// Summary of `values` (NaN entries ignored).
-    pub fn of(values: impl Iterator<Item = f64>) -> Stats {
-        let mut v: Vec<f64> = values.filter(|x| !x.is_nan()).collect();
-        v.sort_by(f64::total_cmp);
-        if v.is_empty() {
-            return Stats { mean: f64::NAN, median: f64::NAN, min: f64::NAN, max: f64::NAN };
-        }
-        let median = if v.len() % 2 == 1 { v[v.len() / 2] } else { 0.5 * (v[v.len() / 2 - 1] + v[v.len() / 2]) };
-        Stats { mean: v.iter().sum::<f64>() / v.len() as f64, median, min: v[0], max: v[v.len() - 1] }
-    }
 }
 
 /// The summary printed by the study.

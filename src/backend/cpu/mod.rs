@@ -3,11 +3,9 @@
 //! * [`tracking`] — placements of the tracking application, on the stage-1
 //!   table (exhaustive, batch, and the leaves of exact search);
 //! * [`tactile`] — contact subsets of the tactile application (eq. 60);
-//! * `inner` — the inner loops of tracking search (lemma and factor kernels);
-//! * [`packed`] — the packed small-matrix kernels both share.
+//! * `inner` — the inner loops of tracking search (lemma and factor kernels).
 
 mod inner;
-pub mod packed;
 pub mod tactile;
 pub mod tracking;
 

@@ -3,9 +3,10 @@
 //! vectorised across candidate sites.
 
 use crate::backend::cpu::Cpu;
-use crate::backend::{Progress, SubsetScorer};
 use crate::error::{Error, Result};
+use crate::progress::Progress;
 use crate::tactile::problem::{ContactProblem, binomial, free_sites};
+use crate::tactile::scorer::SubsetScorer;
 use nalgebra::{Cholesky, Matrix6};
 use rayon::prelude::*;
 

@@ -22,12 +22,14 @@
 
 use super::inner::{FactorKernel, InnerKernel, LemmaKernel, Prior, information};
 use super::{Cpu, Kernel};
-use crate::backend::SharedMax;
-use crate::backend::cpu::packed::Sym4;
-use crate::backend::{Backend, Batch, Best, Leaves, Progress, Ranked, SearchSpace, TopK, check_best_args};
 use crate::error::Result;
+use crate::model::packed::Sym4;
+use crate::progress::Progress;
 use crate::tracking::problem::Problem;
 use crate::tracking::score::{Scores, scores};
+use crate::tracking::scorer::{Backend, Batch, Best, Leaves, Ranked, SearchSpace, check_best_args};
+use crate::tracking::topk::SharedMax;
+use crate::tracking::topk::TopK;
 use rayon::prelude::*;
 
 /// Searches smaller than this run on the calling thread (thread hand-off
@@ -417,14 +419,18 @@ impl Backend for Cpu {
         };
         Ok(Best { ranked: ranked(space, &top, self.scorer(problem)), evaluated: total })
     }
+
+    fn leaves<'a>(&'a self, problem: &'a Problem, space: &'a SearchSpace, top_k: usize) -> Box<dyn Leaves + 'a> {
+        Box::new(CpuLeaves::new(problem, space, top_k))
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::super::inner::INNER_BLOCK;
     use super::*;
-    use crate::backend::NoProgress;
     use crate::generate::{RandomSpec, random_scenario, test_seed};
+    use crate::progress::NoProgress;
     use crate::scenario::ScoreForm;
 
     /// The enumeration with its seeded floor, its shared floor, its prefix

@@ -33,12 +33,13 @@ use tracking::Prepared;
 pub use tracking::Stage1Table;
 
 use super::cpu::Cpu;
-use super::{Backend, Batch, Best, Progress, Ranked, SearchSpace, check_best_args};
-use crate::backend::cpu::packed::cholesky2;
 use crate::error::{Error, Result};
+use crate::model::packed::cholesky2;
+use crate::progress::Progress;
 use crate::scenario::AssociationNoise;
 use crate::tracking::problem::Problem;
 use crate::tracking::score::{Scores, combine};
+use crate::tracking::scorer::{Backend, Batch, Best, Ranked, SearchSpace, check_best_args};
 use bytemuck::{bytes_of, cast_slice, pod_collect_to_vec};
 use layout::*;
 use std::sync::atomic::{AtomicBool, Ordering};

@@ -13,7 +13,7 @@ pub const SUBSET_TRIPS: u64 = 128;
 /// 10³⁶, stays below f32's largest, 3.4·10³⁸.
 const MAX_WHITENED_FACTOR: f64 = 1e18;
 
-impl crate::backend::SubsetScorer for Gpu {
+impl crate::tactile::scorer::SubsetScorer for Gpu {
     fn name(&self) -> &'static str {
         "gpu"
     }

@@ -3,7 +3,8 @@
 //! (`batch.wgsl`) and searches (`search.wgsl`) over its device-resident table.
 
 use super::*;
-use crate::backend::{Leaves, TopK};
+use crate::tracking::scorer::Leaves;
+use crate::tracking::topk::TopK;
 
 /// Device-resident data of one problem.
 pub(super) struct Prepared {
@@ -215,7 +216,7 @@ impl Leaves for GpuLeaves<'_> {
         // A few more than k from the device: its f32 ranking may order
         // near-ties differently, and the f64 rescores decide among them.
         let k = (self.top_k + LEAF_EXTRA).min(MAX_TOP_K);
-        let best = self.gpu.best(self.problem, &batch, k, &crate::backend::NoProgress)?;
+        let best = self.gpu.best(self.problem, &batch, k, &crate::progress::NoProgress)?;
         let last = &self.space.sensors[m - 1];
         for r in best.ranked {
             let (c_mid, c_last) = (r.placement[m - 2], r.placement[m - 1]);

@@ -2,10 +2,11 @@
 //! `ln det(J + Σ A_s)` by faer's Cholesky, one at a time.
 
 use crate::backend::reference::Reference;
-use crate::backend::{Progress, SubsetScorer};
 use crate::error::{Error, Result};
+use crate::progress::Progress;
 use crate::tactile::problem::ContactProblem;
 use crate::tactile::problem::{free_sites, ln_det_reference};
+use crate::tactile::scorer::SubsetScorer;
 
 /// Calls `f` on every `k`-subset of `items` in lexicographic order.
 fn for_each_subset(items: &[usize], k: usize, f: &mut dyn FnMut(&[usize])) {

@@ -2,13 +2,15 @@
 //! placement, straight from the model.
 
 use super::Reference;
-use crate::backend::{Backend, Batch, Best, Progress, Ranked, SearchSpace, TopK, check_best_args};
 use crate::error::{Error, Result};
 use crate::model::arm::camera_pose;
 use crate::model::camera::{expected_for, observe};
+use crate::progress::Progress;
 use crate::scenario::Detection;
 use crate::tracking::problem::Problem;
 use crate::tracking::score::{Scores, association_variance, inverse_min_distance, scores};
+use crate::tracking::scorer::{Backend, Batch, Best, Leaves, Ranked, SearchSpace, check_best_args};
+use crate::tracking::topk::TopK;
 use faer::{Mat, Side};
 
 /// Per-problem quantities computed once per call: `P_i(t+1|t)`, its
@@ -146,5 +148,11 @@ impl Backend for Reference {
             })
             .collect::<Result<Vec<_>>>()?;
         Ok(Best { ranked, evaluated: total })
+    }
+
+    /// The reference has no inner loop of its own: exact search on it
+    /// borrows the `cpu` backend's, which scores in f64.
+    fn leaves<'a>(&'a self, problem: &'a Problem, space: &'a SearchSpace, top_k: usize) -> Box<dyn Leaves + 'a> {
+        Box::new(crate::backend::cpu::tracking::CpuLeaves::new(problem, space, top_k))
     }
 }

@@ -3,7 +3,7 @@
 
 mod commands;
 
-use activesense::backend::Progress;
+use activesense::progress::Progress;
 use activesense::{BackendChoice, Search};
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};

@@ -1,0 +1,541 @@
+//! The determinant-lemma kernel: per object `det(I + W₀ + w wᵀ) = det M₀ +
+//! wᵀ adj(M₀) w`, fused for up to four objects into one running fraction
+//! with one division per placement, or none (the division-free offer, with
+//! block bounds).
+
+use super::blocks::{Blocks, box_row};
+use super::*;
+
+/// The determinant-lemma kernel (see the module docs).
+pub(crate) struct LemmaKernel<'a> {
+    pub(crate) c: InnerSpace<'a>,
+    /// `[(i·3 + t)·len + k]`: packed `w wᵀ` of inner candidate `k`, object `i`.
+    pub(crate) white: std::borrow::Cow<'a, [f64]>,
+    pub(crate) prior: Prior,
+    /// Log form: `exp(λ (ea_k − max ea))` when its range is safe.
+    pub(crate) exp_ea: Option<(Vec<f64>, f64)>,
+    /// Whether `Π_i det(I + W_i)` is sure to stay finite, so the fused
+    /// single-division loop may be used.
+    pub(crate) product_safe: bool,
+    /// `λ ea_k` per inner candidate (the paper form's margin).
+    pub(crate) lam_ea: Vec<f64>,
+    /// The division-free offer's comparison, when the fused loop applies.
+    pub(crate) margin: Option<CrossMultiplied>,
+    /// Candidates per block of [`Blocks`].
+    pub(crate) block_size: usize,
+    /// Boxes over blocks of inner candidates (see [`Blocks`]), when the
+    /// fused loop applies; built on first use.
+    pub(crate) blocks: std::sync::OnceLock<Blocks>,
+    /// [`LemmaKernel::root`].
+    pub(crate) root: std::sync::OnceLock<Vec<f64>>,
+}
+
+/// A block (or a prefix) is skipped only when its corner misses `need` by
+/// more than this much of the magnitudes its score is made of: far beyond
+/// the few ulps by which the corner's and a candidate's rounding may differ.
+const BLOCK_SLACK: f64 = 1e-9;
+
+/// Inner candidates per block of [`Blocks`]: a multiple of the vector width,
+/// small enough that a block's box stays tight, large enough that its bound
+/// (`≈ 4 N` operations) costs little against its sweep (`≈ 32 · 5.5 N`) and
+/// the k-d order stays shallow. Measured against 8, 16 and 64 on the shipped
+/// scenarios: 8 and 16 are slower (the deeper order), 64 is the same.
+pub(crate) const INNER_BLOCK: usize = 32;
+
+impl<'a> LemmaKernel<'a> {
+    pub(crate) fn new(problem: &'a Problem, space: &'a SearchSpace, order: Option<&[usize]>) -> LemmaKernel<'a> {
+        let c = InnerSpace::new(problem, space, order);
+        let (n, len) = (problem.n_objects(), c.inner.len());
+        let table = problem.sensor(c.inner_sensor);
+        // The full candidate list (sorted and distinct, so of full length)
+        // borrows the problem's own table.
+        let white = if len == table.candidates.len() {
+            std::borrow::Cow::Borrowed(&table.white_soa[..])
+        } else {
+            let mut white = vec![0.0; n * 3 * len];
+            for (k, &cand) in c.inner.iter().enumerate() {
+                for i in 0..n {
+                    let w = problem.entry(c.inner_sensor, cand as usize, i).white;
+                    for t in 0..3 {
+                        white[(i * 3 + t) * len + k] = w[t];
+                    }
+                }
+            }
+            std::borrow::Cow::Owned(white)
+        };
+        let exp_ea = if c.log {
+            let hi = c.ea.iter().fold(f64::NEG_INFINITY, |m, &v| m.max(v));
+            let lo = c.ea.iter().fold(f64::INFINITY, |m, &v| m.min(v));
+            // exp(λ (lo − hi)) must stay far from underflow for the proxy to be exact.
+            (c.lambda * (hi - lo) < 600.0)
+                .then(|| (c.ea.iter().map(|&v| (c.lambda * (v - hi)).exp()).collect::<Vec<f64>>(), hi))
+        } else {
+            None
+        };
+        let product_safe =
+            n <= MAX_FUSED_OBJECTS && (0..n).map(|i| problem.ln_gain_upper_bound(i)).sum::<f64>() < 600.0;
+        let prior = Prior::new(problem);
+        let lam_ea: Vec<f64> = c.ea.iter().map(|&v| c.lambda * v).collect();
+        let margin = match (product_safe, c.log, &exp_ea) {
+            (false, _, _) => None,
+            (true, false, _) => {
+                Some(prior.shift.exp()).filter(|s| s.is_finite()).map(|scale| CrossMultiplied::Paper { scale })
+            }
+            (true, true, Some((_, hi))) => Some(CrossMultiplied::Log { hi: *hi }),
+            (true, true, None) => None,
+        };
+        LemmaKernel {
+            c,
+            white,
+            prior,
+            exp_ea,
+            product_safe,
+            lam_ea,
+            margin,
+            block_size: INNER_BLOCK,
+            blocks: std::sync::OnceLock::new(),
+            root: std::sync::OnceLock::new(),
+        }
+    }
+
+    /// The association factor the blocks box: `λ ea_k` (paper form) or
+    /// `exp(λ (ea_k − hi))` (log form); `None` without the fused offer.
+    fn factor(&self) -> Option<&[f64]> {
+        Some(match self.margin.as_ref()? {
+            CrossMultiplied::Paper { .. } => &self.lam_ea[..],
+            CrossMultiplied::Log { .. } => &self.exp_ea.as_ref()?.0[..],
+        })
+    }
+
+    /// The [`Blocks`] of the fused offer, built on first use (a greedy stage,
+    /// whose offers all start from an empty top-k, never builds them).
+    /// `None` without the fused offer.
+    fn blocks(&self) -> Option<&Blocks> {
+        let factor = self.factor()?;
+        let (n, len) = (self.c.problem.n_objects(), self.c.inner.len());
+        let root = self.root()?;
+        Some(self.blocks.get_or_init(|| Blocks::new(&self.white, n, len, factor, &self.c.ea, self.block_size, root)))
+    }
+
+    /// The [`Blocks`] row of every candidate (the same as the blocks' own
+    /// root row, which the order does not change), built on first use and
+    /// without the blocks, so that prefix bounds need not wait for them.
+    fn root(&self) -> Option<&[f64]> {
+        let factor = self.factor()?;
+        let (n, len) = (self.c.problem.n_objects(), self.c.inner.len());
+        Some(self.root.get_or_init(|| {
+            let mut row = Vec::with_capacity(4 * n + 1);
+            box_row(&self.white, n, len, factor, 0..len, &mut row);
+            row
+        }))
+    }
+
+    /// Sets the candidates per block (tests force it small).
+    #[cfg(test)]
+    pub(crate) fn set_block_size(&mut self, size: usize) {
+        self.block_size = size;
+        self.blocks = std::sync::OnceLock::new();
+    }
+
+    /// [`LemmaKernel::new`] with `size` candidates per block (tests).
+    #[cfg(test)]
+    pub(crate) fn with_block_size(problem: &'a Problem, space: &'a SearchSpace, size: usize) -> LemmaKernel<'a> {
+        let mut kernel = LemmaKernel::new(problem, space, None);
+        kernel.set_block_size(size);
+        kernel
+    }
+
+    /// `det(I + W_i)` of the outer sensors as `(det M₀, adj coefficients)`.
+    #[inline(always)]
+    fn prefix(&self, outer: &[u32], i: usize) -> (f64, [f64; 3]) {
+        let p = self.c.problem;
+        let mut w = [0.0; 3];
+        for (&j, &c) in self.c.outer_sensors.iter().zip(outer) {
+            let e = p.entry(j, c as usize, i).white;
+            w = [w[0] + e[0], w[1] + e[1], w[2] + e[2]];
+        }
+        let (m00, m01, m11) = (1.0 + w[0], w[1], 1.0 + w[2]);
+        (m00 * m11 - m01 * m01, [m11, -2.0 * m01, m00])
+    }
+
+    /// The prefix's part of the fused loop for `N` objects: per object the
+    /// outer sensors' `det M₀` and adjugate, its prior weight and the inner
+    /// candidates' packed `w wᵀ`.
+    #[inline(always)]
+    fn prepare<'s, const N: usize>(&self, outer: &[u32], len: usize, white: &'s [f64]) -> FusedPrefix<'s, N> {
+        let mut f = FusedPrefix { det0: [0.0; N], coef: [[0.0; 3]; N], wt: [0.0; N], a: [[&[]; 3]; N] };
+        for i in 0..N {
+            (f.det0[i], f.coef[i]) = self.prefix(outer, i);
+            f.wt[i] = self.prior.weight[i];
+            let base = i * 3 * len;
+            for t in 0..3 {
+                f.a[i][t] = &white[base + t * len..base + (t + 1) * len];
+            }
+        }
+        f
+    }
+
+    /// The fused loop for `N` objects: `out[k] = Π_i d_i / Σ_i wt_i Π_{l≠i} d_l
+    /// = e^shift / E_all⁻¹`, one division per placement, everything in registers.
+    #[inline(always)]
+    pub(crate) fn fused<const N: usize>(&self, outer: &[u32], out: &mut [f64]) {
+        let f = self.prepare::<N>(outer, out.len(), &self.white);
+        for (k, o) in out.iter_mut().enumerate() {
+            let (den, num) = f.parts(k);
+            *o = den / num;
+        }
+    }
+
+    /// The division-free offer for `N` objects (see [`CrossMultiplied`]): one pass
+    /// computes the sign of `score − need` by cross-multiplication and
+    /// counts the candidates that reach it; only those (after the top-k
+    /// filled, a few per thousand prefixes) are divided and offered.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn offer_fused<const N: usize>(
+        &self,
+        margin: &CrossMultiplied,
+        outer: &[u32],
+        key: u64,
+        top: &mut TopK,
+        need: f64,
+        buf: &mut [f64],
+        screen: &mut Vec<f64>,
+    ) {
+        let blocks = self.blocks().expect("blocks exist with the margin");
+        let f = self.prepare::<N>(outer, buf.len(), &blocks.white);
+        let ea0 = self.c.prefix_assoc(outer);
+        let lam = self.c.lambda;
+        // The cross-multiplied comparison rounds differently from the score:
+        // let through what is within 10⁻¹² of `need`, then decide exactly.
+        let need_s = need - 1e-12 * need.abs();
+        // A block is skipped only when its corner's margin is below −10⁻⁹ of
+        // the magnitudes it is made of: far beyond the few ulps by which the
+        // corner's and a candidate's rounding may differ (the candidate's
+        // terms are no larger than the corner's: `den`, `num` increase in
+        // every `d_i`).
+        let len = buf.len();
+        match *margin {
+            CrossMultiplied::Paper { scale } => {
+                // scale·den/num + λ(ea0 + ea_k) ≥ need ⇔ scale·den + (λ ea_k + λ ea0 − need)·num ≥ 0 (num > 0).
+                let off = lam * ea0 - need_s;
+                let size = (lam * ea0).abs() + need.abs();
+                // (In block order, as everything the sweep reads.)
+                let (lam_ea, ea) = (&blocks.factor[..len], &blocks.ea[..len]);
+                f.sweep(
+                    buf,
+                    screen,
+                    blocks,
+                    |fa, den, num| {
+                        scale * den + (fa + off) * num + BLOCK_SLACK * (scale * den + (fa.abs() + size) * num)
+                    },
+                    |k, den, num| scale * den + (lam_ea[k] + off) * num,
+                    |k, den, num| scale * (den / num) + lam * (ea0 + ea[k]),
+                    need,
+                    key,
+                    top,
+                );
+            }
+            CrossMultiplied::Log { hi, .. } => {
+                // b + ln(den/num · e_k) ≥ need ⇔ den·e_k − e^(need − b)·num ≥ 0; den < e^600
+                // (`product_safe`), so an overflowing e^(need − b) rightly lets nothing through.
+                let b = self.prior.shift + lam * (ea0 + hi);
+                let thr = if need == f64::NEG_INFINITY { f64::NEG_INFINITY } else { (need_s - b).exp() };
+                let e = &blocks.factor[..len];
+                f.sweep(
+                    buf,
+                    screen,
+                    blocks,
+                    |fa, den, num| den * fa - thr * num + BLOCK_SLACK * (den * fa + thr * num),
+                    |k, den, num| den * e[k] - thr * num,
+                    |k, den, num| b + (den / num * e[k]).ln(),
+                    need,
+                    key,
+                    top,
+                );
+            }
+        }
+    }
+
+    /// An upper bound on the score of every inner candidate after `outer`:
+    /// the score at the corner of the [`Blocks`] root box, raised by 10⁻⁹ of
+    /// the magnitudes it is made of (as the blocks' own test, so that it is
+    /// a bound after rounding too: a prefix whose bound is below `need` has
+    /// no placement that reaches it).
+    #[inline(always)]
+    fn root_bound<const N: usize>(&self, outer: &[u32]) -> f64 {
+        let (Some(margin), Some(root)) = (&self.margin, self.root()) else { return f64::INFINITY };
+        let f = self.prepare::<N>(outer, self.c.inner.len(), &self.white);
+        let (den, num) = f.upper(root);
+        let ea0 = self.c.lambda * self.c.prefix_assoc(outer);
+        let terms = match *margin {
+            CrossMultiplied::Paper { scale } => [scale * (den / num), ea0, root[4 * N]],
+            CrossMultiplied::Log { hi, .. } => {
+                [self.prior.shift, ea0 + self.c.lambda * hi, (den / num * root[4 * N]).ln()]
+            }
+        };
+        let size = terms.iter().map(|t| t.abs()).sum::<f64>();
+        terms.iter().sum::<f64>() + BLOCK_SLACK * size
+    }
+
+    /// The general loop: `out[k] = 1 / Σ_i wt_i / d_i`, one division per object.
+    #[inline(always)]
+    pub(crate) fn general(&self, outer: &[u32], out: &mut [f64]) {
+        let len = out.len();
+        out.fill(0.0);
+        for i in 0..self.c.problem.n_objects() {
+            let (det0, [c0, c1, c2]) = self.prefix(outer, i);
+            let wt = self.prior.weight[i];
+            let base = i * 3 * len;
+            let a0 = &self.white[base..base + len];
+            let a1 = &self.white[base + len..base + 2 * len];
+            let a2 = &self.white[base + 2 * len..base + 3 * len];
+            for k in 0..len {
+                let det = det0 + c0 * a0[k] + c1 * a1[k] + c2 * a2[k];
+                out[k] += wt / det;
+            }
+        }
+        for o in out.iter_mut() {
+            *o = 1.0 / *o;
+        }
+    }
+}
+
+// Runtime CPU dispatch of the hot loops (no `target-cpu` at build time, so
+// a binary or wheel runs on any x86-64 and a dependent crate gets the same
+// speed): each is compiled for AVX-512, AVX2 + FMA and the baseline, and the
+// first call picks the best the CPU has. The loop bodies are
+// `#[inline(always)]` so that each clone vectorises with its own features.
+
+/// [`LemmaKernel::offer_fused`], dispatched.
+#[multiversion::multiversion(targets(
+    "x86_64+avx+avx2+avx512f+avx512vl+avx512dq+avx512bw+avx512cd+fma+bmi1+bmi2+lzcnt+popcnt",
+    "x86_64+avx+avx2+fma+bmi1+bmi2+lzcnt+popcnt"
+))]
+#[allow(clippy::too_many_arguments)]
+fn offer_fused<const N: usize>(
+    kernel: &LemmaKernel<'_>,
+    margin: &CrossMultiplied,
+    outer: &[u32],
+    key: u64,
+    top: &mut TopK,
+    need: f64,
+    buf: &mut [f64],
+    screen: &mut Vec<f64>,
+) {
+    kernel.offer_fused::<N>(margin, outer, key, top, need, buf, screen)
+}
+
+/// [`LemmaKernel::fused`], dispatched.
+#[multiversion::multiversion(targets(
+    "x86_64+avx+avx2+avx512f+avx512vl+avx512dq+avx512bw+avx512cd+fma+bmi1+bmi2+lzcnt+popcnt",
+    "x86_64+avx+avx2+fma+bmi1+bmi2+lzcnt+popcnt"
+))]
+fn fused<const N: usize>(kernel: &LemmaKernel<'_>, outer: &[u32], out: &mut [f64]) {
+    kernel.fused::<N>(outer, out)
+}
+
+/// [`LemmaKernel::general`], dispatched.
+#[multiversion::multiversion(targets(
+    "x86_64+avx+avx2+avx512f+avx512vl+avx512dq+avx512bw+avx512cd+fma+bmi1+bmi2+lzcnt+popcnt",
+    "x86_64+avx+avx2+fma+bmi1+bmi2+lzcnt+popcnt"
+))]
+fn general(kernel: &LemmaKernel<'_>, outer: &[u32], out: &mut [f64]) {
+    kernel.general(outer, out)
+}
+
+/// The fused loop's per-prefix constants for `N` objects.
+struct FusedPrefix<'s, const N: usize> {
+    det0: [f64; N],
+    coef: [[f64; 3]; N],
+    wt: [f64; N],
+    a: [[&'s [f64]; 3]; N],
+}
+
+impl<const N: usize> FusedPrefix<'_, N> {
+    /// `(den, num) = (Π_i d_i, Σ_i wt_i Π_{l≠i} d_l)` of inner candidate `k`,
+    /// with `d_i = det M₀ + wᵀ adj(M₀) w` (determinant lemma): `den / num =
+    /// e^shift · E_all`, and `num > 0` because every `d_i ≥ 1` and `wt_i > 0`.
+    #[inline(always)]
+    fn parts(&self, k: usize) -> (f64, f64) {
+        self.fraction(|i| {
+            let (a, c) = (&self.a[i], &self.coef[i]);
+            self.det0[i] + c[0] * a[0][k] + c[1] * a[1][k] + c[2] * a[2][k]
+        })
+    }
+
+    /// [`Self::parts`] at the corner of a [`Blocks`] row's box: every `d_i`
+    /// at its largest over the block, so `den / num` at least any of its
+    /// candidates'.
+    #[inline(always)]
+    fn upper(&self, row: &[f64]) -> (f64, f64) {
+        self.fraction(|i| {
+            let (b, c) = (&row[4 * i..4 * i + 4], &self.coef[i]);
+            let a1 = if c[1] >= 0.0 { b[2] } else { b[1] };
+            self.det0[i] + c[0] * b[0] + c[1] * a1 + c[2] * b[3]
+        })
+    }
+
+    /// The running fraction `(Π_i d_i, Σ_i wt_i Π_{l≠i} d_l)` of the `d_i`.
+    #[inline(always)]
+    fn fraction(&self, d: impl Fn(usize) -> f64) -> (f64, f64) {
+        // Object 0 opens the running fraction as `wt_0 / d_0`.
+        let (mut num, mut den) = (self.wt[0], d(0));
+        for i in 1..N {
+            let d = d(i);
+            num = num * d + self.wt[i] * den;
+            den *= d;
+        }
+        (den, num)
+    }
+
+    /// The prefix's [`FusedPrefix`] at the blocks' box corners: per object the
+    /// columns `max a₀`, `max a₁` or `min a₁` (by the sign of `c₁`) and
+    /// `max a₂` of every block, so that `corner.parts(b)` is
+    /// [`Self::upper`] of block `b`.
+    #[inline(always)]
+    fn corner<'b>(&self, blocks: &'b Blocks) -> FusedPrefix<'b, N> {
+        let mut c = FusedPrefix { det0: self.det0, coef: self.coef, wt: self.wt, a: [[&[]; 3]; N] };
+        for i in 0..N {
+            let a1 = if self.coef[i][1] >= 0.0 { 4 * i + 2 } else { 4 * i + 1 };
+            c.a[i] = [blocks.col(4 * i), blocks.col(a1), blocks.col(4 * i + 3)];
+        }
+        c
+    }
+
+    /// The division-free offer with block bounds. First the box of every
+    /// candidate, then one vectorised pass over the blocks' corners
+    /// (`reach(factor, den, num) ≥ 0` when a block may reach `need`, into
+    /// `screen`), then per block that may: `buf[k] = margin(k, den, num)`,
+    /// whose sign is that of `score − need`, counting the non-negative ones;
+    /// then, only if there are any, their exact `score(k, den, num)`
+    /// offered to `top` when it reaches `need`.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn sweep(
+        &self,
+        buf: &mut [f64],
+        screen: &mut Vec<f64>,
+        blocks: &Blocks,
+        reach: impl Fn(f64, f64, f64) -> f64,
+        margin: impl Fn(usize, f64, f64) -> f64,
+        score: impl Fn(usize, f64, f64) -> f64,
+        need: f64,
+        key: u64,
+        top: &mut TopK,
+    ) {
+        let len = buf.len();
+        let root = blocks.root(N);
+        let (den, num) = self.upper(root);
+        if !(reach(root[4 * N], den, num) >= 0.0) {
+            return;
+        }
+        let corner = self.corner(blocks);
+        let factor = blocks.col(4 * N);
+        screen.clear();
+        screen.resize(blocks.n_blocks, 0.0);
+        for (b, m) in screen.iter_mut().enumerate() {
+            let (den, num) = corner.parts(b);
+            *m = reach(factor[b], den, num);
+        }
+        // (A NaN margin, from an overflowing threshold, skips the block:
+        // nothing reaches such a `need`.) Most blocks are skipped, so the
+        // loop over them is the test alone.
+        for b in (0..blocks.n_blocks).filter(|&b| screen[b] >= 0.0) {
+            let lo = b * blocks.size;
+            let hi = (lo + blocks.size).min(len);
+            let mut hits = 0usize;
+            for (k, m) in buf[lo..hi].iter_mut().enumerate() {
+                let (den, num) = self.parts(lo + k);
+                *m = margin(lo + k, den, num);
+                hits += (*m >= 0.0) as usize;
+            }
+            if hits == 0 {
+                continue;
+            }
+            for k in (lo..hi).filter(|&k| buf[k] >= 0.0) {
+                let (den, num) = self.parts(k);
+                let s = score(k, den, num);
+                if s >= need {
+                    top.offer(s, key + blocks.perm[k] as u64);
+                }
+            }
+        }
+    }
+}
+
+/// How the fused offer decides `score ≥ need` without dividing: the score is
+/// a monotone function of `den / num` with `num > 0`, so the comparison is a
+/// cross-multiplication.
+pub(crate) enum CrossMultiplied {
+    /// Paper form: `score = scale · den/num + λ E_a` (`scale = e^shift`, finite).
+    Paper { scale: f64 },
+    /// Log form with `exp(λ (ea_k − hi))` safe (`e_k`, the kernel's
+    /// `exp_ea`): `score = b + ln(den/num · e_k)`.
+    Log { hi: f64 },
+}
+
+impl InnerKernel for LemmaKernel<'_> {
+    #[inline]
+    fn offer(&self, outer: &[u32], key: u64, top: &mut TopK, need: f64, buf: &mut [f64], scratch: &mut Vec<f64>) {
+        // With nothing to compare against yet (the top-k not full, as in every
+        // greedy stage) every candidate enters: divide them all, vectorised.
+        let Some(margin) = self.margin.as_ref().filter(|_| need != f64::NEG_INFINITY) else {
+            return offer_filtered(self, outer, key, top, need, buf, scratch);
+        };
+        match self.c.problem.n_objects() {
+            1 => offer_fused::<1>(self, margin, outer, key, top, need, buf, scratch),
+            2 => offer_fused::<2>(self, margin, outer, key, top, need, buf, scratch),
+            3 => offer_fused::<3>(self, margin, outer, key, top, need, buf, scratch),
+            _ => offer_fused::<4>(self, margin, outer, key, top, need, buf, scratch),
+        }
+    }
+
+    fn warm(&self) {
+        self.blocks();
+    }
+
+    fn bound(&self, outer: &[u32]) -> Option<f64> {
+        self.margin.as_ref()?;
+        Some(match self.c.problem.n_objects() {
+            1 => self.root_bound::<1>(outer),
+            2 => self.root_bound::<2>(outer),
+            3 => self.root_bound::<3>(outer),
+            _ => self.root_bound::<4>(outer),
+        })
+    }
+
+    fn fill(&self, outer: &[u32], out: &mut [f64], _: &mut Vec<f64>) -> KernelValue {
+        // out[k] = E_all · e^−shift, the shifted estimate term of eq. 19.
+        match (self.product_safe, self.c.problem.n_objects()) {
+            (true, 1) => fused::<1>(self, outer, out),
+            (true, 2) => fused::<2>(self, outer, out),
+            (true, 3) => fused::<3>(self, outer, out),
+            (true, 4) => fused::<4>(self, outer, out),
+            _ => general(self, outer, out),
+        }
+        let ea0 = self.c.prefix_assoc(outer);
+        let lam = self.c.lambda;
+        match (self.c.log, &self.exp_ea) {
+            (false, _) => {
+                let scale = self.prior.shift.exp();
+                for (o, &ea) in out.iter_mut().zip(&self.c.ea) {
+                    *o = scale * *o + lam * (ea0 + ea);
+                }
+                KernelValue::Score
+            }
+            (true, Some((exp_ea, hi))) => {
+                for (o, &e) in out.iter_mut().zip(exp_ea) {
+                    *o *= e;
+                }
+                KernelValue::LnPlus(self.prior.shift + lam * (ea0 + hi))
+            }
+            (true, None) => {
+                for (o, &ea) in out.iter_mut().zip(&self.c.ea) {
+                    *o = self.prior.shift + o.ln() + lam * (ea0 + ea);
+                }
+                KernelValue::Score
+            }
+        }
+    }
+}

@@ -1,0 +1,294 @@
+//! The inner loops of the cpu backend's tracking search: every candidate of
+//! the innermost sensor for a fixed prefix of the others, by the
+//! determinant lemma ([`LemmaKernel`], fused for up to four objects) or by
+//! accumulating and factoring the packed 4×4 information ([`FactorKernel`]).
+//! See [`super::tracking`] for the mathematics.
+
+mod blocks;
+mod factor;
+mod lemma;
+
+pub(super) use factor::FactorKernel;
+#[cfg(test)]
+pub(super) use lemma::INNER_BLOCK;
+pub(super) use lemma::LemmaKernel;
+
+use crate::model::packed::Sym4;
+use crate::tracking::problem::Problem;
+use crate::tracking::scorer::SearchSpace;
+use crate::tracking::topk::TopK;
+
+/// The objects' prior information in shifted form: `shift = min_i ln det P_i⁻¹`
+/// and `weight_i = exp(shift − ln det P_i⁻¹) ∈ (0, 1]`, so that
+/// `1/E_all = e^−shift Σ_i weight_i / det(I + W_i)` never overflows.
+pub(super) struct Prior {
+    pub(super) shift: f64,
+    pub(super) weight: Vec<f64>,
+}
+
+impl Prior {
+    pub(super) fn new(problem: &Problem) -> Prior {
+        let shift = problem.objects().iter().map(|o| o.ln_det_info).fold(f64::INFINITY, f64::min);
+        Prior { shift, weight: problem.objects().iter().map(|o| (shift - o.ln_det_info).exp()).collect() }
+    }
+}
+
+/// Packed 4×4 `A_ij = Hᵀ H / R` of eq. 22 (zero when invisible; `p Hᵀ H / R`
+/// under SPEC 1.8).
+#[inline]
+pub(super) fn information(problem: &Problem, j: usize, c: usize, i: usize) -> Sym4 {
+    let (g, weight) = problem.entry(j, c, i).info;
+    if weight == 0.0 { Sym4::ZERO } else { Sym4::ZERO.add_outer(&[g[0], g[1], 0.0, 0.0], weight) }
+}
+
+/// How the values a kernel writes relate to the score `I`.
+#[derive(Debug, Clone, Copy)]
+pub(super) enum KernelValue {
+    /// The value is the score.
+    Score,
+    /// `score = base + ln(value)` (monotone).
+    LnPlus(f64),
+}
+
+impl KernelValue {
+    #[inline(always)]
+    pub(super) fn score(self, v: f64) -> f64 {
+        match self {
+            KernelValue::Score => v,
+            KernelValue::LnPlus(b) => b + v.ln(),
+        }
+    }
+    #[inline(always)]
+    pub(super) fn threshold(self, score: f64) -> f64 {
+        match self {
+            KernelValue::Score => score,
+            KernelValue::LnPlus(b) => (score - b).exp(),
+        }
+    }
+}
+
+/// One inner loop: all candidates of the innermost sensor for a fixed prefix.
+pub(super) trait InnerKernel: Sync {
+    /// Writes one value per inner candidate into `out` and says how it maps to
+    /// the score. `outer` holds the candidates of the outer sensors; `scratch`
+    /// is the kernel's own reusable buffer.
+    fn fill(&self, outer: &[u32], out: &mut [f64], scratch: &mut Vec<f64>) -> KernelValue;
+
+    /// Scores every inner candidate after `outer` and offers to `top` those
+    /// that reach `need` (a score below which nothing is kept; −∞ for none).
+    /// `base_key` is the first inner candidate's key; `buf` has one slot per
+    /// inner candidate. By default [`Self::fill`], then a filter.
+    #[inline]
+    fn offer(&self, outer: &[u32], base_key: u64, top: &mut TopK, need: f64, buf: &mut [f64], scratch: &mut Vec<f64>) {
+        offer_filtered(self, outer, base_key, top, need, buf, scratch)
+    }
+
+    /// An upper bound on the score of every inner candidate after `outer`,
+    /// where the kernel has one (used to visit promising prefixes first).
+    fn bound(&self, _outer: &[u32]) -> Option<f64> {
+        None
+    }
+
+    /// Builds what the offer will need (run beside the prefix bounds).
+    fn warm(&self) {}
+}
+
+/// [`InnerKernel::offer`] by [`InnerKernel::fill`] (a division per
+/// placement), then a filter on the proxy's threshold.
+#[inline]
+fn offer_filtered<K: InnerKernel + ?Sized>(
+    kernel: &K,
+    outer: &[u32],
+    base_key: u64,
+    top: &mut TopK,
+    need: f64,
+    buf: &mut [f64],
+    scratch: &mut Vec<f64>,
+) {
+    let proxy = kernel.fill(outer, buf, scratch);
+    let thr = if need == f64::NEG_INFINITY { f64::NEG_INFINITY } else { proxy.threshold(need) };
+    for (k, &v) in buf.iter().enumerate() {
+        if v >= thr {
+            top.offer(proxy.score(v), base_key + k as u64);
+        }
+    }
+}
+
+/// Per-search constants shared by both kernels.
+pub(super) struct InnerSpace<'a> {
+    pub(super) problem: &'a Problem,
+    /// Innermost sensor and its allowed candidates.
+    pub(super) inner_sensor: usize,
+    /// The sensor of each outer position.
+    pub(super) outer_sensors: Vec<usize>,
+    pub(super) inner: &'a [u32],
+    /// The weight of `E_a` ([`crate::ScoreConfig::assoc_weight`]).
+    pub(super) lambda: f64,
+    /// Log-space score (log and constrained forms) rather than the paper's.
+    pub(super) log: bool,
+    /// `−1/D_j` per inner candidate (0 with one object).
+    pub(super) ea: Vec<f64>,
+    pub(super) with_assoc: bool,
+}
+
+impl<'a> InnerSpace<'a> {
+    /// `outer_sensors[p]` is the sensor of the space's position `p`, the last
+    /// position is the inner sensor (identity order: `None`).
+    pub(super) fn new(problem: &'a Problem, space: &'a SearchSpace, order: Option<&[usize]>) -> InnerSpace<'a> {
+        let m = space.sensors.len();
+        let outer_sensors: Vec<usize> = order.map_or_else(|| (0..m - 1).collect(), |o| o[..m - 1].to_vec());
+        let inner_sensor = order.map_or(m - 1, |o| o[m - 1]);
+        let inner = &space.sensors[m - 1][..];
+        let with_assoc = problem.n_objects() > 1;
+        let table = problem.sensor(inner_sensor);
+        let ea = inner.iter().map(|&c| if with_assoc { -table.inv_d[c as usize] } else { 0.0 }).collect();
+        let cfg = &problem.scenario().score;
+        InnerSpace {
+            problem,
+            outer_sensors,
+            inner_sensor,
+            inner,
+            lambda: cfg.assoc_weight(),
+            log: cfg.log_space(),
+            ea,
+            with_assoc,
+        }
+    }
+
+    /// `E_a` of the outer sensors.
+    #[inline]
+    fn prefix_assoc(&self, outer: &[u32]) -> f64 {
+        if !self.with_assoc {
+            return 0.0;
+        }
+        -self.outer_sensors.iter().zip(outer).map(|(&j, &c)| self.problem.sensor(j).inv_d[c as usize]).sum::<f64>()
+    }
+}
+
+/// Object counts with a fused, register-resident inner loop.
+pub(super) const MAX_FUSED_OBJECTS: usize = 4;
+
+#[cfg(test)]
+mod tests {
+    use super::blocks::{max_of, min_of};
+    use super::*;
+    use crate::generate::{RandomSpec, random_scenario};
+    use crate::scenario::ScoreForm;
+
+    /// The division-free offer, with its block bounds, keeps exactly what
+    /// scoring every candidate (one division each) and filtering by `need`
+    /// keeps: same entries, same f64 scores, ties at `need` included, for
+    /// 1–4 objects, the paper, log and constrained forms, several k and
+    /// block sizes.
+    #[test]
+    fn division_free_offer_equals_divide_then_filter() {
+        let seed = crate::generate::test_seed("division_free_offer_equals_divide_then_filter");
+        let mut checked = 0;
+        for objects in 1..=4 {
+            for s_i in 0..12u64 {
+                let form = [ScoreForm::Paper, ScoreForm::Log, ScoreForm::Constrained][(s_i % 3) as usize];
+                let mut s = random_scenario(
+                    seed.wrapping_add(s_i * 31 + objects as u64),
+                    &RandomSpec { sensors: 2, objects, max_pitches: 2, form },
+                );
+                if form == ScoreForm::Log {
+                    s.score.lambda = [1e-3, 0.1, 1.0][(s_i / 3 % 3) as usize];
+                }
+                let p = Problem::new(&s).unwrap();
+                let space = SearchSpace::full(&p);
+                let mut k = LemmaKernel::new(&p, &space, None);
+                // Blocks of the shipped size, of one, of a size that is not a
+                // multiple of the vector width, and of more than all candidates.
+                k.set_block_size([INNER_BLOCK, 1, 5, 4096][(s_i % 4) as usize]);
+                // (A log form whose λ·E_a range overflows exp keeps the filtered offer.)
+                if k.margin.is_none() {
+                    assert!(form == ScoreForm::Log && s.score.lambda >= 0.1, "{form:?}, λ {}", s.score.lambda);
+                    continue;
+                }
+                let len = space.sensors[1].len();
+                let mut buf = vec![0.0; len];
+                for outer in [0u32, (s_i as u32 * 97) % 729, 728] {
+                    let outer = [space.sensors[0][outer as usize % space.sensors[0].len()]];
+                    let proxy = k.fill(&outer, &mut buf, &mut Vec::new());
+                    let all: Vec<f64> = buf.iter().map(|&v| proxy.score(v)).collect();
+                    let mut sorted = all.clone();
+                    sorted.sort_by(|a, b| b.total_cmp(a));
+                    // −∞, exact ties with the best, the fourth and the 5 % quantile, and the median.
+                    for need in
+                        [f64::NEG_INFINITY, sorted[0], sorted[3.min(len - 1)], sorted[len / 20], sorted[len / 2]]
+                    {
+                        for top_k in [1, 3, 40] {
+                            let mut want = TopK::new(top_k);
+                            for (c, &v) in all.iter().enumerate() {
+                                if v >= need {
+                                    want.offer(v, 5000 + c as u64);
+                                }
+                            }
+                            let mut got = TopK::new(top_k);
+                            k.offer(&outer, 5000, &mut got, need, &mut buf, &mut Vec::new());
+                            assert_eq!(
+                                got.sorted(),
+                                want.sorted(),
+                                "{objects} objects, {form:?}, need {need}, k {top_k}"
+                            );
+                            checked += 1;
+                        }
+                    }
+                }
+            }
+        }
+        assert!(checked >= 4 * 9 * 3 * 5 * 3, "{checked} cases");
+    }
+
+    /// The lane folds of the block boxes are the plain extremes, for every
+    /// length around the lane count and for values of either sign.
+    #[test]
+    fn lane_extremes_are_the_plain_extremes() {
+        let mut x = crate::generate::test_seed("lane_extremes_are_the_plain_extremes") | 1;
+        for len in 0..40 {
+            let v: Vec<f64> = (0..len)
+                .map(|_| {
+                    x ^= x << 13;
+                    x ^= x >> 7;
+                    x ^= x << 17;
+                    (x >> 11) as f64 / (1u64 << 53) as f64 * 200.0 - 100.0
+                })
+                .collect();
+            assert_eq!(max_of(&v), v.iter().fold(f64::NEG_INFINITY, |m, &a| m.max(a)), "max of {v:?}");
+            assert_eq!(min_of(&v), v.iter().fold(f64::INFINITY, |m, &a| m.min(a)), "min of {v:?}");
+        }
+    }
+
+    /// The fused single-division loop and the general loop are the same function.
+    #[test]
+    fn fused_and_general_lemma_loops_agree() {
+        for objects in 1..=4 {
+            for seed in 0..20u64 {
+                let form = if seed % 2 == 0 { ScoreForm::Paper } else { ScoreForm::Log };
+                let s = random_scenario(
+                    seed * 7 + objects as u64,
+                    &RandomSpec { sensors: 2, objects, max_pitches: 2, form },
+                );
+                let p = Problem::new(&s).unwrap();
+                let space = SearchSpace::full(&p);
+                let k = LemmaKernel::new(&p, &space, None);
+                assert!(k.product_safe);
+                let len = space.sensors[1].len();
+                let (mut a, mut b) = (vec![0.0; len], vec![0.0; len]);
+                for outer in [0u32, 17, 124] {
+                    let outer = [outer];
+                    match objects {
+                        1 => k.fused::<1>(&outer, &mut a),
+                        2 => k.fused::<2>(&outer, &mut a),
+                        3 => k.fused::<3>(&outer, &mut a),
+                        _ => k.fused::<4>(&outer, &mut a),
+                    }
+                    k.general(&outer, &mut b);
+                    for (x, y) in a.iter().zip(&b) {
+                        assert!((x - y).abs() <= 1e-13 * y.abs(), "{x} vs {y}");
+                    }
+                }
+            }
+        }
+    }
+}

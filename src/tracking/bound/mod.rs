@@ -1,0 +1,438 @@
+//! Certified upper bounds on the score `I` (eq. 20) of every completion of a
+//! partial placement: the pruning test of exact branch-and-bound search and
+//! the `upper_bound` returned with every plan.
+//!
+//! In whitened form (see [`crate::tracking::problem::ObjectEntry`]) object `i`'s
+//! information after a placement is `ln det J_i = ln det P_i⁻¹ + ln det M_i`
+//! with `M_i = I₂ + Σ_j W_ij(c_j)`, each `W_ij = w wᵀ ⪰ 0`. Two facts give
+//! the bound:
+//!
+//! 1. **Submodularity of `ln det`.** Adding `W` to `M` gains
+//!    `g(W | M) = ln det(M + W) − ln det M = ln(1 + wᵀ M⁻¹ w)`, and this gain
+//!    only shrinks as `M` grows (`M ⪯ M'` ⇒ `M'⁻¹ ⪯ M⁻¹`). So with sensors
+//!    `F` still free at a node whose fixed sensors give `M⁰`,
+//!    `ln det M_i(s) ≤ ln det M⁰_i + Σ_{j∈F} g(W_ij(c_j) | M⁰_i)` for every
+//!    completion `s`.
+//! 2. **Monotonicity of the score.** `E_all = 1/Σ_i 1/E_i` and `ln E_all`
+//!    increase with every `ln E_i` (eq. 19), and `E_a = −Σ_j 1/D_j` is a sum
+//!    of one term per sensor (eq. 16), so `I = φ(ln E) + λ Σ_j e_j(c_j)`
+//!    increases in every coordinate of the vector
+//!    `(g_0j, …, g_{N−1,j}, e_j)` of each free sensor.
+//!
+//! Two relaxations of a node follow, and a subtree is bounded by the smaller.
+//!
+//! **Lagrangian (entropy) bound.** `ln E_all = −ln Σ_i e^{−ln E_i}` is a
+//! log-sum-exp, so for every weight vector `α` in the simplex
+//! `ln E_all ≤ Σ_i α_i ln E_i − H(α)` (`H` the entropy; equality at
+//! `α = softmax(−ln E)`). With fixed `α` the right side is a sum of one term
+//! per sensor, so its maximum over placements is the sum of per-sensor
+//! maxima of `αᵀ g_j(c)` (plus `λ e_j(c)` in the log form). Any `α` gives a
+//! valid bound; each node chooses its own by entropic mirror descent, and
+//! its children then cost `O(N)` each. In the paper form the association
+//! term is bounded separately (`λ Σ_j max_c e_j`).
+//!
+//! **Pareto bound.** Each free sensor but the last
+//! by its coordinate-wise best vector (the best gain for each object and the
+//! best `e_j`, possibly from different candidates), and the last free sensor
+//! by the exact maximum over its **Pareto set** of such vectors: every
+//! candidate not dominated by another in all coordinates. A child (one more
+//! sensor fixed) is bounded by fixing that sensor exactly and relaxing the
+//! rest with the parent's `M⁰` (valid by fact 1, since the child's `M⁰` is
+//! larger).
+//!
+//! **Exact last-sensor bound.** A child whose subtree is one free sensor
+//! (the last) is the most numerous node and the loosest under the two
+//! relaxations above: they measure the last sensor's gain against the
+//! parent's `M⁰`, so a view that triangulates with the sensor just fixed is
+//! counted as if that sensor were absent (sampled on a random four-camera
+//! scenario, the surviving leaves' true maxima were 0.1–0.7 of the bound's
+//! threshold). For 2 × 2 information the determinant lemma is exact against
+//! the child's own `M' = M⁰ + W_j(c)`:
+//! `det(M' + w wᵀ) = det M' + wᵀ adj(M') w`, and `q(w) = wᵀ adj(M') w` is a
+//! convex quadratic form of `w` (`adj M' ⪰ 0`). Its maximum over a set of
+//! candidates is therefore attained at a vertex of the convex hull of their
+//! `±w` (a convex function is maximised over a polytope at a vertex), so
+//! each object's best gain over a set of candidates costs one quadratic form
+//! per hull vertex, the hulls computed once per problem. The last sensor's
+//! candidates are grouped by which objects they see (`w ≠ 0`): a group's
+//! bound is the score with every object's exact best gain within the group
+//! (still possibly from different candidates), and the child's bound is the
+//! maximum over groups. It is never above the one-point relaxation (each
+//! gain is against the larger `M'`, each maximum over a subset).
+//!
+//! **Cauchy–Binet bound.** With two or more sensors `F` free after the
+//! child, the same exactness extends: for 2 × 2 matrices
+//! `det(A + B) = det A + tr(adj(A) B) + det B`, and by Cauchy–Binet
+//! `det Σ_j w_j w_jᵀ = Σ_{a<b} (w_a × w_b)²`, so
+//! `det(M' + Σ_{j∈F} w_j w_jᵀ) = det M' + Σ_j q(w_j) + Σ_{a<b} (w_a × w_b)²`
+//! exactly. Each term is bounded by its own maximum: `q` over sensor `j`'s
+//! hull vertices as above, and `(w_a × w_b)²` (`|w_a × w_b|` is linear in
+//! each argument) over pairs of the two sensors' hull vertices, once per
+//! problem. Unlike the trace bound's cross term it charges the free sensors
+//! for triangulating with each other, not for what the fixed sensors
+//! already measure.
+
+mod box_tree;
+mod hull;
+mod relaxation;
+
+use crate::tracking::problem::Problem;
+use box_tree::BoxTree;
+pub(crate) use box_tree::{median_split, widest_feature};
+use hull::{groups, hull_vertices, pareto_front};
+
+/// Relative safety margin applied before pruning: a bound computed in f64
+/// may sit a few ulps below the true value of the best completion.
+pub const PRUNE_MARGIN: f64 = 1e-9;
+
+/// A Pareto set larger than this is replaced by its coordinate-wise maximum
+/// (one point, still a valid bound, looser).
+const MAX_PARETO: usize = 256;
+
+/// More visibility patterns than this among the last sensor's candidates
+/// (possible only with many objects) are merged into one group.
+const MAX_GROUPS: usize = 16;
+
+/// Candidates of the last sensor that see the same objects (see the module
+/// docs, exact last-sensor bound).
+#[derive(Debug, Clone)]
+struct Group {
+    /// Per object, the packed `w wᵀ` of the candidates at the vertices of
+    /// the convex hull of the group's `±w` (empty when none sees it).
+    hull: Vec<Vec<[f64; 3]>>,
+    /// The group's largest `e_j(c)`.
+    e_max: f64,
+}
+
+/// The fixed sensors of a branch-and-bound node.
+#[derive(Debug, Clone)]
+pub struct Node {
+    /// Packed `M⁰_i = I + Σ_fixed W_ij`, `[m00, m01, m11]`, per object.
+    pub m: Vec<[f64; 3]>,
+    /// `ln det J_i` of the fixed sensors: `ln det P_i⁻¹ + ln det M⁰_i`.
+    pub ln_e: Vec<f64>,
+    /// `Σ_fixed e_j` (`e_j = −1/D_j`; 0 with one object).
+    pub e_assoc: f64,
+    /// Number of fixed sensors (sensors `0..depth`).
+    pub depth: usize,
+}
+
+/// The relaxation of a node's free sensors after the next one
+/// (see the module docs).
+#[derive(Debug, Clone)]
+pub struct Relaxation {
+    /// The node's Lagrangian weights `α`.
+    alpha: Vec<f64>,
+    /// `Σ_i α_i ln E_i(node) − H(α) + Σ_{j > next} max_c [αᵀ g_j(c) (+ λ e_j(c), log form)]`.
+    alpha_const: f64,
+    /// Paper form: `Σ_{j > next} max_c e_j(c)`.
+    alpha_e_rest: f64,
+    /// `Σ_j max_c â_ij(c)` over the free sensors strictly between the next
+    /// one and the last, per object (`â = wᵀ M⁰⁻¹ w = e^g − 1`).
+    lin: Vec<f64>,
+    /// `Σ_j max_c e_j(c)` over the same sensors.
+    e_assoc: f64,
+    /// The last sensor's Pareto points, `N + 1` numbers each: `â_0..â_{N−1}`
+    /// and `e`. Empty when the next sensor is the last.
+    pareto: Vec<f64>,
+    /// The coordinate-wise maximum of `pareto` (a one-point relaxation).
+    pareto_max: Vec<f64>,
+    /// For a node whose children are leaves: `e^{s − ln E_i} det M⁰_i` per
+    /// object with `s = min_i ln E_i` (the box tree's weights, so that a
+    /// child needs no logarithm); empty otherwise.
+    leaf: Vec<f64>,
+    /// That `s`, and `e^s`.
+    leaf_shift: f64,
+    leaf_scale: f64,
+}
+
+/// Computes bounds for one problem.
+pub struct Bounder<'a> {
+    problem: &'a Problem,
+    /// `abs_suffix[j][i] = Σ_{k ≥ j} max_c |w_ik(c)|²` (whitened by the prior).
+    abs_suffix: Vec<Vec<f64>>,
+    /// `e_j(c) = −1/D_j(c)` per sensor and candidate (0 with one object).
+    e: Vec<Vec<f64>>,
+    /// The weight of `E_a` ([`crate::ScoreConfig::assoc_weight`]).
+    lambda: f64,
+    /// Log-space score (log and constrained forms).
+    log: bool,
+    /// The last sensor's allowed candidates by visibility pattern (empty
+    /// with one sensor).
+    last: Vec<Group>,
+    /// The last sensor's candidates in a tree of boxes (module docs).
+    tree: BoxTree,
+    /// The second-to-last sensor's allowed candidates' packed `w wᵀ`, one
+    /// column per object and entry (`[i][t][position]`), for
+    /// [`Bounder::leaf_screen`].
+    screen_white: Vec<[Vec<f64>; 3]>,
+    /// `hulls[j][i]`: the packed `w wᵀ` at the hull vertices of sensor
+    /// `j`'s allowed candidates' `±w_ij` (module docs, Cauchy–Binet bound).
+    hulls: Vec<Vec<Vec<[f64; 3]>>>,
+    /// `cross_suffix[j][i] = Σ_{j ≤ a < b} max_{c, c'} (w_ia(c) × w_ib(c'))²`
+    /// over every pair but the last two sensors `(M − 2, M − 1)`, which
+    /// [`Bounder::pair_cross`] bounds group by group.
+    cross_suffix: Vec<Vec<f64>>,
+    /// The second-to-last sensor's candidates by visibility pattern.
+    penultimate: Vec<Group>,
+    /// `pair_cross[g · |last| + h][i]`: the largest `(w × v)²` of object `i`
+    /// over group `g` of the second-to-last sensor and group `h` of the last.
+    pair_cross: Vec<Vec<f64>>,
+    /// `e_suffix[j] = Σ_{k ≥ j} max_c e_k(c)`.
+    e_suffix: Vec<f64>,
+}
+
+/// `ln(det(M + w wᵀ) / det M)` for packed `M` and packed `w wᵀ` (the
+/// determinant lemma: `det(M + w wᵀ) = det M + wᵀ adj(M) w`).
+#[inline(always)]
+fn gain(m: &[f64; 3], det: f64, w: &[f64; 3]) -> f64 {
+    (1.0 + (m[2] * w[0] - 2.0 * m[1] * w[1] + m[0] * w[2]) / det).ln()
+}
+
+#[inline(always)]
+fn det2(m: &[f64; 3]) -> f64 {
+    m[0] * m[2] - m[1] * m[1]
+}
+
+impl<'a> Bounder<'a> {
+    /// Prepares the per-candidate association terms.
+    pub fn new(problem: &'a Problem) -> Bounder<'a> {
+        let with_assoc = problem.n_objects() > 1;
+        let e: Vec<Vec<f64>> = (0..problem.n_sensors())
+            .map(|j| {
+                let t = problem.sensor(j);
+                t.inv_d.iter().map(|&v| if with_assoc { -v } else { 0.0 }).collect()
+            })
+            .collect();
+        let cfg = &problem.scenario().score;
+        let (n, m) = (problem.n_objects(), problem.n_sensors());
+        let mut abs_suffix = vec![vec![0.0; n]; m + 1];
+        for j in (0..m).rev() {
+            for i in 0..n {
+                let best = problem
+                    .allowed(j)
+                    .iter()
+                    .map(|&c| {
+                        let w = problem.entry(j, c as usize, i).white;
+                        w[0] + w[2]
+                    })
+                    .fold(0.0, f64::max);
+                abs_suffix[j][i] = abs_suffix[j + 1][i] + best;
+            }
+        }
+        let last = if m >= 2 { groups(problem, m - 1, &e[m - 1]) } else { Vec::new() };
+        let tree = if m >= 2 { BoxTree::new(problem, m - 1, &e[m - 1]) } else { BoxTree::default() };
+        let screen_white = if m >= 2 {
+            (0..n)
+                .map(|i| {
+                    let col = |t: usize| {
+                        problem.allowed(m - 2).iter().map(|&c| problem.entry(m - 2, c as usize, i).white[t]).collect()
+                    };
+                    [col(0), col(1), col(2)]
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
+        // Only the Cauchy–Binet bound (children with two or more free
+        // sensors, M ≥ 3) needs hulls, and only from four sensors on any
+        // but the last two's groups: sensors 1..M when M ≥ 4.
+        let hulls: Vec<Vec<Vec<[f64; 3]>>> = (0..m)
+            .map(|j| {
+                (0..if m >= 4 && j >= 1 { n } else { 0 })
+                    .map(|i| {
+                        let white: Vec<[f64; 3]> =
+                            problem.allowed(j).iter().map(|&c| problem.entry(j, c as usize, i).white).collect();
+                        hull_vertices(&white).into_iter().map(|k| white[k]).collect()
+                    })
+                    .collect()
+            })
+            .collect();
+        // max (w × v)² over two sets is attained at hull vertices (|w × v| is
+        // linear in each argument), and (w × v)² = w0² v1² − 2 w0w1 v0v1 + w1² v0²
+        // in the packed entries.
+        let cross_max = |a: &[[f64; 3]], b: &[[f64; 3]]| {
+            a.iter()
+                .flat_map(|u| b.iter().map(move |v| u[0] * v[2] - 2.0 * u[1] * v[1] + u[2] * v[0]))
+                .fold(0.0, f64::max)
+        };
+        // `cross_suffix[0]` is never read (sensor 0 is fixed at the root's children).
+        let mut cross_suffix = vec![vec![0.0; n]; m + 1];
+        for a in (1..if m >= 4 { m } else { 0 }).rev() {
+            for i in 0..n {
+                let with_a: f64 = (a + 1..m)
+                    .filter(|&b| !(a + 2 == m && b + 1 == m))
+                    .map(|b| cross_max(&hulls[a][i], &hulls[b][i]))
+                    .sum();
+                cross_suffix[a][i] = cross_suffix[a + 1][i] + with_a;
+            }
+        }
+        let penultimate = if m >= 3 { groups(problem, m - 2, &e[m - 2]) } else { Vec::new() };
+        let pair_cross = penultimate
+            .iter()
+            .flat_map(|g| last.iter().map(move |h| (g, h)))
+            .map(|(g, h)| (0..n).map(|i| cross_max(&g.hull[i], &h.hull[i])).collect())
+            .collect();
+        let mut e_suffix = vec![0.0; m + 1];
+        for j in (0..m).rev() {
+            let best = problem.allowed(j).iter().map(|&c| e[j][c as usize]).fold(f64::NEG_INFINITY, f64::max);
+            e_suffix[j] = e_suffix[j + 1] + best;
+        }
+        Bounder {
+            problem,
+            abs_suffix,
+            e,
+            lambda: cfg.assoc_weight(),
+            log: cfg.log_space(),
+            last,
+            tree,
+            screen_white,
+            hulls,
+            cross_suffix,
+            penultimate,
+            pair_cross,
+            e_suffix,
+        }
+    }
+
+    /// The problem bounded.
+    pub fn problem(&self) -> &'a Problem {
+        self.problem
+    }
+
+    /// The node with no sensor fixed.
+    pub fn root(&self) -> Node {
+        let n = self.problem.n_objects();
+        Node {
+            m: vec![[1.0, 0.0, 1.0]; n],
+            ln_e: self.problem.objects().iter().map(|o| o.ln_det_info).collect(),
+            e_assoc: 0.0,
+            depth: 0,
+        }
+    }
+
+    /// `node` with sensor `node.depth` fixed to candidate `c`.
+    pub fn child(&self, node: &Node, c: u32) -> Node {
+        let j = node.depth;
+        let mut out = node.clone();
+        for (i, (m, ln_e)) in out.m.iter_mut().zip(out.ln_e.iter_mut()).enumerate() {
+            let w = self.problem.entry(j, c as usize, i).white;
+            let det = det2(m);
+            *ln_e += gain(m, det, &w);
+            *m = [m[0] + w[0], m[1] + w[1], m[2] + w[2]];
+        }
+        out.e_assoc += self.e[j][c as usize];
+        out.depth += 1;
+        out
+    }
+
+    /// The score `I` of per-object `ln E_i` and a total `E_a` (eq. 19–20).
+    #[inline]
+    fn score(&self, ln_e: &[f64], e_assoc: f64) -> f64 {
+        let e_assoc = if ln_e.len() > 1 { e_assoc } else { 0.0 };
+        crate::tracking::score::combine(crate::tracking::score::ln_e_all(ln_e), e_assoc, &self.problem.scenario().score)
+    }
+
+    /// Whether `bound` proves that no completion beats `threshold`.
+    #[inline]
+    pub fn prunes(bound: f64, threshold: f64) -> bool {
+        bound < threshold - PRUNE_MARGIN * threshold.abs()
+    }
+
+    /// A certified upper bound on the best full placement's score: the
+    /// maximum over sensor 0's candidates of their child bounds (exact when
+    /// there is one sensor). Costs about `M·K·N` gains and
+    /// `K·|Pareto|·N` score evaluations.
+    pub fn upper_bound(&self) -> f64 {
+        let root = self.root();
+        let relax = self.relax(&root, true);
+        let mut buf = Vec::new();
+        // The cheap bounds first, best first; a child's Pareto bound is only
+        // worth computing while its cheap bound exceeds the maximum so far.
+        let mut cheap: Vec<(f64, u32)> = (self.problem.allowed(0).iter().copied())
+            .map(|c| (self.child_bound(&root, &relax, c, f64::NEG_INFINITY, false, &mut buf), c))
+            .collect();
+        cheap.sort_unstable_by(|a, b| b.0.total_cmp(&a.0));
+        let mut best = f64::NEG_INFINITY;
+        for (loose, c) in cheap {
+            if loose <= best {
+                break;
+            }
+            best = best.max(self.child_bound(&root, &relax, c, best, true, &mut buf));
+        }
+        // Rounded outward by the same margin branch and bound prunes with:
+        // the bound is evaluated in f64 and may sit a few ulps below the
+        // true optimum (2.3e-13 relative with every covariance at 1e-12·I).
+        best + PRUNE_MARGIN * best.abs().max(f64::MIN_POSITIVE)
+    }
+
+    /// Whether scores are logarithmic (log and constrained forms) rather
+    /// than `E_all`-scaled (paper).
+    pub fn log_space(&self) -> bool {
+        self.log
+    }
+
+    /// The weight of `E_a` in the score (0 in the constrained form).
+    pub fn lambda(&self) -> f64 {
+        self.lambda
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pareto_front_keeps_exactly_the_undominated() {
+        let pts = [1.0, 0.0, 0.0, 1.0, 0.5, 0.5, 0.4, 0.4, 1.0, 0.0];
+        let mut front: Vec<Vec<f64>> = pareto_front(&pts, 2).chunks(2).map(|c| c.to_vec()).collect();
+        front.sort_by(|a, b| a[0].total_cmp(&b[0]));
+        assert_eq!(front, vec![vec![0.0, 1.0], vec![0.5, 0.5], vec![1.0, 0.0]]);
+    }
+
+    /// The maximum of a PSD quadratic form over the hull vertices is its
+    /// maximum over every point, by brute force, on random point sets
+    /// (duplicates, zeros, collinear and sign-flipped points included).
+    #[test]
+    fn hull_vertices_carry_every_quadratic_maximum() {
+        use rand::RngExt;
+        use rand_core::SeedableRng;
+        let seed = crate::generate::test_seed("hull_vertices_carry_every_quadratic_maximum");
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        for trial in 0..300 {
+            let n = 1 + trial % 40;
+            let white: Vec<[f64; 3]> = (0..n)
+                .map(|k| {
+                    let (a, b): (f64, f64) = match k % 7 {
+                        0 => (0.0, 0.0),
+                        1 => (1.0, 2.0),
+                        2 => (-1.0, -2.0),
+                        3 => (2.0, 4.0),
+                        _ => (rng.random_range(-3.0..3.0), rng.random_range(-3.0..3.0)),
+                    };
+                    [a * a, a * b, b * b]
+                })
+                .collect();
+            let hull = hull_vertices(&white);
+            assert!(hull.windows(2).all(|w| w[0] < w[1]), "indices once each");
+            for _ in 0..20 {
+                let (x, y, z): (f64, f64, f64) =
+                    (rng.random_range(-2.0..2.0), rng.random_range(-2.0..2.0), rng.random_range(-2.0..2.0));
+                // adj of an SPD matrix is SPD: B = L Lᵀ + ε I, packed as the form's coefficients.
+                let b = [x * x + 1e-3, x * y, y * y + z * z + 1e-3];
+                let q = |v: &[f64; 3]| b[0] * v[0] + 2.0 * b[1] * v[1] + b[2] * v[2];
+                let all = white.iter().map(q).fold(0.0, f64::max);
+                let top = hull.iter().map(|&k| q(&white[k])).fold(0.0, f64::max);
+                assert!(top >= all * (1.0 - 1e-14), "seed {seed} trial {trial}: hull max {top} < max {all}");
+            }
+        }
+    }
+
+    #[test]
+    fn gain_is_the_determinant_ratio() {
+        let m = [2.0, 0.3, 1.5];
+        let w = [0.25, -0.1, 0.04]; // w = (0.5, −0.2)
+        let after = [m[0] + w[0], m[1] + w[1], m[2] + w[2]];
+        assert!((gain(&m, det2(&m), &w) - (det2(&after) / det2(&m)).ln()).abs() < 1e-15);
+    }
+}

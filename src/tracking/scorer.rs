@@ -1,0 +1,280 @@
+//! The tracking application's scorer contract, which every backend
+//! implements and the searches ([`crate::tracking::search`]) are written
+//! once on top of:
+//!
+//! * [`Backend::score_batch`] scores given placements (SPEC 1.4);
+//! * [`Backend::best`] finds the best placement (or the top k) of a
+//!   [`SearchSpace`], streamed, so scores are never all held in memory;
+//! * [`Backend::leaves`] is the innermost loop of exact search ([`Leaves`]).
+
+use crate::error::{Error, Result};
+use crate::progress::Progress;
+use crate::tracking::problem::Problem;
+use crate::tracking::score::Scores;
+use crate::tracking::topk::TopK;
+use serde::Serialize;
+
+/// The largest `k` a top-k request may ask for.
+pub const MAX_TOP_K: usize = 100_000;
+
+/// A set of placements: for each of the first `M'` sensors, the candidate
+/// indices it may take (sorted, distinct). Sensors after `M'` are absent from
+/// both score terms (as inside greedy search, SPEC 1.5).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SearchSpace {
+    /// `sensors[j]`: the allowed candidates of sensor `j`.
+    pub sensors: Vec<Vec<u32>>,
+}
+
+impl SearchSpace {
+    /// Every full placement of `problem` that its form allows (exhaustive
+    /// search): every candidate, or in the constrained form each sensor's
+    /// allowed ones (SPEC 1.7).
+    pub fn full(problem: &Problem) -> SearchSpace {
+        SearchSpace { sensors: (0..problem.n_sensors()).map(|j| problem.allowed(j).to_vec()).collect() }
+    }
+
+    /// Sensors `0..prefix.len()` fixed to `prefix`, sensor `prefix.len()`
+    /// free over its allowed candidates, later sensors absent: one stage of
+    /// greedy search (eq. 24–31; SPEC 1.7).
+    pub fn greedy_stage(problem: &Problem, prefix: &[u32]) -> SearchSpace {
+        let j = prefix.len();
+        let mut sensors: Vec<Vec<u32>> = prefix.iter().map(|&c| vec![c]).collect();
+        sensors.push(problem.allowed(j).to_vec());
+        SearchSpace { sensors }
+    }
+
+    /// Number of placements, or an error if it does not fit in a `u64`.
+    pub fn count(&self) -> Result<u64> {
+        self.sensors.iter().try_fold(1u64, |acc, s| acc.checked_mul(s.len() as u64)).ok_or_else(|| {
+            Error::SearchSpace(format!(
+                "{} placements overflow a 64-bit count",
+                self.sensors.iter().map(|s| s.len().to_string()).collect::<Vec<_>>().join(" × ")
+            ))
+        })
+    }
+
+    /// Checks the space against `problem`.
+    pub fn validate(&self, problem: &Problem) -> Result<()> {
+        if self.sensors.is_empty() || self.sensors.len() > problem.n_sensors() {
+            return Err(Error::SearchSpace(format!(
+                "covers {} sensors, expected 1 to {}",
+                self.sensors.len(),
+                problem.n_sensors()
+            )));
+        }
+        for (j, s) in self.sensors.iter().enumerate() {
+            let n = problem.sensor(j).candidates.len() as u32;
+            if s.is_empty() {
+                return Err(Error::SearchSpace(format!("sensor {j} has no candidate")));
+            }
+            if !s.windows(2).all(|w| w[0] < w[1]) || *s.last().unwrap() >= n {
+                return Err(Error::SearchSpace(format!(
+                    "sensor {j}: candidates must be sorted, distinct and below {n}"
+                )));
+            }
+        }
+        self.count().map(|_| ())
+    }
+
+    /// The placement with linear index `key` (mixed radix, last sensor
+    /// fastest). Keys order placements lexicographically by candidate index.
+    pub fn decode(&self, key: u64) -> Vec<u32> {
+        let mut out = vec![0; self.sensors.len()];
+        self.decode_into(key, &mut out);
+        out
+    }
+
+    /// [`SearchSpace::decode`] into a caller's buffer of length `M'`.
+    #[inline]
+    pub fn decode_into(&self, mut key: u64, out: &mut [u32]) {
+        for (j, s) in self.sensors.iter().enumerate().rev() {
+            let n = s.len() as u64;
+            out[j] = s[(key % n) as usize];
+            key /= n;
+        }
+    }
+}
+
+/// A flat batch of placements of equal width `M'` (`indices.len() = n · M'`).
+#[derive(Debug, Clone, Copy)]
+pub struct Batch<'a> {
+    /// Sensors per placement (the first `width` sensors).
+    pub width: usize,
+    /// Candidate indices, placement after placement.
+    pub indices: &'a [u32],
+}
+
+impl<'a> Batch<'a> {
+    /// Wraps `indices` as placements of `width` sensors.
+    pub fn new(width: usize, indices: &'a [u32]) -> Batch<'a> {
+        Batch { width, indices }
+    }
+
+    /// Number of placements.
+    pub fn len(&self) -> usize {
+        self.indices.len().checked_div(self.width).unwrap_or(0)
+    }
+
+    /// Whether the batch is empty.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Placement `k`.
+    pub fn get(&self, k: usize) -> &'a [u32] {
+        &self.indices[k * self.width..(k + 1) * self.width]
+    }
+
+    /// Checks shape and every index against `problem`.
+    pub fn validate(&self, problem: &Problem) -> Result<()> {
+        if self.width == 0 || self.width > problem.n_sensors() {
+            return Err(Error::Placement {
+                index: 0,
+                message: format!("width {} not in 1..={}", self.width, problem.n_sensors()),
+            });
+        }
+        if !self.indices.len().is_multiple_of(self.width) {
+            return Err(Error::Placement {
+                index: self.len(),
+                message: format!("{} indices do not split into placements of {}", self.indices.len(), self.width),
+            });
+        }
+        for k in 0..self.len() {
+            problem.check_placement(self.get(k)).map_err(|message| Error::Placement { index: k, message })?;
+        }
+        Ok(())
+    }
+}
+
+/// One ranked placement.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Ranked {
+    /// Candidate index of each included sensor.
+    pub placement: Vec<u32>,
+    /// Its f64 scores.
+    pub scores: Scores,
+}
+
+/// The result of [`Backend::best`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Best {
+    /// Best first; ties broken by the lexicographically smallest placement.
+    pub ranked: Vec<Ranked>,
+    /// Placements evaluated.
+    pub evaluated: u64,
+}
+
+/// A scoring backend.
+pub trait Backend: Send + Sync {
+    /// Short name (`"cpu"`, `"reference"`, …).
+    fn name(&self) -> &'static str;
+
+    /// Human-readable description (threads, device, driver).
+    fn describe(&self) -> String {
+        self.name().to_string()
+    }
+
+    /// The f64 scores of every placement in `batch`.
+    fn score_batch(&self, problem: &Problem, batch: Batch<'_>) -> Result<Vec<Scores>>;
+
+    /// The `top_k` best placements of `space` (1 ≤ top_k ≤ [`MAX_TOP_K`]).
+    fn best(&self, problem: &Problem, space: &SearchSpace, top_k: usize, progress: &dyn Progress) -> Result<Best>;
+
+    /// The innermost loop of exact search over `space` (branch and bound
+    /// fixes every other sensor). The `cpu` backend's scores in f64 and is
+    /// lent by backends without a loop of their own; `gpu` batches them
+    /// ([`Leaves::offer_children`]).
+    fn leaves<'a>(&'a self, problem: &'a Problem, space: &'a SearchSpace, top_k: usize) -> Box<dyn Leaves + 'a>;
+}
+
+/// The innermost loop of exhaustive search under a fixed prefix: every
+/// candidate of the last sensor, for searches that choose the outer
+/// prefixes themselves (branch and bound).
+pub trait Leaves: Sync {
+    /// Candidates of the last sensor.
+    fn len(&self) -> usize;
+
+    /// Whether the last sensor has no candidate (never, for a valid space).
+    fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Scores every last-sensor candidate after `outer` (all other sensors)
+    /// and offers those reaching `floor` to `top`. `outer_key` is the
+    /// mixed-radix key of `outer`; `buf` is scratch space.
+    fn offer(&self, outer: &[u32], outer_key: u64, top: &mut TopK, floor: f64, buf: &mut Vec<f64>);
+
+    /// The ranked placements of `top`, rescored exactly.
+    fn ranked(&self, top: &TopK) -> Vec<Ranked>;
+
+    /// Whether [`Self::offer_children`] is worth a batch: branch and bound
+    /// then bounds every child of a node whose children are leaves first
+    /// and hands the survivors over at once (a device dispatch per batch),
+    /// instead of scoring each as soon as it is bounded (which lets the
+    /// threshold rise between them).
+    fn batches(&self) -> bool {
+        false
+    }
+
+    /// Scores the leaves of the children `children` (`(position in the
+    /// allowed list, candidate)` of the second-to-last sensor) of the node
+    /// whose fixed sensors are `prefix` and whose key is `node_key`, and
+    /// offers those reaching `floor` to `top`. `radix` is the number of
+    /// allowed candidates of the second-to-last sensor. By default one
+    /// [`Self::offer`] per child.
+    #[allow(clippy::too_many_arguments)]
+    fn offer_children(
+        &self,
+        prefix: &mut Vec<u32>,
+        node_key: u64,
+        children: &[(u32, u32)],
+        radix: u64,
+        top: &mut TopK,
+        floor: f64,
+        buf: &mut Vec<f64>,
+    ) -> Result<()> {
+        for &(pos, c) in children {
+            prefix.push(c);
+            self.offer(prefix, node_key * radix + pos as u64, top, floor, buf);
+            prefix.pop();
+        }
+        Ok(())
+    }
+}
+
+/// Checks the arguments of [`Backend::best`]; returns the space's size.
+pub fn check_best_args(problem: &Problem, space: &SearchSpace, top_k: usize) -> Result<u64> {
+    space.validate(problem)?;
+    if top_k == 0 || top_k > MAX_TOP_K {
+        return Err(Error::SearchSpace(format!("top-k must be between 1 and {MAX_TOP_K}, got {top_k}")));
+    }
+    space.count()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn top_k_keeps_best_with_lexicographic_ties() {
+        let mut t = TopK::new(3);
+        for (s, k) in [(1.0, 5), (3.0, 9), (3.0, 2), (0.5, 0), (2.0, 7), (3.0, 4)] {
+            t.offer(s, k);
+        }
+        assert_eq!(t.sorted(), [(3.0, 2), (3.0, 4), (3.0, 9)]);
+        let mut u = TopK::new(3);
+        u.offer(4.0, 100);
+        assert_eq!(t.merge(u).sorted(), [(4.0, 100), (3.0, 2), (3.0, 4)]);
+    }
+
+    #[test]
+    fn decode_is_mixed_radix_last_fastest() {
+        let s = SearchSpace { sensors: vec![vec![0, 2, 5], vec![1, 3]] };
+        assert_eq!(s.count().unwrap(), 6);
+        let all: Vec<_> = (0..6).map(|k| s.decode(k)).collect();
+        assert_eq!(all, vec![vec![0, 1], vec![0, 3], vec![2, 1], vec![2, 3], vec![5, 1], vec![5, 3]]);
+        let huge = SearchSpace { sensors: vec![(0..729).collect(); 7] };
+        assert!(huge.count().unwrap_err().to_string().contains("overflow"));
+    }
+}

@@ -1,0 +1,41 @@
+//! Greedy search (paper III-A/B, eq. 24–31): one sensor at a time, each
+//! taking the candidate that maximises the score of the sensors fixed so far.
+
+use crate::error::Result;
+use crate::progress::Progress;
+use crate::tracking::problem::Problem;
+use crate::tracking::scorer::{Backend, Best, SearchSpace};
+
+/// Greedy search (eq. 24–31): for `j = 0..M`, sensor `j` takes the candidate
+/// maximising `I(c_0, …, c_j)` with the earlier sensors fixed and the later
+/// ones absent. The `top_k` list holds the best completions of the last stage.
+pub fn greedy(backend: &dyn Backend, problem: &Problem, top_k: usize, progress: &dyn Progress) -> Result<Best> {
+    greedy_from(backend, problem, Vec::new(), top_k, progress)
+}
+
+/// Greedy search continued from sensors `0..prefix.len()` already fixed.
+pub(super) fn greedy_from(
+    backend: &dyn Backend,
+    problem: &Problem,
+    mut prefix: Vec<u32>,
+    top_k: usize,
+    progress: &dyn Progress,
+) -> Result<Best> {
+    let m = problem.n_sensors();
+    let mut evaluated = 0;
+    if prefix.len() == m {
+        // Through a search, so the scores are the backend's f64 ones.
+        let space = SearchSpace { sensors: prefix.iter().map(|&c| vec![c]).collect() };
+        return backend.best(problem, &space, 1, progress);
+    }
+    for j in prefix.len()..m {
+        let k = if j + 1 == m { top_k } else { 1 };
+        let stage = backend.best(problem, &SearchSpace::greedy_stage(problem, &prefix), k, progress)?;
+        evaluated += stage.evaluated;
+        if j + 1 == m {
+            return Ok(Best { ranked: stage.ranked, evaluated });
+        }
+        prefix.push(stage.ranked[0].placement[j]);
+    }
+    unreachable!("a problem has at least one sensor")
+}

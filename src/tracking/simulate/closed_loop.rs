@@ -1,0 +1,232 @@
+//! One run of the closed loop: plan from the tracks, move the truth and the
+//! arms, measure, and track (predict, associate, update), step after step.
+
+use super::trace::{Run, RunTrace, StepRecord};
+use super::world::{initial_truth, measure, move_truth, position_error, streams};
+use super::{Policy, Settings};
+use crate::error::{Error, Result};
+use crate::generate::index;
+use crate::model::arm::camera_pose;
+use crate::model::camera::project;
+use crate::progress::{NoProgress, Progress};
+use crate::scenario::Scenario;
+use crate::tracking::losses::StepEvents;
+use crate::tracking::problem::Problem;
+use crate::tracking::scorer::Backend;
+use crate::tracking::search;
+use crate::tracking::tracker::Track;
+use rand_chacha::ChaCha8Rng;
+
+/// Simulates one run of `policy`; `backend` scores the placements and
+/// `progress` is advanced by one per step. Holds every step in memory; see
+/// [`run_streamed`] for long runs.
+pub fn run(
+    scenario: &Scenario,
+    policy: Policy,
+    run: usize,
+    seed: u64,
+    settings: &Settings,
+    backend: &dyn Backend,
+    progress: &dyn Progress,
+) -> Result<Run> {
+    let mut steps = Vec::with_capacity(settings.steps.min(1 << 20) + 1);
+    run_streamed(scenario, policy, run, seed, settings, backend, progress, &mut |r| {
+        steps.push(r.clone());
+        Ok(())
+    })?;
+    Ok(Run { policy, run, steps })
+}
+
+/// Simulates one run of `policy`, handing each step's record to `on_step`
+/// (step 0, the initial state, first) and keeping only its [`RunTrace`], so
+/// memory does not grow with the steps beyond 8 bytes each.
+#[allow(clippy::too_many_arguments)]
+pub fn run_streamed(
+    scenario: &Scenario,
+    policy: Policy,
+    run: usize,
+    seed: u64,
+    settings: &Settings,
+    backend: &dyn Backend,
+    progress: &dyn Progress,
+    on_step: &mut dyn FnMut(&StepRecord) -> Result<()>,
+) -> Result<RunTrace> {
+    scenario.validate()?;
+    let (mut rng, mut policy_rng) = streams(seed, run);
+    let m = scenario.sensors.len();
+    let mut truth = initial_truth(scenario, &mut rng);
+    let mut tracks: Vec<Track> = scenario.objects.iter().map(|o| Track { mean: o.mean, cov: o.covariance }).collect();
+    let mut joints: Vec<[f64; 3]> = scenario.sensors.iter().map(|s| s.joints).collect();
+    let mut trace = RunTrace::new(policy, run);
+    let n = truth.len();
+    let mut last = record(0, &truth, &tracks, &joints, vec![Vec::new(); m], 0, vec![StepEvents::default(); n]);
+    trace.push(&last, settings);
+    on_step(&last)?;
+    for step in 1..=settings.steps {
+        // 1. Plan from x̂(t|t), P(t|t) and the current joints.
+        let problem = Problem::new(&planning_scenario(scenario, &last))?;
+        let planned = plan(policy, backend, &problem, settings, &mut policy_rng)?;
+        // 2. Move the truth (eq. 10), reflected by the walls.
+        move_truth(scenario, &mut truth, &mut rng);
+        // 3. Move the arms.
+        for (j, &c) in planned.iter().enumerate() {
+            joints[j] = problem.sensor(j).candidates[c as usize].joints;
+        }
+        // 4. Measure (visibility by the true position).
+        let detections = measure(scenario, &joints, &truth, &mut rng);
+        // 5. Predict, associate, update (eq. 32, linearised at the prediction).
+        let (seen, errors, events) = track(scenario, settings, &mut tracks, &joints, &detections);
+        for (i, t) in tracks.iter().enumerate() {
+            if t.mean.iter().chain(t.cov.iter().flatten()).any(|v| !v.is_finite()) {
+                return Err(Error::Numerical(format!("track {i} became non-finite at step {step}")));
+            }
+        }
+        progress.advance(1);
+        last = record(step, &truth, &tracks, &joints, seen, errors, events);
+        trace.push(&last, settings);
+        on_step(&last)?;
+    }
+    trace.finish(&last, settings);
+    Ok(trace)
+}
+
+/// The scenario the planner sees after step `record`: its estimates and
+/// covariances as the objects' `x̂(t|t)`, `P(t|t)`, its joints as the current ones.
+///
+/// A lost track's estimate can drift anywhere, while a scenario's objects
+/// must lie within one box width of the walls (where one reflection brings
+/// them back, SPEC 1.1). The truth always lies inside the walls, so the
+/// planner's copy of such an estimate is brought back to that band: its
+/// position clamped into it, and its velocity capped so that one step stays
+/// in it. Estimates already within reach, and the track itself, are left
+/// exactly as they are.
+pub fn planning_scenario(base: &Scenario, record: &StepRecord) -> Scenario {
+    let mut s = base.clone();
+    for ((o, m), p) in s.objects.iter_mut().zip(&record.estimate).zip(&record.covariance) {
+        o.mean = within_reach(*m, &base.walls, base.dt);
+        o.covariance = *p;
+    }
+    for (sensor, q) in s.sensors.iter_mut().zip(&record.joints) {
+        sensor.joints = *q;
+    }
+    s
+}
+
+/// `state` with its position clamped to within one box width of the walls
+/// (less a hair, so that rounding cannot push it past) and its velocity
+/// capped so that one step of `dt` stays there.
+pub(super) fn within_reach(mut state: [f64; 4], walls: &[f64; 4], dt: f64) -> [f64; 4] {
+    for axis in 0..2 {
+        let (lo, hi) = (walls[axis], walls[axis + 2]);
+        let reach = (hi - lo) * (1.0 - 1e-9);
+        let (a, b) = (lo - reach, hi + reach);
+        let x = state[axis].clamp(a, b);
+        state[axis] = x;
+        state[axis + 2] = state[axis + 2].clamp((a - x) / dt, (b - x) / dt);
+    }
+    state
+}
+
+/// A step's record.
+pub(super) fn record(
+    step: usize,
+    truth: &[[f64; 4]],
+    tracks: &[Track],
+    joints: &[[f64; 3]],
+    seen: Vec<Vec<usize>>,
+    association_errors: usize,
+    events: Vec<StepEvents>,
+) -> StepRecord {
+    StepRecord {
+        step,
+        truth: truth.to_vec(),
+        estimate: tracks.iter().map(|t| t.mean).collect(),
+        covariance: tracks.iter().map(|t| t.cov).collect(),
+        d: truth.iter().zip(tracks).map(|(t, k)| position_error(t, &k.mean)).sum(),
+        joints: joints.to_vec(),
+        seen,
+        association_errors,
+        events,
+    }
+}
+
+/// The policy's next candidate per sensor (none: the arms stay).
+pub(super) fn plan(
+    policy: Policy,
+    backend: &dyn Backend,
+    problem: &Problem,
+    settings: &Settings,
+    rng: &mut ChaCha8Rng,
+) -> Result<Vec<u32>> {
+    Ok(match policy {
+        Policy::Fixed => Vec::new(),
+        Policy::Random => {
+            (0..problem.n_sensors()).map(|j| index(rng, problem.sensor(j).candidates.len()) as u32).collect()
+        }
+        Policy::Greedy => search::greedy(backend, problem, 1, &NoProgress)?.ranked[0].placement.clone(),
+        Policy::Exhaustive => search::exhaustive(backend, problem, 1, &NoProgress)?.ranked[0].placement.clone(),
+        Policy::Exact => {
+            let deadline = settings.deadline_per_step.map_or(Ok(search::Deadline::NONE), search::Deadline::after)?;
+            let outcome = search::run_until(search::Search::Exact, backend, problem, 1, deadline, &NoProgress)?;
+            outcome.best.ranked[0].placement.clone()
+        }
+    })
+}
+
+/// The tracker's step: predict every track, then per sensor associate its
+/// detections (eq. 13, gated) and update (eq. 32, linearised at the
+/// prediction). Returns each sensor's seen objects, the association errors
+/// and what happened to each object's detections.
+///
+/// Everything is taken at the prediction `x̂(t|t−1)`, `P(t|t−1)`: every
+/// sensor's association sees `h(x̂(t|t−1))` and `S = H P(t|t−1) Hᵀ + R`, as
+/// eq. 13–14 and the planner's `D_j` do, and every scalar update is
+/// linearised there, so the sequence of them is exactly the fused eq. 32
+/// whatever the sensor order. (Linearising a later sensor at the mean an
+/// earlier one had already moved, while the update's innovation still
+/// counted the move from the prediction, took that move twice.)
+pub(super) fn track(
+    scenario: &Scenario,
+    settings: &Settings,
+    tracks: &mut [Track],
+    joints: &[[f64; 3]],
+    detections: &[Vec<(f64, usize)>],
+) -> (Vec<Vec<usize>>, usize, Vec<StepEvents>) {
+    let mut events = vec![StepEvents::default(); tracks.len()];
+    for t in tracks.iter_mut() {
+        t.predict(scenario.dt, &scenario.motion, &scenario.walls);
+    }
+    let prediction: Vec<Track> = tracks.to_vec();
+    let mut errors = 0;
+    let mut seen = vec![Vec::new(); scenario.sensors.len()];
+    for (j, sensor) in scenario.sensors.iter().enumerate() {
+        let pose = camera_pose(sensor, joints[j]);
+        let lin: Vec<_> = prediction.iter().map(|t| project(&sensor.camera, &pose, [t.mean[0], t.mean[1]])).collect();
+        let predicted: Vec<Option<(f64, f64)>> = lin
+            .iter()
+            .zip(&prediction)
+            .map(|(o, t)| o.map(|o| (o.h, o.predicted_variance(&t.cov) + o.variance)))
+            .collect();
+        let z: Vec<f64> = detections[j].iter().map(|d| d.0).collect();
+        seen[j] = detections[j].iter().map(|d| d.1).collect();
+        seen[j].sort_unstable();
+        for (k, a) in settings.association.associate(&z, &predicted, settings.gate).into_iter().enumerate() {
+            let origin = detections[j][k].1;
+            events[origin].detected();
+            let Some(i) = a else {
+                events[origin].gated();
+                continue;
+            };
+            if i == origin {
+                events[i].own_update();
+            } else {
+                errors += 1;
+                events[i].confused();
+                events[origin].confused();
+            }
+            let o = lin[i].expect("associated tracks are in front of the camera");
+            tracks[i].update_scalar(z[k], o.h, o.grad, o.variance, &prediction[i].mean);
+        }
+    }
+    (seen, errors, events)
+}
