@@ -1,4 +1,84 @@
-#![doc = include_str!("../README.md")]
+//! Decide where to put sensors so that what they measure next is worth the
+//! most: the active sensing method of Mukai & Ishikawa for multisensor
+//! fusion, with the f64 reference, a fast CPU path and WGSL compute shaders.
+//!
+//! For every candidate placement of sensors on actuators (hand-eye cameras on
+//! 3-joint arms), the library predicts each object's EKF posterior
+//! information `det P⁻¹(t+1|t+1)` (eq. 8–9, 17–19, 23, 27) and how separable
+//! the objects' predicted measurements are for data association
+//! (`E_a`, eq. 13–16), scores the placement `I = E_all + λ E_a` (eq. 20) and
+//! searches for the best: greedily (eq. 24–31), exhaustively, by coordinate
+//! ascent (`refine`) or by branch and bound on a certified bound (`exact`).
+//! "SPEC n.m" in the documentation is section n.m of the mathematical
+//! contract, `docs/spec.md` in the repository.
+//!
+//! # Tracking (paper Section IV)
+//!
+//! [`Engine`] is the front door: a scenario, prepared once, with a backend.
+//!
+//! ```
+//! use activesense::{BackendChoice, Engine, Scenario, Search};
+//!
+//! let scenario = Scenario::load("scenarios/paper_tracking.json")?;
+//! let engine = Engine::new(&scenario, BackendChoice::Auto)?;
+//!
+//! // Batched scoring: one candidate index per sensor.
+//! let scores = engine.score_batch(&[vec![364, 364], vec![0, 728]])?;
+//! assert!(scores.iter().all(|s| s.score.is_finite()));
+//!
+//! // Planning.
+//! let greedy = engine.plan(Search::Greedy)?;          // 2 × 729 evaluations
+//! let best = engine.plan(Search::Exhaustive)?;        // 729² evaluations, streamed
+//! assert!(best.scores.score >= greedy.scores.score);
+//! for choice in &best.placement {
+//!     println!("sensor {} → candidate {} joints {:?}", choice.sensor, choice.candidate, choice.joints);
+//! }
+//! # Ok::<(), activesense::Error>(())
+//! ```
+//!
+//! The closed loop of Fig. 2 is [`Engine::simulate`] ([`tracking::simulate`],
+//! [`tracking::runs`]); [`Engine::plan_until`] makes refine and exact search
+//! anytime; every plan carries a certified upper bound
+//! ([`tracking::bound`]).
+//!
+//! # Visual and tactile fusion (paper Section V)
+//!
+//! [`TactileEngine`] chooses where a tactile probe should touch an object
+//! after a camera has estimated its pose (eq. 60), and runs Monte-Carlo
+//! trials of the whole pipeline:
+//!
+//! ```
+//! use activesense::{BackendChoice, TactileEngine};
+//! use activesense::tactile::{select::Strategy, trial::TrialSettings};
+//!
+//! let engine = TactileEngine::load("scenarios/tactile_box.json", BackendChoice::Cpu)?;
+//! let settings = TrialSettings { contacts: 2, strategies: vec![Strategy::Greedy], trials: 3, seed: 1 };
+//! let report = engine.trials(&settings)?;
+//! assert_eq!(report.kept.len(), 1);
+//! # Ok::<(), activesense::Error>(())
+//! ```
+//!
+//! # The house
+//!
+//! Two applications, [`tracking`] and [`tactile`], each owning the scorer
+//! contract its backends implement ([`tracking::scorer::Backend`],
+//! [`tactile::scorer::SubsetScorer`]), on shared parts: [`model`] (the
+//! physics), [`scenario`] (the files), [`progress`], [`stats`]. The
+//! [`backend`]s implement both contracts: [`backend::reference`] (f64,
+//! faer: the oracle of the tests), [`backend::cpu`] (the fast path) and
+//! `backend::gpu` (feature `gpu`). [`engine`] holds the front doors.
+//!
+//! # Features
+//!
+//! `gpu` (the WGSL backend: wgpu, pollster), `plot` (PNG figures: plotters)
+//! and `cli` (the `activesense` program: clap, indicatif; it needs the other
+//! two), all on by default. `default-features = false` is the lean library:
+//! model, scores, searches, tracker and the tactile pipeline on the
+//! `reference` and `cpu` backends, with none of those crates; asking it for
+//! `gpu` is an error saying the build has no GPU backend, and `auto` falls
+//! back to `cpu`. Under `cli`, [`BackendChoice`], [`Search`] and the
+//! policy, strategy and association enums derive clap's
+//! `ValueEnum`.
 #![warn(missing_docs)]
 #![forbid(unsafe_code)]
 // Small fixed-size matrix code reads best with explicit indices, and `!(x > 0.0)`
@@ -21,7 +101,7 @@ pub mod tactile;
 pub mod tracking;
 
 pub use backend::BackendChoice;
-pub use engine::{Engine, Plan, SensorChoice};
+pub use engine::{Engine, Plan, SensorChoice, TactileEngine};
 pub use error::{Error, Result};
 pub use scenario::{
     AssociationNoise, Camera, CandidateGrid, Detection, Motion, Object, Scenario, ScoreConfig, ScoreForm, Sensor,

@@ -13,7 +13,7 @@
 use activesense::progress::NoProgress;
 use activesense::scenario::Scenario;
 use activesense::tactile::{Setup, select::Strategy, trial};
-use activesense::tracking::runs::{RunsSettings, run_all};
+use activesense::tracking::runs::RunsSettings;
 use activesense::tracking::search::Deadline;
 use activesense::tracking::simulate::{Policy, Settings};
 use activesense::{BackendChoice, Search};
@@ -221,11 +221,11 @@ fn simulate(
         guarded(|| {
             let scenario = tracking_scenario(source, is_path)?;
             let policies = if policy == "all" { Policy::ALL.to_vec() } else { vec![policy.parse()?] };
-            let created = activesense::backend::create(backend.parse()?)?;
+            let engine = activesense::Engine::new(&scenario, backend.parse()?)?;
             let association = association.parse()?;
             let loop_settings = Settings { steps, association, ..Settings::default() };
             let settings = RunsSettings { policies, runs, seed, loop_settings };
-            let report = run_all(&scenario, &settings, created.backend.as_ref(), &NoProgress, None)?;
+            let report = engine.simulate(&settings, &NoProgress, None)?;
             Ok(json_text(&report.to_json(&settings)))
         })
     })
@@ -252,16 +252,11 @@ fn tactile(
             let setup = if is_path { Setup::load(source)? } else { Setup::from_parts(source, model_json)? };
             let strategies = if strategy == "all" { Strategy::ALL.to_vec() } else { vec![strategy.parse()?] };
             let settings = trial::TrialSettings { contacts, strategies, trials, seed };
-            let created = activesense::backend::create(backend.parse()?)?;
+            let engine = activesense::TactileEngine::new(setup, backend.parse()?)?;
             let start = std::time::Instant::now();
-            let report = trial::run_trials(&setup, &settings, created.backend.as_ref(), &NoProgress, &mut |_| Ok(()))?;
+            let report = engine.trials(&settings)?;
             let seconds = start.elapsed().as_secs_f64();
-            Ok(json_text(&report.to_json(
-                &setup,
-                &settings,
-                activesense::Backend::name(created.backend.as_ref()),
-                seconds,
-            )))
+            Ok(json_text(&report.to_json(engine.setup(), &settings, engine.backend_name(), seconds)))
         })
     })
 }
@@ -269,7 +264,7 @@ fn tactile(
 /// `devices --json`: the GPU adapters wgpu sees.
 #[pyfunction]
 fn devices(py: Python<'_>) -> PyResult<String> {
-    py.detach(|| guarded(|| Ok(serde_json::to_string(&activesense::backend::gpu::adapters()).expect("serialisable"))))
+    py.detach(|| guarded(|| Ok(serde_json::to_string(&activesense::engine::adapters()).expect("serialisable"))))
 }
 
 #[pymodule]

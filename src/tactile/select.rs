@@ -23,6 +23,7 @@ pub struct Selection {
 
 /// A selection strategy.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum Strategy {
     /// One site at a time, each maximising eq. 60 with the chosen ones included.

@@ -87,6 +87,7 @@ fn gated_mu(z: f64, predicted: Option<(f64, f64)>, gate: f64) -> Option<f64> {
 /// How one sensor's detections are matched to the tracks; the cost of a
 /// pair is `μ` of eq. 13 and pairs beyond the gate are never taken.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum Association {
     /// Pairs taken in order of increasing `μ` ([`associate`]): the paper's

@@ -15,6 +15,7 @@ mod errors;
 mod fuzz;
 #[cfg(feature = "gpu")]
 mod gpu;
+mod readme;
 mod search;
 mod tactile;
 mod walls;

@@ -87,7 +87,7 @@ pub struct Outcome {
     /// full placement's score, where it has one: the optimum for exhaustive
     /// search and finished exact search, the bound of the unexplored
     /// subtrees for exact search stopped by its deadline; `None` for greedy
-    /// and refine (the caller has [`Bounder::upper_bound`]).
+    /// and refine (the caller has [`crate::tracking::bound::Bounder::upper_bound`]).
     pub bound: Option<f64>,
     /// Whether `best` is proved optimal.
     pub optimal: bool,

@@ -38,6 +38,7 @@ use std::str::FromStr;
 
 /// How the cameras move.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum Policy {
     /// The joints never move.

@@ -1,7 +1,7 @@
 //! The `devices` command: the GPU adapters wgpu sees.
 
 pub(crate) fn devices(json: bool) -> activesense::Result<()> {
-    let adapters = activesense::backend::gpu::adapters();
+    let adapters = activesense::engine::adapters();
     if json {
         println!("{}", serde_json::to_string_pretty(&adapters).expect("serialisable"));
     } else if adapters.is_empty() {

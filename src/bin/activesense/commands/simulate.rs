@@ -23,7 +23,7 @@ pub(crate) fn simulate(
     json: bool,
     quiet: bool,
 ) -> activesense::Result<()> {
-    use activesense::tracking::runs::{CsvSink, RunsSettings, run_all};
+    use activesense::tracking::runs::{CsvSink, RunsSettings};
     use activesense::tracking::simulate::{self, Policy, Settings};
     let scenario = score.load(path)?;
     let LoopArgs { steps, seed, runs, deadline_per_step, association } = args;
@@ -45,8 +45,8 @@ pub(crate) fn simulate(
     let mut csv = staged.writer("trajectory.csv")?;
     csv.write(&simulate::csv_header(scenario.objects.len(), scenario.sensors.len()))?;
     let (fig2, scene) = (staged.path("fig2.png")?, staged.path("scene.png")?);
-    let created = activesense::backend::create(backend)?;
-    if let Some(why) = &created.fallback {
+    let engine = activesense::Engine::new(&scenario, backend)?;
+    if let Some(why) = engine.fallback() {
         eprintln!("note: using the cpu backend ({why})");
     }
     let settings = RunsSettings {
@@ -56,13 +56,7 @@ pub(crate) fn simulate(
         loop_settings: Settings { steps, deadline_per_step, association, ..Settings::default() },
     };
     let progress = crate::bar(!quiet, (policies.len() * runs * steps) as u64, "{pos}/{len} steps");
-    let report = run_all(
-        &scenario,
-        &settings,
-        created.backend.as_ref(),
-        &progress,
-        Some(CsvSink { staged: &mut staged, csv: &mut csv }),
-    )?;
+    let report = engine.simulate(&settings, &progress, Some(CsvSink { staged: &mut staged, csv: &mut csv }))?;
     progress.0.finish_and_clear();
     csv.finish()?;
     let traces = &report.traces;
@@ -78,7 +72,7 @@ pub(crate) fn simulate(
     if json {
         println!("{}", serde_json::to_string_pretty(&report.to_json(&settings)).expect("serialisable"));
     } else {
-        println!("{runs} run(s) × {steps} steps, seed {seed}, planner on {}", created.backend.describe());
+        println!("{runs} run(s) × {steps} steps, seed {seed}, planner on {}", engine.backend().describe());
         println!(
             "{:<11} {:>10} {:>10} {:>12} {:>11}   by first cause: view/assoc./gate/range/other",
             "policy", "mean d", "median d", "assoc. err.", "lost tracks"

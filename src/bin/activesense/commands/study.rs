@@ -10,14 +10,14 @@ pub(crate) fn greedy_gap(
     quiet: bool,
 ) -> activesense::Result<()> {
     use activesense::tracking::study;
-    let created = activesense::backend::create(backend)?;
-    if let Some(why) = &created.fallback {
-        eprintln!("note: using the cpu backend ({why})");
-    }
     let mut staged = out.map(activesense::output::Staged::new).transpose()?;
     let bar = crate::bar(!quiet, settings.scenarios as u64, "{pos}/{len} scenarios").0;
-    let (rows, skipped) = study::greedy_gap(settings, created.backend.as_ref(), &|k| bar.set_position(k as u64))?;
+    let gap = activesense::Engine::study_greedy_gap(settings, backend, &|k| bar.set_position(k as u64))?;
     bar.finish_and_clear();
+    if let Some(why) = &gap.fallback {
+        eprintln!("note: used the cpu backend ({why})");
+    }
+    let (rows, skipped) = (gap.rows, gap.skipped);
     let summary = study::summarise(&rows, skipped, settings);
     if let (Some(dir), Some(mut staged)) = (out, staged.take()) {
         let (csv, png) = (dir.join("greedy_gap.csv"), dir.join("greedy_gap.png"));

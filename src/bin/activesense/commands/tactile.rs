@@ -15,12 +15,12 @@ pub(crate) fn tactile(
     out: Option<&std::path::Path>,
     quiet: bool,
 ) -> activesense::Result<()> {
-    use activesense::tactile::{Setup, select};
-    let setup = Setup::load(path)?;
+    use activesense::tactile::select;
+    let engine = activesense::TactileEngine::load(path, backend)?;
+    let setup = engine.setup();
     let strategies: Vec<select::Strategy> =
         if strategy == "all" { select::Strategy::ALL.to_vec() } else { vec![strategy.parse()?] };
-    let activesense::backend::Created { backend: scorer, fallback } = activesense::backend::create(backend)?;
-    if let Some(why) = fallback {
+    if let Some(why) = engine.fallback() {
         eprintln!("note: using the cpu backend ({why})");
     }
     let mut staged = out.map(activesense::output::Staged::new).transpose()?;
@@ -50,7 +50,7 @@ pub(crate) fn tactile(
     };
     let start = std::time::Instant::now();
     let mut done = 0usize;
-    let report = trial::run_trials(&setup, &settings, scorer.as_ref(), &progress, &mut |records| {
+    let report = engine.trials_with(&settings, &progress, &mut |records| {
         done += 1;
         progress.0.set_message(format!("{done}/{trials} trials"));
         match csv.as_mut() {
@@ -81,17 +81,9 @@ pub(crate) fn tactile(
             eprintln!("wrote {}, rotation_errors.png and position_errors.png", dir.join("trials.csv").display());
         }
     }
-    let run = Run {
-        path,
-        trials,
-        contacts,
-        sites: site_list.len(),
-        invalid,
-        backend: activesense::Backend::name(scorer.as_ref()),
-        seconds,
-    };
+    let run = Run { path, trials, contacts, sites: site_list.len(), invalid, backend: engine.backend_name(), seconds };
     if json {
-        let v = report.to_json(&setup, &settings, run.backend, run.seconds);
+        let v = report.to_json(setup, &settings, run.backend, run.seconds);
         println!("{}", serde_json::to_string_pretty(&v).expect("serialisable"));
     } else {
         print_table(&run, &report);

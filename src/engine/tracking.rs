@@ -1,4 +1,5 @@
-//! The library's front door: a scenario, prepared once, with a backend.
+//! The front door of tracking (paper Section IV): a scenario, prepared
+//! once, with a backend; plans, batch scores, the closed loop and the study.
 
 use crate::backend::{self, BackendChoice};
 
@@ -8,8 +9,10 @@ use crate::error::{Error, Result};
 use crate::progress::{NoProgress, Progress};
 use crate::scenario::Scenario;
 use crate::tracking::problem::Problem;
+use crate::tracking::runs::{CsvSink, RunsReport, RunsSettings, run_all};
 use crate::tracking::score::Scores;
 use crate::tracking::search::{self, Search};
+use crate::tracking::study::{GapRow, GapSettings};
 use serde::Serialize;
 use std::time::Instant;
 
@@ -229,4 +232,39 @@ impl Engine {
             unsafe_sensors: self.problem.unsafe_sensors().to_vec(),
         })
     }
+
+    /// Runs the closed loop of Section IV (Fig. 2) on this engine's scenario
+    /// and backend: every policy of `settings`, its runs in parallel,
+    /// `progress` advanced by one per step, and each finished run's steps
+    /// written to `sink` when given ([`run_all`]).
+    pub fn simulate(
+        &self,
+        settings: &RunsSettings,
+        progress: &dyn Progress,
+        sink: Option<CsvSink<'_>>,
+    ) -> Result<RunsReport> {
+        run_all(self.problem.scenario(), settings, self.backend.as_ref(), progress, sink)
+    }
+
+    /// The greedy-gap study ([`crate::tracking::study`]): greedy, refine,
+    /// exact and (M ≤ 3) exhaustive search on random scenarios, on a backend
+    /// of `choice`; `tick(k)` after scenario `k`.
+    pub fn study_greedy_gap(settings: &GapSettings, choice: BackendChoice, tick: &dyn Fn(usize)) -> Result<GapStudy> {
+        let created = backend::create(choice)?;
+        let (rows, skipped) = crate::tracking::study::greedy_gap(settings, created.backend.as_ref(), tick)?;
+        Ok(GapStudy { rows, skipped, backend: created.backend.describe(), fallback: created.fallback })
+    }
+}
+
+/// The result of [`Engine::study_greedy_gap`].
+#[derive(Debug, Clone)]
+pub struct GapStudy {
+    /// One row per scenario studied.
+    pub rows: Vec<GapRow>,
+    /// Draws skipped (paper form out of f64 range).
+    pub skipped: usize,
+    /// The backend that scored them ([`Backend::describe`]).
+    pub backend: String,
+    /// Why `auto` chose `cpu`, when it did.
+    pub fallback: Option<String>,
 }
