@@ -1,7 +1,9 @@
 //! The fixed benchmark suite of `activesense bench`: the paper scenario's
-//! exhaustive and greedy searches, a 3-sensor exhaustive search and batch
-//! scoring of 10⁶ placements, on every available backend, reported as
-//! placements per second. (Criterion benchmarks live in `benches/`.)
+//! exhaustive and greedy searches, a 3-sensor exhaustive search, batch
+//! scoring of 10⁶ placements and the dense box's contact selection, on
+//! every available backend, reported as placements per second. The
+//! workloads ([`Workload`], [`Suite`]) are defined here once; the criterion
+//! harness (`benches/timings`) times the same calls with statistics.
 
 use crate::tracking::scorer::{Backend, Batch};
 
@@ -10,6 +12,7 @@ use crate::progress::NoProgress;
 use crate::backend::{Scorer, cpu::Cpu, open_gpu, reference::Reference};
 use crate::error::Result;
 use crate::scenario::Scenario;
+use crate::tactile::problem::ContactProblem;
 use crate::tracking::problem::Problem;
 use crate::tracking::search;
 use serde::Serialize;
@@ -102,58 +105,143 @@ fn time(budget: Duration, max_runs: usize, mut f: impl FnMut() -> Result<()>) ->
     Ok((t[t.len() / 2], t.len()))
 }
 
+/// One workload of the suite. The command line's suite ([`run`]) and the
+/// criterion harness (`benches/timings`) time these same calls.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Workload {
+    /// Exhaustive search of the paper scenario (2 × 729 candidates).
+    PaperExhaustive,
+    /// Greedy search of the paper scenario.
+    PaperGreedy,
+    /// Exhaustive search of the three-camera scenario (3 × 729).
+    ThreeExhaustive,
+    /// Batch scoring of 10⁶ given placements of the paper scenario.
+    Batch,
+    /// Every contact site of the dense box scored once (k = 1).
+    TactileSites,
+    /// Every pair of the dense box's sites (k = 2), exhaustively.
+    TactilePairs,
+}
+
+impl Workload {
+    /// Every workload, in the order the suite runs them.
+    pub const ALL: [Workload; 6] = [
+        Workload::PaperExhaustive,
+        Workload::PaperGreedy,
+        Workload::ThreeExhaustive,
+        Workload::Batch,
+        Workload::TactileSites,
+        Workload::TactilePairs,
+    ];
+
+    /// The name in the suite's table.
+    pub fn name(self) -> &'static str {
+        match self {
+            Workload::PaperExhaustive => "paper exhaustive (M=2)",
+            Workload::PaperGreedy => "paper greedy (M=2)",
+            Workload::ThreeExhaustive => "three-camera exhaustive (M=3)",
+            Workload::Batch => "batch scoring",
+            Workload::TactileSites => "tactile sites scored (k=1)",
+            Workload::TactilePairs => "tactile pairs, exhaustive (k=2)",
+        }
+    }
+
+    /// The criterion group's name.
+    pub fn group(self) -> &'static str {
+        match self {
+            Workload::PaperExhaustive => "paper_exhaustive_M2",
+            Workload::PaperGreedy => "paper_greedy_M2",
+            Workload::ThreeExhaustive => "three_exhaustive_M3",
+            Workload::Batch => "batch_1e6_M2",
+            Workload::TactileSites => "tactile_sites_k1",
+            Workload::TactilePairs => "tactile_pairs_k2",
+        }
+    }
+}
+
+/// The suite's problems, prepared once: the paper and three-camera
+/// scenarios, a fixed batch of placements, and the dense box's contact
+/// problem at its prior estimate.
+pub struct Suite {
+    /// The paper scenario (`quick`: 2 pitches per joint).
+    pub paper: Problem,
+    /// The three-camera scenario (`quick`: 1 pitch per joint).
+    pub three: Problem,
+    /// Pseudo-random full placements of the paper scenario (10⁶; `quick`: 10⁴).
+    pub batch: Vec<u32>,
+    /// The dense box's contact problem (10 012 sites; `quick`: 512).
+    pub tactile: ContactProblem,
+    quick: bool,
+}
+
+impl Suite {
+    /// Prepares the suite's problems (`quick`: tiny ones, a smoke test).
+    pub fn new(quick: bool) -> Result<Suite> {
+        let mut paper = Scenario::from_json(PAPER_SCENARIO)?;
+        let mut three = Scenario::from_json(THREE_CAMERAS_SCENARIO)?;
+        if quick {
+            paper.candidates.max_pitches = 2;
+            three.candidates.max_pitches = 1;
+        }
+        let paper = Problem::new(&paper)?;
+        let batch = batch_placements(&paper, if quick { 10_000 } else { 1_000_000 });
+        Ok(Suite { paper, three: Problem::new(&three)?, batch, tactile: tactile_problem(quick)?, quick })
+    }
+
+    /// Placements (tactile: site subsets) one run of `workload` evaluates.
+    pub fn units(&self, workload: Workload) -> u64 {
+        let (paper, three) = (self.paper.candidate_counts(), self.three.candidate_counts());
+        match workload {
+            Workload::PaperExhaustive => paper.iter().map(|&c| c as u64).product(),
+            Workload::PaperGreedy => paper.iter().map(|&c| c as u64).sum(),
+            Workload::ThreeExhaustive => three.iter().map(|&c| c as u64).product(),
+            Workload::Batch => (self.batch.len() / 2) as u64,
+            Workload::TactileSites => crate::tactile::problem::binomial(self.tactile.len(), 1),
+            Workload::TactilePairs => crate::tactile::problem::binomial(self.tactile.len(), 2),
+        }
+    }
+
+    /// Why `workload` is not run on the backend named `backend`, if it is
+    /// not: the reference takes hours for 729³ placements and about a minute
+    /// for the dense box's pairs (full-size suite only).
+    pub fn skip(&self, workload: Workload, backend: &str) -> Option<&'static str> {
+        match (backend, workload, self.quick) {
+            ("reference", Workload::ThreeExhaustive, false) => Some("would take hours"),
+            ("reference", Workload::TactilePairs, false) => Some("about a minute (faer at ~10⁶ subsets/s)"),
+            _ => None,
+        }
+    }
+
+    /// One run of `workload` on `scorer`.
+    pub fn run(&self, workload: Workload, scorer: &dyn Scorer) -> Result<()> {
+        let b: &dyn Backend = scorer;
+        match workload {
+            Workload::PaperExhaustive => search::exhaustive(b, &self.paper, 1, &NoProgress).map(|_| ()),
+            Workload::PaperGreedy => search::greedy(b, &self.paper, 1, &NoProgress).map(|_| ()),
+            Workload::ThreeExhaustive => search::exhaustive(b, &self.three, 1, &NoProgress).map(|_| ()),
+            Workload::Batch => b.score_batch(&self.paper, Batch::new(2, &self.batch)).map(|_| ()),
+            Workload::TactileSites => scorer.best_subset(&self.tactile, &[], 1).map(|_| ()),
+            Workload::TactilePairs => scorer.best_subset(&self.tactile, &[], 2).map(|_| ()),
+        }
+    }
+}
+
 /// Runs the suite. `progress` is told the name of each measurement as it starts.
 pub fn run(options: &Options, mut progress: impl FnMut(&str)) -> Result<Report> {
-    let mut paper = Scenario::from_json(PAPER_SCENARIO)?;
-    let mut three = Scenario::from_json(THREE_CAMERAS_SCENARIO)?;
-    if options.quick {
-        paper.candidates.max_pitches = 2;
-        three.candidates.max_pitches = 1;
-    }
-    let paper = Problem::new(&paper)?;
-    let three = Problem::new(&three)?;
-    let batch_n: usize = if options.quick { 10_000 } else { 1_000_000 };
-    let batch = batch_placements(&paper, batch_n);
+    let suite = Suite::new(options.quick)?;
     let mut results = Vec::new();
     let (backends, device) = open_backends(&options.backends, &mut results)?;
     let max_runs = if options.quick { 1 } else { 9 };
-    let tactile = tactile_problem(options.quick)?;
     for (name, scorer) in &backends {
-        let b: &dyn Backend = scorer.as_ref();
-        let suite: [(&'static str, &Problem, u64); 4] = [
-            ("paper exhaustive (M=2)", &paper, paper.candidate_counts().iter().map(|&c| c as u64).product()),
-            ("paper greedy (M=2)", &paper, paper.candidate_counts().iter().map(|&c| c as u64).sum()),
-            ("three-camera exhaustive (M=3)", &three, three.candidate_counts().iter().map(|&c| c as u64).product()),
-            ("batch scoring", &paper, batch_n as u64),
-        ];
-        for (bench, problem, placements) in suite {
+        for workload in Workload::ALL {
+            let (bench, units) = (workload.name(), suite.units(workload));
             progress(&format!("{bench} on {name}"));
-            // The reference evaluates ~3·10⁵ placements/s: hours for 729³.
-            if *name == "reference" && bench.starts_with("three") && !options.quick {
-                results.push(Measurement::skipped(bench, name, placements, "would take hours"));
+            if let Some(why) = suite.skip(workload, name) {
+                results.push(Measurement::skipped(bench, name, units, why));
                 continue;
             }
-            let (seconds, runs) = time(options.budget, max_runs, || {
-                if bench.starts_with("batch") {
-                    b.score_batch(problem, Batch::new(2, &batch)).map(|_| ())
-                } else if bench.contains("greedy") {
-                    search::greedy(b, problem, 1, &NoProgress).map(|_| ())
-                } else {
-                    search::exhaustive(b, problem, 1, &NoProgress).map(|_| ())
-                }
-            })?;
-            results.push(Measurement::timed(bench, name, placements, seconds, runs));
-        }
-        let n = tactile.len();
-        for (bench, k) in [("tactile sites scored (k=1)", 1usize), ("tactile pairs, exhaustive (k=2)", 2)] {
-            progress(&format!("{bench} on {name}"));
-            let subsets = crate::tactile::problem::binomial(n, k);
-            if *name == "reference" && k == 2 && !options.quick {
-                results.push(Measurement::skipped(bench, name, subsets, "about a minute (faer at ~10⁶ subsets/s)"));
-                continue;
-            }
-            let (seconds, runs) = time(options.budget, max_runs, || scorer.best_subset(&tactile, &[], k).map(|_| ()))?;
-            results.push(Measurement::timed(bench, name, subsets, seconds, runs));
+            let (seconds, runs) = time(options.budget, max_runs, || suite.run(workload, scorer.as_ref()))?;
+            results.push(Measurement::timed(bench, name, units, seconds, runs));
         }
     }
     Ok(Report { machine: host_description(), device, results })

@@ -54,7 +54,8 @@
 //! let engine = TactileEngine::load("scenarios/tactile_box.json", BackendChoice::Cpu)?;
 //! let settings = TrialSettings { contacts: 2, strategies: vec![Strategy::Greedy], trials: 3, seed: 1 };
 //! let report = engine.trials(&settings)?;
-//! assert_eq!(report.kept.len(), 1);
+//! let greedy = report.summary("greedy").expect("a summary per strategy");
+//! assert!(greedy.rotation_error_deg_mean.is_finite());
 //! # Ok::<(), activesense::Error>(())
 //! ```
 //!

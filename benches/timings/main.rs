@@ -3,13 +3,15 @@
 //! in criterion's test mode, so none can rot. `activesense bench` is the
 //! quick fixed suite of the command line; these are its statistics.
 //!
-//! * [`tracking`] — greedy, refine, exact and exhaustive search, batch
-//!   scoring, each score form's whole plan, and deadlines kept;
-//! * [`tactile`] — contact-subset selection.
+//! * [`suite`] — the workloads of `activesense bench` (defined once, in
+//!   `activesense::bench`), on every backend: exhaustive and greedy search,
+//!   batch scoring, contact selection;
+//! * [`tracking`] — every search strategy on two to four sensors, each score
+//!   form's whole plan, deadlines kept, preparation.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 
-mod tactile;
+mod suite;
 mod tracking;
 
 // No HTML plots: criterion's plotters backend needs system fonts, which a
@@ -17,7 +19,6 @@ mod tracking;
 criterion_group! {
     name = benches;
     config = Criterion::default().without_plots();
-    targets = tracking::paper, tracking::three, tracking::batch, tracking::strategies, tracking::forms,
-        tracking::deadline, tactile::selection
+    targets = suite::suite, tracking::prepare, tracking::strategies, tracking::forms, tracking::deadline
 }
 criterion_main!(benches);

@@ -1,13 +1,11 @@
-//! The tracking searches on the shipped scenarios, on every backend this
-//! machine has. Throughput is in placements evaluated.
+//! The tracking searches beyond the suite's: every strategy on two to four
+//! sensors, each score form's whole plan, deadlines, and preparation.
 
-use activesense::backend::cpu::{Cpu, Kernel};
-use activesense::backend::reference::Reference;
+use activesense::backend::cpu::Cpu;
 use activesense::progress::NoProgress;
-use activesense::tracking::scorer::{Backend, Batch};
 use activesense::tracking::search;
 use activesense::{BackendChoice, Problem, Scenario};
-use criterion::{BenchmarkId, Criterion, Throughput};
+use criterion::Criterion;
 use std::hint::black_box;
 use std::time::Duration;
 
@@ -15,85 +13,10 @@ fn problem(path: &str) -> Problem {
     Problem::new(&Scenario::load(path).unwrap()).unwrap()
 }
 
-/// Every backend this machine has; `gpu` when an adapter (lavapipe included) opens.
-fn backends() -> Vec<(&'static str, Box<dyn Backend>)> {
-    let mut b: Vec<(&'static str, Box<dyn Backend>)> = vec![
-        ("cpu", Box::new(Cpu::with_kernel(Kernel::Lemma))),
-        ("cpu-factor", Box::new(Cpu::with_kernel(Kernel::Factor))),
-        ("reference", Box::new(Reference)),
-    ];
-    match activesense::backend::create(BackendChoice::Gpu) {
-        Ok(g) => {
-            eprintln!("gpu benchmarks on {}", g.backend.describe());
-            b.push(("gpu", g.backend));
-        }
-        Err(e) => eprintln!("gpu benchmarks skipped: {e}"),
-    }
-    b
-}
-
-pub fn paper(c: &mut Criterion) {
-    let p = problem("scenarios/paper_tracking.json");
-    let mut g = c.benchmark_group("paper_exhaustive_M2");
-    g.throughput(Throughput::Elements(729 * 729));
-    g.sample_size(10).measurement_time(Duration::from_secs(4));
-    for (name, b) in backends() {
-        g.bench_function(BenchmarkId::from_parameter(name), |bch| {
-            bch.iter(|| search::exhaustive(b.as_ref(), black_box(&p), 1, &NoProgress).unwrap())
-        });
-    }
-    g.finish();
-
-    let mut g = c.benchmark_group("paper_greedy_M2");
-    g.throughput(Throughput::Elements(2 * 729));
-    for (name, b) in backends() {
-        g.bench_function(BenchmarkId::from_parameter(name), |bch| {
-            bch.iter(|| search::greedy(b.as_ref(), black_box(&p), 1, &NoProgress).unwrap())
-        });
-    }
-    g.finish();
-
+/// Scenario preparation (prediction and the stage-1 table) of the paper scenario.
+pub fn prepare(c: &mut Criterion) {
     let s = Scenario::load("scenarios/paper_tracking.json").unwrap();
     c.bench_function("paper_prepare", |bch| bch.iter(|| Problem::new(black_box(&s)).unwrap()));
-}
-
-pub fn three(c: &mut Criterion) {
-    let p = problem("scenarios/three_cameras.json");
-    let mut g = c.benchmark_group("three_exhaustive_M3");
-    g.throughput(Throughput::Elements(729 * 729 * 729));
-    g.sample_size(10).measurement_time(Duration::from_secs(10));
-    // The reference would take hours (about 3·10^5 placements/s); lavapipe
-    // takes about 10 s per iteration.
-    for (name, b) in backends().into_iter().filter(|(n, _)| *n == "cpu" || *n == "gpu") {
-        g.bench_function(BenchmarkId::from_parameter(name), |bch| {
-            bch.iter(|| search::exhaustive(b.as_ref(), black_box(&p), 1, &NoProgress).unwrap())
-        });
-    }
-    g.finish();
-}
-
-pub fn batch(c: &mut Criterion) {
-    let p = problem("scenarios/paper_tracking.json");
-    let n = 1_000_000u32;
-    // A fixed pseudo-random batch of full placements.
-    let mut x = 0x2545f4914f6cdd1du64;
-    let idx: Vec<u32> = (0..2 * n)
-        .map(|_| {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            (x % 729) as u32
-        })
-        .collect();
-    let mut g = c.benchmark_group("batch_1e6_M2");
-    g.throughput(Throughput::Elements(n as u64));
-    g.sample_size(10);
-    for (name, b) in backends().into_iter().filter(|(n, _)| *n != "reference") {
-        g.bench_function(BenchmarkId::from_parameter(name), |bch| {
-            bch.iter(|| b.score_batch(black_box(&p), Batch::new(2, &idx)).unwrap())
-        });
-    }
-    g.finish();
 }
 
 /// Greedy, refine, exact (branch and bound) and exhaustive search on the
