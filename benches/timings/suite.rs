@@ -40,7 +40,10 @@ fn timed(suite: &Suite, workload: Workload, backend: &str) -> bool {
 }
 
 pub fn suite(c: &mut Criterion) {
-    let suite = Suite::new(false).unwrap();
+    // `cargo bench` passes `--bench`; `cargo test` runs each benchmark once,
+    // untimed, and then the suite's quick problems exercise the same calls.
+    let timing = std::env::args().any(|a| a == "--bench");
+    let suite = Suite::new(!timing).unwrap();
     let backends = backends();
     for workload in Workload::ALL {
         let mut g = c.benchmark_group(workload.group());

@@ -7,6 +7,7 @@
 
 use crate::common;
 use crate::common::{GPU_TOL, gpu_device as gpu, marginal, within_gpu as within};
+use wgpu::naga;
 
 use activesense::backend::gpu::{Gpu, shader_sources};
 use activesense::backend::reference::Reference;
