@@ -74,8 +74,26 @@ pub enum Error {
 pub type Result<T> = std::result::Result<T, Error>;
 
 impl Error {
-    /// An [`Error::Invalid`] for `field`.
+    /// An [`Error::Invalid`] for `field` (a message that echoes a huge input
+    /// is [`shortened`]).
     pub fn invalid(field: impl Into<String>, message: impl Into<String>) -> Self {
-        Error::Invalid { field: field.into(), message: message.into() }
+        Error::Invalid { field: shortened(field.into()), message: shortened(message.into()) }
     }
+}
+
+/// The most characters of an error's field or message; a longer one (it
+/// echoes a bad input of that size) keeps its beginning and end.
+pub const MAX_MESSAGE_CHARS: usize = 400;
+
+/// `text`, or for one longer than [`MAX_MESSAGE_CHARS`] its first and last
+/// characters around a note of how many were left out.
+pub fn shortened(text: String) -> String {
+    let n = text.chars().count();
+    if n <= MAX_MESSAGE_CHARS {
+        return text;
+    }
+    let keep = MAX_MESSAGE_CHARS / 2 - 20;
+    let head: String = text.chars().take(keep).collect();
+    let tail: String = text.chars().skip(n - keep).collect();
+    format!("{head} … ({} characters left out) … {tail}", n - 2 * keep)
 }

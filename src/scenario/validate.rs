@@ -23,13 +23,43 @@ pub(crate) fn parse_json<T: serde::de::DeserializeOwned>(text: &str, prefix: &st
     let value = serde_path_to_error::deserialize(&mut *de).map_err(|e| {
         let path = e.path().to_string();
         let field = if prefix.is_empty() { path } else { format!("{prefix}.{path}") };
-        Error::Parse { field, message: e.into_inner().to_string() }
+        let (path, inner) = (e.path().clone(), e.into_inner().to_string());
+        let message = enum_type_message(text, &path, &inner).unwrap_or(inner);
+        Error::Parse { field: crate::error::shortened(field), message: crate::error::shortened(message) }
     })?;
     de.end().map_err(|e| Error::Parse {
         field: if prefix.is_empty() { "(document)".into() } else { prefix.to_string() },
         message: format!("content after the end of the JSON document ({e})"),
     })?;
     Ok(value)
+}
+
+/// serde_json reports a field of names (an enum: `score.form`) given a value
+/// that is neither a string nor an object as "expected value at line …",
+/// the words of a syntax error. When the text is valid JSON, this says what
+/// the field holds and what it takes instead.
+fn enum_type_message(text: &str, path: &serde_path_to_error::Path, message: &str) -> Option<String> {
+    use serde_path_to_error::Segment;
+    if !message.starts_with("expected value") {
+        return None;
+    }
+    let root: serde_json::Value = serde_json::from_str(text).ok()?;
+    let mut v = &root;
+    for segment in path.iter() {
+        v = match segment {
+            Segment::Seq { index } => v.get(*index)?,
+            Segment::Map { key } => v.get(key.as_str())?,
+            _ => return None,
+        };
+    }
+    let got = match v {
+        serde_json::Value::Null => "null".to_string(),
+        serde_json::Value::Bool(b) => format!("the boolean {b}"),
+        serde_json::Value::Number(n) => format!("the number {n}"),
+        serde_json::Value::Array(_) => "an array".to_string(),
+        serde_json::Value::String(_) | serde_json::Value::Object(_) => return None,
+    };
+    Some(format!("expected a string (one of the names this field takes), got {got}"))
 }
 
 pub(crate) fn finite(field: &str, v: f64) -> Result<()> {

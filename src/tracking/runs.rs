@@ -139,19 +139,29 @@ pub fn run_all(
 }
 
 /// What `jobs` runs of `steps` steps keep in memory, checked against
-/// [`crate::output::MAX_KEPT_BYTES`] (naming `steps`).
+/// [`crate::output::MAX_KEPT_BYTES`] (naming `steps` when one run is too
+/// long, else `runs`).
 fn check_kept_bytes(scenario: &Scenario, jobs: usize, steps: usize) -> Result<()> {
     let (n, m) = (scenario.objects.len(), scenario.sensors.len());
     let kept = (jobs as u64)
         .saturating_mul(steps as u64 + 1)
         .saturating_mul(simulate::trace_bytes_per_step(n))
         .saturating_add((steps as u64 + 1).saturating_mul(simulate::step_record_bytes(n, m)));
+    // The field to blame: `steps` when one run of them is already too much,
+    // otherwise the number of runs.
+    let one_run = (steps as u64 + 1)
+        .saturating_mul(simulate::trace_bytes_per_step(n).saturating_add(simulate::step_record_bytes(n, m)));
+    let (field, advice) = if one_run > crate::output::MAX_KEPT_BYTES {
+        ("steps", "run fewer steps")
+    } else {
+        ("runs", "run fewer runs (or policies)")
+    };
     crate::output::check_kept_bytes(
-        "steps",
+        field,
         kept,
         &format!("{jobs} runs of {steps} steps"),
         "for Fig. 2, the summary and the scene plot",
-        "run fewer steps or runs",
+        advice,
     )
 }
 

@@ -165,14 +165,25 @@ pub fn greedy_gap(settings: &GapSettings, backend: &dyn Backend, tick: &dyn Fn(u
             ),
         ));
     }
-    crate::tracking::problem::check_table_bytes(
-        settings.objects as u64,
-        &vec![per_sensor; settings.sensors.min(1 << 16)],
-    )
-    .map_err(|e| match e {
-        Error::Invalid { message, .. } => Error::invalid("objects", message),
-        e => e,
-    })?;
+    // Every sensor has the same candidates: the tables of M are M times one's
+    // (no list of M entries, whatever M is asked for). The field blamed is
+    // `sensors` when one sensor's tables fit, else `objects`.
+    let one = crate::tracking::problem::table_bytes(settings.objects as u64, &[per_sensor]);
+    let all = one.saturating_mul(settings.sensors as u64);
+    if all > crate::tracking::problem::MAX_TABLE_BYTES {
+        let field = if one > crate::tracking::problem::MAX_TABLE_BYTES { "objects" } else { "sensors" };
+        return Err(Error::invalid(
+            field,
+            format!(
+                "{} objects and {} sensors with {per_sensor} candidates each need {:.1} GiB of candidate tables, more \
+                 than the {} GiB allowed: study fewer {field} or lower max-pitches",
+                settings.objects,
+                settings.sensors,
+                all as f64 / (1u64 << 30) as f64,
+                crate::tracking::problem::MAX_TABLE_BYTES >> 30
+            ),
+        ));
+    }
     let spec = RandomSpec {
         sensors: settings.sensors,
         objects: settings.objects,

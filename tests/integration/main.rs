@@ -16,6 +16,7 @@ mod fuzz;
 #[cfg(feature = "gpu")]
 mod gpu;
 mod readme;
+mod reliability;
 mod search;
 mod tactile;
 mod walls;

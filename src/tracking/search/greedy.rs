@@ -26,11 +26,12 @@ pub(super) fn greedy_from(
     if prefix.len() == m {
         // Through a search, so the scores are the backend's f64 ones.
         let space = SearchSpace { sensors: prefix.iter().map(|&c| vec![c]).collect() };
-        return backend.best(problem, &space, 1, progress);
+        return super::nonempty(backend.best(problem, &space, 1, progress)?);
     }
     for j in prefix.len()..m {
         let k = if j + 1 == m { top_k } else { 1 };
-        let stage = backend.best(problem, &SearchSpace::greedy_stage(problem, &prefix), k, progress)?;
+        let stage =
+            super::nonempty(backend.best(problem, &SearchSpace::greedy_stage(problem, &prefix), k, progress)?)?;
         evaluated += stage.evaluated;
         if j + 1 == m {
             return Ok(Best { ranked: stage.ranked, evaluated });

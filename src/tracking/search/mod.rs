@@ -21,7 +21,7 @@ pub use refine::{MAX_REFINE_SWEEPS, coordinate_ascent, coordinate_ascent_until, 
 use crate::error::Result;
 use crate::progress::Progress;
 use crate::tracking::problem::Problem;
-use crate::tracking::scorer::{Backend, Best, SearchSpace};
+use crate::tracking::scorer::{Backend, Best, Ranked, SearchSpace};
 use serde::Serialize;
 use std::str::FromStr;
 
@@ -74,7 +74,22 @@ impl FromStr for Search {
 
 /// Exhaustive search: the `top_k` best full placements.
 pub fn exhaustive(backend: &dyn Backend, problem: &Problem, top_k: usize, progress: &dyn Progress) -> Result<Best> {
-    backend.best(problem, &SearchSpace::full(problem), top_k, progress)
+    nonempty(backend.best(problem, &SearchSpace::full(problem), top_k, progress)?)
+}
+
+/// `best`, or an error when it holds no placement: a backend keeps only
+/// placements with a finite score, so none means that every placement's
+/// score left the f64 range (a scenario at the edge of what validation
+/// lets through), which a search must report rather than index into.
+pub(crate) fn nonempty(best: Best) -> Result<Best> {
+    if best.ranked.is_empty() {
+        return Err(crate::Error::Numerical(format!(
+            "no placement of the {} evaluated has a finite score (the scenario's numbers are beyond the range the \
+             scores can represent)",
+            best.evaluated
+        )));
+    }
+    Ok(best)
 }
 
 /// What an anytime search returns: the placements found, and what it
@@ -139,11 +154,14 @@ pub fn run_until(
             Ok(Outcome { best, bound: None, optimal: single })
         }
         Search::Exact => {
-            let start = refine_until(backend, problem, 1, deadline, progress)?;
+            // Refine's own top-k (its placements' completions in the last
+            // sensor) stands in for what exact search did not reach.
+            let start = refine_until(backend, problem, top_k, deadline, progress)?;
             let incumbent = start.ranked[0].scores.score;
             let (best, stats) = exact_until(backend, problem, top_k, incumbent, deadline, progress)?;
             let evaluated = best.evaluated + start.evaluated;
             if stats.finished() {
+                let best = nonempty(best)?;
                 let bound = Some(best.ranked[0].scores.score);
                 return Ok(Outcome { best: Best { ranked: best.ranked, evaluated }, bound, optimal: true });
             }
@@ -151,10 +169,23 @@ pub fn run_until(
             // found, the rest below their bounds (rounded outward as
             // `Bounder::upper_bound` is).
             let found = best.ranked.first().map_or(f64::NEG_INFINITY, |r| r.scores.score);
-            let ranked = if found >= incumbent { best.ranked } else { start.ranked };
+            let ranked = merge_ranked(best.ranked, start.ranked, top_k);
+            debug_assert!(ranked[0].scores.score >= found.max(incumbent));
             let b = stats.open_bound.max(found).max(incumbent);
             let bound = Some(b + crate::tracking::bound::PRUNE_MARGIN * b.abs().max(f64::MIN_POSITIVE));
             Ok(Outcome { best: Best { ranked, evaluated }, bound, optimal: false })
         }
     }
+}
+
+/// The `top_k` best of two ranked lists of real placements, each placement
+/// once, best first, ties to the lexicographically smallest placement (the
+/// order of [`Best::ranked`]).
+fn merge_ranked(a: Vec<Ranked>, b: Vec<Ranked>, top_k: usize) -> Vec<Ranked> {
+    let mut all: Vec<Ranked> = a.into_iter().chain(b).collect();
+    all.sort_by(|x, y| y.scores.score.total_cmp(&x.scores.score).then_with(|| x.placement.cmp(&y.placement)));
+    let mut seen = std::collections::HashSet::new();
+    all.retain(|r| seen.insert(r.placement.clone()));
+    all.truncate(top_k);
+    all
 }

@@ -52,7 +52,7 @@ pub fn coordinate_ascent_until(
             }
             let mut sensors: Vec<Vec<u32>> = current.placement.iter().map(|&c| vec![c]).collect();
             sensors[j] = problem.allowed(j).to_vec();
-            let mut best = backend.best(problem, &SearchSpace { sensors }, 1, progress)?;
+            let mut best = super::nonempty(backend.best(problem, &SearchSpace { sensors }, 1, progress)?)?;
             evaluated += best.evaluated;
             let top = best.ranked.swap_remove(0);
             if top.scores.score > current.scores.score {
@@ -129,6 +129,6 @@ pub fn refine_until(
     }
     let mut sensors: Vec<Vec<u32>> = best.placement.iter().map(|&c| vec![c]).collect();
     sensors[m - 1] = problem.allowed(m - 1).to_vec();
-    let last = backend.best(problem, &SearchSpace { sensors }, top_k, progress)?;
+    let last = super::nonempty(backend.best(problem, &SearchSpace { sensors }, top_k, progress)?)?;
     Ok(Best { ranked: last.ranked, evaluated: evaluated + last.evaluated })
 }

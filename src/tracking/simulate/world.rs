@@ -45,6 +45,7 @@ pub(super) fn move_truth(scenario: &Scenario, truth: &mut [[f64; 4]], rng: &mut 
         x[2] += w[0];
         x[3] += w[1];
         reflect_state(&mut x, None, &scenario.walls);
+        fold_inside(&mut x, &scenario.walls);
         *t = x;
     }
 }
@@ -73,4 +74,27 @@ pub(super) fn measure(
 
 pub(super) fn position_error(t: &[f64; 4], e: &[f64; 4]) -> f64 {
     ((t[0] - e[0]).powi(2) + (t[1] - e[1]).powi(2)).sqrt()
+}
+
+/// Brings a true state that one mirror left outside the walls (a step longer
+/// than the box, from a large velocity noise) back inside, as a point
+/// bouncing between the walls would be: the position unfolded modulo twice
+/// the width, the velocity negated once per wall crossed. A state inside is
+/// left exactly as it is (the one mirror of [`reflect_state`] is the same
+/// map, rounded as SPEC 1.1's formula).
+fn fold_inside(x: &mut [f64; 4], walls: &[f64; 4]) {
+    for axis in 0..2 {
+        let (lo, hi) = (walls[axis], walls[axis + 2]);
+        if (lo..=hi).contains(&x[axis]) {
+            continue;
+        }
+        let width = hi - lo;
+        let crossings = ((x[axis] - lo) / width).floor();
+        let r = ((x[axis] - lo) - crossings * width).clamp(0.0, width);
+        let odd = crossings.rem_euclid(2.0) == 1.0;
+        x[axis] = if odd { hi - r } else { lo + r }.clamp(lo, hi);
+        if odd {
+            x[axis + 2] = -x[axis + 2];
+        }
+    }
 }
