@@ -65,11 +65,34 @@ def plan(
     the gap (``plan --deadline``).
     """
     text, is_path = _source(scenario)
-    return json.loads(_native.plan(text, is_path, search, backend, int(top), _seconds(deadline)))
+    return json.loads(_native.plan(text, is_path, search, backend, _whole("top", top), _seconds(deadline)))
+
+
+_U64_MAX = 2**64 - 1
+
+
+def _whole(name: str, value: Any, low: int = 0, high: int = _U64_MAX) -> int:
+    """``value`` as an int in ``[low, high]``: a ``TypeError`` naming ``name``
+    for anything but an integer (``True`` and ``1.7`` included), a
+    ``ValueError`` naming it when out of range."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise TypeError(f"{name}: expected an integer, got {type(value).__name__} {value!r}")
+    v = int(value)
+    if not low <= v <= high:
+        raise ValueError(f"{name}: must be an integer from {low} to {high}, got {v}")
+    return v
 
 
 def _seconds(deadline: Optional[float]) -> Optional[float]:
-    return None if deadline is None else float(deadline)
+    """A deadline in seconds (``None``: none); ``bool`` is no number of seconds."""
+    if deadline is None:
+        return None
+    if isinstance(deadline, (bool, np.bool_)) or not isinstance(deadline, (int, float, np.integer, np.floating)):
+        raise TypeError(f"deadline: expected a number of seconds, got {type(deadline).__name__} {deadline!r}")
+    try:
+        return float(deadline)
+    except OverflowError:
+        raise ValueError(f"deadline: must be a number of seconds in [0, 3.2e7], got {deadline}") from None
 
 
 class Engine:
@@ -97,7 +120,7 @@ class Engine:
 
     def plan(self, search: str = "greedy", top: int = 1, deadline: Optional[float] = None) -> Dict[str, Any]:
         """Like :func:`plan`, on this engine's prepared scenario."""
-        return json.loads(self._native.plan(search, int(top), _seconds(deadline)))
+        return json.loads(self._native.plan(search, _whole("top", top), _seconds(deadline)))
 
     def score_batch(self, placements: np.ndarray) -> np.ndarray:
         """The score ``I`` (SPEC 1.4) of each row of an ``(n, M)`` integer
@@ -115,18 +138,23 @@ class Engine:
         if a.dtype.kind not in "iu":
             raise ValueError(f"placements: expected integer candidate indices, got dtype {a.dtype}")
         if a.dtype not in (np.uint32, np.int64, np.int32):
-            a = a.astype(np.int64)
+            # Range-checked in its own dtype (a uint64 past 2^63 would wrap
+            # negative as int64), then narrowed.
+            if a.size and (int(a.min()) < 0 or int(a.max()) > np.iinfo(np.uint32).max):
+                bad = int(a.min()) if int(a.min()) < 0 else int(a.max())
+                raise ValueError(f"placements: candidate index {bad} is out of range")
+            a = a.astype(np.uint32)
         return self._native.score_batch(a)
 
     def candidates(self, sensor: int) -> np.ndarray:
         """The ``(C, 3)`` joint vectors of ``sensor``'s candidates, in index order."""
-        return self._native.candidates(int(sensor))
+        return self._native.candidates(_whole("sensor", sensor))
 
     def allowed(self, sensor: int) -> np.ndarray:
         """The sorted ``uint32`` candidate indices ``sensor`` may take: all of
         them, or under ``score.form: "constrained"`` its association-safe ones
         (all again when none is safe; SPEC 1.7)."""
-        return self._native.allowed(int(sensor))
+        return self._native.allowed(_whole("sensor", sensor))
 
 
 def simulate(
@@ -147,7 +175,9 @@ def simulate(
     distance first)."""
     text, is_path = _source(scenario)
     return json.loads(
-        _native.simulate(text, is_path, policy, int(runs), int(steps), int(seed), backend, association)
+        _native.simulate(
+            text, is_path, policy, _whole("runs", runs), _whole("steps", steps), _whole("seed", seed), backend, association
+        )
     )
 
 
@@ -168,7 +198,16 @@ def tactile(
         with open(scenario["model"], encoding="utf-8") as f:  # type: ignore[index]
             model = f.read()
     return json.loads(
-        _native.tactile(text, is_path, model, int(contacts), strategy, int(trials), int(seed), backend)
+        _native.tactile(
+            text,
+            is_path,
+            model,
+            _whole("contacts", contacts),
+            strategy,
+            _whole("trials", trials),
+            _whole("seed", seed),
+            backend,
+        )
     )
 
 

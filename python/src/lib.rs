@@ -188,6 +188,21 @@ fn check_width(shape: &[usize], m: usize) -> PyResult<()> {
             shape[0], shape[1]
         )));
     }
+    // What scoring allocates: a row-major copy of the indices (when the
+    // array is not one already), the scores and the result. A broadcast
+    // array of 10⁹ rows holds no memory of its own but would need that much.
+    let per_row = 4 * m as u64 + std::mem::size_of::<activesense::Scores>() as u64 + 8;
+    let bytes = (shape[0] as u64).saturating_mul(per_row);
+    if bytes > activesense::output::MAX_KEPT_BYTES {
+        return Err(PyValueError::new_err(format!(
+            "placements: {} rows would need {:.1} GiB to score, more than the {} GiB allowed; score them in chunks \
+             of at most {} rows",
+            shape[0],
+            bytes as f64 / (1u64 << 30) as f64,
+            activesense::output::MAX_KEPT_BYTES >> 30,
+            activesense::output::MAX_KEPT_BYTES / per_row
+        )));
+    }
     Ok(())
 }
 

@@ -433,3 +433,25 @@ fn a_simulation_too_long_to_keep_is_refused_up_front() {
     assert_eq!(std::fs::read_dir(&dir).map(|d| d.count()).unwrap_or(0), 0, "nothing written");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// An option the score form ignores says so on stderr instead of being
+/// dropped in silence (reliability, third round), and the plan is the same.
+#[test]
+fn options_without_effect_say_so() {
+    let run = |extra: &[&str]| {
+        let mut args = vec!["plan", "scenarios/paper_tracking.json", "--backend", "cpu", "--json"];
+        args.extend_from_slice(extra);
+        activesense(&args)
+    };
+    let plain = run(&[]);
+    let out = run(&["--d-safe", "5"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("note: --d-safe has no effect"), "{out:?}");
+    let (a, b): (serde_json::Value, serde_json::Value) =
+        (serde_json::from_slice(&plain.stdout).unwrap(), serde_json::from_slice(&out.stdout).unwrap());
+    assert_eq!(a["placement"], b["placement"]);
+    let out = run(&["--form", "constrained", "--lambda", "3"]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("note: --lambda has no effect"), "{out:?}");
+    let out = run(&["--form", "constrained", "--d-safe", "5"]);
+    assert!(!String::from_utf8_lossy(&out.stderr).contains("no effect"), "{out:?}");
+}

@@ -202,3 +202,42 @@ def test_other_errors_are_value_errors(root, tmp_path):
         engine.score_batch(np.array([[0, -1]]))
     with pytest.raises(ValueError, match="729"):
         engine.score_batch(np.array([[0, 729]], dtype=np.uint32))
+
+
+def test_bad_arguments_name_themselves(root):
+    """Reliability, third round: every bad argument is a ValueError or a
+    TypeError naming it (they were OverflowError, or silently truncated)."""
+    path = root / "scenarios" / "paper_tracking.json"
+    engine = activesense.Engine(path, backend="cpu")
+    for call, name in [
+        (lambda: engine.candidates(-1), "sensor"),
+        (lambda: engine.allowed(-1), "sensor"),
+        (lambda: activesense.plan(path, top=-1), "top"),
+        (lambda: activesense.plan(path, top=2**64), "top"),
+        (lambda: engine.plan("greedy", top=-1), "top"),
+        (lambda: activesense.simulate(path, runs=-1, steps=1), "runs"),
+        (lambda: activesense.simulate(path, runs=1, steps=1, seed=-1), "seed"),
+        (lambda: activesense.plan(path, search="exact", deadline=10**400), "deadline"),
+    ]:
+        with pytest.raises(ValueError, match=name):
+            call()
+    for call, name in [
+        (lambda: engine.candidates(1.7), "sensor"),
+        (lambda: engine.allowed(True), "sensor"),
+        (lambda: activesense.plan(path, search="exact", deadline=True), "deadline"),
+        (lambda: activesense.plan(path, top="5"), "top"),
+    ]:
+        with pytest.raises(TypeError, match=name):
+            call()
+
+
+def test_huge_indices_and_batches_are_refused_by_what_they_are(root):
+    engine = activesense.Engine(root / "scenarios" / "paper_tracking.json", backend="cpu")
+    # A uint64 past 2^63 was reported as a negative index.
+    with pytest.raises(ValueError, match=str(2**63 + 5)):
+        engine.score_batch(np.array([[0, 2**63 + 5]], dtype=np.uint64))
+    assert engine.score_batch(np.array([[364, 364]], dtype=np.uint64)).shape == (1,)
+    # A broadcast array holds no memory, but scoring it would: refused, not an abort.
+    huge = np.broadcast_to(np.zeros(2, dtype=np.uint32), (3 * 10**9, 2))
+    with pytest.raises(ValueError, match="rows would need"):
+        engine.score_batch(huge)

@@ -46,6 +46,13 @@ impl ScoreArgs {
             s.score.detection = d;
         }
         s.validate()?;
+        // Options the form ignores are said to have no effect, not dropped in silence.
+        if self.d_safe.is_some() && s.score.form != ScoreForm::Constrained {
+            eprintln!("note: --d-safe has no effect: it is the constrained form's threshold (--form constrained)");
+        }
+        if self.lambda.is_some() && s.score.form == ScoreForm::Constrained {
+            eprintln!("note: --lambda has no effect: the constrained form maximises ln E_all alone");
+        }
         Ok(s)
     }
 }
