@@ -140,9 +140,9 @@ class Engine:
         if a.dtype not in (np.uint32, np.int64, np.int32):
             # Range-checked in its own dtype (a uint64 past 2^63 would wrap
             # negative as int64), then narrowed.
-            if a.size and (int(a.min()) < 0 or int(a.max()) > np.iinfo(np.uint32).max):
-                bad = int(a.min()) if int(a.min()) < 0 else int(a.max())
-                raise ValueError(f"placements: candidate index {bad} is out of range")
+            lo, hi = (int(a.min()), int(a.max())) if a.size else (0, 0)
+            if lo < 0 or hi > np.iinfo(np.uint32).max:
+                raise ValueError(f"placements: candidate index {lo if lo < 0 else hi} is out of range")
             a = a.astype(np.uint32)
         return self._native.score_batch(a)
 

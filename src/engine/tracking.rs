@@ -199,11 +199,16 @@ impl Engine {
         let outcome = search::run_until(search, self.backend.as_ref(), &self.problem, top_k, deadline, progress)?;
         let seconds = start.elapsed().as_secs_f64();
         let best = outcome.best;
-        let root = crate::tracking::bound::Bounder::new(&self.problem).upper_bound();
         let score = best.ranked[0].scores.score;
         // A placement proved optimal is its own bound (one sensor: greedy and
-        // refine are exact), not the root bound's outward rounding of it.
-        let upper_bound = if outcome.optimal { score } else { outcome.bound.map_or(root, |b| b.min(root)) };
+        // refine are exact), not the root bound's outward rounding of it; the
+        // root bound is computed only when it is needed.
+        let upper_bound = if outcome.optimal {
+            score
+        } else {
+            let root = crate::tracking::bound::Bounder::new(&self.problem).upper_bound();
+            outcome.bound.map_or(root, |b| b.min(root))
+        };
         let gap = if outcome.optimal {
             0.0
         } else {

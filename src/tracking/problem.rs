@@ -40,19 +40,28 @@ pub fn table_bytes(objects: u64, candidates: &[u64]) -> u64 {
 pub fn check_table_bytes(objects: u64, candidates: &[u64]) -> Result<()> {
     let bytes = table_bytes(objects, candidates);
     if bytes > MAX_TABLE_BYTES {
+        let most = candidates.iter().max().copied().unwrap_or(0);
         return Err(Error::invalid(
             "candidates.max_pitches",
             format!(
-                "{objects} objects and {} sensors with up to {} candidates each need {:.1} GiB of candidate tables, \
-                 more than the {} GiB allowed: lower max_pitches, add joint_limits or track fewer objects",
-                candidates.len(),
-                candidates.iter().max().unwrap_or(&0),
-                bytes as f64 / (1u64 << 30) as f64,
-                MAX_TABLE_BYTES >> 30
+                "{}: lower max_pitches, add joint_limits or track fewer objects",
+                table_bytes_excess(objects, candidates.len() as u64, most, bytes)
             ),
         ));
     }
     Ok(())
+}
+
+/// What the refusal of [`check_table_bytes`] says of `bytes` of tables for
+/// `objects` objects and `sensors` sensors of up to `most` candidates each
+/// (the caller names the field and what to change).
+pub fn table_bytes_excess(objects: u64, sensors: u64, most: u64, bytes: u64) -> String {
+    format!(
+        "{objects} objects and {sensors} sensors with up to {most} candidates each need {:.1} GiB of candidate \
+         tables, more than the {} GiB allowed",
+        bytes as f64 / (1u64 << 30) as f64,
+        MAX_TABLE_BYTES >> 30
+    )
 }
 
 /// The stage-1 entry of one (sensor, candidate, object).

@@ -172,17 +172,13 @@ pub fn greedy_gap(settings: &GapSettings, backend: &dyn Backend, tick: &dyn Fn(u
     let all = one.saturating_mul(settings.sensors as u64);
     if all > crate::tracking::problem::MAX_TABLE_BYTES {
         let field = if one > crate::tracking::problem::MAX_TABLE_BYTES { "objects" } else { "sensors" };
-        return Err(Error::invalid(
-            field,
-            format!(
-                "{} objects and {} sensors with {per_sensor} candidates each need {:.1} GiB of candidate tables, more \
-                 than the {} GiB allowed: study fewer {field} or lower max-pitches",
-                settings.objects,
-                settings.sensors,
-                all as f64 / (1u64 << 30) as f64,
-                crate::tracking::problem::MAX_TABLE_BYTES >> 30
-            ),
-        ));
+        let excess = crate::tracking::problem::table_bytes_excess(
+            settings.objects as u64,
+            settings.sensors as u64,
+            per_sensor,
+            all,
+        );
+        return Err(Error::invalid(field, format!("{excess}: study fewer {field} or lower max-pitches")));
     }
     let spec = RandomSpec {
         sensors: settings.sensors,
