@@ -121,6 +121,7 @@ pub fn random_scenario(seed: u64, spec: &RandomSpec) -> Scenario {
             }
         })
         .collect();
+    let (search, search_weight) = random_search(seed);
     Scenario {
         version: 1,
         dt: 0.05,
@@ -138,7 +139,34 @@ pub fn random_scenario(seed: u64, spec: &RandomSpec) -> Scenario {
             } else {
                 AssociationNoise::Prediction
             },
+            search_weight,
             ..ScoreConfig::default()
         },
+        search,
     }
+}
+
+/// Half of the random scenarios carry one or two search targets (1–24
+/// points in and just outside the unit box, total mass 0.3–1) and a search
+/// weight in [0.5, 8], drawn from a stream of their own so that the rest of
+/// a seed's scenario does not depend on them.
+fn random_search(seed: u64) -> (Vec<SearchTarget>, f64) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x05EA_2C4E_D7A2_6E75);
+    let weight = range(&mut rng, 0.5, 8.0);
+    if uniform(&mut rng) < 0.5 {
+        return (Vec::new(), weight);
+    }
+    let targets = (0..1 + index(&mut rng, 2))
+        .map(|_| {
+            let mut points: Vec<[f64; 3]> = (0..1 + index(&mut rng, 24))
+                .map(|_| [range(&mut rng, -0.1, 1.1), range(&mut rng, -0.1, 1.1), uniform(&mut rng)])
+                .collect();
+            let mass = range(&mut rng, 0.3, 1.0) / points.iter().map(|p| p[2]).sum::<f64>().max(1e-300);
+            for p in &mut points {
+                p[2] *= mass * (1.0 - 1e-12);
+            }
+            SearchTarget { points }
+        })
+        .collect();
+    (targets, weight)
 }

@@ -105,7 +105,8 @@ pub use backend::BackendChoice;
 pub use engine::{Engine, Plan, SensorChoice, TactileEngine};
 pub use error::{Error, Result};
 pub use scenario::{
-    AssociationNoise, Camera, CandidateGrid, Detection, Motion, Object, Scenario, ScoreConfig, ScoreForm, Sensor,
+    AssociationNoise, Camera, CandidateGrid, Detection, Motion, Object, Scenario, ScoreConfig, ScoreForm, SearchTarget,
+    Sensor,
 };
 pub use tracking::problem::Problem;
 pub use tracking::score::Scores;

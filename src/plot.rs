@@ -92,6 +92,7 @@ fn color(p: Policy) -> RGBColor {
         Policy::Greedy => RGBColor(40, 110, 200),
         Policy::Exhaustive => RGBColor(30, 160, 80),
         Policy::Exact => RGBColor(140, 60, 170),
+        Policy::Truth => RGBColor(230, 140, 20),
     }
 }
 
@@ -140,6 +141,49 @@ pub fn fig2(path: &Path, runs: &[RunTrace], title: &str) -> Result<()> {
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], c.stroke_width(3)));
     }
     legend(&mut chart, SeriesLabelPosition::UpperRight, 16, path)?;
+    root.present().map_err(|e| out_err(path, e))
+}
+
+/// Coverage over time per policy: the share of objects with some reported
+/// estimate within the coverage radius, the mean over runs, smoothed over a
+/// window of 1/50 of the run (at least one step).
+pub fn coverage(path: &Path, runs: &[RunTrace], objects: usize, title: &str) -> Result<()> {
+    fonts();
+    let steps = runs.iter().map(|r| r.any_covered.len()).max().unwrap_or(1);
+    let window = (steps / 50).max(1);
+    let root = BitMapBackend::new(path, (1000, 600)).into_drawing_area();
+    let axes = Axes { title, x: "time step t", y: "objects covered (some estimate within r)" };
+    let mut chart = axes.draw(&root, path, 0f64..(steps - 1).max(1) as f64, 0f64..1.05)?;
+    for p in Policy::EVERY {
+        let mine: Vec<&RunTrace> = runs.iter().filter(|r| r.policy == p).collect();
+        if mine.is_empty() {
+            continue;
+        }
+        let share: Vec<f64> = (0..steps)
+            .map(|t| {
+                let v: Vec<f64> = mine
+                    .iter()
+                    .filter_map(|r| r.any_covered.get(t))
+                    .map(|&c| c as f64 / objects.max(1) as f64)
+                    .collect();
+                v.iter().sum::<f64>() / v.len().max(1) as f64
+            })
+            .collect();
+        let smooth: Vec<(f64, f64)> = (0..steps)
+            .map(|t| {
+                let lo = t.saturating_sub(window / 2);
+                let hi = (t + window / 2 + 1).min(steps);
+                (t as f64, share[lo..hi].iter().sum::<f64>() / (hi - lo) as f64)
+            })
+            .collect();
+        let c = color(p);
+        chart
+            .draw_series(LineSeries::new(smooth, c.stroke_width(2)))
+            .map_err(|e| out_err(path, e))?
+            .label(format!("{} ({} run{})", p.name(), mine.len(), if mine.len() == 1 { "" } else { "s" }))
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], c.stroke_width(3)));
+    }
+    legend(&mut chart, SeriesLabelPosition::LowerRight, 16, path)?;
     root.present().map_err(|e| out_err(path, e))
 }
 

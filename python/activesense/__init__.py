@@ -18,6 +18,7 @@ with the field-path message of the command line, e.g.
 from __future__ import annotations
 
 import json
+import math
 import os
 from typing import Any, Dict, List, Optional, Tuple, Union
 
@@ -80,6 +81,20 @@ def _whole(name: str, value: Any, low: int = 0, high: int = _U64_MAX) -> int:
     v = int(value)
     if not low <= v <= high:
         raise ValueError(f"{name}: must be an integer from {low} to {high}, got {v}")
+    return v
+
+
+def _real(name: str, value: Any) -> float:
+    """``value`` as a positive finite float: a ``TypeError`` naming ``name``
+    for a non-number (``True`` included), a ``ValueError`` for one out of range."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{name}: expected a number, got {type(value).__name__} {value!r}")
+    try:
+        v = float(value)
+    except OverflowError:
+        raise ValueError(f"{name}: must be positive and finite, got {value}") from None
+    if not (v > 0.0 and math.isfinite(v)):
+        raise ValueError(f"{name}: must be positive and finite, got {v}")
     return v
 
 
@@ -165,18 +180,42 @@ def simulate(
     seed: int = 1,
     backend: str = "auto",
     association: str = "global",
+    reacquire: bool = True,
+    miss_steps: int = 2,
+    coverage_radius: float = 0.05,
+    gospa_cutoff: float = 0.1,
 ) -> Dict[str, Any]:
     """The closed tracking loop of paper Section IV (what ``activesense
     simulate --json`` prints, without the files): per policy (``fixed``,
-    ``random``, ``greedy``, ``exhaustive`` or ``all``), ``mean_d``,
-    ``median_d``, ``association_errors`` and ``lost_tracks``. The tracker
-    matches detections to tracks by ``association``: ``global`` (least
-    total Mahalanobis distance, the default) or ``nearest`` (smallest
-    distance first)."""
+    ``random``, ``greedy``, ``exhaustive``, ``exact``, ``truth`` or
+    ``all``), ``mean_d``, ``median_d``, ``association_errors``,
+    ``lost_tracks``, and the metrics of tracking that lasts:
+    ``coverage_own``, ``coverage_any``, ``gospa`` (p = 2, α = 2, cutoff
+    ``gospa_cutoff``) with ``gospa_parts`` and ``gospa_by_quarter``,
+    ``declared_losses``, ``reacquisitions``, ``object_losses`` and
+    ``identity_switches``. The tracker matches detections to tracks by
+    ``association``: ``global`` (least total Mahalanobis distance, the
+    default) or ``nearest`` (smallest distance first). With ``reacquire``
+    (the default) it declares a track lost after ``miss_steps`` steps
+    predicted in view without a detection, and searches for it;
+    ``reacquire=False`` is the paper's loop of Fig. 2."""
     text, is_path = _source(scenario)
+    if not isinstance(reacquire, (bool, np.bool_)):
+        raise TypeError(f"reacquire: expected True or False, got {type(reacquire).__name__} {reacquire!r}")
     return json.loads(
         _native.simulate(
-            text, is_path, policy, _whole("runs", runs), _whole("steps", steps), _whole("seed", seed), backend, association
+            text,
+            is_path,
+            policy,
+            _whole("runs", runs),
+            _whole("steps", steps),
+            _whole("seed", seed),
+            backend,
+            association,
+            bool(reacquire),
+            _whole("miss_steps", miss_steps, 1, 2**32 - 1),
+            _real("coverage_radius", coverage_radius),
+            _real("gospa_cutoff", gospa_cutoff),
         )
     )
 

@@ -9,7 +9,18 @@ __version__: str
 
 def plan(source: str, is_path: bool, search: str, backend: str, top: int, deadline_s: Optional[float] = None) -> str: ...
 def simulate(
-    source: str, is_path: bool, policy: str, runs: int, steps: int, seed: int, backend: str, association: str
+    source: str,
+    is_path: bool,
+    policy: str,
+    runs: int,
+    steps: int,
+    seed: int,
+    backend: str,
+    association: str,
+    reacquire: bool,
+    miss_steps: int,
+    coverage_radius: float,
+    gospa_cutoff: float,
 ) -> str: ...
 def tactile(
     source: str,

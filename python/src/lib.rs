@@ -219,7 +219,7 @@ fn to_indices(values: &[i64]) -> PyResult<Vec<u32>> {
 
 /// `simulate --json` (without the output files).
 #[pyfunction]
-#[pyo3(signature = (source, is_path, policy, runs, steps, seed, backend, association))]
+#[pyo3(signature = (source, is_path, policy, runs, steps, seed, backend, association, reacquire, miss_steps, coverage_radius, gospa_cutoff))]
 #[allow(clippy::too_many_arguments)]
 fn simulate(
     py: Python<'_>,
@@ -231,6 +231,10 @@ fn simulate(
     seed: u64,
     backend: &str,
     association: &str,
+    reacquire: bool,
+    miss_steps: u32,
+    coverage_radius: f64,
+    gospa_cutoff: f64,
 ) -> PyResult<String> {
     py.detach(|| {
         guarded(|| {
@@ -238,7 +242,19 @@ fn simulate(
             let policies = if policy == "all" { Policy::ALL.to_vec() } else { vec![policy.parse()?] };
             let engine = activesense::Engine::new(&scenario, backend.parse()?)?;
             let association = association.parse()?;
-            let loop_settings = Settings { steps, association, ..Settings::default() };
+            let loop_settings = Settings {
+                steps,
+                association,
+                reacquire: activesense::tracking::simulate::Reacquire {
+                    enabled: reacquire,
+                    miss_steps,
+                    ..Default::default()
+                },
+                coverage_radius,
+                gospa_cutoff,
+                ..Settings::default()
+            };
+            loop_settings.validate()?;
             let settings = RunsSettings { policies, runs, seed, loop_settings };
             let report = engine.simulate(&settings, &NoProgress, None)?;
             Ok(json_text(&report.to_json(&settings)))

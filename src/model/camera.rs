@@ -50,6 +50,14 @@ impl Frame {
         Frame { position: pose.position, e_f: [c, s] }
     }
 
+    /// Whether `camera` in this frame sees point `o` (SPEC 1.2's visibility:
+    /// `η > min_depth` and `|h| ≤ half_width`), as [`observe`] decides it.
+    #[inline]
+    pub fn sees(&self, camera: &Camera, o: [f64; 2]) -> bool {
+        let (eta, xi) = self.point(o);
+        project_in_frame(camera, eta, xi, self.e_f).and_then(|obs| in_view(camera, obs)).is_some()
+    }
+
     /// Depth `η = d · e_f` and lateral offset `ξ = d · e_l` of point `o`,
     /// `d = o − p`.
     #[inline]

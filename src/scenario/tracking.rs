@@ -35,6 +35,26 @@ pub struct Scenario {
     /// Score settings (SPEC 1.4); defaults as in the SPEC.
     #[serde(default)]
     pub score: ScoreConfig,
+    /// Objects the tracker has lost, each as a search density
+    /// (docs/design/reacquisition.md); none by default.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub search: Vec<SearchTarget>,
+}
+
+/// The most points one search density may have.
+pub const MAX_SEARCH_POINTS: usize = 1 << 14;
+/// The most search targets a scenario may have.
+pub const MAX_SEARCH_TARGETS: usize = 64;
+
+/// A lost object's position density as weighted points
+/// (docs/design/reacquisition.md): the planner scores the probability mass its
+/// cameras would see.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SearchTarget {
+    /// `[x, y, w]` per point: a position and its probability `w ≥ 0`, the
+    /// weights summing to at most 1.
+    pub points: Vec<[f64; 3]>,
 }
 
 /// Damped constant-velocity motion (eq. 33).
@@ -162,7 +182,13 @@ pub struct ScoreConfig {
     pub d_safe: f64,
     /// Certain or probabilistic detection (SPEC 1.8).
     pub detection: Detection,
+    /// Weight `μ ≥ 0` of the search term (docs/design/reacquisition.md): the score
+    /// gains `μ` per expected detection of a lost object.
+    pub search_weight: f64,
 }
+
+/// The default search weight `μ` (docs/design/reacquisition.md).
+pub const DEFAULT_SEARCH_WEIGHT: f64 = 4.0;
 
 /// The default `d_safe` of SPEC 1.7: `2 · χ²₁(0.99)`, at which two
 /// predicted measurements' 99 % intervals are disjoint when their variances
@@ -194,6 +220,7 @@ impl Default for ScoreConfig {
             association_noise: AssociationNoise::Innovation,
             d_safe: DEFAULT_D_SAFE,
             detection: Detection::Certain,
+            search_weight: DEFAULT_SEARCH_WEIGHT,
         }
     }
 }
@@ -295,18 +322,7 @@ impl Scenario {
                 format!("must be at most 1e6, got {}", self.motion.velocity_noise),
             ));
         }
-        if self.objects.is_empty() {
-            return Err(Error::invalid("objects", "at least one object is required"));
-        }
-        for (i, o) in self.objects.iter().enumerate() {
-            finite_all(&format!("objects[{i}].mean"), &o.mean)?;
-            self.within_reach(&format!("objects[{i}].mean"), &o.mean)?;
-            covariance(&format!("objects[{i}].covariance"), &o.covariance)?;
-            if let Some(t) = &o.truth {
-                finite_all(&format!("objects[{i}].truth"), t)?;
-                self.within_reach(&format!("objects[{i}].truth"), t)?;
-            }
-        }
+        self.validate_objects()?;
         if self.sensors.is_empty() {
             return Err(Error::invalid("sensors", "at least one sensor is required"));
         }
@@ -345,12 +361,7 @@ impl Scenario {
             non_negative(&format!("{p}.camera.c2"), c.c2)?;
             positive(&format!("{p}.camera.half_width"), c.half_width)?;
             positive(&format!("{p}.camera.min_depth"), c.min_depth)?;
-            if candidate_joints(s, &self.candidates).is_empty() {
-                return Err(Error::invalid(
-                    format!("{p}.joint_limits"),
-                    "no candidate joint vector lies within the limits",
-                ));
-            }
+            self.validate_candidates(j)?;
         }
         non_negative("score.lambda", self.score.lambda)?;
         positive("score.d_floor", self.score.d_floor)?;
@@ -364,6 +375,99 @@ impl Scenario {
         positive("score.d_safe", self.score.d_safe)?;
         if self.score.lambda > 1e100 {
             return Err(Error::invalid("score.lambda", format!("must be at most 1e100, got {:e}", self.score.lambda)));
+        }
+        non_negative("score.search_weight", self.score.search_weight)?;
+        if self.score.search_weight > 1e100 {
+            return Err(Error::invalid(
+                "score.search_weight",
+                format!("must be at most 1e100, got {:e}", self.score.search_weight),
+            ));
+        }
+        self.validate_search()
+    }
+
+    /// The objects: at least one, each estimate finite and within reach of
+    /// the walls, each covariance symmetric positive definite.
+    fn validate_objects(&self) -> Result<()> {
+        if self.objects.is_empty() {
+            return Err(Error::invalid("objects", "at least one object is required"));
+        }
+        for (i, o) in self.objects.iter().enumerate() {
+            finite_all(&format!("objects[{i}].mean"), &o.mean)?;
+            self.within_reach(&format!("objects[{i}].mean"), &o.mean)?;
+            covariance(&format!("objects[{i}].covariance"), &o.covariance)?;
+            if let Some(t) = &o.truth {
+                finite_all(&format!("objects[{i}].truth"), t)?;
+                self.within_reach(&format!("objects[{i}].truth"), t)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Sensor `j` keeps a candidate within its joint limits: its current
+    /// joints (candidate `k = 0`) lie within them, or some other does.
+    fn validate_candidates(&self, j: usize) -> Result<()> {
+        let s = &self.sensors[j];
+        let inside =
+            s.joint_limits.is_none_or(|lim| (0..3).all(|k| lim[k][0] <= s.joints[k] && s.joints[k] <= lim[k][1]));
+        if !inside && candidate_joints(s, &self.candidates).is_empty() {
+            return Err(Error::invalid(
+                format!("sensors[{j}].joint_limits"),
+                "no candidate joint vector lies within the limits",
+            ));
+        }
+        Ok(())
+    }
+
+    /// What a closed loop changes between steps, checked as
+    /// [`Scenario::validate`] checks it: the objects, the joints and the
+    /// search targets. The rest must already be valid
+    /// ([`crate::Problem::replan`] checks that it is unchanged).
+    pub fn validate_state(&self) -> Result<()> {
+        self.validate_objects()?;
+        for (j, s) in self.sensors.iter().enumerate() {
+            finite_all(&format!("sensors[{j}].joints"), &s.joints)?;
+            self.validate_candidates(j)?;
+        }
+        self.validate_search()
+    }
+
+    /// Whether `other` differs from this scenario at most in what a closed
+    /// loop changes: the objects, the joints and the search targets.
+    pub fn same_setup(&self, other: &Scenario) -> bool {
+        let fixed = |s: &Scenario| (s.version, s.dt, s.walls, s.motion, s.candidates, s.score);
+        fixed(self) == fixed(other)
+            && self.sensors.len() == other.sensors.len()
+            && self.sensors.iter().zip(&other.sensors).all(|(a, b)| Sensor { joints: b.joints, ..a.clone() } == *b)
+    }
+
+    /// The search densities: at most [`MAX_SEARCH_TARGETS`] of at most
+    /// [`MAX_SEARCH_POINTS`] finite points each, weights `≥ 0` summing to at
+    /// most 1 (a probability; `1 + 1e-9` allows for rounding).
+    fn validate_search(&self) -> Result<()> {
+        if self.search.len() > MAX_SEARCH_TARGETS {
+            return Err(Error::invalid(
+                "search",
+                format!("{} search targets, more than the {MAX_SEARCH_TARGETS} supported", self.search.len()),
+            ));
+        }
+        for (l, target) in self.search.iter().enumerate() {
+            let field = format!("search[{l}].points");
+            if target.points.len() > MAX_SEARCH_POINTS {
+                return Err(Error::invalid(
+                    field,
+                    format!("{} points, more than the {MAX_SEARCH_POINTS} supported", target.points.len()),
+                ));
+            }
+            let mut mass = 0.0;
+            for (k, p) in target.points.iter().enumerate() {
+                finite_all(&format!("{field}[{k}]"), p)?;
+                non_negative(&format!("{field}[{k}][2]"), p[2])?;
+                mass += p[2];
+            }
+            if mass > 1.0 + 1e-9 {
+                return Err(Error::invalid(field, format!("the weights sum to {mass}, more than 1")));
+            }
         }
         Ok(())
     }

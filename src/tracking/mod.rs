@@ -2,12 +2,14 @@
 //!
 //! * [`scorer`] — the contract every backend implements: [`scorer::Backend`];
 //! * [`problem`] — a prepared scenario: predictions and the stage-1 table;
+//! * [`stage1`] — that table on the host: measurements, information, `1/D_j`, the search term;
 //! * [`score`] — `E_all`, `D_j`, `E_a`, `I` (eq. 13–20);
 //! * [`search`] — greedy, refine, exact (branch and bound) and exhaustive;
 //! * [`bound`] — the certified upper bound of every plan;
 //! * [`tracker`] — EKF tracks and gated (global) nearest-neighbour association;
 //! * [`simulate`] — the closed tracking loop and its truth simulator;
 //! * [`losses`] — when and why the closed loop loses a track;
+//! * [`reacquire`] — the tracker's own loss test, search densities and re-initialisation;
 //! * [`runs`] — many closed-loop runs, streamed, with their summary;
 //! * [`study`] — greedy against the optimum on random scenarios;
 //! * [`topk`] — the k best placements, kept as they are offered.
@@ -15,11 +17,13 @@
 pub mod bound;
 pub mod losses;
 pub mod problem;
+pub mod reacquire;
 pub mod runs;
 pub mod score;
 pub mod scorer;
 pub mod search;
 pub mod simulate;
+pub mod stage1;
 pub mod study;
 pub mod topk;
 pub mod tracker;

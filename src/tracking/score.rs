@@ -85,13 +85,23 @@ pub fn combine(ln_e_all: f64, e_assoc: f64, config: &ScoreConfig) -> f64 {
     if config.log_space() { ln_e_all + lambda * e_assoc } else { ln_e_all.exp() + lambda * e_assoc }
 }
 
-/// All three scores from the per-object `ln det J_i` and the per-sensor
-/// `1/D_j` of the placement. With one object the association term is absent
-/// (paper Section III-A).
-pub fn scores(ln_det: &[f64], inv_d: impl Iterator<Item = f64>, config: &ScoreConfig) -> Scores {
+/// `I(s)` from `ln E_all` and the placement's additive part `Σ_j g_j(c_j)`
+/// ([`crate::tracking::problem::SensorTable::gain`]: `λ E_a` plus the search
+/// term): `E_all + gain` (paper form) or `ln E_all + gain`.
+#[inline]
+pub fn with_gain(ln_e_all: f64, gain: f64, config: &ScoreConfig) -> f64 {
+    if config.log_space() { ln_e_all + gain } else { ln_e_all.exp() + gain }
+}
+
+/// All three scores from the per-object `ln det J_i`, the per-sensor `1/D_j`
+/// and the search value `V(s)` of the placement (docs/design/reacquisition.md):
+/// `I = combine(ln E_all, E_a) + μ V`. With one object the association term
+/// is absent (paper Section III-A).
+pub fn scores(ln_det: &[f64], inv_d: impl Iterator<Item = f64>, search: f64, config: &ScoreConfig) -> Scores {
     let ln_e_all = ln_e_all(ln_det);
     let e_assoc = if ln_det.len() > 1 { -inv_d.sum::<f64>() } else { 0.0 };
-    Scores { score: combine(ln_e_all, e_assoc, config), ln_e_all, e_assoc }
+    let score = combine(ln_e_all, e_assoc, config) + if search != 0.0 { config.search_weight * search } else { 0.0 };
+    Scores { score, ln_e_all, e_assoc }
 }
 
 #[cfg(test)]
@@ -124,14 +134,14 @@ mod tests {
     #[test]
     fn forms_and_single_object() {
         let mut cfg = ScoreConfig { lambda: 2.0, ..ScoreConfig::default() };
-        let s = scores(&[1.0, 1.0], [0.5, 0.25].into_iter(), &cfg);
+        let s = scores(&[1.0, 1.0], [0.5, 0.25].into_iter(), 0.0, &cfg);
         assert!((s.ln_e_all - (1.0 - 2f64.ln())).abs() < 1e-15);
         assert_eq!(s.e_assoc, -0.75);
         assert!((s.score - ((1.0 - 2f64.ln()).exp() - 1.5)).abs() < 1e-15);
         cfg.form = ScoreForm::Log;
-        let s = scores(&[1.0, 1.0], [0.5].into_iter(), &cfg);
+        let s = scores(&[1.0, 1.0], [0.5].into_iter(), 0.0, &cfg);
         assert!((s.score - (1.0 - 2f64.ln() - 1.0)).abs() < 1e-15);
-        let one = scores(&[4.0], [1000.0].into_iter(), &cfg);
+        let one = scores(&[4.0], [1000.0].into_iter(), 0.0, &cfg);
         assert_eq!((one.e_assoc, one.score), (0.0, 4.0));
     }
 }

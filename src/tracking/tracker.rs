@@ -164,7 +164,7 @@ pub fn associate_global(z: &[f64], predicted: &[Option<(f64, f64)>], gate: f64) 
 /// The Hungarian method (Kuhn–Munkres with potentials, `O(size³)`) on the
 /// row-major square `cost`: for each row, its column in a matching of least
 /// total cost.
-fn hungarian(cost: &[f64], size: usize) -> Vec<usize> {
+pub(crate) fn hungarian(cost: &[f64], size: usize) -> Vec<usize> {
     // 1-based potentials `u` (rows), `v` (columns); `row[j]`: the row matched
     // to column j (0: none); column 0 is the search's virtual start.
     let (mut u, mut v) = (vec![0.0; size + 1], vec![0.0; size + 1]);

@@ -117,6 +117,7 @@ fn greedy_oracle(p: &Problem, sets: &[Vec<u32>]) -> f64 {
 fn constrained_case(seed: u64, sensors: usize, objects: usize, rng: &mut ChaCha8Rng) -> Option<(Scenario, Problem)> {
     let spec = RandomSpec { sensors, objects, max_pitches: if sensors == 3 { 1 } else { 2 }, form: ScoreForm::Log };
     let mut s = random_scenario(seed, &spec);
+    s.search.clear(); // SPEC 1.7 alone: ln E_all over the safe candidates
     s.score.form = ScoreForm::Constrained;
     let probe = Problem::new(&s).unwrap();
     let mut finite: Vec<f64> = (0..sensors).flat_map(|j| distances(&probe, j)).filter(|d| d.is_finite()).collect();
@@ -249,6 +250,7 @@ fn constrained_searches_maximise_ln_e_all_over_the_safe_candidates_on_every_back
 fn no_safe_candidate_reports_every_sensor_and_maximises_ln_e_all() {
     let spec = RandomSpec { sensors: 2, objects: 2, max_pitches: 1, form: ScoreForm::Log };
     let mut s = random_scenario(11, &spec);
+    s.search.clear(); // SPEC 1.7 alone: ln E_all over the safe candidates
     s.candidates.pitch_deg = 3.0;
     for (j, sensor) in s.sensors.iter_mut().enumerate() {
         sensor.base = [0.3 + 0.4 * j as f64, -0.5];
@@ -287,6 +289,7 @@ fn probabilistic_information_is_the_determinant_lemma_with_p() {
     let mut checked = 0;
     for case in 0..40 {
         let mut s = random_scenario(rand_core::Rng::next_u64(&mut rng), &spec);
+        s.search.clear(); // SPEC 1.7 alone: ln E_all over the safe candidates
         let bearing = case % 2 == 1;
         s.score.detection = if bearing { Detection::Bearing } else { Detection::Probabilistic };
         let p = Problem::new(&s).unwrap();
@@ -366,6 +369,7 @@ fn probabilistic_detection_agrees_with_the_reference_on_every_backend() {
         let form = [ScoreForm::Log, ScoreForm::Paper, ScoreForm::Constrained][case % 3];
         let spec = RandomSpec { sensors, objects, max_pitches: if sensors == 3 { 1 } else { 2 }, form };
         let mut s = random_scenario(rand_core::Rng::next_u64(&mut rng), &spec);
+        s.search.clear(); // SPEC 1.7 alone: ln E_all over the safe candidates
         s.score.detection = if case % 2 == 0 { Detection::Probabilistic } else { Detection::Bearing };
         let p = match Problem::new(&s) {
             Ok(p) => p,

@@ -15,6 +15,7 @@ mod errors;
 mod fuzz;
 #[cfg(feature = "gpu")]
 mod gpu;
+mod lasting;
 mod readme;
 mod reliability;
 mod search;

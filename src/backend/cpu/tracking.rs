@@ -26,7 +26,7 @@ use crate::error::Result;
 use crate::model::packed::Sym4;
 use crate::progress::Progress;
 use crate::tracking::problem::Problem;
-use crate::tracking::score::{Scores, scores};
+use crate::tracking::score::{Scores, scores, with_gain};
 use crate::tracking::scorer::{Backend, Batch, Best, Leaves, Ranked, SearchSpace, check_best_args};
 use crate::tracking::topk::SharedMax;
 use crate::tracking::topk::TopK;
@@ -71,8 +71,8 @@ fn lemma_scores(problem: &Problem, prior: &Prior, placement: &[u32]) -> Scores {
         0.0
     };
     let ln_e_all = prior.shift - inv.ln();
-    let lambda = cfg.assoc_weight();
-    let score = if cfg.log_space() { ln_e_all + lambda * e_assoc } else { prior.shift.exp() / inv + lambda * e_assoc };
+    let gain = problem.gain_of(placement);
+    let score = if cfg.log_space() { ln_e_all + gain } else { prior.shift.exp() / inv + gain };
     Scores { score, ln_e_all, e_assoc }
 }
 
@@ -98,7 +98,8 @@ fn factor_scores(problem: &Problem, placement: &[u32]) -> Scores {
         *out = j_i.ln_det().unwrap_or(f64::NEG_INFINITY);
     }
     let inv_d = placement.iter().enumerate().map(|(j, &c)| problem.sensor(j).inv_d[c as usize]);
-    scores(ln_det, inv_d, &problem.scenario().score)
+    let s = scores(ln_det, inv_d, 0.0, &problem.scenario().score);
+    Scores { score: with_gain(s.ln_e_all, problem.gain_of(placement), &problem.scenario().score), ..s }
 }
 
 /// Scores every innermost candidate after the outer sensors `outer` and

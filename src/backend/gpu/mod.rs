@@ -38,7 +38,7 @@ use crate::model::packed::cholesky2;
 use crate::progress::Progress;
 use crate::scenario::AssociationNoise;
 use crate::tracking::problem::Problem;
-use crate::tracking::score::{Scores, combine};
+use crate::tracking::score::{Scores, with_gain};
 use crate::tracking::scorer::{Backend, Batch, Best, Ranked, SearchSpace, check_best_args};
 use bytemuck::{bytes_of, cast_slice, pod_collect_to_vec};
 use layout::*;

@@ -13,12 +13,18 @@ pub(super) struct Prepared {
     /// First table row of each sensor.
     offsets: Vec<u32>,
     wtab: wgpu::Buffer,
-    invd: wgpu::Buffer,
+    /// `−g_j(c)` per row (f32): the device's `1/D_j` times λ, less the
+    /// search term `μ v_j(c)` ([`crate::tracking::problem::SensorTable::gain`]),
+    /// which the kernels read as `1/D_j` with weight 1.
+    neg_gain: wgpu::Buffer,
     weight: wgpu::Buffer,
     offsets_buf: wgpu::Buffer,
     /// Host copies of the device's stage-1 table (for the prefix data).
     wtab_host: Vec<[f32; 2]>,
     invd_host: Vec<f32>,
+    neg_gain_host: Vec<f32>,
+    /// Whether any gain can be non-zero ([`Problem::has_gain`]).
+    with_gain: bool,
     /// `min_i ln det P_i⁻¹`, and `weight_i = exp(shift − ln det P_i⁻¹)`.
     shift: f64,
 }
@@ -134,6 +140,18 @@ impl Gpu {
         let wtab_host = pod_collect_to_vec::<u8, [f32; 2]>(&w_bytes);
         let invd_host = pod_collect_to_vec::<u8, f32>(&d_bytes);
         let shift = problem.objects().iter().map(|o| o.ln_det_info).fold(f64::INFINITY, f64::min);
+        // g_j(c) = λ(−1/D_j) + μ v_j with the device's 1/D_j (λ = 0 with one
+        // object or in the constrained form).
+        let cfg = &scenario.score;
+        let lambda = if n > 1 { cfg.assoc_weight() } else { 0.0 };
+        let mut neg_gain_host = Vec::with_capacity(invd_host.len());
+        for (j, &first) in offsets.iter().enumerate() {
+            let table = problem.sensor(j);
+            for c in 0..table.candidates.len() {
+                let search = table.search.get(c).map_or(0.0, |&v| cfg.search_weight * v);
+                neg_gain_host.push((lambda * invd_host[first as usize + c] as f64 - search) as f32);
+            }
+        }
         let weights: Vec<f32> = problem.objects().iter().map(|o| (shift - o.ln_det_info).exp() as f32).collect();
         let prepared = Arc::new(Prepared {
             problem_id: problem.id(),
@@ -142,9 +160,11 @@ impl Gpu {
             offsets_buf: self.storage("offsets", cast_slice(&offsets))?,
             offsets,
             wtab,
-            invd,
+            neg_gain: self.storage("gain", cast_slice(&neg_gain_host))?,
             wtab_host,
             invd_host,
+            neg_gain_host,
+            with_gain: problem.has_gain(),
             shift,
         });
         *cache = Some(prepared.clone());
@@ -252,7 +272,7 @@ impl Backend for Gpu {
         batch.validate(problem)?;
         let p = self.prepare(problem)?;
         let cfg = problem.scenario().score;
-        let with_assoc = p.n_objects > 1;
+        let with_assoc = p.with_gain;
         let mut out = Vec::with_capacity(batch.len());
         for chunk in batch.indices.chunks(BATCH_CHUNK * batch.width) {
             let count = (chunk.len() / batch.width) as u32;
@@ -275,7 +295,7 @@ impl Backend for Gpu {
                 &[
                     (0, &params),
                     (1, &p.wtab),
-                    (2, &p.invd),
+                    (2, &p.neg_gain),
                     (3, &p.offsets_buf),
                     (4, &p.weight),
                     (5, &placements),
@@ -286,10 +306,16 @@ impl Backend for Gpu {
             self.pass(&mut enc, &self.pipelines.batch, &bind, grid);
             self.wait(self.queue.submit([enc.finish()]))?;
             let bytes = self.read(&result, count as u64 * 8)?;
-            out.extend(pod_collect_to_vec::<u8, [f32; 2]>(&bytes).into_iter().map(|[ln, ea]| {
+            let rows = chunk.chunks_exact(batch.width);
+            out.extend(pod_collect_to_vec::<u8, [f32; 2]>(&bytes).into_iter().zip(rows).map(|([ln, gain], row)| {
                 let ln_e_all = p.shift + ln as f64;
-                let e_assoc = if with_assoc { ea as f64 } else { 0.0 };
-                Scores { score: combine(ln_e_all, e_assoc, &cfg), ln_e_all, e_assoc }
+                let gain = if with_assoc { gain as f64 } else { 0.0 };
+                let e_assoc = if p.n_objects > 1 {
+                    -row.iter().enumerate().map(|(j, &c)| problem.sensor(j).inv_d[c as usize]).sum::<f64>()
+                } else {
+                    0.0
+                };
+                Scores { score: with_gain(ln_e_all, gain, &cfg), ln_e_all, e_assoc }
             }));
         }
         Ok(out)
@@ -320,7 +346,7 @@ impl Backend for Gpu {
             &[
                 (0, &params),
                 (1, &p.wtab),
-                (2, &p.invd),
+                (2, &p.neg_gain),
                 (3, &list_a_buf),
                 (4, &list_b_buf),
                 (5, &p.weight),
@@ -450,8 +476,9 @@ impl Gpu {
             return Err(backend_error(format!("{inner} placements per prefix exceed the device's 32-bit indexing")));
         }
         let max_slots = (chunk.div_ceil(inner) + 1).min(total / inner) as usize;
-        let lambda = if cfg.log_space() { cfg.assoc_weight() } else { cfg.assoc_weight() * (-p.shift).exp() } as f32;
-        let with_assoc = n > 1;
+        // The gains carry λ and μ; the paper form's E_all is scaled by e^−shift.
+        let lambda = if cfg.log_space() { 1.0 } else { (-p.shift).exp() } as f32;
+        let with_assoc = p.with_gain;
         let params = SearchParams {
             n_objects: n as u32,
             n_outer: n_outer as u32,
@@ -544,7 +571,7 @@ fn prefix_data(p: &Prepared, plan: &SearchPlan, slots: std::ops::RangeInclusive<
         }
         prefix.extend(base.iter().map(|&v| v as f32));
         let ea: f64 = if plan.with_assoc {
-            -(0..n_outer).map(|j| p.invd_host[(p.offsets[j] + outer[j]) as usize] as f64).sum::<f64>()
+            -(0..n_outer).map(|j| p.neg_gain_host[(p.offsets[j] + outer[j]) as usize] as f64).sum::<f64>()
         } else {
             0.0
         };

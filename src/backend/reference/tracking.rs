@@ -54,6 +54,7 @@ impl Reference {
         let mut info: Vec<Mat<f64>> = vec![Mat::zeros(4, 4); n];
         let mut inv_d = Vec::with_capacity(placement.len());
         let mut seen = Vec::with_capacity(n);
+        let mut search = 0.0;
         for (j, &c) in placement.iter().enumerate() {
             let sensor = &scenario.sensors[j];
             let pose = camera_pose(sensor, problem.sensor(j).candidates[c as usize].joints);
@@ -78,6 +79,15 @@ impl Reference {
                 seen.push((obs.h, association_variance(hph, obs.variance, cfg.association_noise)));
             }
             inv_d.push(inverse_min_distance(&seen, cfg.d_floor));
+            // docs/design/reacquisition.md: the mass of every search density this
+            // camera sees, by SPEC 1.2's visibility of each point.
+            for target in &scenario.search {
+                for p in &target.points {
+                    if observe(&sensor.camera, &pose, [p[0], p[1]]).is_some() {
+                        search += p[2];
+                    }
+                }
+            }
         }
         // ln det J = ln det (P⁻¹ + A) = ln det P⁻¹ + ln det (I + Lᵀ A L) with
         // P = L Lᵀ: the same determinant, factored in the prior's own units,
@@ -94,7 +104,7 @@ impl Reference {
                     .ok_or_else(|| Error::Numerical(format!("posterior information of {placement:?} does not factor")))
             })
             .collect::<Result<Vec<f64>>>()?;
-        Ok(scores(&ln_det_j, inv_d.into_iter(), cfg))
+        Ok(scores(&ln_det_j, inv_d.into_iter(), search, cfg))
     }
 
     /// The f64 scores of one placement of the first `placement.len()` sensors.

@@ -54,8 +54,8 @@ enum Command {
     Simulate {
         /// Scenario file (JSON, version 1).
         scenario: PathBuf,
-        /// Camera policy (fixed, random, greedy, exhaustive, exact), or `all`
-        /// (every one but exact).
+        /// Camera policy (fixed, random, greedy, exhaustive, exact, truth),
+        /// or `all` (fixed, random, greedy, exhaustive).
         #[arg(long, default_value = "all")]
         policy: String,
         /// Steps per run.
@@ -74,12 +74,25 @@ enum Command {
         /// total μ, the default) or nearest (smallest μ first).
         #[arg(long, default_value = "global", value_name = "RULE")]
         association: String,
+        /// The paper's loop (Fig. 2): no loss test, no search for lost tracks.
+        #[arg(long)]
+        no_reacquire: bool,
+        /// Steps a track predicted well inside a view may go undetected
+        /// before the tracker declares it lost.
+        #[arg(long, default_value_t = 2, value_name = "K")]
+        miss_steps: u32,
+        /// Coverage radius of the metrics.
+        #[arg(long, default_value_t = 0.05, value_name = "R")]
+        coverage_radius: f64,
+        /// GOSPA's cutoff c (p = 2, α = 2).
+        #[arg(long, default_value_t = 0.1, value_name = "C")]
+        gospa_cutoff: f64,
         /// Scoring backend of the planner.
         #[arg(long, value_enum, default_value = "auto")]
         backend: BackendChoice,
         #[command(flatten)]
         score: commands::ScoreArgs,
-        /// Output folder for trajectory.csv, fig2.png and scene.png.
+        /// Output folder for trajectory.csv, fig2.png, coverage.png and scene.png.
         #[arg(long)]
         out: PathBuf,
         /// Print one JSON object instead of a table.
@@ -267,13 +280,27 @@ fn run(cli: Cli) -> activesense::Result<()> {
             runs,
             deadline_per_step,
             association,
+            no_reacquire,
+            miss_steps,
+            coverage_radius,
+            gospa_cutoff,
             backend,
             score,
             out,
             json,
             quiet,
         } => {
-            let settings = commands::simulate::LoopArgs { steps, seed, runs, deadline_per_step, association };
+            let settings = commands::simulate::LoopArgs {
+                steps,
+                seed,
+                runs,
+                deadline_per_step,
+                association,
+                reacquire: !no_reacquire,
+                miss_steps,
+                coverage_radius,
+                gospa_cutoff,
+            };
             commands::simulate::simulate(&scenario, &score, &policy, settings, backend, &out, json, quiet)
         }
         Command::Bench { json, backends, quick } => commands::bench::bench(backends, quick, json),

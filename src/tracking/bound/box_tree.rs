@@ -168,7 +168,7 @@ impl<'a> Bounder<'a> {
                 *s += r / (det + q);
             }
         }
-        let with_assoc = n > 1;
+        let with_assoc = self.with_gain;
         let e_box = root[4 * n];
         for (a, (&c, &s)) in allowed.iter().zip(sum.iter()).enumerate() {
             let e = if with_assoc { node.e_assoc + self.e[j][c as usize] + e_box } else { 0.0 };
@@ -202,7 +202,7 @@ impl<'a> Bounder<'a> {
         let j = node.depth;
         let n = p.n_objects();
         let tree = &self.tree;
-        let with_assoc = n > 1;
+        let with_assoc = self.with_gain;
         let s = relax.leaf_shift;
         let scale = relax.leaf_scale;
         let e_fixed = if with_assoc { node.e_assoc + self.e[j][c as usize] } else { 0.0 };

@@ -151,10 +151,14 @@ pub struct Bounder<'a> {
     problem: &'a Problem,
     /// `abs_suffix[j][i] = Σ_{k ≥ j} max_c |w_ik(c)|²` (whitened by the prior).
     abs_suffix: Vec<Vec<f64>>,
-    /// `e_j(c) = −1/D_j(c)` per sensor and candidate (0 with one object).
+    /// The gain `e_j(c) = g_j(c)` per sensor and candidate
+    /// ([`crate::tracking::problem::SensorTable::gain`]: `λ(−1/D_j) + μ v_j`;
+    /// 0 without a gain).
     e: Vec<Vec<f64>>,
-    /// The weight of `E_a` ([`crate::ScoreConfig::assoc_weight`]).
+    /// The weight of `e`: 1, the gains carrying λ and μ already.
     lambda: f64,
+    /// Whether any gain can be non-zero ([`Problem::has_gain`]).
+    with_gain: bool,
     /// Log-space score (log and constrained forms).
     log: bool,
     /// The last sensor's allowed candidates by visibility pattern (empty
@@ -197,11 +201,11 @@ fn det2(m: &[f64; 3]) -> f64 {
 impl<'a> Bounder<'a> {
     /// Prepares the per-candidate association terms.
     pub fn new(problem: &'a Problem) -> Bounder<'a> {
-        let with_assoc = problem.n_objects() > 1;
+        let with_gain = problem.has_gain();
         let e: Vec<Vec<f64>> = (0..problem.n_sensors())
             .map(|j| {
                 let t = problem.sensor(j);
-                t.inv_d.iter().map(|&v| if with_assoc { -v } else { 0.0 }).collect()
+                t.gain.iter().map(|&v| if with_gain { v } else { 0.0 }).collect()
             })
             .collect();
         let cfg = &problem.scenario().score;
@@ -282,7 +286,8 @@ impl<'a> Bounder<'a> {
             problem,
             abs_suffix,
             e,
-            lambda: cfg.assoc_weight(),
+            lambda: 1.0,
+            with_gain,
             log: cfg.log_space(),
             last,
             tree,
@@ -328,9 +333,9 @@ impl<'a> Bounder<'a> {
 
     /// The score `I` of per-object `ln E_i` and a total `E_a` (eq. 19–20).
     #[inline]
-    fn score(&self, ln_e: &[f64], e_assoc: f64) -> f64 {
-        let e_assoc = if ln_e.len() > 1 { e_assoc } else { 0.0 };
-        crate::tracking::score::combine(crate::tracking::score::ln_e_all(ln_e), e_assoc, &self.problem.scenario().score)
+    fn score(&self, ln_e: &[f64], gain: f64) -> f64 {
+        let gain = if self.with_gain { gain } else { 0.0 };
+        crate::tracking::score::with_gain(crate::tracking::score::ln_e_all(ln_e), gain, &self.problem.scenario().score)
     }
 
     /// Whether `bound` proves that no completion beats `threshold`.

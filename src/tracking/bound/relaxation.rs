@@ -158,7 +158,7 @@ impl<'a> Bounder<'a> {
         let p = self.problem;
         let j = node.depth;
         let n = p.n_objects();
-        let with_assoc = n > 1;
+        let with_assoc = self.with_gain;
         if !relax.leaf.is_empty()
             && let Ok(b) = self.tree_bound(node, relax, c, threshold)
         {
@@ -243,7 +243,7 @@ impl<'a> Bounder<'a> {
         let p = self.problem;
         let j = node.depth;
         let n = p.n_objects();
-        let with_assoc = n > 1;
+        let with_assoc = self.with_gain;
         // Per object: adj(M') packed as the quadratic form's coefficients,
         // 1/det M', and the weight e^{shift − ln E_i} of 1/E_i.
         let shift = ln_e.iter().fold(f64::INFINITY, |m, &v| m.min(v));
@@ -306,7 +306,7 @@ impl<'a> Bounder<'a> {
                 groups[k * n + i] = g.hull[i].iter().map(q).fold(0.0, f64::max);
             }
         }
-        let e_rest = if n > 1 { e_fixed + self.e_suffix[j + 1] - self.e_suffix[m - 2] } else { 0.0 };
+        let e_rest = if self.with_gain { e_fixed + self.e_suffix[j + 1] - self.e_suffix[m - 2] } else { 0.0 };
         let mut best = f64::NEG_INFINITY;
         for (a, ga) in self.penultimate.iter().enumerate() {
             for (b, gb) in self.last.iter().enumerate() {
@@ -316,7 +316,7 @@ impl<'a> Bounder<'a> {
                     let lin = groups[a * n + i] + groups[(g2 + b) * n + i] + cross[i];
                     sum += fixed[3 * i] / (fixed[3 * i + 1] + lin * fixed[3 * i + 2]);
                 }
-                let e = if n > 1 { e_rest + ga.e_max + gb.e_max } else { 0.0 };
+                let e = if self.with_gain { e_rest + ga.e_max + gb.e_max } else { 0.0 };
                 let value =
                     if self.log { shift - sum.ln() + self.lambda * e } else { shift.exp() / sum + self.lambda * e };
                 best = best.max(value);

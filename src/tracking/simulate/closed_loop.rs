@@ -9,9 +9,10 @@ use crate::generate::index;
 use crate::model::arm::camera_pose;
 use crate::model::camera::project;
 use crate::progress::{NoProgress, Progress};
-use crate::scenario::Scenario;
+use crate::scenario::{Scenario, SearchTarget};
 use crate::tracking::losses::StepEvents;
 use crate::tracking::problem::Problem;
+use crate::tracking::reacquire::{Changes, Health, Seen, health_step};
 use crate::tracking::scorer::Backend;
 use crate::tracking::search;
 use crate::tracking::tracker::Track;
@@ -57,14 +58,26 @@ pub fn run_streamed(
     let mut truth = initial_truth(scenario, &mut rng);
     let mut tracks: Vec<Track> = scenario.objects.iter().map(|o| Track { mean: o.mean, cov: o.covariance }).collect();
     let mut joints: Vec<[f64; 3]> = scenario.sensors.iter().map(|s| s.joints).collect();
+    settings.validate()?;
     let mut trace = RunTrace::new(policy, run);
     let n = truth.len();
+    let mut health = vec![Health::default(); n];
+    let mut previous: Option<Problem> = None;
     let mut last = record(0, &truth, &tracks, &joints, vec![Vec::new(); m], 0, vec![StepEvents::default(); n]);
+    last.lost = vec![false; n];
+    last.gospa = last.metrics(settings).0.gospa;
     trace.push(&last, settings);
     on_step(&last)?;
     for step in 1..=settings.steps {
-        // 1. Plan from x̂(t|t), P(t|t) and the current joints.
-        let problem = Problem::new(&planning_scenario(scenario, &last))?;
+        // 1. Plan from x̂(t|t), P(t|t) (the truth under `truth`), the lost
+        //    tracks' search densities and the current joints.
+        //    From the second step on, only what the loop changed is checked again.
+        let view = if policy == Policy::Truth { Some(&truth[..]) } else { None };
+        let next = plan_scenario(scenario, &last, &health, view);
+        let problem = match previous.take() {
+            Some(p) => p.replan(next)?,
+            None => Problem::new(&next)?,
+        };
         let planned = plan(policy, backend, &problem, settings, &mut policy_rng)?;
         // 2. Move the truth (eq. 10), reflected by the walls.
         move_truth(scenario, &mut truth, &mut rng);
@@ -75,14 +88,28 @@ pub fn run_streamed(
         // 4. Measure (visibility by the true position).
         let detections = measure(scenario, &joints, &truth, &mut rng);
         // 5. Predict, associate, update (eq. 32, linearised at the prediction).
-        let (seen, errors, events) = track(scenario, settings, &mut tracks, &joints, &detections);
+        let predicted_tracks: Vec<Track> = tracks.iter().map(|t| predicted_track(scenario, t)).collect();
+        let outcome = track_healthy(scenario, settings, &mut tracks, &health, &joints, &detections);
+        // 6. The loss test, the search densities and re-initialisation.
+        let seen = Seen {
+            joints: &joints,
+            predicted: &predicted_tracks,
+            updated: &outcome.updated,
+            unclaimed: &outcome.unclaimed,
+        };
+        let changes = health_step(scenario, &settings.reacquire, &seen, &mut tracks, &mut health);
+        let (seen, errors, events) = (outcome.seen, outcome.errors, outcome.events);
         for (i, t) in tracks.iter().enumerate() {
             if t.mean.iter().chain(t.cov.iter().flatten()).any(|v| !v.is_finite()) {
                 return Err(Error::Numerical(format!("track {i} became non-finite at step {step}")));
             }
         }
+        previous = Some(problem);
         progress.advance(1);
         last = record(step, &truth, &tracks, &joints, seen, errors, events);
+        last.lost = health.iter().map(Health::is_lost).collect();
+        last.changes = changes;
+        last.gospa = last.metrics(settings).0.gospa;
         trace.push(&last, settings);
         on_step(&last)?;
     }
@@ -101,7 +128,40 @@ pub fn run_streamed(
 /// in it. Estimates already within reach, and the track itself, are left
 /// exactly as they are.
 pub fn planning_scenario(base: &Scenario, record: &StepRecord) -> Scenario {
+    plan_scenario(base, record, &[], None)
+}
+
+/// [`planning_scenario`] with the tracker's health: the objects are the
+/// healthy tracks (all tracks when none is), each lost track's search
+/// density a search target (docs/design/reacquisition.md). With `truth` (the
+/// `truth` policy) the healthy tracks are at their objects' true states,
+/// with the tracker's covariances, and a lost track's density is all at its
+/// object's true position.
+pub fn plan_scenario(base: &Scenario, record: &StepRecord, health: &[Health], truth: Option<&[[f64; 4]]>) -> Scenario {
     let mut s = base.clone();
+    let lost = |i: usize| health.get(i).is_some_and(Health::is_lost);
+    let n = base.objects.len();
+    let estimate = truth.map_or(&record.estimate[..], |t| t);
+    if (0..n).any(lost) {
+        s.search = match truth {
+            Some(t) => {
+                (0..n).filter(|&i| lost(i)).map(|i| SearchTarget { points: vec![[t[i][0], t[i][1], 1.0]] }).collect()
+            }
+            None => health.iter().filter_map(|h| h.lost.as_ref()).map(|d| d.target(&base.walls)).collect(),
+        };
+    }
+    let keep: Vec<usize> = if (0..n).all(lost) { (0..n).collect() } else { (0..n).filter(|&i| !lost(i)).collect() };
+    s.objects = keep.iter().map(|&i| base.objects[i].clone()).collect();
+    let record = StepRecord {
+        estimate: keep.iter().map(|&i| estimate[i]).collect(),
+        covariance: keep.iter().map(|&i| record.covariance[i]).collect(),
+        ..record.clone()
+    };
+    fill(s, &record, base)
+}
+
+/// `s` with the estimates, covariances and joints of `record`.
+fn fill(mut s: Scenario, record: &StepRecord, base: &Scenario) -> Scenario {
     for ((o, m), p) in s.objects.iter_mut().zip(&record.estimate).zip(&record.covariance) {
         o.mean = within_reach(*m, &base.walls, base.dt);
         o.covariance = *p;
@@ -147,6 +207,9 @@ pub(super) fn record(
         seen,
         association_errors,
         events,
+        lost: Vec::new(),
+        changes: Changes::default(),
+        gospa: 0.0,
     }
 }
 
@@ -163,7 +226,7 @@ pub(super) fn plan(
         Policy::Random => {
             (0..problem.n_sensors()).map(|j| index(rng, problem.sensor(j).candidates.len()) as u32).collect()
         }
-        Policy::Greedy => search::greedy(backend, problem, 1, &NoProgress)?.ranked[0].placement.clone(),
+        Policy::Greedy | Policy::Truth => search::greedy(backend, problem, 1, &NoProgress)?.ranked[0].placement.clone(),
         Policy::Exhaustive => search::exhaustive(backend, problem, 1, &NoProgress)?.ranked[0].placement.clone(),
         Policy::Exact => {
             let deadline = settings.deadline_per_step.map_or(Ok(search::Deadline::NONE), search::Deadline::after)?;
@@ -173,10 +236,44 @@ pub(super) fn plan(
     })
 }
 
+/// What the tracker's step found.
+pub(super) struct Outcome {
+    /// Each sensor's seen objects (true origins, sorted).
+    pub seen: Vec<Vec<usize>>,
+    /// Detections assigned to a track other than their origin.
+    pub errors: usize,
+    /// What happened to each object's detections.
+    pub events: Vec<StepEvents>,
+    /// Whether a detection updated each track.
+    pub updated: Vec<bool>,
+    /// Each sensor's detections that no healthy track took.
+    pub unclaimed: Vec<Vec<f64>>,
+}
+
+/// `track` predicted one step (eq. 3–4).
+pub(super) fn predicted_track(scenario: &Scenario, track: &Track) -> Track {
+    let mut t = *track;
+    t.predict(scenario.dt, &scenario.motion, &scenario.walls);
+    t
+}
+
+/// The tracker's step with every track healthy; see [`track_healthy`].
+#[cfg(test)]
+pub(super) fn track(
+    scenario: &Scenario,
+    settings: &Settings,
+    tracks: &mut [Track],
+    joints: &[[f64; 3]],
+    detections: &[Vec<(f64, usize)>],
+) -> (Vec<Vec<usize>>, usize, Vec<StepEvents>) {
+    let health = vec![Health::default(); tracks.len()];
+    let o = track_healthy(scenario, settings, tracks, &health, joints, detections);
+    (o.seen, o.errors, o.events)
+}
+
 /// The tracker's step: predict every track, then per sensor associate its
-/// detections (eq. 13, gated) and update (eq. 32, linearised at the
-/// prediction). Returns each sensor's seen objects, the association errors
-/// and what happened to each object's detections.
+/// detections with the healthy tracks (eq. 13, gated; a lost track takes
+/// none) and update (eq. 32, linearised at the prediction).
 ///
 /// Everything is taken at the prediction `x̂(t|t−1)`, `P(t|t−1)`: every
 /// sensor's association sees `h(x̂(t|t−1))` and `S = H P(t|t−1) Hᵀ + R`, as
@@ -185,13 +282,14 @@ pub(super) fn plan(
 /// whatever the sensor order. (Linearising a later sensor at the mean an
 /// earlier one had already moved, while the update's innovation still
 /// counted the move from the prediction, took that move twice.)
-pub(super) fn track(
+pub(super) fn track_healthy(
     scenario: &Scenario,
     settings: &Settings,
     tracks: &mut [Track],
+    health: &[Health],
     joints: &[[f64; 3]],
     detections: &[Vec<(f64, usize)>],
-) -> (Vec<Vec<usize>>, usize, Vec<StepEvents>) {
+) -> Outcome {
     let mut events = vec![StepEvents::default(); tracks.len()];
     for t in tracks.iter_mut() {
         t.predict(scenario.dt, &scenario.motion, &scenario.walls);
@@ -199,9 +297,15 @@ pub(super) fn track(
     let prediction: Vec<Track> = tracks.to_vec();
     let mut errors = 0;
     let mut seen = vec![Vec::new(); scenario.sensors.len()];
+    let mut updated = vec![false; tracks.len()];
+    let mut unclaimed = vec![Vec::new(); scenario.sensors.len()];
     for (j, sensor) in scenario.sensors.iter().enumerate() {
         let pose = camera_pose(sensor, joints[j]);
-        let lin: Vec<_> = prediction.iter().map(|t| project(&sensor.camera, &pose, [t.mean[0], t.mean[1]])).collect();
+        let lin: Vec<_> = prediction
+            .iter()
+            .zip(health)
+            .map(|(t, h)| if h.is_lost() { None } else { project(&sensor.camera, &pose, [t.mean[0], t.mean[1]]) })
+            .collect();
         let predicted: Vec<Option<(f64, f64)>> = lin
             .iter()
             .zip(&prediction)
@@ -215,6 +319,7 @@ pub(super) fn track(
             events[origin].detected();
             let Some(i) = a else {
                 events[origin].gated();
+                unclaimed[j].push(z[k]);
                 continue;
             };
             if i == origin {
@@ -226,7 +331,8 @@ pub(super) fn track(
             }
             let o = lin[i].expect("associated tracks are in front of the camera");
             tracks[i].update_scalar(z[k], o.h, o.grad, o.variance, &prediction[i].mean);
+            updated[i] = true;
         }
     }
-    (seen, errors, events)
+    Outcome { seen, errors, events, updated, unclaimed }
 }

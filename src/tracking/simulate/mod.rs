@@ -19,15 +19,18 @@
 //! * [`world`] — the truth simulator: object motion and measurements;
 //! * [`closed_loop`] — plan, move, measure, track, step after step;
 //! * [`trace`] — what a run keeps of its steps, and what that costs in memory;
+//! * [`metrics`] — coverage, GOSPA, identity switches and object losses;
 //! * [`report`] — the summary of many runs and the trajectory CSV.
 
 pub mod closed_loop;
+pub mod metrics;
 pub mod report;
 pub mod trace;
 pub mod world;
 
+pub use crate::tracking::reacquire::Reacquire;
 pub use crate::tracking::tracker::Association;
-pub use closed_loop::{planning_scenario, run, run_streamed};
+pub use closed_loop::{plan_scenario, planning_scenario, run, run_streamed};
 pub use report::{PolicySummary, csv_header, csv_line, summarise, to_csv};
 pub use trace::{Run, RunTrace, StepRecord, step_record_bytes, trace_bytes_per_step};
 
@@ -53,13 +56,18 @@ pub enum Policy {
     /// [`Settings::deadline_per_step`]: the same placement as exhaustive
     /// when it finishes, refine's or better when the deadline passes.
     Exact,
+    /// Greedy placement search on the *true* state with the tracker's
+    /// covariances: no real system has it; it shows what planning could
+    /// reach (a ceiling for greedy).
+    Truth,
 }
 
 impl Policy {
     /// The policies of `--policy all` (Fig. 2), in report order.
     pub const ALL: [Policy; 4] = [Policy::Fixed, Policy::Random, Policy::Greedy, Policy::Exhaustive];
     /// Every policy, in report order.
-    pub const EVERY: [Policy; 5] = [Policy::Fixed, Policy::Random, Policy::Greedy, Policy::Exhaustive, Policy::Exact];
+    pub const EVERY: [Policy; 6] =
+        [Policy::Fixed, Policy::Random, Policy::Greedy, Policy::Exhaustive, Policy::Exact, Policy::Truth];
 
     /// The lowercase name.
     pub fn name(self) -> &'static str {
@@ -69,6 +77,7 @@ impl Policy {
             Policy::Greedy => "greedy",
             Policy::Exhaustive => "exhaustive",
             Policy::Exact => "exact",
+            Policy::Truth => "truth",
         }
     }
 }
@@ -79,7 +88,7 @@ impl FromStr for Policy {
         Policy::EVERY.into_iter().find(|p| p.name() == s).ok_or_else(|| {
             Error::invalid(
                 "policy",
-                format!("unknown policy {s:?}; expected fixed, random, greedy, exhaustive or exact"),
+                format!("unknown policy {s:?}; expected fixed, random, greedy, exhaustive, exact or truth"),
             )
         })
     }
@@ -99,6 +108,42 @@ pub struct Settings {
     /// How the tracker matches detections to tracks (default: global
     /// nearest neighbour, the matching of least total `μ`).
     pub association: Association,
+    /// The tracker's loss test and search for lost tracks (on by default).
+    pub reacquire: Reacquire,
+    /// Coverage radius `r` (> 0): an object is covered when an estimate lies
+    /// within it (default 0.05).
+    pub coverage_radius: f64,
+    /// GOSPA's cutoff `c` (> 0, default 0.1).
+    pub gospa_cutoff: f64,
+}
+
+impl Settings {
+    /// Checks the settings' domains; the error names the setting.
+    pub fn validate(&self) -> Result<()> {
+        let positive = |field: &str, v: f64| {
+            if v > 0.0 && v.is_finite() {
+                Ok(())
+            } else {
+                Err(Error::invalid(field, format!("must be positive and finite, got {v}")))
+            }
+        };
+        positive("coverage_radius", self.coverage_radius)?;
+        positive("gospa_cutoff", self.gospa_cutoff)?;
+        positive("lost_distance", self.lost_distance)?;
+        if !(self.gate > 0.0) {
+            return Err(Error::invalid("gate", format!("must be positive, got {}", self.gate)));
+        }
+        if self.reacquire.miss_steps == 0 {
+            return Err(Error::invalid("miss_steps", "must be at least 1 (steps without a detection before a loss)"));
+        }
+        if !(1..=100).contains(&self.reacquire.grid) {
+            return Err(Error::invalid(
+                "grid",
+                format!("must be 1 to 100 cells per side, got {}", self.reacquire.grid),
+            ));
+        }
+        Ok(())
+    }
 }
 
 impl Default for Settings {
@@ -109,6 +154,9 @@ impl Default for Settings {
             lost_distance: 0.1,
             deadline_per_step: None,
             association: Association::Global,
+            reacquire: Reacquire::default(),
+            coverage_radius: 0.05,
+            gospa_cutoff: 0.1,
         }
     }
 }
@@ -142,6 +190,9 @@ mod tests {
             seen: vec![Vec::new(); base.sensors.len()],
             association_errors: 0,
             events: Vec::new(),
+            lost: vec![false; n],
+            changes: Default::default(),
+            gospa: 0.0,
         };
         assert_eq!(planning_scenario(&base, &record).objects[0].mean, base.objects[0].mean);
         for runaway in [[2.156, 0.5, 0.0, 0.0], [-7.0, 30.0, 1e6, -1e6], [0.5, 0.5, 1e9, 0.0], [1.9, -0.9, 40.0, -40.0]]

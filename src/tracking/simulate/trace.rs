@@ -1,9 +1,11 @@
 //! What a run keeps of its steps: every step in full ([`Run`]) or only
 //! what the summary and Fig. 2 need ([`RunTrace`]), and the bytes each costs.
 
+use super::metrics::{StepMetrics, loss_spells, step_metrics};
 use super::world::position_error;
 use super::{Policy, Settings};
 use crate::tracking::losses::{Loss, StepEvents, Watch};
+use crate::tracking::reacquire::Changes;
 
 /// One step of one run.
 #[derive(Debug, Clone, PartialEq)]
@@ -26,6 +28,26 @@ pub struct StepRecord {
     pub association_errors: usize,
     /// What the tracker did with each object's detections this step.
     pub events: Vec<StepEvents>,
+    /// Whether each track is declared lost after this step (its estimate is
+    /// then not reported: coverage and GOSPA leave it out).
+    pub lost: Vec<bool>,
+    /// Tracks declared lost and started again this step.
+    pub changes: Changes,
+    /// GOSPA `d` of the step ([`super::metrics`]; the closed loop fills it in).
+    pub gospa: f64,
+}
+
+impl StepRecord {
+    /// The estimates the tracker reports: `None` for a lost track.
+    pub fn reported(&self) -> Vec<Option<[f64; 2]>> {
+        let lost = |i: usize| self.lost.get(i).copied().unwrap_or(false);
+        self.estimate.iter().enumerate().map(|(i, e)| (!lost(i)).then_some([e[0], e[1]])).collect()
+    }
+
+    /// The step's metrics against the truth, and each object's assigned label.
+    pub fn metrics(&self, settings: &Settings) -> (StepMetrics, Vec<Option<usize>>) {
+        step_metrics(&self.truth, &self.reported(), settings.coverage_radius, settings.gospa_cutoff)
+    }
 }
 
 /// A whole run of one policy.
@@ -58,6 +80,49 @@ pub struct RunTrace {
     /// Every step's [`StepEvents`] per object (`N` bytes a step).
     events: Vec<StepEvents>,
     watch: Watch,
+    /// Objects with some reported estimate within the coverage radius, per step.
+    pub any_covered: Vec<u16>,
+    /// GOSPA `d` per step ([`super::metrics`]).
+    pub gospa: Vec<f64>,
+    /// Over steps 1..=N: (step, object) pairs covered by their own track.
+    pub own_covered_total: u64,
+    /// Over steps 1..=N: (step, object) pairs covered by some estimate.
+    pub any_covered_total: u64,
+    /// Over steps 1..=N: GOSPA's localisation, missed and false parts of `d²`.
+    pub gospa_parts: [f64; 3],
+    /// Identity switches ([`super::metrics`]).
+    pub identity_switches: usize,
+    /// `(step, track)` of every loss the tracker declared.
+    pub declared: Vec<(usize, usize)>,
+    /// `(step, track, steps lost)` of every re-initialisation.
+    pub restarted: Vec<(usize, usize, usize)>,
+    /// `(object, start, steps, recovered)` of every object loss ([`super::metrics`]).
+    pub object_losses: Vec<(usize, usize, usize, bool)>,
+    /// The tracker's declarations against the truth's losses (README, "Tracking that lasts").
+    pub declarations: Declarations,
+    /// Per step and object: some estimate within the lost distance; the own
+    /// track beyond it (2 bytes an object a step, dropped at the end).
+    near: Vec<bool>,
+    far_own: Vec<bool>,
+    last_label: Vec<Option<usize>>,
+    lost_since: Vec<Option<usize>>,
+}
+
+/// How the tracker's own loss declarations compare with the truth's: a
+/// **truth loss** is a spell of at least [`super::metrics::LOSS_SPELL`]
+/// steps with the own track's error beyond the lost distance; a declaration
+/// is **false** when at its step the track's error is within it.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct Declarations {
+    /// Truth losses.
+    pub truth_losses: usize,
+    /// Truth losses during which the tracker declared the track lost.
+    pub declared: usize,
+    /// Declarations while the track was within the lost distance of its object.
+    pub false_declarations: usize,
+    /// Steps from each declared truth loss's start to its first declaration.
+    #[serde(skip)]
+    pub delays: Vec<usize>,
 }
 
 impl Run {
@@ -85,6 +150,20 @@ impl RunTrace {
             losses: Vec::new(),
             events: Vec::new(),
             watch: Watch::default(),
+            any_covered: Vec::new(),
+            gospa: Vec::new(),
+            own_covered_total: 0,
+            any_covered_total: 0,
+            gospa_parts: [0.0; 3],
+            identity_switches: 0,
+            declared: Vec::new(),
+            restarted: Vec::new(),
+            object_losses: Vec::new(),
+            declarations: Declarations::default(),
+            near: Vec::new(),
+            far_own: Vec::new(),
+            last_label: Vec::new(),
+            lost_since: Vec::new(),
         }
     }
 
@@ -94,6 +173,85 @@ impl RunTrace {
         self.events.extend_from_slice(&s.events);
         let errors = s.truth.iter().zip(&s.estimate).map(|(t, e)| position_error(t, e));
         self.watch.observe(s.step, errors, settings.lost_distance);
+        self.push_metrics(s, settings);
+    }
+
+    /// Objects of the run (0 before its first step).
+    pub fn last_label_count(&self) -> usize {
+        self.last_label.len()
+    }
+
+    /// Coverage, GOSPA, switches and the tracker's declarations of step `s`.
+    fn push_metrics(&mut self, s: &StepRecord, settings: &Settings) {
+        let n = s.truth.len();
+        let reported = s.reported();
+        let (m, labels): (StepMetrics, _) = s.metrics(settings);
+        self.any_covered.push(m.any_covered as u16);
+        self.gospa.push(m.gospa);
+        if self.last_label.len() != n {
+            self.last_label = vec![None; n];
+            self.lost_since = vec![None; s.estimate.len()];
+        }
+        if s.step > 0 {
+            self.own_covered_total += m.own_covered as u64;
+            self.any_covered_total += m.any_covered as u64;
+            let half_c2 = 0.5 * settings.gospa_cutoff * settings.gospa_cutoff;
+            self.gospa_parts[0] += m.localisation;
+            self.gospa_parts[1] += half_c2 * m.missed as f64;
+            self.gospa_parts[2] += half_c2 * m.false_tracks as f64;
+        }
+        for (i, label) in labels.into_iter().enumerate() {
+            if let Some(l) = label {
+                if self.last_label[i].is_some_and(|old| old != l) {
+                    self.identity_switches += 1;
+                }
+                self.last_label[i] = Some(l);
+            }
+        }
+        for &i in &s.changes.declared {
+            self.declared.push((s.step, i));
+            self.lost_since[i] = Some(s.step);
+        }
+        for &i in &s.changes.restarted {
+            let since = self.lost_since[i].take().unwrap_or(s.step);
+            self.restarted.push((s.step, i, s.step - since));
+        }
+        for (i, t) in s.truth.iter().enumerate() {
+            let near = reported
+                .iter()
+                .flatten()
+                .any(|e| ((t[0] - e[0]).powi(2) + (t[1] - e[1]).powi(2)).sqrt() <= settings.lost_distance);
+            self.near.push(near);
+            self.far_own.push(position_error(t, &s.estimate[i]) > settings.lost_distance);
+        }
+    }
+
+    /// Object losses and the declarations' account, from the kept flags.
+    fn finish_metrics(&mut self) {
+        let n = self.last_label.len();
+        if n == 0 {
+            return;
+        }
+        let steps = self.near.len() / n;
+        for i in 0..n {
+            let near = (1..steps).map(|t| self.near[t * n + i]);
+            for (start, len, recovered) in loss_spells(near) {
+                self.object_losses.push((i, start + 1, len, recovered));
+            }
+            let within = (1..steps).map(|t| !self.far_own[t * n + i]);
+            for (start, len, _) in loss_spells(within) {
+                let (a, b) = (start + 1, start + 1 + len);
+                self.declarations.truth_losses += 1;
+                if let Some(&(t, _)) = self.declared.iter().find(|&&(t, k)| k == i && t + 3 >= a && t < b) {
+                    self.declarations.declared += 1;
+                    self.declarations.delays.push(t.saturating_sub(a));
+                }
+            }
+        }
+        self.declarations.false_declarations =
+            self.declared.iter().filter(|&&(t, k)| k < n && t < steps && !self.far_own[t * n + k]).count();
+        self.near = Vec::new();
+        self.far_own = Vec::new();
     }
 
     /// The lost tracks, from the run's final step, and their causes.
@@ -102,13 +260,15 @@ impl RunTrace {
         self.losses = self.watch.losses(&errors, &self.events, settings.lost_distance);
         self.lost_tracks = self.losses.len();
         self.events = Vec::new();
+        self.finish_metrics();
     }
 }
 
-/// Bytes a run of `n_objects` keeps per step in its [`RunTrace`]: `d(t)` and
-/// a byte of [`StepEvents`] per object.
+/// Bytes a run of `n_objects` keeps per step in its [`RunTrace`]: `d(t)`,
+/// GOSPA and the coverage count, and per object a byte of [`StepEvents`] and
+/// two flags.
 pub fn trace_bytes_per_step(n_objects: usize) -> u64 {
-    8 + n_objects as u64
+    8 + 8 + 2 + 3 * n_objects as u64
 }
 
 /// Bytes one [`StepRecord`] of `n_objects` and `n_sensors` holds (the

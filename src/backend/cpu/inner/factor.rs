@@ -47,7 +47,7 @@ impl InnerKernel for FactorKernel<'_> {
             for i in 0..n {
                 per[i] = ln_det[i * len + k];
             }
-            out[k] = crate::tracking::score::combine(crate::tracking::score::ln_e_all(&per), ea0 + self.c.ea[k], cfg);
+            out[k] = crate::tracking::score::with_gain(crate::tracking::score::ln_e_all(&per), ea0 + self.c.ea[k], cfg);
         }
         KernelValue::Score
     }

@@ -122,12 +122,16 @@ pub(super) struct InnerSpace<'a> {
     /// The sensor of each outer position.
     pub(super) outer_sensors: Vec<usize>,
     pub(super) inner: &'a [u32],
-    /// The weight of `E_a` ([`crate::ScoreConfig::assoc_weight`]).
+    /// The weight of [`InnerSpace::ea`]: 1, since the gains `g_j(c)` carry
+    /// λ and μ already (kept as a field so that the kernels read as the
+    /// score `base + λ·ea` they evaluate).
     pub(super) lambda: f64,
     /// Log-space score (log and constrained forms) rather than the paper's.
     pub(super) log: bool,
-    /// `−1/D_j` per inner candidate (0 with one object).
+    /// The gain `g_j(c) = λ(−1/D_j) + μ v_j` per inner candidate
+    /// ([`crate::tracking::problem::SensorTable::gain`]).
     pub(super) ea: Vec<f64>,
+    /// Whether any gain can be non-zero ([`Problem::has_gain`]).
     pub(super) with_assoc: bool,
 }
 
@@ -139,29 +143,20 @@ impl<'a> InnerSpace<'a> {
         let outer_sensors: Vec<usize> = order.map_or_else(|| (0..m - 1).collect(), |o| o[..m - 1].to_vec());
         let inner_sensor = order.map_or(m - 1, |o| o[m - 1]);
         let inner = &space.sensors[m - 1][..];
-        let with_assoc = problem.n_objects() > 1;
+        let with_assoc = problem.has_gain();
         let table = problem.sensor(inner_sensor);
-        let ea = inner.iter().map(|&c| if with_assoc { -table.inv_d[c as usize] } else { 0.0 }).collect();
+        let ea = inner.iter().map(|&c| if with_assoc { table.gain[c as usize] } else { 0.0 }).collect();
         let cfg = &problem.scenario().score;
-        InnerSpace {
-            problem,
-            outer_sensors,
-            inner_sensor,
-            inner,
-            lambda: cfg.assoc_weight(),
-            log: cfg.log_space(),
-            ea,
-            with_assoc,
-        }
+        InnerSpace { problem, outer_sensors, inner_sensor, inner, lambda: 1.0, log: cfg.log_space(), ea, with_assoc }
     }
 
-    /// `E_a` of the outer sensors.
+    /// The gains of the outer sensors.
     #[inline]
     fn prefix_assoc(&self, outer: &[u32]) -> f64 {
         if !self.with_assoc {
             return 0.0;
         }
-        -self.outer_sensors.iter().zip(outer).map(|(&j, &c)| self.problem.sensor(j).inv_d[c as usize]).sum::<f64>()
+        self.outer_sensors.iter().zip(outer).map(|(&j, &c)| self.problem.sensor(j).gain[c as usize]).sum::<f64>()
     }
 }
 

@@ -26,6 +26,10 @@ pub(crate) struct ScoreArgs {
     /// Detection model, instead of the scenario's `score.detection`.
     #[arg(long, value_enum)]
     pub detection: Option<Detection>,
+    /// Weight μ of the search term for lost tracks, instead of the
+    /// scenario's `score.search_weight` (docs/design/reacquisition.md).
+    #[arg(long)]
+    pub search_weight: Option<f64>,
 }
 
 impl ScoreArgs {
@@ -44,6 +48,9 @@ impl ScoreArgs {
         }
         if let Some(d) = self.detection {
             s.score.detection = d;
+        }
+        if let Some(w) = self.search_weight {
+            s.score.search_weight = w;
         }
         s.validate()?;
         // Options the form ignores are said to have no effect, not dropped in silence.

@@ -10,6 +10,11 @@ pub(crate) struct LoopArgs {
     pub(crate) deadline_per_step: Option<f64>,
     /// The tracker's association rule, as given (`nearest` or `global`).
     pub(crate) association: String,
+    /// The loss test and search for lost tracks.
+    pub(crate) reacquire: bool,
+    pub(crate) miss_steps: u32,
+    pub(crate) coverage_radius: f64,
+    pub(crate) gospa_cutoff: f64,
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -26,7 +31,17 @@ pub(crate) fn simulate(
     use activesense::tracking::runs::{CsvSink, RunsSettings};
     use activesense::tracking::simulate::{self, Policy, Settings};
     let scenario = score.load(path)?;
-    let LoopArgs { steps, seed, runs, deadline_per_step, association } = args;
+    let LoopArgs {
+        steps,
+        seed,
+        runs,
+        deadline_per_step,
+        association,
+        reacquire,
+        miss_steps,
+        coverage_radius,
+        gospa_cutoff,
+    } = args;
     let association: simulate::Association = association.parse()?;
     let policies: Vec<Policy> = if policy == "all" { Policy::ALL.to_vec() } else { vec![policy.parse()?] };
     if let Some(d) = deadline_per_step {
@@ -45,16 +60,25 @@ pub(crate) fn simulate(
     let mut csv = staged.writer("trajectory.csv")?;
     csv.write(&simulate::csv_header(scenario.objects.len(), scenario.sensors.len()))?;
     let (fig2, scene) = (staged.path("fig2.png")?, staged.path("scene.png")?);
+    let coverage = staged.path("coverage.png")?;
+    let loop_settings = Settings {
+        steps,
+        deadline_per_step,
+        association,
+        reacquire: simulate::Reacquire { enabled: reacquire, miss_steps, ..Default::default() },
+        coverage_radius,
+        gospa_cutoff,
+        ..Settings::default()
+    };
+    loop_settings.validate().map_err(|e| match e {
+        activesense::Error::Invalid { field, message } => activesense::Error::invalid(field.replace('_', "-"), message),
+        other => other,
+    })?;
     let engine = activesense::Engine::new(&scenario, backend)?;
     if let Some(why) = engine.fallback() {
         eprintln!("note: using the cpu backend ({why})");
     }
-    let settings = RunsSettings {
-        policies: policies.clone(),
-        runs,
-        seed,
-        loop_settings: Settings { steps, deadline_per_step, association, ..Settings::default() },
-    };
+    let settings = RunsSettings { policies: policies.clone(), runs, seed, loop_settings };
     let progress = crate::bar(!quiet, (policies.len() * runs * steps) as u64, "{pos}/{len} steps");
     let report = engine.simulate(&settings, &progress, Some(CsvSink { staged: &mut staged, csv: &mut csv }))?;
     progress.0.finish_and_clear();
@@ -68,6 +92,12 @@ pub(crate) fn simulate(
     );
     activesense::plot::fig2(&fig2, traces, &title)?;
     activesense::plot::scene(&scene, &scenario, &report.shown)?;
+    activesense::plot::coverage(
+        &coverage,
+        traces,
+        scenario.objects.len(),
+        &title.replace("tracking error d(t)", "coverage"),
+    )?;
     staged.commit()?;
     if json {
         println!("{}", serde_json::to_string_pretty(&report.to_json(&settings)).expect("serialisable"));
@@ -94,8 +124,29 @@ pub(crate) fn simulate(
             );
         }
         println!(
+            "{:<11} {:>9} {:>9} {:>8} {:>8} {:>9} {:>9} {:>9} {:>8}",
+            "", "cover own", "cover any", "GOSPA", "growth", "declared", "restarts", "obj. lost", "switches"
+        );
+        for (p, s) in &report.summary {
+            println!(
+                "{:<11} {:>9.3} {:>9.3} {:>8.4} {:>8.2} {:>9} {:>9} {:>4}/{:<4} {:>8}",
+                p.name(),
+                s.coverage_own,
+                s.coverage_any,
+                s.gospa,
+                s.gospa_growth,
+                s.declared_losses,
+                s.reacquisitions,
+                s.object_losses_recovered,
+                s.object_losses,
+                s.identity_switches
+            );
+        }
+        println!(
             "wrote {}",
-            ["trajectory.csv", "fig2.png", "scene.png"].map(|f| out.join(f).display().to_string()).join(", ")
+            ["trajectory.csv", "fig2.png", "coverage.png", "scene.png"]
+                .map(|f| out.join(f).display().to_string())
+                .join(", ")
         );
     }
     Ok(())

@@ -1,0 +1,26 @@
+#!/usr/bin/env bash
+# Tracking that lasts: 20 runs × 1000 steps per geometry, greedy with the
+# tracker's loss test and search (the default), greedy in the paper's loop
+# (--no-reacquire, today's Fig. 2 loop), and the truth policy. Writes one JSON
+# per geometry and setting beside this file, then table.md.
+# Usage: docs/results/lasting/run.sh [path/to/activesense]
+set -euo pipefail
+cd "$(dirname "$0")/../../.."
+exe="${1:-target/release/activesense}"
+out=docs/results/lasting
+scratch="$(mktemp -d)"
+for g in paper_tracking three_cameras tracking_three_objects \
+         tracking_corner tracking_above_right tracking_four_objects tracking_sides \
+         tracking_left_top tracking_opposite tracking_three_arms; do
+  for setting in greedy paper_loop truth; do
+    case $setting in
+      greedy) args=(--policy greedy) ;;
+      paper_loop) args=(--policy greedy --no-reacquire) ;;
+      truth) args=(--policy truth) ;;
+    esac
+    "$exe" simulate "scenarios/$g.json" "${args[@]}" --runs 20 --steps 1000 --seed 1 --backend cpu \
+      --out "$scratch/$g-$setting" --quiet --json > "$out/$g-$setting.json"
+  done
+done
+python3 "$out/table.py" > "$out/table.md"
+cat "$out/table.md"

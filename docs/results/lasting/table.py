@@ -1,0 +1,25 @@
+"""The table of docs/results/lasting from the JSON beside this file."""
+import json
+import pathlib
+
+here = pathlib.Path(__file__).parent
+geometries = [
+    ("paper_tracking", "shipped"), ("three_cameras", "shipped"), ("tracking_three_objects", "shipped"),
+    ("tracking_corner", "ablation"), ("tracking_above_right", "ablation"), ("tracking_four_objects", "ablation"),
+    ("tracking_sides", "ablation"),
+    ("tracking_left_top", "new"), ("tracking_opposite", "new"), ("tracking_three_arms", "new"),
+]
+print("| geometry | set | setting | coverage (any) | coverage (own) | GOSPA | last/first quarter | "
+      "declared (false) | restarts | object losses recovered | median recovery | switches | mean d |")
+print("|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+for g, kind in geometries:
+    for setting in ("greedy", "paper_loop", "truth"):
+        path = here / f"{g}-{setting}.json"
+        if not path.exists():
+            continue
+        p = next(iter(json.loads(path.read_text())["policies"].values()))
+        d = p["declarations"]
+        print(f"| {g} | {kind} | {setting.replace('_', ' ')} | {p['coverage_any']:.3f} | {p['coverage_own']:.3f} | "
+              f"{p['gospa']:.4f} | {p['gospa_growth']:.2f} | {p['declared_losses']} ({d['false_declarations']}) | "
+              f"{p['reacquisitions']} | {p['object_losses_recovered']}/{p['object_losses']} | "
+              f"{p['median_recovery_steps']:.0f} | {p['identity_switches']} | {p['mean_d']:.4f} |")

@@ -1,0 +1,276 @@
+//! Stage 1 of a problem on the host: per (sensor, candidate, object) what
+//! the camera would measure and the information it would give (SPEC 1.2–1.4),
+//! per (sensor, candidate) `1/D_j` (eq. 16), the search term's `v_j`
+//! (docs/design/reacquisition.md) and the gain `g_j`. Every fast backend
+//! consumes these tables; the GPU recomputes the measurement part on the device.
+
+use super::problem::MAX_WHITENED_INFORMATION;
+use crate::error::{Error, Result};
+use crate::model::arm::{Candidate, camera_pose, candidate_joints};
+use crate::model::camera::{Frame, Observation, observe_expected};
+use crate::model::motion::Predicted;
+use crate::scenario::{Detection, Scenario, Sensor};
+use crate::tracking::score::{association_variance, floored_inverse, min_distance};
+
+/// The stage-1 entry of one (sensor, candidate, object).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ObjectEntry {
+    /// The predicted measurement, `None` when the object is invisible.
+    pub obs: Option<Observation>,
+    /// The information `A_ij = Hᵀ H / R` of eq. 22 in whitened form:
+    /// with `P_pp = L Lᵀ` the position block of `P_i(t+1|t)` and
+    /// `w = Lᵀ ∂h/∂o / √R`, the packed `w wᵀ` = `[w0², w0 w1, w1²]`.
+    /// Zero when invisible. Then `det J_i = det P⁻¹ · det(I₂ + Σ_j w wᵀ)`
+    /// (Sylvester's determinant identity), which the fast paths use.
+    /// With probabilistic detection (SPEC 1.8) it is `p · w wᵀ`, `w` taken at
+    /// the mean whenever `η > min_depth` and `R` at the clamped `h`
+    /// ([`crate::model::camera::expected`]; the bearing form:
+    /// [`crate::model::camera::expected_bearing`]).
+    pub white: [f64; 3],
+    /// `A_ij = weight · Hᵀ H` as `(∂h/∂o, weight)`: `1/R` when visible (or
+    /// `p/R` at the clamped `h` under SPEC 1.8), weight 0 when the camera
+    /// contributes nothing. The generic 4×4 path builds `A_ij` from it.
+    pub info: ([f64; 2], f64),
+}
+
+/// One sensor's candidates and their stage-1 table.
+#[derive(Debug, Clone)]
+pub struct SensorTable {
+    /// Candidates in index order (SPEC 1.3).
+    pub candidates: Vec<Candidate>,
+    /// `entries[c * N + i]`: candidate `c`, object `i`.
+    pub entries: Vec<ObjectEntry>,
+    /// `1/D_j` of each candidate (eq. 16, SPEC 1.4).
+    pub inv_d: Vec<f64>,
+    /// `D_j` of each candidate without the floor, `+∞` with fewer than two
+    /// objects in view (SPEC 1.7).
+    pub d_min: Vec<f64>,
+    /// `v_j(c)` of each candidate: the probability mass of the search
+    /// densities this sensor would see (docs/design/reacquisition.md); empty
+    /// without search targets.
+    pub search: Vec<f64>,
+    /// `g_j(c) = λ (−1/D_j(c)) + μ v_j(c)`, the candidate's additive part of
+    /// the score (λ the weight of `E_a`, 0 with one object or in the
+    /// constrained form; `μ` the search weight). `I(s)` is `E_all` (paper
+    /// form) or `ln E_all` plus `Σ_j g_j(c_j)`, which is how every fast path
+    /// and bound takes it.
+    pub gain: Vec<f64>,
+    /// The packed `w wᵀ` of every candidate in structure-of-arrays order,
+    /// `white_soa[(i·3 + t)·K + c]` (object `i`, component `t`), the layout
+    /// of the fast inner loops.
+    pub white_soa: Vec<f64>,
+}
+
+/// Problems with fewer (sensor, candidate, object) triples than this (an
+/// upper bound before joint limits) fill their stage-1 tables on the calling
+/// thread: below it the hand-off to the pool costs more than the work
+/// (30–100 ns a triple).
+const PARALLEL_MIN_ENTRIES: u64 = 1 << 13;
+
+/// Every sensor's stage-1 table (`per_sensor`: each sensor's candidates
+/// before joint limits, as [`check_table_bytes`] counted them). Sensors and
+/// candidates are independent, so a large problem fills them in parallel,
+/// each row exactly as on one thread.
+pub(super) fn sensor_tables(
+    scenario: &Scenario,
+    per_sensor: u64,
+    objects: &[Predicted],
+    whiteners: &[[f64; 3]],
+) -> Vec<SensorTable> {
+    use rayon::prelude::*;
+    let entries = per_sensor.saturating_mul(scenario.sensors.len() as u64).saturating_mul(objects.len() as u64);
+    let parallel = entries >= PARALLEL_MIN_ENTRIES;
+    let table = |sensor: &Sensor| sensor_table(scenario, sensor, objects, whiteners, parallel);
+    if parallel {
+        scenario.sensors.par_iter().map(table).collect()
+    } else {
+        scenario.sensors.iter().map(table).collect()
+    }
+}
+
+/// Stage 1 on the host for one sensor (SPEC 1.3–1.4): each candidate's
+/// predicted measurement of every object, its whitened information
+/// `w wᵀ` (packed, and in structure-of-arrays order) and `1/D_j`; the
+/// candidates on the pool when `parallel`.
+fn sensor_table(
+    scenario: &Scenario,
+    sensor: &Sensor,
+    objects: &[Predicted],
+    whiteners: &[[f64; 3]],
+    parallel: bool,
+) -> SensorTable {
+    use rayon::prelude::*;
+    let n = objects.len();
+    let cfg = scenario.score;
+    let candidates = candidate_joints(sensor, &scenario.candidates);
+    let k = candidates.len();
+    let mut entries = vec![ObjectEntry::default(); k * n];
+    let mut d_min = vec![0.0; k];
+    // One candidate's row of every object and its D_j (`seen`: scratch).
+    let fill = |seen: &mut Vec<(f64, f64)>, (cand, (row, d)): (&Candidate, (&mut [ObjectEntry], &mut f64))| {
+        let frame = Frame::new(&camera_pose(sensor, cand.joints));
+        seen.clear();
+        for ((obj, l), entry) in objects.iter().zip(whiteners).zip(row.iter_mut()) {
+            *entry = object_entry(cfg, &sensor.camera, &frame, obj, l, seen);
+        }
+        *d = min_distance(seen);
+    };
+    let rows = n.max(1);
+    if !parallel {
+        let mut seen = Vec::with_capacity(n);
+        candidates.iter().zip(entries.chunks_mut(rows).zip(d_min.iter_mut())).for_each(|x| fill(&mut seen, x));
+    } else {
+        candidates
+            .par_iter()
+            .zip(entries.par_chunks_mut(rows).zip(d_min.par_iter_mut()))
+            .for_each_init(|| Vec::with_capacity(n), fill);
+    }
+    let inv_d: Vec<f64> = d_min.iter().map(|&d| floored_inverse(d, cfg.d_floor)).collect();
+    let search: Vec<f64> = if scenario.search.is_empty() {
+        Vec::new()
+    } else if parallel {
+        candidates.par_iter().map(|cand| search_mass(scenario, sensor, cand)).collect()
+    } else {
+        candidates.iter().map(|cand| search_mass(scenario, sensor, cand)).collect()
+    };
+    let lambda = if n > 1 { cfg.assoc_weight() } else { 0.0 };
+    let gain = (0..k).map(|c| -lambda * inv_d[c] + search.get(c).map_or(0.0, |&v| cfg.search_weight * v)).collect();
+    let mut white_soa = vec![0.0; n * 3 * k];
+    for (c, e) in entries.chunks(rows).enumerate() {
+        for (i, e) in e.iter().enumerate() {
+            for t in 0..3 {
+                white_soa[(i * 3 + t) * k + c] = e.white[t];
+            }
+        }
+    }
+    SensorTable { candidates, entries, inv_d, d_min, search, gain, white_soa }
+}
+
+/// `v_j(c)`: the search densities' mass that `sensor` at candidate `cand`
+/// sees (docs/design/reacquisition.md), summed over the targets.
+fn search_mass(scenario: &Scenario, sensor: &Sensor, cand: &Candidate) -> f64 {
+    let frame = Frame::new(&camera_pose(sensor, cand.joints));
+    scenario
+        .search
+        .iter()
+        .flat_map(|t| &t.points)
+        .filter(|p| p[2] != 0.0 && frame.sees(&sensor.camera, [p[0], p[1]]))
+        .map(|p| p[2])
+        .sum()
+}
+
+/// The stage-1 entry of one object `obj` (whitener `l`, the Cholesky factor
+/// of its position covariance) seen from `frame`, pushing its predicted
+/// measurement and association variance (eq. 14) onto `seen` when visible.
+#[inline]
+fn object_entry(
+    cfg: crate::scenario::ScoreConfig,
+    camera: &crate::scenario::Camera,
+    frame: &Frame,
+    obj: &Predicted,
+    l: &[f64; 3],
+    seen: &mut Vec<(f64, f64)>,
+) -> ObjectEntry {
+    let p_pp = [obj.cov[0][0], obj.cov[0][1], obj.cov[1][1]];
+    let (obs, expected) = observe_expected(cfg.detection, camera, frame, obj.position(), p_pp);
+    if let Some(o) = obs {
+        let var = association_variance(o.predicted_variance(&obj.cov), o.variance, cfg.association_noise);
+        seen.push((o.h, var));
+    }
+    // What the camera contributes: (∂h/∂o, R, p), p = 1 when visible under
+    // certain detection (eq. 22), SPEC 1.8 otherwise.
+    let contribution = if cfg.detection == Detection::Certain {
+        obs.map(|o| (o.grad, o.variance, 1.0))
+    } else {
+        expected.map(|e| (e.grad, e.variance, e.p))
+    };
+    // w = Lᵀ g / σ with L = [[l0, 0], [l1, l2]], packed w wᵀ scaled by p.
+    let (white, info) = contribution.map_or(([0.0; 3], ([0.0; 2], 0.0)), |(g, var, p)| {
+        let s = 1.0 / var.sqrt();
+        let w0 = (l[0] * g[0] + l[1] * g[1]) * s;
+        let w1 = l[2] * g[1] * s;
+        ([p * w0 * w0, p * w0 * w1, p * w1 * w1], (g, p / var))
+    });
+    ObjectEntry { obs, white, info }
+}
+
+/// Every number of `table` (sensor `j`) is finite and within the
+/// representable range ([`MAX_WHITENED_INFORMATION`]), or the error names
+/// the sensor, candidate and object.
+pub(super) fn check_table(j: usize, table: &SensorTable, n: usize) -> Result<()> {
+    for (c, entries) in table.entries.chunks(n.max(1)).enumerate() {
+        if !table.inv_d[c].is_finite() {
+            return Err(Error::invalid(
+                format!("sensors[{j}]"),
+                format!(
+                    "candidate {c}: the association distance of eq. 16 is not finite; a number of this sensor \
+                     or of the objects is outside the representable range"
+                ),
+            ));
+        }
+        for (i, e) in entries.iter().enumerate() {
+            if !e.white.iter().chain(&e.info.0).chain([&e.info.1]).all(|x| x.is_finite())
+                || e.obs.is_some_and(|o| !(o.h.is_finite() && o.variance.is_finite()))
+            {
+                return Err(Error::invalid(
+                    format!("sensors[{j}]"),
+                    format!(
+                        "candidate {c}: the measurement model of objects[{i}] (eq. 34) is not finite; a number \
+                         of this sensor or of the object is outside the representable range"
+                    ),
+                ));
+            }
+            let w2 = e.white[0] + e.white[2];
+            if !(w2 <= MAX_WHITENED_INFORMATION) {
+                return Err(Error::invalid(
+                    format!("objects[{i}].covariance"),
+                    format!(
+                        "with sensors[{j}].camera at candidate {c}, the camera's information is {w2:.3e} \
+                         times the prior's (its whitened |w|²), beyond the representable {MAX_WHITENED_INFORMATION:.0e}: \
+                         the prior is too wide or the camera noise too small for these units"
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::generate::{RandomSpec, random_scenario, test_seed};
+    use crate::model::packed::cholesky2;
+    use crate::scenario::ScoreForm;
+    use crate::tracking::problem::Problem;
+
+    /// The parallel fill of the stage-1 tables is the serial one, bit for bit
+    /// (`{:?}` prints every f64 exactly, signs of zero and infinities
+    /// included), on fresh random problems under every detection model.
+    #[test]
+    fn parallel_stage_1_is_the_serial_one() {
+        let seed = test_seed("parallel_stage_1_is_the_serial_one");
+        let spec = RandomSpec { sensors: 3, objects: 3, max_pitches: 3, form: ScoreForm::Constrained };
+        for (case, detection) in
+            [Detection::Certain, Detection::Probabilistic, Detection::Bearing].into_iter().enumerate()
+        {
+            let mut s = random_scenario(seed.wrapping_add(case as u64), &spec);
+            s.score.detection = detection;
+            let p = Problem::new(&s).unwrap();
+            let whiteners: Vec<[f64; 3]> =
+                p.objects().iter().map(|o| cholesky2(o.cov[0][0], o.cov[0][1], o.cov[1][1]).unwrap()).collect();
+            for sensor in &s.sensors {
+                let (a, b) = (
+                    sensor_table(&s, sensor, p.objects(), &whiteners, true),
+                    sensor_table(&s, sensor, p.objects(), &whiteners, false),
+                );
+                assert!(a.candidates.len() > 100, "seed {seed}: {} candidates", a.candidates.len());
+                assert_eq!(format!("{:?}", a.entries), format!("{:?}", b.entries), "seed {seed} {detection:?}");
+                assert_eq!(
+                    format!("{:?}", (&a.inv_d, &a.d_min, &a.white_soa, &a.search, &a.gain)),
+                    format!("{:?}", (&b.inv_d, &b.d_min, &b.white_soa, &b.search, &b.gain))
+                );
+            }
+        }
+    }
+}

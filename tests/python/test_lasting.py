@@ -1,0 +1,85 @@
+"""Tracking that lasts through Python: the metrics of ``simulate``, the
+paper's loop with ``reacquire=False``, bad arguments, and the per-step GOSPA
+of the trajectory against Stone Soup's ``GOSPAMetric`` (skipped when Stone
+Soup is not installed)."""
+
+import csv
+import datetime
+import math
+
+import pytest
+
+import activesense
+
+
+def test_simulate_reports_the_metrics_and_the_papers_loop_declares_nothing(root):
+    path = str(root / "scenarios" / "paper_tracking.json")
+    on = activesense.simulate(path, policy="greedy", runs=2, steps=300, seed=2, backend="cpu")["policies"]["greedy"]
+    off = activesense.simulate(path, policy="greedy", runs=2, steps=300, seed=2, backend="cpu", reacquire=False)[
+        "policies"
+    ]["greedy"]
+    for key in ("coverage_own", "coverage_any", "gospa", "gospa_parts", "gospa_by_quarter", "declared_losses",
+                "reacquisitions", "object_losses", "identity_switches", "declarations"):
+        assert key in on, key
+    assert 0.0 <= on["coverage_own"] <= on["coverage_any"] <= 1.0
+    assert off["declared_losses"] == 0 and off["reacquisitions"] == 0
+    assert len(on["gospa_by_quarter"]) == 4
+    truth = activesense.simulate(path, policy="truth", runs=1, steps=50, seed=2, backend="cpu")
+    assert "truth" in truth["policies"]
+
+
+@pytest.mark.parametrize(
+    "kwargs, error, field",
+    [
+        ({"coverage_radius": 0.0}, ValueError, "coverage_radius"),
+        ({"coverage_radius": True}, TypeError, "coverage_radius"),
+        ({"gospa_cutoff": float("nan")}, ValueError, "gospa_cutoff"),
+        ({"miss_steps": 0}, ValueError, "miss_steps"),
+        ({"miss_steps": 1.5}, TypeError, "miss_steps"),
+        ({"reacquire": 1}, TypeError, "reacquire"),
+    ],
+)
+def test_bad_loop_arguments_name_the_argument(root, kwargs, error, field):
+    path = str(root / "scenarios" / "paper_tracking.json")
+    with pytest.raises(error, match=field):
+        activesense.simulate(path, policy="greedy", runs=1, steps=5, backend="cpu", **kwargs)
+
+
+def test_gospa_per_step_matches_stone_soup(root, tmp_path):
+    """The trajectory's ``gospa`` column (p = 2, α = 2, c = 0.1) against
+    Stone Soup's GOSPAMetric on the same truth and reported estimates."""
+    pytest.importorskip("stonesoup")
+    import numpy as np
+    from stonesoup.measures import Euclidean
+    from stonesoup.metricgenerator.ospametric import GOSPAMetric
+    from stonesoup.types.state import State
+
+    import os
+    import subprocess
+
+    exe = os.environ.get("ACTIVESENSE_CLI", str(root / "target" / "release" / "activesense"))
+    if not os.path.exists(exe):
+        pytest.fail(f"the CLI {exe} is missing: build it with `cargo build --release` or set ACTIVESENSE_CLI")
+    out = tmp_path / "sim"
+    subprocess.run(
+        [exe, "simulate", "scenarios/tracking_three_objects.json", "--policy", "greedy", "--runs", "2", "--steps",
+         "300", "--backend", "cpu", "--out", str(out), "--quiet"],
+        cwd=root, check=True, capture_output=True,
+    )
+    metric = GOSPAMetric(c=0.1, p=2, measure=Euclidean(mapping=[0, 1]))
+    when = datetime.datetime(2026, 1, 1)
+    checked = unassigned = 0
+    with open(out / "trajectory.csv", newline="") as f:
+        for row in csv.DictReader(f):
+            n = sum(1 for k in row if k.startswith("true_x"))
+            truth = [State(np.array([[float(row[f"true_x{i}"])], [float(row[f"true_y{i}"])]]), timestamp=when)
+                     for i in range(n)]
+            est = [State(np.array([[float(row[f"est_x{i}"])], [float(row[f"est_y{i}"])]]), timestamp=when)
+                   for i in range(n) if row[f"lost{i}"] == "0"]
+            theirs = metric.compute_gospa_metric(est, truth)[0].value["distance"]
+            ours = float(row["gospa"])
+            assert math.isclose(ours, theirs, rel_tol=1e-9, abs_tol=1e-12), (row["run"], row["step"], ours, theirs)
+            checked += 1
+            unassigned += ours > 0.0 and len(est) < n
+    assert checked == 2 * 301
+    assert unassigned > 0, "some step has a lost track, so the missed part is exercised"
