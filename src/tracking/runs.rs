@@ -56,6 +56,22 @@ impl RunsReport {
                     })
                     .collect();
                 v["lost"] = serde_json::Value::Array(lost);
+                // Every loss the tracker declared, and every restart with the steps it was lost.
+                let mine = || self.traces.iter().filter(|t| t.policy == *p);
+                v["declared"] = mine()
+                    .flat_map(|t| {
+                        t.declared
+                            .iter()
+                            .map(move |&(step, track)| serde_json::json!({"run": t.run, "track": track, "step": step}))
+                    })
+                    .collect();
+                v["restarted"] = mine()
+                    .flat_map(|t| {
+                        t.restarted.iter().map(move |&(step, track, lost)| {
+                            serde_json::json!({"run": t.run, "track": track, "step": step, "steps_lost": lost})
+                        })
+                    })
+                    .collect();
                 (p.name().to_string(), v)
             })
             .collect();

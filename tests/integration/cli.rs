@@ -455,3 +455,46 @@ fn options_without_effect_say_so() {
     let out = run(&["--form", "constrained", "--d-safe", "5"]);
     assert!(!String::from_utf8_lossy(&out.stderr).contains("no effect"), "{out:?}");
 }
+
+/// `simulate`'s tracking-that-lasts options: bad values name the option
+/// before any run; the outputs carry the metrics, the declared losses and
+/// restarts, the per-step columns and the coverage figure.
+#[test]
+fn simulate_reacquisition_options_and_outputs() {
+    let dir = std::env::temp_dir().join(format!("activesense-lasting-{}", std::process::id()));
+    let out_dir = dir.to_str().unwrap();
+    let run = |extra: &[&str]| {
+        let mut args = vec!["simulate", "scenarios/paper_tracking.json", "--policy", "greedy", "--steps", "60"];
+        args.extend_from_slice(&["--backend", "cpu", "--quiet", "--json", "--out", out_dir]);
+        args.extend_from_slice(extra);
+        activesense(&args)
+    };
+    for (extra, field) in [
+        (&["--coverage-radius", "0"][..], "coverage-radius"),
+        (&["--gospa-cutoff=-1"][..], "gospa-cutoff"),
+        (&["--miss-steps", "0"][..], "miss-steps"),
+        (&["--search-weight=-2"][..], "score.search_weight"),
+    ] {
+        let out = run(extra);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && err.contains(&format!("error: {field}")), "{extra:?}: {err}");
+    }
+    let out = run(&["--miss-steps", "1"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let g = &v["policies"]["greedy"];
+    for key in
+        ["coverage_any", "coverage_own", "gospa", "gospa_by_quarter", "declared", "restarted", "identity_switches"]
+    {
+        assert!(!g[key].is_null(), "{key} missing: {g}");
+    }
+    assert_eq!(g["declared"].as_array().unwrap().len() as u64, g["declared_losses"].as_u64().unwrap());
+    let csv = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
+    let header = csv.lines().next().unwrap();
+    assert!(
+        header.contains(",lost0,") && header.ends_with(",gospa,gospa_localisation,missed,false_tracks"),
+        "{header}"
+    );
+    assert!(dir.join("coverage.png").metadata().unwrap().len() > 1000);
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -65,7 +65,7 @@ pub fn run_streamed(
     let mut previous: Option<Problem> = None;
     let mut last = record(0, &truth, &tracks, &joints, vec![Vec::new(); m], 0, vec![StepEvents::default(); n]);
     last.lost = vec![false; n];
-    last.gospa = last.metrics(settings).0.gospa;
+    last.metrics = last.metrics(settings).0;
     trace.push(&last, settings);
     on_step(&last)?;
     for step in 1..=settings.steps {
@@ -109,7 +109,7 @@ pub fn run_streamed(
         last = record(step, &truth, &tracks, &joints, seen, errors, events);
         last.lost = health.iter().map(Health::is_lost).collect();
         last.changes = changes;
-        last.gospa = last.metrics(settings).0.gospa;
+        last.metrics = last.metrics(settings).0;
         trace.push(&last, settings);
         on_step(&last)?;
     }
@@ -209,7 +209,7 @@ pub(super) fn record(
         events,
         lost: Vec::new(),
         changes: Changes::default(),
-        gospa: 0.0,
+        metrics: Default::default(),
     }
 }
 

@@ -192,7 +192,7 @@ mod tests {
             events: Vec::new(),
             lost: vec![false; n],
             changes: Default::default(),
-            gospa: 0.0,
+            metrics: Default::default(),
         };
         assert_eq!(planning_scenario(&base, &record).objects[0].mean, base.objects[0].mean);
         for runaway in [[2.156, 0.5, 0.0, 0.0], [-7.0, 30.0, 1e6, -1e6], [0.5, 0.5, 1e9, 0.0], [1.9, -0.9, 40.0, -40.0]]

@@ -147,7 +147,7 @@ pub fn csv_header(n_objects: usize, n_sensors: usize) -> String {
     for j in 0..n_sensors {
         out += &format!(",q1_{j},q2_{j},q3_{j},seen_{j}");
     }
-    out += ",association_errors,gospa\n";
+    out += ",association_errors,covered,gospa,gospa_localisation,missed,false_tracks\n";
     out
 }
 
@@ -163,7 +163,11 @@ pub fn csv_line(run: usize, policy: Policy, s: &StepRecord) -> String {
         let ids: Vec<String> = seen.iter().map(|i| i.to_string()).collect();
         out += &format!(",{},{},{},{}", q[0], q[1], q[2], ids.join(";"));
     }
-    out += &format!(",{},{}\n", s.association_errors, s.gospa);
+    let m = &s.metrics;
+    out += &format!(
+        ",{},{},{},{},{},{}\n",
+        s.association_errors, m.any_covered, m.gospa, m.localisation, m.missed, m.false_tracks
+    );
     out
 }
 

@@ -33,8 +33,9 @@ pub struct StepRecord {
     pub lost: Vec<bool>,
     /// Tracks declared lost and started again this step.
     pub changes: Changes,
-    /// GOSPA `d` of the step ([`super::metrics`]; the closed loop fills it in).
-    pub gospa: f64,
+    /// The step's coverage and GOSPA ([`super::metrics`]; the closed loop
+    /// fills them in).
+    pub metrics: StepMetrics,
 }
 
 impl StepRecord {
