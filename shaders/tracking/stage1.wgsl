@@ -60,14 +60,18 @@ struct CandidateRecord {
 @group(0) @binding(5) var<storage, read_write> wtab: array<vec2<f32>>;
 @group(0) @binding(6) var<storage, read_write> invd: array<f32>;
 
-// Φ(x), the standard normal CDF, from Abramowitz & Stegun 7.1.26 for erfc
-// (absolute error ≤ 1.5e-7, below f32's resolution of p near 1; the host uses
-// libm's erfc). The tail Φ(−|x|) = erfc(|x|/√2)/2 keeps its relative accuracy.
+// Φ(x), the standard normal CDF, from the Chebyshev fit of erfc in
+// Numerical Recipes (§6.2, `erfcc`): relative error below 1.2e-7 for every
+// z ≥ 0, so the tail Φ(−|x|) = erfc(|x|/√2)/2 keeps f32's relative accuracy
+// (Abramowitz & Stegun 7.1.26, used before, has an absolute error of 1.5e-7:
+// 7e-4 relative at 4.2σ and 3 % at 11σ, where SPEC 1.8's p of an object far
+// out of view still weighs large information). The host uses libm's erfc.
 fn normal_cdf(x: f32) -> f32 {
     let z = abs(x) * 0.70710678;
-    let t = 1.0 / (1.0 + 0.3275911 * z);
-    let poly = t * (0.254829592 + t * (-0.284496736 + t * (1.421413741 + t * (-1.453152027 + t * 1.061405429))));
-    let tail = 0.5 * poly * exp(-z * z);
+    let t = 1.0 / (1.0 + 0.5 * z);
+    let poly = -1.26551223 + t * (1.00002368 + t * (0.37409196 + t * (0.09678418 + t * (-0.18628806
+        + t * (0.27886807 + t * (-1.13520398 + t * (1.48851587 + t * (-0.82215223 + t * 0.17087277))))))));
+    let tail = 0.5 * t * exp(poly - z * z);
     return select(tail, 1.0 - tail, x >= 0.0);
 }
 

@@ -15,7 +15,10 @@ use wgpu::naga;
 use activesense::backend::gpu::{Gpu, shader_sources};
 use activesense::backend::reference::Reference;
 use activesense::generate::{RandomSpec, random_scenario, uniform};
-use activesense::model::{arm::camera_pose, camera::observe};
+use activesense::model::{
+    arm::camera_pose,
+    camera::{camera_frame, observe},
+};
 use activesense::progress::NoProgress;
 use activesense::tracking::score::{association_variance, inverse_min_distance};
 use activesense::tracking::scorer::{Backend, Batch, SearchSpace};
@@ -405,4 +408,107 @@ fn refine_and_exact_with_a_gpu_incumbent() {
         distinct.dedup();
         assert_eq!(distinct.len(), 3, "scenario {k}: {distinct:?}");
     }
+}
+
+/// Under both detection models of SPEC 1.8 the gpu batch scores stay within
+/// SPEC 3's tolerance of the reference, objects just past `min_depth` and
+/// far outside the view included (reliability, third round, item 5): with
+/// `min_depth` raised to 0.2–0.6, many candidates put an object a hair in
+/// front of the camera's plane, where f32's `η − min_depth` and `h = −fξ/η`
+/// lose their digits.
+#[test]
+fn detection_models_just_past_min_depth_match_the_reference() {
+    let Some(g) = gpu() else { return };
+    let seed = common::fresh_seed("detection_models_just_past_min_depth_match_the_reference");
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut near = 0;
+    for case in 0..8u64 {
+        let mut s = random_scenario(
+            seed ^ (case << 40),
+            &RandomSpec { sensors: 2, objects: 3, max_pitches: 3, form: ScoreForm::Log },
+        );
+        s.score.detection =
+            if case % 2 == 0 { activesense::Detection::Probabilistic } else { activesense::Detection::Bearing };
+        for sensor in &mut s.sensors {
+            sensor.camera.min_depth = [1e-3, 0.2 + 0.4 * uniform(&mut rng)][case as usize / 2 % 2];
+        }
+        if case / 4 % 2 == 1 {
+            // Confident priors: an object out of view lies many of its
+            // spreads past the image edge, deep in Φ's tail.
+            for o in &mut s.objects {
+                o.covariance = o.covariance.map(|row| row.map(|v| v * 1e-4));
+            }
+        }
+        let p = Problem::new(&s).unwrap();
+        let space = SearchSpace::full(&p);
+        let idx: Vec<u32> = (0..space.count().unwrap()).flat_map(|k| space.decode(k)).collect();
+        let batch = Batch::new(2, &idx);
+        let want = Reference.score_batch(&p, batch).unwrap();
+        let got = g.score_batch(&p, batch).unwrap();
+        for k in 0..batch.len() {
+            assert_gpu_close(&got[k], &want[k], &format!("seed {seed} case {case} placement {:?}", batch.get(k)));
+        }
+        near += (0..2)
+            .flat_map(|j| (0..p.sensor(j).candidates.len()).map(move |c| (j, c)))
+            .filter(|&(j, c)| {
+                let pose = camera_pose(&s.sensors[j], p.sensor(j).candidates[c].joints);
+                p.objects().iter().any(|o| {
+                    let (eta, _) = camera_frame(&pose, o.position());
+                    eta > s.sensors[j].camera.min_depth && eta < s.sensors[j].camera.min_depth + 0.01
+                })
+            })
+            .count();
+    }
+    eprintln!("{near} candidates put an object within 0.01 past min_depth");
+    assert!(near > 0, "seed {seed}: no candidate put an object within 0.01 past min_depth");
+}
+
+/// The regime where a lost digit of `p` shows (reliability, third round,
+/// item 5): a confident prior just past `min_depth` and far outside the
+/// view, so that `p` lies 3–6 spreads into Φ's tail while `p Hᵀ H / R` is
+/// still of order one. Every candidate of one camera, one object on a grid
+/// of positions around the arm, both detection models.
+#[test]
+fn detection_in_the_tail_of_the_view_matches_the_reference() {
+    let Some(g) = gpu() else { return };
+    let mut s = Scenario::load("scenarios/paper_tracking.json").unwrap();
+    s.sensors.truncate(1);
+    s.objects.truncate(1);
+    s.score.form = ScoreForm::Log;
+    let mut in_tail = 0;
+    let mut worst: f64 = 0.0;
+    for detection in [activesense::Detection::Probabilistic, activesense::Detection::Bearing] {
+        s.score.detection = detection;
+        for (k, sigma) in [1e-3, 3e-3, 1e-2].into_iter().enumerate() {
+            for x in 0..6 {
+                for y in 0..4 {
+                    let o = &mut s.objects[0];
+                    o.mean = [0.05 + 0.08 * x as f64, 0.02 + 0.05 * y as f64 + 0.01 * k as f64, 0.0, 0.0];
+                    o.covariance = [
+                        [sigma * sigma, 0.0, 0.0, 0.0],
+                        [0.0, sigma * sigma, 0.0, 0.0],
+                        [0.0, 0.0, 1e-4, 0.0],
+                        [0.0, 0.0, 0.0, 1e-4],
+                    ];
+                    let p = Problem::new(&s).unwrap();
+                    let idx: Vec<u32> = (0..p.sensor(0).candidates.len() as u32).collect();
+                    let batch = Batch::new(1, &idx);
+                    let want = Reference.score_batch(&p, batch).unwrap();
+                    let got = g.score_batch(&p, batch).unwrap();
+                    for c in 0..idx.len() {
+                        worst = worst.max((got[c].ln_e_all - want[c].ln_e_all).abs() / want[c].ln_e_all.abs().max(1.0));
+                        let e = p.entry(0, c, 0);
+                        in_tail += (e.obs.is_none() && e.white[0] + e.white[2] > 0.1) as usize;
+                        assert_gpu_close(
+                            &got[c],
+                            &want[c],
+                            &format!("{detection:?} σ {sigma} at {:?} candidate {c}", s.objects[0].mean),
+                        );
+                    }
+                }
+            }
+        }
+    }
+    eprintln!("{in_tail} out-of-view candidates with information above 0.1; worst relative ln E_all error {worst:.2e}");
+    assert!(in_tail > 0, "no candidate put the object out of view with information left");
 }
