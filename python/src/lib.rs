@@ -10,7 +10,7 @@
 
 #![forbid(unsafe_code)]
 
-use activesense::progress::NoProgress;
+use activesense::progress::Progress;
 use activesense::scenario::Scenario;
 use activesense::tactile::{Setup, select::Strategy, trial};
 use activesense::tracking::runs::RunsSettings;
@@ -36,6 +36,75 @@ fn guarded<T>(f: impl FnOnce() -> activesense::Result<T>) -> PyResult<T> {
                 .unwrap_or_else(|| "unknown".into());
             Err(PyRuntimeError::new_err(format!("activesense internal error (a bug; please report it): {what}")))
         }
+    }
+}
+
+/// The unwinding payload of a native call stopped by Ctrl-C.
+struct Interrupted;
+
+/// The progress hook of an [`interruptible`] call: once the caller has seen
+/// a signal it unwinds the work from the next `advance` (every search, the
+/// closed loop and the tactile trials advance it at least every few
+/// milliseconds), with a payload that [`interruptible`] turns back into the
+/// signal's exception. `resume_unwind` runs no panic hook: nothing is printed.
+struct Interrupt<'a> {
+    stop: &'a std::sync::atomic::AtomicBool,
+}
+
+impl Progress for Interrupt<'_> {
+    fn advance(&self, _: u64) {
+        if self.stop.load(std::sync::atomic::Ordering::Relaxed) {
+            std::panic::resume_unwind(Box::new(Interrupted));
+        }
+    }
+}
+
+/// Runs `work` on a thread of its own with the GIL released, while this
+/// (the main) thread checks for signals every 50 ms: Ctrl-C during a long
+/// `plan`, `simulate` or `tactile` raises `KeyboardInterrupt` within a fraction
+/// of a second, the work unwinding from its progress hook. Errors and panics
+/// are mapped as [`guarded`] maps them.
+fn interruptible<T: Send>(
+    py: Python<'_>,
+    work: impl FnOnce(&dyn Progress) -> activesense::Result<T> + Send,
+) -> PyResult<T> {
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    // The worker sets the flag and wakes the waiting thread when it ends.
+    let finished = (std::sync::Mutex::new(false), std::sync::Condvar::new());
+    let result = std::thread::scope(|scope| {
+        let hook = Interrupt { stop: &stop };
+        let finished = &finished;
+        let handle = scope.spawn(move || {
+            let r = catch_unwind(AssertUnwindSafe(|| work(&hook)));
+            *finished.0.lock().unwrap_or_else(|p| p.into_inner()) = true;
+            finished.1.notify_all();
+            r
+        });
+        loop {
+            let done = py.detach(|| {
+                let flag = finished.0.lock().unwrap_or_else(|p| p.into_inner());
+                let (flag, _) = finished
+                    .1
+                    .wait_timeout_while(flag, std::time::Duration::from_millis(50), |done| !*done)
+                    .unwrap_or_else(|p| p.into_inner());
+                *flag
+            });
+            if done {
+                break;
+            }
+            if let Err(signal) = py.check_signals() {
+                stop.store(true, std::sync::atomic::Ordering::Relaxed);
+                let _ = py.detach(|| handle.join());
+                return Err(signal);
+            }
+        }
+        Ok(py.detach(|| handle.join()).expect("the work's panics are caught on its thread"))
+    })?;
+    match result {
+        Ok(Ok(v)) => Ok(v),
+        Ok(Err(e)) => Err(PyValueError::new_err(e.to_string())),
+        Err(panic) if panic.is::<Interrupted>() => Err(pyo3::exceptions::PyKeyboardInterrupt::new_err("interrupted")),
+        Err(panic) => guarded(|| std::panic::resume_unwind(panic)),
     }
 }
 
@@ -65,13 +134,11 @@ fn plan(
     top: usize,
     deadline_s: Option<f64>,
 ) -> PyResult<String> {
-    py.detach(|| {
-        guarded(|| {
-            let until = deadline(deadline_s)?;
-            let engine = activesense::Engine::new(&tracking_scenario(source, is_path)?, backend.parse()?)?;
-            let plan = engine.plan_until(search.parse::<Search>()?, top, until, &NoProgress)?;
-            Ok(json_text(&plan.to_json()))
-        })
+    interruptible(py, |progress| {
+        let until = deadline(deadline_s)?;
+        let engine = activesense::Engine::new(&tracking_scenario(source, is_path)?, backend.parse()?)?;
+        let plan = engine.plan_until(search.parse::<Search>()?, top, until, progress)?;
+        Ok(json_text(&plan.to_json()))
     })
 }
 
@@ -97,11 +164,9 @@ impl Engine {
     /// `plan --json` on this engine.
     #[pyo3(signature = (search, top, deadline_s=None))]
     fn plan(&self, py: Python<'_>, search: &str, top: usize, deadline_s: Option<f64>) -> PyResult<String> {
-        py.detach(|| {
-            guarded(|| {
-                let until = deadline(deadline_s)?;
-                Ok(json_text(&self.inner.plan_until(search.parse()?, top, until, &NoProgress)?.to_json()))
-            })
+        interruptible(py, |progress| {
+            let until = deadline(deadline_s)?;
+            Ok(json_text(&self.inner.plan_until(search.parse()?, top, until, progress)?.to_json()))
         })
     }
 
@@ -236,29 +301,27 @@ fn simulate(
     coverage_radius: f64,
     gospa_cutoff: f64,
 ) -> PyResult<String> {
-    py.detach(|| {
-        guarded(|| {
-            let scenario = tracking_scenario(source, is_path)?;
-            let policies = if policy == "all" { Policy::ALL.to_vec() } else { vec![policy.parse()?] };
-            let engine = activesense::Engine::new(&scenario, backend.parse()?)?;
-            let association = association.parse()?;
-            let loop_settings = Settings {
-                steps,
-                association,
-                reacquire: activesense::tracking::simulate::Reacquire {
-                    enabled: reacquire,
-                    miss_steps,
-                    ..Default::default()
-                },
-                coverage_radius,
-                gospa_cutoff,
-                ..Settings::default()
-            };
-            loop_settings.validate()?;
-            let settings = RunsSettings { policies, runs, seed, loop_settings };
-            let report = engine.simulate(&settings, &NoProgress, None)?;
-            Ok(json_text(&report.to_json(&settings)))
-        })
+    interruptible(py, |progress| {
+        let scenario = tracking_scenario(source, is_path)?;
+        let policies = if policy == "all" { Policy::ALL.to_vec() } else { vec![policy.parse()?] };
+        let engine = activesense::Engine::new(&scenario, backend.parse()?)?;
+        let association = association.parse()?;
+        let loop_settings = Settings {
+            steps,
+            association,
+            reacquire: activesense::tracking::simulate::Reacquire {
+                enabled: reacquire,
+                miss_steps,
+                ..Default::default()
+            },
+            coverage_radius,
+            gospa_cutoff,
+            ..Settings::default()
+        };
+        loop_settings.validate()?;
+        let settings = RunsSettings { policies, runs, seed, loop_settings };
+        let report = engine.simulate(&settings, progress, None)?;
+        Ok(json_text(&report.to_json(&settings)))
     })
 }
 
@@ -278,17 +341,15 @@ fn tactile(
     seed: u64,
     backend: &str,
 ) -> PyResult<String> {
-    py.detach(|| {
-        guarded(|| {
-            let setup = if is_path { Setup::load(source)? } else { Setup::from_parts(source, model_json)? };
-            let strategies = if strategy == "all" { Strategy::ALL.to_vec() } else { vec![strategy.parse()?] };
-            let settings = trial::TrialSettings { contacts, strategies, trials, seed };
-            let engine = activesense::TactileEngine::new(setup, backend.parse()?)?;
-            let start = std::time::Instant::now();
-            let report = engine.trials(&settings)?;
-            let seconds = start.elapsed().as_secs_f64();
-            Ok(json_text(&report.to_json(engine.setup(), &settings, engine.backend_name(), seconds)))
-        })
+    interruptible(py, |progress| {
+        let setup = if is_path { Setup::load(source)? } else { Setup::from_parts(source, model_json)? };
+        let strategies = if strategy == "all" { Strategy::ALL.to_vec() } else { vec![strategy.parse()?] };
+        let settings = trial::TrialSettings { contacts, strategies, trials, seed };
+        let engine = activesense::TactileEngine::new(setup, backend.parse()?)?;
+        let start = std::time::Instant::now();
+        let report = engine.trials_with(&settings, progress, &mut |_| Ok(()))?;
+        let seconds = start.elapsed().as_secs_f64();
+        Ok(json_text(&report.to_json(engine.setup(), &settings, engine.backend_name(), seconds)))
     })
 }
 

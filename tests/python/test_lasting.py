@@ -83,3 +83,43 @@ def test_gospa_per_step_matches_stone_soup(root, tmp_path):
             unassigned += ours > 0.0 and len(est) < n
     assert checked == 2 * 301
     assert unassigned > 0, "some step has a lost track, so the missed part is exercised"
+
+
+@pytest.mark.parametrize(
+    "call",
+    [
+        "activesense.simulate('scenarios/paper_tracking.json', policy='greedy', runs=2, steps=10**6, backend='cpu')",
+        "activesense.plan('scenarios/three_cameras.json', search='exhaustive', backend='reference')",
+        "activesense.Engine('scenarios/three_cameras.json', backend='reference').plan('exhaustive')",
+    ],
+)
+def test_ctrl_c_interrupts_a_long_native_call_within_a_second(root, call):
+    """Ctrl-C (SIGINT) during a long native call raises KeyboardInterrupt
+    promptly (reliability, third round, item 4): the call runs on a thread of
+    its own, the main thread checks for signals every 50 ms, and the work
+    unwinds from its progress hook."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    script = (
+        "import time, activesense\n"
+        "print('started', flush=True)\n"
+        "t = time.monotonic()\n"
+        "try:\n"
+        f"    {call}\n"
+        "except KeyboardInterrupt:\n"
+        "    print('interrupted', flush=True)\n"
+    )
+    proc = subprocess.Popen([sys.executable, "-c", script], cwd=root, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    assert proc.stdout.readline().strip() == "started"
+    time.sleep(1.5)
+    assert proc.poll() is None, "the call ended before the signal: make it longer"
+    sent = time.monotonic()
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=30)
+    waited = time.monotonic() - sent
+    assert "interrupted" in out, (out, err)
+    assert waited < 1.0, f"KeyboardInterrupt came {waited:.2f} s after the signal"

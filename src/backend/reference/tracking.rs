@@ -140,7 +140,9 @@ impl Backend for Reference {
         let total = check_best_args(problem, space, top_k)?;
         let priors = Priors::new(problem)?;
         let mut top = TopK::new(top_k);
-        let step = (total / 100).max(1);
+        // Every 1 % of the search, and at least every 4096 placements (a few
+        // milliseconds), so that a progress hook can stop a long one.
+        let step = (total / 100).clamp(1, 4096);
         for key in 0..total {
             let s = Self::score_one(problem, &priors, &space.decode(key))?;
             top.offer(s.score, key);
