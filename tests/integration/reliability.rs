@@ -186,3 +186,53 @@ fn a_search_with_no_finite_score_is_an_error_not_a_panic() {
         assert!(e.starts_with("numerical failure: no placement of the"), "{search:?}: {e}");
     }
 }
+
+/// `paper_tracking` with `m` sensors (its two arms in turn) and one object.
+fn many_sensors(m: usize, max_pitches: u32) -> Scenario {
+    let mut s = Scenario::load("scenarios/paper_tracking.json").unwrap();
+    s.objects.truncate(1);
+    s.candidates.max_pitches = max_pitches;
+    s.sensors = (0..m).map(|j| s.sensors[j % 2].clone()).collect();
+    s
+}
+
+/// Items 2 and 3: 20 000 sensors of one placement each. Exact search used
+/// to recurse once per sensor and overflow the stack (an abort that takes
+/// this test binary down), greedy and refine to search every forced
+/// sensor; every search now returns the one placement.
+#[test]
+fn twenty_thousand_sensors_of_one_placement_are_searched_without_a_crash() {
+    let s = many_sensors(20_000, 0);
+    let engine = Engine::new(&s, BackendChoice::Cpu).unwrap();
+    for search in [Search::Greedy, Search::Refine, Search::Exact, Search::Exhaustive] {
+        let plan = engine.plan(search).unwrap();
+        assert_eq!(plan.placement.len(), 20_000, "{search:?}");
+        assert!(plan.placement.iter().all(|p| p.candidate == 0), "{search:?}");
+        assert!(plan.upper_bound >= plan.scores.score, "{search:?}");
+    }
+}
+
+/// Past 512 sensors the bound bounds the cross terms of sensor pairs by
+/// their norms (linear in the sensors) and exact search walks on deep
+/// stacks: on 600 sensors with one candidate and 8 with three, it still
+/// returns exhaustive search's placements and a bound above their score.
+#[test]
+fn exact_search_over_many_sensors_is_exhaustive_search() {
+    let mut s = many_sensors(608, 1);
+    for (j, sensor) in s.sensors.iter_mut().enumerate() {
+        let q = sensor.joints;
+        let free = if j % 76 == 0 { 0.1 } else { 0.01 };
+        sensor.joint_limits =
+            Some([[q[0] - 0.01, q[0] + 0.01], [q[1] - 0.01, q[1] + 0.01], [q[2] - free, q[2] + free]]);
+    }
+    let p = activesense::Problem::new(&s).unwrap();
+    assert_eq!(p.candidate_counts().iter().filter(|&&k| k == 3).count(), 8);
+    let cpu = Cpu::default();
+    let brute = activesense::tracking::search::exhaustive(&cpu, &p, 3, &NoProgress).unwrap();
+    let (exact, _) = activesense::tracking::search::exact(&cpu, &p, 3, f64::NEG_INFINITY, &NoProgress).unwrap();
+    let keys =
+        |b: &activesense::tracking::scorer::Best| b.ranked.iter().map(|r| r.placement.clone()).collect::<Vec<_>>();
+    assert_eq!(keys(&exact), keys(&brute));
+    let bound = activesense::tracking::bound::Bounder::new(&p).upper_bound();
+    assert!(bound >= brute.ranked[0].scores.score, "bound {bound} below {}", brute.ranked[0].scores.score);
+}

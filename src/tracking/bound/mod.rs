@@ -186,6 +186,10 @@ pub struct Bounder<'a> {
     e_suffix: Vec<f64>,
 }
 
+/// Up to this many sensors the bound takes every pair of sensors' largest
+/// cross term; beyond it, the product of their largest norms (linear in M).
+const PAIRWISE_SENSORS: usize = 512;
+
 /// `ln(det(M + w wᵀ) / det M)` for packed `M` and packed `w wᵀ` (the
 /// determinant lemma: `det(M + w wᵀ) = det M + wᵀ adj(M) w`).
 #[inline(always)]
@@ -262,12 +266,30 @@ impl<'a> Bounder<'a> {
         };
         // `cross_suffix[0]` is never read (sensor 0 is fixed at the root's children).
         let mut cross_suffix = vec![vec![0.0; n]; m + 1];
+        // Beyond PAIRWISE_SENSORS the pairs would cost O(M²): each pair's
+        // max (w × v)² is bounded by max |w|² · max |v|² (Cauchy–Schwarz),
+        // summed in O(M) through per-object suffix sums of the maxima.
+        let norm = |hull: &[[f64; 3]]| hull.iter().map(|v| v[0] + v[2]).fold(0.0, f64::max);
+        let pairwise = m <= PAIRWISE_SENSORS;
+        let mut norm_suffix = vec![vec![0.0; n]; m + 1];
+        if !pairwise {
+            for a in (1..m).rev() {
+                for i in 0..n {
+                    norm_suffix[a][i] = norm_suffix[a + 1][i] + norm(&hulls[a][i]);
+                }
+            }
+        }
         for a in (1..if m >= 4 { m } else { 0 }).rev() {
             for i in 0..n {
-                let with_a: f64 = (a + 1..m)
-                    .filter(|&b| !(a + 2 == m && b + 1 == m))
-                    .map(|b| cross_max(&hulls[a][i], &hulls[b][i]))
-                    .sum();
+                let with_a: f64 = if pairwise {
+                    (a + 1..m)
+                        .filter(|&b| !(a + 2 == m && b + 1 == m))
+                        .map(|b| cross_max(&hulls[a][i], &hulls[b][i]))
+                        .sum()
+                } else {
+                    let last = if a + 2 == m { norm(&hulls[m - 1][i]) } else { 0.0 };
+                    norm(&hulls[a][i]) * (norm_suffix[a + 1][i] - last).max(0.0)
+                };
                 cross_suffix[a][i] = cross_suffix[a + 1][i] + with_a;
             }
         }

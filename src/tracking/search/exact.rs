@@ -129,7 +129,50 @@ pub fn exact_until(
             "the incumbent of exact search must be finite or −∞, got {incumbent}"
         )));
     }
-    let leaves = backend.leaves(problem, &space, top_k);
+    if total <= SCORE_ALL_BELOW {
+        // Scoring every placement is exact search's result by definition,
+        // and cheaper than bounding a handful: no walk as deep as the sensors.
+        let best = backend.best(problem, &space, top_k, progress)?;
+        let best = Best { ranked: best.ranked.into_iter().filter(|r| r.scores.score >= incumbent).collect(), ..best };
+        let stats = ExactStats { evaluated: best.evaluated, ..ExactStats::default() };
+        if best.ranked.is_empty() {
+            return Err(crate::Error::SearchSpace(format!(
+                "exact search found no placement reaching the incumbent {incumbent} among {total}"
+            )));
+        }
+        return Ok((best, stats));
+    }
+    if problem.n_sensors() > DEEP_SENSORS {
+        // The walk recurses once per sensor: on threads of their own with a
+        // stack to match, rather than the pool's (a stack overflow is an abort).
+        let stack = (4 << 20) + problem.n_sensors() * 4096;
+        let pool = rayon::ThreadPoolBuilder::new().stack_size(stack).build().map_err(|e| {
+            crate::Error::SearchSpace(format!("exact search over {} sensors: {e}", problem.n_sensors()))
+        })?;
+        return pool.install(|| walk_all(backend, problem, &space, total, top_k, incumbent, deadline, progress));
+    }
+    walk_all(backend, problem, &space, total, top_k, incumbent, deadline, progress)
+}
+
+/// Spaces of at most this many placements are scored whole.
+const SCORE_ALL_BELOW: u64 = 4096;
+
+/// Beyond this many sensors the walk runs on a pool with deep stacks.
+const DEEP_SENSORS: usize = 512;
+
+/// The branch and bound of [`exact_until`] on the current thread pool.
+#[allow(clippy::too_many_arguments)]
+fn walk_all(
+    backend: &dyn Backend,
+    problem: &Problem,
+    space: &SearchSpace,
+    total: u64,
+    top_k: usize,
+    incumbent: f64,
+    deadline: Deadline,
+    progress: &dyn Progress,
+) -> Result<(Best, ExactStats)> {
+    let leaves = backend.leaves(problem, space, top_k);
     let leaves = leaves.as_ref();
     let m = problem.n_sensors();
     // The allowed candidates (SPEC 1.7; all of them in the other forms).

@@ -29,6 +29,12 @@ pub(super) fn greedy_from(
         return super::nonempty(backend.best(problem, &space, 1, progress)?);
     }
     for j in prefix.len()..m {
+        if j + 1 < m && problem.allowed(j).len() == 1 {
+            // Its only allowed candidate maximises whatever the score: no
+            // search, so a long run of such sensors costs no stage each.
+            prefix.push(problem.allowed(j)[0]);
+            continue;
+        }
         let k = if j + 1 == m { top_k } else { 1 };
         let stage =
             super::nonempty(backend.best(problem, &SearchSpace::greedy_stage(problem, &prefix), k, progress)?)?;

@@ -50,6 +50,11 @@ pub fn coordinate_ascent_until(
             if last_change == Some(j) || deadline.passed() {
                 break 'sweeps;
             }
+            if problem.allowed(j).len() == 1 {
+                // A sensor with one allowed candidate cannot move: no search
+                // (a long run of them stays linear in the sensors).
+                continue;
+            }
             let mut sensors: Vec<Vec<u32>> = current.placement.iter().map(|&c| vec![c]).collect();
             sensors[j] = problem.allowed(j).to_vec();
             let mut best = super::nonempty(backend.best(problem, &SearchSpace { sensors }, 1, progress)?)?;
