@@ -46,12 +46,26 @@ impl SearchSpace {
 
     /// Number of placements, or an error if it does not fit in a `u64`.
     pub fn count(&self) -> Result<u64> {
-        self.sensors.iter().try_fold(1u64, |acc, s| acc.checked_mul(s.len() as u64)).ok_or_else(|| {
-            Error::SearchSpace(format!(
-                "{} placements overflow a 64-bit count",
-                self.sensors.iter().map(|s| s.len().to_string()).collect::<Vec<_>>().join(" × ")
-            ))
-        })
+        self.sensors
+            .iter()
+            .try_fold(1u64, |acc, s| acc.checked_mul(s.len() as u64))
+            .ok_or_else(|| Error::SearchSpace(format!("{} placements overflow a 64-bit count", self.size_text())))
+    }
+
+    /// The space's size as a product of candidate counts, runs of equal
+    /// counts as powers (`27^2500`, `3 × 27^2`), so that a space of
+    /// thousands of sensors is described in a line.
+    fn size_text(&self) -> String {
+        let mut runs: Vec<(usize, usize)> = Vec::new();
+        for s in &self.sensors {
+            match runs.last_mut() {
+                Some((k, n)) if *k == s.len() => *n += 1,
+                _ => runs.push((s.len(), 1)),
+            }
+        }
+        let text: Vec<String> =
+            runs.iter().map(|&(k, n)| if n == 1 { k.to_string() } else { format!("{k}^{n}") }).collect();
+        crate::error::shortened(text.join(" × "))
     }
 
     /// Checks the space against `problem`.

@@ -184,3 +184,46 @@ proptest! {
         }
     }
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 10, failure_persistence: None, ..ProptestConfig::default() })]
+
+    /// The input classes of the third reliability round: sensor counts in
+    /// the thousands, velocity noise up to 10 and search targets, mutated,
+    /// through a greedy plan, an anytime exact plan and a few closed-loop
+    /// steps. No panic, no hang, every error named.
+    #[test]
+    fn many_sensors_fast_objects_and_search_targets_never_panic(
+        sensors in 1000usize..2500, noise in 0.0f64..10.0, pitches in 0u32..2, ops in mutations()
+    ) {
+        let mut v: Value = serde_json::from_str(&std::fs::read_to_string("scenarios/paper_tracking.json").unwrap()).unwrap();
+        let arms = v["sensors"].as_array().unwrap().clone();
+        v["sensors"] = Value::Array((0..sensors).map(|j| arms[j % arms.len()].clone()).collect());
+        v["motion"]["velocity_noise"] = json!(noise);
+        v["candidates"]["max_pitches"] = json!(pitches);
+        v["search"] = json!([{"points": [[0.5, 0.5, 0.5], [0.2, 0.8, 0.3]]}]);
+        let mut dup = None;
+        for (pick, kind, choice) in ops {
+            mutate(&mut v, pick, kind, choice, &mut dup);
+        }
+        let t = text(&v, &dup);
+        let Ok(s) = Scenario::from_json(&t).map_err(|e| assert!(names_a_place(&e), "{e}")) else { return Ok(()) };
+        let engine = match Engine::new(&s, BackendChoice::Cpu) {
+            Ok(engine) => engine,
+            Err(e) => { prop_assert!(names_a_place(&e), "{e}"); return Ok(()) }
+        };
+        for (search, until) in [(Search::Greedy, None), (Search::Exact, Some(0.05))] {
+            let deadline = until.map_or(activesense::tracking::search::Deadline::NONE, |d| activesense::tracking::search::Deadline::after(d).unwrap());
+            match engine.plan_until(search, 1, deadline, &activesense::progress::NoProgress) {
+                Err(e) => prop_assert!(names_a_place(&e), "{e}"),
+                Ok(plan) => prop_assert!(plan.scores.score.is_finite() && plan.upper_bound >= plan.scores.score),
+            }
+        }
+        let settings = activesense::tracking::simulate::Settings { steps: 3, ..Default::default() };
+        if let Err(e) = activesense::tracking::simulate::run(
+            &s, activesense::tracking::simulate::Policy::Greedy, 0, 1, &settings, &Cpu::default(), &activesense::progress::NoProgress,
+        ) {
+            prop_assert!(names_a_place(&e), "{e}");
+        }
+    }
+}

@@ -236,3 +236,12 @@ fn exact_search_over_many_sensors_is_exhaustive_search() {
     let bound = activesense::tracking::bound::Bounder::new(&p).upper_bound();
     assert!(bound >= brute.ranked[0].scores.score, "bound {bound} below {}", brute.ranked[0].scores.score);
 }
+
+/// A space too large to count names its size in a line, runs of equal
+/// candidate counts as powers (it listed every one of 2500 sensors).
+#[test]
+fn a_space_too_large_to_count_is_described_in_a_line() {
+    let s = many_sensors(2500, 1);
+    let e = Engine::new(&s, BackendChoice::Cpu).unwrap().plan(Search::Exhaustive).unwrap_err().to_string();
+    assert!(e.contains("27^2500 placements overflow a 64-bit count") && e.len() < 120, "{e}");
+}

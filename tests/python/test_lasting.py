@@ -123,3 +123,30 @@ def test_ctrl_c_interrupts_a_long_native_call_within_a_second(root, call):
     waited = time.monotonic() - sent
     assert "interrupted" in out, (out, err)
     assert waited < 1.0, f"KeyboardInterrupt came {waited:.2f} s after the signal"
+
+
+BAD_WHOLE = [None, "3", 1.5, -1, 2**64, True, [1], float("nan")]
+
+
+@pytest.mark.parametrize("bad", BAD_WHOLE, ids=repr)
+@pytest.mark.parametrize(
+    "call, argument",
+    [
+        (lambda p, v: activesense.simulate(p, policy="greedy", runs=v, steps=2, backend="cpu"), "runs"),
+        (lambda p, v: activesense.simulate(p, policy="greedy", runs=1, steps=v, backend="cpu"), "steps"),
+        (lambda p, v: activesense.simulate(p, policy="greedy", runs=1, steps=2, seed=v, backend="cpu"), "seed"),
+        (lambda p, v: activesense.simulate(p, policy="greedy", runs=1, steps=2, miss_steps=v, backend="cpu"),
+         "miss_steps"),
+        (lambda p, v: activesense.plan(p, top=v, backend="cpu"), "top"),
+        (lambda p, v: activesense.Engine(p, backend="cpu").candidates(v), "sensor"),
+    ],
+)
+def test_python_argument_types_are_type_or_value_errors_naming_the_argument(root, call, argument, bad):
+    """The Python argument classes of the third reliability round: every
+    integer argument given a string, a float, a negative, 2^64, a bool, a
+    list, NaN or None raises TypeError or ValueError naming it, never
+    OverflowError or a native panic."""
+    path = str(root / "scenarios" / "paper_tracking.json")
+    with pytest.raises((TypeError, ValueError)) as e:
+        call(path, bad)
+    assert argument in str(e.value), str(e.value)
