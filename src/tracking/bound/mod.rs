@@ -398,11 +398,6 @@ impl<'a> Bounder<'a> {
     pub fn log_space(&self) -> bool {
         self.log
     }
-
-    /// The weight of `E_a` in the score (0 in the constrained form).
-    pub fn lambda(&self) -> f64 {
-        self.lambda
-    }
 }
 
 #[cfg(test)]
