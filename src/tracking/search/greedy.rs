@@ -28,21 +28,27 @@ pub(super) fn greedy_from(
         let space = SearchSpace { sensors: prefix.iter().map(|&c| vec![c]).collect() };
         return super::nonempty(backend.best(problem, &space, 1, progress)?);
     }
+    // One space, grown a sensor per stage (the fixed ones as single
+    // candidates), rather than one built afresh for every stage.
+    let mut space = SearchSpace { sensors: prefix.iter().map(|&c| vec![c]).collect() };
     for j in prefix.len()..m {
         if j + 1 < m && problem.allowed(j).len() == 1 {
             // Its only allowed candidate maximises whatever the score: no
             // search, so a long run of such sensors costs no stage each.
             prefix.push(problem.allowed(j)[0]);
+            space.sensors.push(vec![problem.allowed(j)[0]]);
             continue;
         }
         let k = if j + 1 == m { top_k } else { 1 };
-        let stage =
-            super::nonempty(backend.best(problem, &SearchSpace::greedy_stage(problem, &prefix), k, progress)?)?;
+        space.sensors.push(problem.allowed(j).to_vec());
+        let stage = super::nonempty(backend.best(problem, &space, k, progress)?)?;
         evaluated += stage.evaluated;
         if j + 1 == m {
             return Ok(Best { ranked: stage.ranked, evaluated });
         }
-        prefix.push(stage.ranked[0].placement[j]);
+        let chosen = stage.ranked[0].placement[j];
+        prefix.push(chosen);
+        *space.sensors.last_mut().expect("pushed above") = vec![chosen];
     }
     unreachable!("a problem has at least one sensor")
 }
