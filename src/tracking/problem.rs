@@ -149,8 +149,8 @@ impl Problem {
     }
 
     /// Predicts every object and tabulates every candidate of a validated `scenario`.
-    fn build(scenario: Scenario) -> Result<Problem> {
-        let scenario = &scenario;
+    fn build(owned: Scenario) -> Result<Problem> {
+        let scenario = &owned;
         let per_sensor = (2 * scenario.candidates.max_pitches as u64 + 1).saturating_pow(3);
         check_table_bytes(scenario.objects.len() as u64, &vec![per_sensor; scenario.sensors.len()])?;
         check_search_work(scenario, per_sensor)?;
@@ -192,16 +192,8 @@ impl Problem {
         let id = NEXT_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let has_gain = (n > 1 && cfg.assoc_weight() != 0.0)
             || (cfg.search_weight != 0.0 && sensors.iter().any(|t| t.search.iter().any(|&v| v != 0.0)));
-        let problem = Problem {
-            scenario: scenario.clone(),
-            objects,
-            sensors,
-            ln_gain_bounds,
-            allowed,
-            unsafe_sensors,
-            has_gain,
-            id,
-        };
+        let problem =
+            Problem { scenario: owned, objects, sensors, ln_gain_bounds, allowed, unsafe_sensors, has_gain, id };
         if cfg.form == ScoreForm::Paper {
             let bound = problem.ln_e_all_upper_bound();
             if bound > MAX_PAPER_LN_E_ALL {

@@ -105,34 +105,32 @@ fn sensor_table(
     let candidates = candidate_joints(sensor, &scenario.candidates);
     let k = candidates.len();
     let mut entries = vec![ObjectEntry::default(); k * n];
-    let mut d_min = vec![0.0; k];
-    // One candidate's row of every object and its D_j (`seen`: scratch).
-    let fill = |seen: &mut Vec<(f64, f64)>, (cand, (row, d)): (&Candidate, (&mut [ObjectEntry], &mut f64))| {
+    // Per candidate: D_j and the search mass v_j seen.
+    let mut per_candidate = vec![(0.0, 0.0); k];
+    // One candidate's row of every object, its D_j and its v_j, from one
+    // frame (`seen`: scratch).
+    let fill = |seen: &mut Vec<(f64, f64)>, (cand, (row, out)): (&Candidate, (&mut [ObjectEntry], &mut (f64, f64)))| {
         let frame = Frame::new(&camera_pose(sensor, cand.joints));
         seen.clear();
         for ((obj, l), entry) in objects.iter().zip(whiteners).zip(row.iter_mut()) {
             *entry = object_entry(cfg, &sensor.camera, &frame, obj, l, seen);
         }
-        *d = min_distance(seen);
+        *out = (min_distance(seen), search_mass(scenario, &sensor.camera, &frame));
     };
     let rows = n.max(1);
     if !parallel {
         let mut seen = Vec::with_capacity(n);
-        candidates.iter().zip(entries.chunks_mut(rows).zip(d_min.iter_mut())).for_each(|x| fill(&mut seen, x));
+        candidates.iter().zip(entries.chunks_mut(rows).zip(per_candidate.iter_mut())).for_each(|x| fill(&mut seen, x));
     } else {
         candidates
             .par_iter()
-            .zip(entries.par_chunks_mut(rows).zip(d_min.par_iter_mut()))
+            .zip(entries.par_chunks_mut(rows).zip(per_candidate.par_iter_mut()))
             .for_each_init(|| Vec::with_capacity(n), fill);
     }
+    let d_min: Vec<f64> = per_candidate.iter().map(|p| p.0).collect();
     let inv_d: Vec<f64> = d_min.iter().map(|&d| floored_inverse(d, cfg.d_floor)).collect();
-    let search: Vec<f64> = if scenario.search.is_empty() {
-        Vec::new()
-    } else if parallel {
-        candidates.par_iter().map(|cand| search_mass(scenario, sensor, cand)).collect()
-    } else {
-        candidates.iter().map(|cand| search_mass(scenario, sensor, cand)).collect()
-    };
+    let search: Vec<f64> =
+        if scenario.search.is_empty() { Vec::new() } else { per_candidate.iter().map(|p| p.1).collect() };
     let lambda = if n > 1 { cfg.assoc_weight() } else { 0.0 };
     let gain = (0..k).map(|c| -lambda * inv_d[c] + search.get(c).map_or(0.0, |&v| cfg.search_weight * v)).collect();
     let mut white_soa = vec![0.0; n * 3 * k];
@@ -146,15 +144,15 @@ fn sensor_table(
     SensorTable { candidates, entries, inv_d, d_min, search, gain, white_soa }
 }
 
-/// `v_j(c)`: the search densities' mass that `sensor` at candidate `cand`
-/// sees (docs/design/reacquisition.md), summed over the targets.
-fn search_mass(scenario: &Scenario, sensor: &Sensor, cand: &Candidate) -> f64 {
-    let frame = Frame::new(&camera_pose(sensor, cand.joints));
+/// `v_j(c)`: the search densities' mass that `camera` in `frame` (a
+/// candidate's pose) sees (docs/design/reacquisition.md), summed over the
+/// targets; 0 without targets.
+fn search_mass(scenario: &Scenario, camera: &crate::scenario::Camera, frame: &Frame) -> f64 {
     scenario
         .search
         .iter()
         .flat_map(|t| &t.points)
-        .filter(|p| p[2] != 0.0 && frame.sees(&sensor.camera, [p[0], p[1]]))
+        .filter(|p| p[2] != 0.0 && frame.sees(camera, [p[0], p[1]]))
         .map(|p| p[2])
         .sum()
 }

@@ -65,8 +65,7 @@ pub fn run_streamed(
     let mut previous: Option<Problem> = None;
     let mut last = record(0, &truth, &tracks, &joints, vec![Vec::new(); m], 0, vec![StepEvents::default(); n]);
     last.lost = vec![false; n];
-    last.metrics = last.metrics(settings).0;
-    trace.push(&last, settings);
+    last.metrics = trace.push(&last, settings);
     on_step(&last)?;
     for step in 1..=settings.steps {
         // 1. Plan from x̂(t|t), P(t|t) (the truth under `truth`), the lost
@@ -88,12 +87,11 @@ pub fn run_streamed(
         // 4. Measure (visibility by the true position).
         let detections = measure(scenario, &joints, &truth, &mut rng);
         // 5. Predict, associate, update (eq. 32, linearised at the prediction).
-        let predicted_tracks: Vec<Track> = tracks.iter().map(|t| predicted_track(scenario, t)).collect();
         let outcome = track_healthy(scenario, settings, &mut tracks, &health, &joints, &detections);
         // 6. The loss test, the search densities and re-initialisation.
         let seen = Seen {
             joints: &joints,
-            predicted: &predicted_tracks,
+            predicted: &outcome.prediction,
             updated: &outcome.updated,
             unclaimed: &outcome.unclaimed,
         };
@@ -109,8 +107,7 @@ pub fn run_streamed(
         last = record(step, &truth, &tracks, &joints, seen, errors, events);
         last.lost = health.iter().map(Health::is_lost).collect();
         last.changes = changes;
-        last.metrics = last.metrics(settings).0;
-        trace.push(&last, settings);
+        last.metrics = trace.push(&last, settings);
         on_step(&last)?;
     }
     trace.finish(&last, settings);
@@ -152,19 +149,9 @@ pub fn plan_scenario(base: &Scenario, record: &StepRecord, health: &[Health], tr
     }
     let keep: Vec<usize> = if (0..n).all(lost) { (0..n).collect() } else { (0..n).filter(|&i| !lost(i)).collect() };
     s.objects = keep.iter().map(|&i| base.objects[i].clone()).collect();
-    let record = StepRecord {
-        estimate: keep.iter().map(|&i| estimate[i]).collect(),
-        covariance: keep.iter().map(|&i| record.covariance[i]).collect(),
-        ..record.clone()
-    };
-    fill(s, &record, base)
-}
-
-/// `s` with the estimates, covariances and joints of `record`.
-fn fill(mut s: Scenario, record: &StepRecord, base: &Scenario) -> Scenario {
-    for ((o, m), p) in s.objects.iter_mut().zip(&record.estimate).zip(&record.covariance) {
-        o.mean = within_reach(*m, &base.walls, base.dt);
-        o.covariance = *p;
+    for (o, &i) in s.objects.iter_mut().zip(&keep) {
+        o.mean = within_reach(estimate[i], &base.walls, base.dt);
+        o.covariance = record.covariance[i];
     }
     for (sensor, q) in s.sensors.iter_mut().zip(&record.joints) {
         sensor.joints = *q;
@@ -246,15 +233,10 @@ pub(super) struct Outcome {
     pub events: Vec<StepEvents>,
     /// Whether a detection updated each track.
     pub updated: Vec<bool>,
+    /// The tracks predicted, before the update.
+    pub prediction: Vec<Track>,
     /// Each sensor's detections that no healthy track took.
     pub unclaimed: Vec<Vec<f64>>,
-}
-
-/// `track` predicted one step (eq. 3–4).
-pub(super) fn predicted_track(scenario: &Scenario, track: &Track) -> Track {
-    let mut t = *track;
-    t.predict(scenario.dt, &scenario.motion, &scenario.walls);
-    t
 }
 
 /// The tracker's step with every track healthy; see [`track_healthy`].
@@ -334,5 +316,5 @@ pub(super) fn track_healthy(
             updated[i] = true;
         }
     }
-    Outcome { seen, errors, events, updated, unclaimed }
+    Outcome { seen, errors, events, updated, prediction, unclaimed }
 }

@@ -131,7 +131,7 @@ impl Run {
     pub fn trace(&self, settings: &Settings) -> RunTrace {
         let mut t = RunTrace::new(self.policy, self.run);
         for s in &self.steps {
-            t.push(s, settings);
+            let _ = t.push(s, settings);
         }
         if let Some(last) = self.steps.last() {
             t.finish(last, settings);
@@ -168,13 +168,15 @@ impl RunTrace {
         }
     }
 
-    pub(super) fn push(&mut self, s: &StepRecord, settings: &Settings) {
+    /// Keeps what the summary needs of step `s`, and returns the step's
+    /// metrics (computed here once; the closed loop stores them in the record).
+    pub(super) fn push(&mut self, s: &StepRecord, settings: &Settings) -> StepMetrics {
         self.d.push(s.d);
         self.association_errors += s.association_errors;
         self.events.extend_from_slice(&s.events);
         let errors = s.truth.iter().zip(&s.estimate).map(|(t, e)| position_error(t, e));
         self.watch.observe(s.step, errors, settings.lost_distance);
-        self.push_metrics(s, settings);
+        self.push_metrics(s, settings)
     }
 
     /// Objects of the run (0 before its first step).
@@ -183,7 +185,7 @@ impl RunTrace {
     }
 
     /// Coverage, GOSPA, switches and the tracker's declarations of step `s`.
-    fn push_metrics(&mut self, s: &StepRecord, settings: &Settings) {
+    fn push_metrics(&mut self, s: &StepRecord, settings: &Settings) -> StepMetrics {
         let n = s.truth.len();
         let reported = s.reported();
         let (m, labels): (StepMetrics, _) = s.metrics(settings);
@@ -225,6 +227,7 @@ impl RunTrace {
             self.near.push(near);
             self.far_own.push(position_error(t, &s.estimate[i]) > settings.lost_distance);
         }
+        m
     }
 
     /// Object losses and the declarations' account, from the kept flags.
