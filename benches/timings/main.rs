@@ -7,7 +7,8 @@
 //!   `activesense::bench`), on every backend: exhaustive and greedy search,
 //!   batch scoring, contact selection;
 //! * [`tracking`] — every search strategy on two to four sensors, each score
-//!   form's whole plan, deadlines kept, preparation.
+//!   form's whole plan, deadlines kept, preparation, greedy and refine over
+//!   thousands of sensors.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 
@@ -19,6 +20,7 @@ mod tracking;
 criterion_group! {
     name = benches;
     config = Criterion::default().without_plots();
-    targets = suite::suite, tracking::prepare, tracking::strategies, tracking::forms, tracking::deadline
+    targets = suite::suite, tracking::prepare, tracking::strategies, tracking::forms, tracking::deadline,
+        tracking::many_sensors
 }
 criterion_main!(benches);

@@ -125,3 +125,26 @@ pub fn deadline(c: &mut Criterion) {
     }
     g.finish();
 }
+
+/// Greedy and refine over 2 000 and 20 000 sensors of 27 candidates (the
+/// paper scenario's two arms in turn, one object), `cpu` backend: linear in
+/// the sensors, so the second of each pair takes about 10× the first.
+pub fn many_sensors(c: &mut Criterion) {
+    let cpu = Cpu::default();
+    let mut g = c.benchmark_group("many_sensors");
+    g.sample_size(10).measurement_time(Duration::from_secs(5));
+    for m in [2_000, 20_000] {
+        let mut s = Scenario::load("scenarios/paper_tracking.json").unwrap();
+        s.objects.truncate(1);
+        s.candidates.max_pitches = 1;
+        s.sensors = (0..m).map(|j| s.sensors[j % 2].clone()).collect();
+        let p = Problem::new(&s).unwrap();
+        g.bench_function(format!("greedy_{m}"), |b| {
+            b.iter(|| search::greedy(&cpu, black_box(&p), 1, &NoProgress).unwrap())
+        });
+        g.bench_function(format!("refine_{m}"), |b| {
+            b.iter(|| search::refine(&cpu, black_box(&p), 1, &NoProgress).unwrap())
+        });
+    }
+    g.finish();
+}

@@ -3,6 +3,7 @@
 //! * [`scorer`] — the contract every backend implements: [`scorer::Backend`];
 //! * [`problem`] — a prepared scenario: predictions and the stage-1 table;
 //! * [`stage1`] — that table on the host: measurements, information, `1/D_j`, the search term;
+//! * [`sweeps`] — the single-sensor searches of greedy and refine, part of that contract;
 //! * [`score`] — `E_all`, `D_j`, `E_a`, `I` (eq. 13–20);
 //! * [`search`] — greedy, refine, exact (branch and bound) and exhaustive;
 //! * [`bound`] — the certified upper bound of every plan;
@@ -25,5 +26,6 @@ pub mod search;
 pub mod simulate;
 pub mod stage1;
 pub mod study;
+pub mod sweeps;
 pub mod topk;
 pub mod tracker;

@@ -11,6 +11,7 @@ use crate::error::{Error, Result};
 use crate::progress::Progress;
 use crate::tracking::problem::Problem;
 use crate::tracking::score::Scores;
+use crate::tracking::sweeps::Sweeps;
 use crate::tracking::topk::TopK;
 use serde::Serialize;
 
@@ -200,6 +201,14 @@ pub trait Backend: Send + Sync {
     /// lent by backends without a loop of their own; `gpu` batches them
     /// ([`Leaves::offer_children`]).
     fn leaves<'a>(&'a self, problem: &'a Problem, space: &'a SearchSpace, top_k: usize) -> Box<dyn Leaves + 'a>;
+
+    /// The single-sensor searches of greedy search and coordinate ascent
+    /// from `placement` ([`Sweeps`]), where the backend has its own that
+    /// cost a stage its candidates only; `None` (the default) for
+    /// [`crate::tracking::sweeps::SpaceSweeps`], which asks [`Self::best`].
+    fn sweeps<'a>(&'a self, _problem: &'a Problem, _placement: &[u32]) -> Option<Box<dyn Sweeps + 'a>> {
+        None
+    }
 }
 
 /// The innermost loop of exhaustive search under a fixed prefix: every

@@ -10,7 +10,7 @@ use activesense::generate::{RandomSpec, random_scenario};
 use activesense::progress::NoProgress;
 use activesense::tracking::scorer::{Backend, Batch};
 use activesense::tracking::search;
-use activesense::{Problem, Scenario, ScoreForm};
+use activesense::{Detection, Problem, Scenario, ScoreForm};
 use proptest::prelude::*;
 
 const CPU_KERNELS: [Cpu; 2] = [Cpu { kernel: Kernel::Lemma }, Cpu { kernel: Kernel::Factor }];
@@ -148,4 +148,70 @@ fn invisible_objects_score_as_the_prior() {
     // Both cameras see fewer than two objects: D_j = d_floor for each.
     assert_eq!(r.e_assoc, -2.0 / s.score.d_floor);
     assert!(best.ranked[0].scores.score.is_finite());
+}
+
+/// The cpu backend with its own sweeps hidden: greedy stages and ascent
+/// moves then go through `best` on the held placement as a space.
+struct Spaces(Cpu);
+
+impl Backend for Spaces {
+    fn name(&self) -> &'static str {
+        "cpu by spaces"
+    }
+    fn score_batch(&self, p: &Problem, batch: Batch<'_>) -> activesense::Result<Vec<activesense::Scores>> {
+        self.0.score_batch(p, batch)
+    }
+    fn best(
+        &self,
+        p: &Problem,
+        space: &activesense::tracking::scorer::SearchSpace,
+        top_k: usize,
+        progress: &dyn activesense::progress::Progress,
+    ) -> activesense::Result<activesense::tracking::scorer::Best> {
+        self.0.best(p, space, top_k, progress)
+    }
+    fn leaves<'a>(
+        &'a self,
+        p: &'a Problem,
+        space: &'a activesense::tracking::scorer::SearchSpace,
+        top_k: usize,
+    ) -> Box<dyn activesense::tracking::scorer::Leaves + 'a> {
+        self.0.leaves(p, space, top_k)
+    }
+}
+
+/// Greedy and refine on the cpu backend's running sums (linear in the
+/// sensors) return what they return through `best` on each stage's space:
+/// the same placements, the top-k of the last stage, and the same f64
+/// scores to the bit, each the batch score of its placement. 1–6 sensors,
+/// 1–5 objects, the three forms (constrained with a safe distance that
+/// cuts candidates), λ from 0 to 20, the detection models.
+#[test]
+fn greedy_and_refine_on_running_sums_equal_their_space_searches() {
+    let seed = common::fresh_seed("greedy_and_refine_on_running_sums_equal_their_space_searches");
+    let lemma = CPU_KERNELS[0];
+    for t in 0..60u64 {
+        let form = [ScoreForm::Paper, ScoreForm::Log, ScoreForm::Constrained][(t % 3) as usize];
+        let (sensors, objects) = (1 + (t / 3 % 6) as usize, 1 + (t % 5) as usize);
+        let mut s =
+            scenario(seed.wrapping_add(t * 104_729), sensors, objects, form, [0.0, 0.01, 1.0, 20.0][(t % 4) as usize]);
+        if form == ScoreForm::Constrained {
+            s.score.d_safe = 0.05;
+        }
+        s.score.detection = [Detection::Certain, Detection::Probabilistic, Detection::Bearing][(t / 7 % 3) as usize];
+        let p = Problem::new(&s).unwrap();
+        for top_k in [1, 4] {
+            let own = search::greedy(&lemma, &p, top_k, &NoProgress).unwrap();
+            let spaces = search::greedy(&Spaces(lemma), &p, top_k, &NoProgress).unwrap();
+            assert_eq!(own, spaces, "greedy, case {t}, {form:?}, {sensors}×{objects}, k {top_k}");
+            let flat: Vec<u32> = own.ranked.iter().flat_map(|r| r.placement.clone()).collect();
+            let batch = lemma.score_batch(&p, Batch::new(sensors, &flat)).unwrap();
+            for (r, b) in own.ranked.iter().zip(&batch) {
+                assert_eq!(&r.scores, b, "case {t}: a greedy score is not its batch score");
+            }
+            let own = search::refine(&lemma, &p, top_k, &NoProgress).unwrap();
+            let spaces = search::refine(&Spaces(lemma), &p, top_k, &NoProgress).unwrap();
+            assert_eq!(own.ranked, spaces.ranked, "refine, case {t}, {form:?}, {sensors}×{objects}, k {top_k}");
+        }
+    }
 }

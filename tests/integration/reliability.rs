@@ -212,6 +212,27 @@ fn twenty_thousand_sensors_of_one_placement_are_searched_without_a_crash() {
     }
 }
 
+/// Item 3: greedy and refine are linear in the sensors. Each greedy stage
+/// used to score the held sensors again (20 000 sensors of 27 candidates:
+/// greedy 18 s, refine minutes, on the 2-core development machine); on the
+/// cpu backend's running sums both take well under a second there. The
+/// guard of 60 s is a hang check, not a timing: today's main exceeds it.
+#[test]
+fn greedy_and_refine_over_twenty_thousand_sensors_are_linear() {
+    let s = many_sensors(20_000, 1);
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let engine = Engine::new(&s, BackendChoice::Cpu).unwrap();
+        let plans = [Search::Greedy, Search::Refine].map(|search| engine.plan(search).unwrap());
+        tx.send(plans).unwrap();
+    });
+    let [greedy, refine] = rx.recv_timeout(std::time::Duration::from_secs(60)).expect("greedy and refine hung");
+    assert_eq!(greedy.evaluated, 20_000 * 27);
+    assert!(refine.scores.score >= greedy.scores.score);
+    assert_eq!(greedy.placement.len(), 20_000);
+    assert!(greedy.upper_bound >= refine.scores.score);
+}
+
 /// Past 512 sensors the bound bounds the cross terms of sensor pairs by
 /// their norms (linear in the sensors) and exact search walks on deep
 /// stacks: on 600 sensors with one candidate and 8 with three, it still

@@ -3,9 +3,11 @@
 //! * [`tracking`] — placements of the tracking application, on the stage-1
 //!   table (exhaustive, batch, and the leaves of exact search);
 //! * [`tactile`] — contact subsets of the tactile application (eq. 60);
+//! * `sweeps` — greedy stages and coordinate-ascent moves on running sums;
 //! * `inner` — the inner loops of tracking search (lemma and factor kernels).
 
 mod inner;
+mod sweeps;
 pub mod tactile;
 pub mod tracking;
 

@@ -21,6 +21,7 @@
 //! vectorised loop; each thread keeps its own top-k, merged at the end.
 
 use super::inner::{FactorKernel, InnerKernel, LemmaKernel, Prior, information};
+use super::sweeps::LemmaSweeps;
 use super::{Cpu, Kernel};
 use crate::error::Result;
 use crate::model::packed::Sym4;
@@ -28,6 +29,7 @@ use crate::progress::Progress;
 use crate::tracking::problem::Problem;
 use crate::tracking::score::{Scores, scores, with_gain};
 use crate::tracking::scorer::{Backend, Batch, Best, Leaves, Ranked, SearchSpace, check_best_args};
+use crate::tracking::sweeps::Sweeps;
 use crate::tracking::topk::SharedMax;
 use crate::tracking::topk::TopK;
 use rayon::prelude::*;
@@ -54,7 +56,7 @@ fn lemma_chunk(problem: &Problem, prior: &Prior, batch: Batch<'_>, first: usize,
 /// Scores of one placement by the whitened 2×2 form (see the module docs):
 /// one `ln` per placement, no 4×4 algebra.
 #[inline(always)]
-fn lemma_scores(problem: &Problem, prior: &Prior, placement: &[u32]) -> Scores {
+pub(super) fn lemma_scores(problem: &Problem, prior: &Prior, placement: &[u32]) -> Scores {
     let mut inv = 0.0;
     for (i, wt) in prior.weight.iter().enumerate() {
         let mut w = [0.0; 3];
@@ -424,6 +426,16 @@ impl Backend for Cpu {
     fn leaves<'a>(&'a self, problem: &'a Problem, space: &'a SearchSpace, top_k: usize) -> Box<dyn Leaves + 'a> {
         Box::new(CpuLeaves::new(problem, space, top_k))
     }
+
+    fn sweeps<'a>(&'a self, problem: &'a Problem, placement: &[u32]) -> Option<Box<dyn Sweeps + 'a>> {
+        (self.kernel == Kernel::Lemma).then(|| lemma_sweeps(problem, placement))
+    }
+}
+
+/// The lemma kernel's [`Sweeps`] (greedy stages on running sums), which the
+/// gpu backend lends past its own stages' size.
+pub fn lemma_sweeps<'a>(problem: &'a Problem, placement: &[u32]) -> Box<dyn Sweeps + 'a> {
+    Box::new(LemmaSweeps::new(problem, placement))
 }
 
 #[cfg(test)]

@@ -4,6 +4,11 @@
 
 use super::*;
 use crate::tracking::scorer::Leaves;
+use crate::tracking::sweeps::Sweeps;
+
+/// Sensors past which the gpu backend's greedy stages run on the host
+/// ([`Backend::sweeps`]); at or below it each stage is a device search.
+pub(crate) const HOST_SWEEPS_FROM: usize = 64;
 use crate::tracking::topk::TopK;
 
 /// Device-resident data of one problem.
@@ -261,6 +266,15 @@ impl Backend for Gpu {
     fn leaves<'a>(&'a self, problem: &'a Problem, space: &'a SearchSpace, top_k: usize) -> Box<dyn Leaves + 'a> {
         let cpu = crate::backend::cpu::tracking::CpuLeaves::new(problem, space, top_k);
         Box::new(GpuLeaves { gpu: self, problem, space, top_k, cpu })
+    }
+
+    /// Past [`HOST_SWEEPS_FROM`] sensors, greedy stages and ascent moves
+    /// run on the host's running sums (the cpu backend's, f64): a device
+    /// stage uploads and sums every held sensor again, so greedy on the
+    /// device would cost `O(M²)`.
+    fn sweeps<'a>(&'a self, problem: &'a Problem, placement: &[u32]) -> Option<Box<dyn Sweeps + 'a>> {
+        (problem.n_sensors() > HOST_SWEEPS_FROM)
+            .then(|| crate::backend::cpu::tracking::lemma_sweeps(problem, placement))
     }
 
     fn describe(&self) -> String {

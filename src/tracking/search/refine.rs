@@ -8,6 +8,7 @@ use crate::error::Result;
 use crate::progress::Progress;
 use crate::tracking::problem::Problem;
 use crate::tracking::scorer::{Backend, Best, Ranked, SearchSpace};
+use crate::tracking::sweeps::sweeps;
 
 /// Sweeps over all sensors after which coordinate ascent stops even if it
 /// still improves (it cannot cycle: every accepted move strictly increases
@@ -40,7 +41,8 @@ pub fn coordinate_ascent_until(
     progress: &dyn Progress,
 ) -> Result<(Ranked, u64)> {
     let m = problem.n_sensors();
-    let (mut current, mut evaluated) = (start, 0);
+    let mut current = start.scores;
+    let mut held = sweeps(backend, problem, start.placement);
     // The sensor whose move was last accepted (or that is known optimal
     // given the others): a sweep that comes back to it without another move
     // is done.
@@ -55,18 +57,15 @@ pub fn coordinate_ascent_until(
                 // (a long run of them stays linear in the sensors).
                 continue;
             }
-            let mut sensors: Vec<Vec<u32>> = current.placement.iter().map(|&c| vec![c]).collect();
-            sensors[j] = problem.allowed(j).to_vec();
-            let mut best = super::nonempty(backend.best(problem, &SearchSpace { sensors }, 1, progress)?)?;
-            evaluated += best.evaluated;
-            let top = best.ranked.swap_remove(0);
-            if top.scores.score > current.scores.score {
-                current = top;
+            if let Some((c, scores)) = held.improve(j, current.score, progress)? {
+                held.set(j, c);
+                current = scores;
                 last_change = Some(j);
             }
         }
     }
-    Ok((current, evaluated))
+    let evaluated = held.evaluated();
+    Ok((Ranked { placement: held.placement().to_vec(), scores: current }, evaluated))
 }
 
 /// Greedy search followed by [`coordinate_ascent`], restarted from more

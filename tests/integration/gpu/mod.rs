@@ -303,6 +303,38 @@ fn searches_choose_f64_optimal_placements() {
     }
 }
 
+/// Past 64 sensors the gpu backend's greedy stages and ascent moves run on
+/// the host's running sums (a device stage sums every held sensor again):
+/// greedy and refine then equal the cpu backend's, placements and f64
+/// scores; at 64 and below each stage is a device search, within the
+/// tolerance of the cpu's stage scores.
+#[test]
+fn greedy_over_many_sensors_runs_on_the_host_sums() {
+    let Some(g) = gpu() else { return };
+    let cpu = activesense::backend::cpu::Cpu::default();
+    for m in [12, 80] {
+        let mut s = Scenario::load("scenarios/paper_tracking.json").unwrap();
+        s.candidates.max_pitches = 1;
+        s.sensors = (0..m).map(|j| s.sensors[j % 2].clone()).collect();
+        let p = Problem::new(&s).unwrap();
+        let want = search::greedy(&cpu, &p, 3, &NoProgress).unwrap();
+        let got = search::greedy(g, &p, 3, &NoProgress).unwrap();
+        if m > 64 {
+            assert_eq!(got, want, "{m} sensors");
+            let refined = search::refine(g, &p, 1, &NoProgress).unwrap();
+            assert_eq!(refined, search::refine(&cpu, &p, 1, &NoProgress).unwrap(), "{m} sensors, refine");
+        } else {
+            let chosen = Reference::score(&p, &got.ranked[0].placement).unwrap();
+            assert!(
+                within(chosen.score, want.ranked[0].scores.score),
+                "{m} sensors: {} vs {}",
+                chosen.score,
+                want.ranked[0].scores.score
+            );
+        }
+    }
+}
+
 #[test]
 fn invisible_objects_and_the_paper_scenario() {
     let Some(g) = gpu() else { return };
