@@ -36,7 +36,7 @@ t_u32 = median_time(lambda: engine.score_batch(u32))
 t_i64 = median_time(lambda: engine.score_batch(i64))
 bench = json.loads(subprocess.run([cli, "bench", "--backends", "cpu", "--json"], capture_output=True, text=True,
                                   check=True).stdout)
-t_rust = next(m["seconds"] for m in bench["results"] if m["benchmark"] == "batch scoring")
+t_rust = next(m["seconds"] for m in bench["results"] if m["benchmark"].startswith("batch scoring"))
 print(f"machine {bench['machine']}")
 print(f"Rust batch (activesense bench, 10^6 placements): {t_rust * 1e3:.2f} ms")
 print(f"Python score_batch, uint32 (read in place):      {t_u32 * 1e3:.2f} ms = {t_u32 / t_rust:.2f}x the Rust batch")

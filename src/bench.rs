@@ -5,7 +5,7 @@
 //! workloads ([`Workload`], [`Suite`]) are defined here once; the criterion
 //! harness (`benches/timings`) times the same calls with statistics.
 
-use crate::tracking::scorer::{Backend, Batch};
+use crate::tracking::scorer::{Backend, Batch, Columns};
 
 use crate::progress::NoProgress;
 
@@ -140,7 +140,7 @@ impl Workload {
             Workload::PaperExhaustive => "paper exhaustive (M=2)",
             Workload::PaperGreedy => "paper greedy (M=2)",
             Workload::ThreeExhaustive => "three-camera exhaustive (M=3)",
-            Workload::Batch => "batch scoring",
+            Workload::Batch => "batch scoring (the scores)",
             Workload::TactileSites => "tactile sites scored (k=1)",
             Workload::TactilePairs => "tactile pairs, exhaustive (k=2)",
         }
@@ -219,7 +219,12 @@ impl Suite {
             Workload::PaperExhaustive => search::exhaustive(b, &self.paper, 1, &NoProgress).map(|_| ()),
             Workload::PaperGreedy => search::greedy(b, &self.paper, 1, &NoProgress).map(|_| ()),
             Workload::ThreeExhaustive => search::exhaustive(b, &self.three, 1, &NoProgress).map(|_| ()),
-            Workload::Batch => b.score_batch(&self.paper, Batch::new(2, &self.batch)).map(|_| ()),
+            Workload::Batch => {
+                // The scores alone, into a fresh column (what `Engine.score_batch` returns).
+                let mut score = vec![0.0; self.batch.len() / 2];
+                let out = Columns { score: &mut score, ln_e_all: None, e_assoc: None };
+                b.score_into(&self.paper, Batch::new(2, &self.batch), out)
+            }
             Workload::TactileSites => scorer.best_subset(&self.tactile, &[], 1).map(|_| ()),
             Workload::TactilePairs => scorer.best_subset(&self.tactile, &[], 2).map(|_| ()),
         }
@@ -275,7 +280,7 @@ impl Measurement {
 
 /// `n` pseudo-random placements of the paper scenario's two sensors
 /// (xorshift, fixed seed: the same batch every run).
-fn batch_placements(paper: &Problem, n: usize) -> Vec<u32> {
+pub fn batch_placements(paper: &Problem, n: usize) -> Vec<u32> {
     let counts = paper.candidate_counts();
     let mut x = 0x9e3779b97f4a7c15u64;
     (0..n * 2)

@@ -21,6 +21,6 @@ criterion_group! {
     name = benches;
     config = Criterion::default().without_plots();
     targets = suite::suite, tracking::prepare, tracking::strategies, tracking::forms, tracking::deadline,
-        tracking::many_sensors
+        tracking::many_sensors, tracking::plan_calls, tracking::batch_columns, tracking::log_form
 }
 criterion_main!(benches);

@@ -148,3 +148,81 @@ pub fn many_sensors(c: &mut Criterion) {
     }
     g.finish();
 }
+
+/// The whole `Engine::plan` call on the paper scenario (search, certified
+/// bound, result), greedy and exhaustive, on one engine: what a caller of
+/// the library (and, beneath Python's own overhead, of `Engine.plan`) waits.
+pub fn plan_calls(c: &mut Criterion) {
+    let engine =
+        activesense::Engine::new(&Scenario::load("scenarios/paper_tracking.json").unwrap(), BackendChoice::Cpu)
+            .unwrap();
+    let mut g = c.benchmark_group("plan_call_paper");
+    for search in [search::Search::Greedy, search::Search::Exhaustive] {
+        g.bench_function(search.name(), |b| b.iter(|| engine.plan(black_box(search)).unwrap()));
+    }
+    g.finish();
+}
+
+/// Batch scoring of 10⁶ placements of the paper scenario: the scores alone
+/// (what `Engine.score_batch` returns), with the components, and as
+/// [`activesense::Scores`].
+pub fn batch_columns(c: &mut Criterion) {
+    use activesense::tracking::scorer::{Backend, Batch, Columns};
+    let p = problem("scenarios/paper_tracking.json");
+    let flat = activesense::bench::batch_placements(&p, 1_000_000);
+    let batch = Batch::new(2, &flat);
+    let cpu = Cpu::default();
+    let (mut s, mut l, mut a) = (vec![0.0; 1_000_000], vec![0.0; 1_000_000], vec![0.0; 1_000_000]);
+    let mut g = c.benchmark_group("batch_1e6_paper");
+    g.sample_size(20);
+    g.bench_function("scores", |b| {
+        b.iter(|| cpu.score_into(&p, batch, Columns { score: &mut s, ln_e_all: None, e_assoc: None }).unwrap())
+    });
+    g.bench_function("scores_and_components", |b| {
+        b.iter(|| {
+            cpu.score_into(&p, batch, Columns { score: &mut s, ln_e_all: Some(&mut l), e_assoc: Some(&mut a) }).unwrap()
+        })
+    });
+    g.bench_function("score_batch", |b| b.iter(|| cpu.score_batch(&p, batch).unwrap()));
+    g.finish();
+}
+
+/// Exhaustive and exact search under the paper form and the log form at λ
+/// from 1 to 10⁶ with `d_floor` down to 10⁻⁶, on the same geometry: the
+/// paper scenario (M = 2), three cameras (M = 3) and a random scenario of
+/// two sensors and two objects.
+pub fn log_form(c: &mut Criterion) {
+    use activesense::ScoreForm;
+    let random = activesense::generate::random_scenario(
+        7,
+        &activesense::generate::RandomSpec { sensors: 2, objects: 2, max_pitches: 4, form: ScoreForm::Paper },
+    );
+    let bases = [
+        ("paper_M2", Scenario::load("scenarios/paper_tracking.json").unwrap()),
+        ("three_cameras_M3", Scenario::load("scenarios/three_cameras.json").unwrap()),
+        ("random_M2", random),
+    ];
+    let variants = [
+        ("paper", ScoreForm::Paper, 1.0, 1e-3),
+        ("log_l1", ScoreForm::Log, 1.0, 1e-3),
+        ("log_l1e3_df1e-6", ScoreForm::Log, 1e3, 1e-6),
+        ("log_l1e6_df1e-6", ScoreForm::Log, 1e6, 1e-6),
+    ];
+    let cpu = Cpu::default();
+    for (name, base) in &bases {
+        let mut g = c.benchmark_group(format!("log_form_{name}"));
+        g.sample_size(10).measurement_time(Duration::from_secs(3));
+        for (label, form, lambda, d_floor) in variants {
+            let mut s = base.clone();
+            (s.score.form, s.score.lambda, s.score.d_floor) = (form, lambda, d_floor);
+            let p = Problem::new(&s).unwrap();
+            g.bench_function(format!("exhaustive_{label}"), |b| {
+                b.iter(|| search::exhaustive(&cpu, black_box(&p), 1, &NoProgress).unwrap())
+            });
+            g.bench_function(format!("exact_{label}"), |b| {
+                b.iter(|| search::exact(&cpu, black_box(&p), 1, f64::NEG_INFINITY, &NoProgress).unwrap())
+            });
+        }
+        g.finish();
+    }
+}

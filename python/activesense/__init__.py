@@ -117,6 +117,14 @@ class Engine:
     def __init__(self, scenario: Scenario, backend: str = "auto") -> None:
         text, is_path = _source(scenario)
         self._native = _native.Engine(text, is_path, backend)
+        self._backend = backend
+
+    def __reduce__(self) -> Tuple[Any, Tuple[str, str]]:
+        """Pickles by its scenario (as the engine holds it, JSON, floats
+        exact) and the backend asked for, so that multiprocessing, Dask and Ray
+        can ship an engine: the receiving process prepares it again (``auto``
+        choosing there)."""
+        return (_engine_from_json, (self._native.scenario_json(), self._backend))
 
     @property
     def backend(self) -> str:
@@ -135,11 +143,13 @@ class Engine:
 
     def plan(self, search: str = "greedy", top: int = 1, deadline: Optional[float] = None) -> Dict[str, Any]:
         """Like :func:`plan`, on this engine's prepared scenario."""
-        return json.loads(self._native.plan(search, _whole("top", top), _seconds(deadline)))
+        return self._native.plan(search, _whole("top", top), _seconds(deadline))
 
-    def score_batch(self, placements: np.ndarray) -> np.ndarray:
+    def score_batch(self, placements: np.ndarray, components: bool = False) -> Any:
         """The score ``I`` (SPEC 1.4) of each row of an ``(n, M)`` integer
-        array of candidate indices, as an ``(n,)`` float64 array.
+        array of candidate indices, as an ``(n,)`` float64 array; with
+        ``components=True`` a dict of three such arrays, ``score``,
+        ``ln_e_all`` and ``e_assoc`` (only what is asked for is computed).
 
         A C-contiguous ``uint32`` array is read in place; other integer
         arrays are converted (checking the range). The GIL is released while
@@ -159,7 +169,12 @@ class Engine:
             if lo < 0 or hi > np.iinfo(np.uint32).max:
                 raise ValueError(f"placements: candidate index {lo if lo < 0 else hi} is out of range")
             a = a.astype(np.uint32)
-        return self._native.score_batch(a)
+        if not isinstance(components, (bool, np.bool_)):
+            raise TypeError(f"components: expected True or False, got {type(components).__name__} {components!r}")
+        cols = self._native.score_batch(a, bool(components))
+        if components:
+            return dict(zip(("score", "ln_e_all", "e_assoc"), cols))
+        return cols[0]
 
     def candidates(self, sensor: int) -> np.ndarray:
         """The ``(C, 3)`` joint vectors of ``sensor``'s candidates, in index order."""
@@ -170,6 +185,14 @@ class Engine:
         them, or under ``score.form: "constrained"`` its association-safe ones
         (all again when none is safe; SPEC 1.7)."""
         return self._native.allowed(_whole("sensor", sensor))
+
+
+def _engine_from_json(text: str, backend: str) -> Engine:
+    """The engine a pickle of :class:`Engine` holds."""
+    engine = Engine.__new__(Engine)
+    engine._native = _native.Engine(text, False, backend)
+    engine._backend = backend
+    return engine
 
 
 def simulate(

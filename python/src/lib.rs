@@ -14,6 +14,7 @@ use activesense::progress::Progress;
 use activesense::scenario::Scenario;
 use activesense::tactile::{Setup, select::Strategy, trial};
 use activesense::tracking::runs::RunsSettings;
+use activesense::tracking::scorer::Columns;
 use activesense::tracking::search::Deadline;
 use activesense::tracking::simulate::{Policy, Settings};
 use activesense::{BackendChoice, Search};
@@ -108,6 +109,62 @@ fn interruptible<T: Send>(
     }
 }
 
+/// Placements (a search's worst case) up to which a native call runs on
+/// the calling thread, with the GIL released, instead of on a thread of its
+/// own: a few milliseconds of work at most (the reference backend's far
+/// slower placements get a smaller budget), so Ctrl-C still lands well within
+/// a second, and a short plan does not pay a thread's start (about 20–40 µs).
+const INLINE_PLACEMENTS: u64 = 1 << 20;
+const INLINE_REFERENCE_PLACEMENTS: u64 = 1 << 10;
+
+/// Whether `search` on `engine` is short enough to run inline (see
+/// [`INLINE_PLACEMENTS`]): its worst-case placement count, without a
+/// deadline (a deadline bounds the time, not the count).
+fn runs_inline(engine: &activesense::Engine, search: Search, deadline_s: Option<f64>) -> bool {
+    if deadline_s.is_some() {
+        return false;
+    }
+    let p = engine.problem();
+    let counts: Vec<u64> = (0..p.n_sensors()).map(|j| p.allowed(j).len() as u64).collect();
+    let sum = counts.iter().sum::<u64>();
+    let work = match search {
+        Search::Greedy => sum,
+        // Every sweep of every start (one per object, and greedy's).
+        Search::Refine => sum
+            .saturating_mul(activesense::tracking::search::MAX_REFINE_SWEEPS as u64 + 1)
+            .saturating_mul(p.n_objects() as u64 + 1),
+        Search::Exhaustive | Search::Exact => {
+            counts.iter().try_fold(1u64, |a, &k| a.checked_mul(k)).unwrap_or(u64::MAX)
+        }
+    };
+    let budget = if engine.backend().name() == "reference" { INLINE_REFERENCE_PLACEMENTS } else { INLINE_PLACEMENTS };
+    work <= budget
+}
+
+/// `serde_json::Value` as the Python object `json.loads` would give.
+fn to_py<'py>(py: Python<'py>, v: &serde_json::Value) -> PyResult<Bound<'py, PyAny>> {
+    use pyo3::types::{PyDict, PyList};
+    use serde_json::Value;
+    Ok(match v {
+        Value::Null => py.None().into_bound(py),
+        Value::Bool(b) => pyo3::types::PyBool::new(py, *b).to_owned().into_any(),
+        Value::Number(n) => match (n.as_u64(), n.as_i64()) {
+            (Some(u), _) => u.into_pyobject(py)?.into_any(),
+            (None, Some(i)) => i.into_pyobject(py)?.into_any(),
+            _ => n.as_f64().unwrap_or(f64::NAN).into_pyobject(py)?.into_any(),
+        },
+        Value::String(s) => s.into_pyobject(py)?.into_any(),
+        Value::Array(a) => PyList::new(py, a.iter().map(|x| to_py(py, x)).collect::<PyResult<Vec<_>>>()?)?.into_any(),
+        Value::Object(o) => {
+            let d = PyDict::new(py);
+            for (k, x) in o {
+                d.set_item(k, to_py(py, x)?)?;
+            }
+            d.into_any()
+        }
+    })
+}
+
 /// A tracking scenario from a path (`is_path`) or JSON text.
 fn tracking_scenario(source: &str, is_path: bool) -> activesense::Result<Scenario> {
     if is_path { Scenario::load(source) } else { Scenario::from_json(source) }
@@ -161,13 +218,33 @@ impl Engine {
         })
     }
 
-    /// `plan --json` on this engine.
+    /// `plan --json` on this engine, as the dict `json.loads` would give.
+    /// A short search runs on the calling thread ([`runs_inline`]), a long
+    /// one [`interruptible`].
     #[pyo3(signature = (search, top, deadline_s=None))]
-    fn plan(&self, py: Python<'_>, search: &str, top: usize, deadline_s: Option<f64>) -> PyResult<String> {
-        interruptible(py, |progress| {
+    fn plan<'py>(
+        &self,
+        py: Python<'py>,
+        search: &str,
+        top: usize,
+        deadline_s: Option<f64>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let search: Search = guarded(|| search.parse())?;
+        let work = |progress: &dyn Progress| -> activesense::Result<serde_json::Value> {
             let until = deadline(deadline_s)?;
-            Ok(json_text(&self.inner.plan_until(search.parse()?, top, until, progress)?.to_json()))
-        })
+            Ok(self.inner.plan_until(search, top, until, progress)?.to_json())
+        };
+        let plan = if runs_inline(&self.inner, search, deadline_s) {
+            py.detach(|| guarded(|| work(&activesense::progress::NoProgress)))?
+        } else {
+            interruptible(py, work)?
+        };
+        to_py(py, &plan)
+    }
+
+    /// The engine's scenario as JSON text (what `Engine.__reduce__` pickles).
+    fn scenario_json(&self) -> String {
+        serde_json::to_string(self.inner.problem().scenario()).expect("serialisable")
     }
 
     /// The backend's name and description.
@@ -187,37 +264,96 @@ impl Engine {
 
     /// The scores `I` of an `(n, M)` array of candidate indices (uint32
     /// C-contiguous arrays are read in place; other integer arrays are
-    /// converted, checking the range). The GIL is released while scoring.
-    fn score_batch<'py>(&self, py: Python<'py>, placements: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    /// converted, checking the range), and with `components` also `ln E_all`
+    /// and `E_a`, each as an `(n,)` array written once and handed to numpy
+    /// without a copy. The GIL is released while scoring.
+    #[pyo3(signature = (placements, components=false))]
+    fn score_batch<'py>(
+        &self,
+        py: Python<'py>,
+        placements: &Bound<'py, PyAny>,
+        components: bool,
+    ) -> PyResult<Vec<Bound<'py, PyArray1<f64>>>> {
         let m = self.inner.problem().n_sensors();
-        let scores = if let Ok(a) = placements.extract::<PyReadonlyArray2<'py, u32>>() {
-            check_width(a.shape(), m)?;
+        let ncols = if components { 3 } else { 1 };
+        // Scores the `n` rows that `rows(lo, hi, buf)` narrows into `buf`,
+        // CHUNK_ROWS at a time (a buffer that stays in cache: no 8-byte copy
+        // of the whole batch, whose fresh pages cost more than the scoring).
+        // Without `rows`, `flat` is read in place.
+        let score = |n: usize, flat: Option<&[u32]>, rows: &Rows<'_>| {
+            let mut cols = vec![vec![0.0; n]; ncols];
+            py.detach(|| -> PyResult<()> {
+                let (score, rest) = cols.split_first_mut().expect("one column at least");
+                let (mut ln_e_all, mut e_assoc) = match rest {
+                    [l, a] => (Some(&mut l[..]), Some(&mut a[..])),
+                    _ => (None, None),
+                };
+                let mut buf = Vec::new();
+                let step = if flat.is_some() { n.max(1) } else { CHUNK_ROWS };
+                for lo in (0..n).step_by(step) {
+                    let hi = (lo + step).min(n);
+                    let indices = match flat {
+                        Some(f) => f,
+                        None => {
+                            buf.clear();
+                            rows(lo, hi, &mut buf)?;
+                            &buf[..]
+                        }
+                    };
+                    let out = Columns {
+                        score: &mut score[lo..hi],
+                        ln_e_all: ln_e_all.as_deref_mut().map(|c| &mut c[lo..hi]),
+                        e_assoc: e_assoc.as_deref_mut().map(|c| &mut c[lo..hi]),
+                    };
+                    guarded(|| self.inner.score_into(m, indices, out).map_err(|e| offset(e, lo)))?;
+                }
+                Ok(())
+            })?;
+            Ok::<_, PyErr>(cols)
+        };
+        let cols = if let Ok(a) = placements.extract::<PyReadonlyArray2<'py, u32>>() {
+            check_width(a.shape(), m, components)?;
+            let n = a.shape()[0];
             // Row-major memory is read in place; `as_slice` alone would also
             // take a Fortran-ordered array, in column order.
             match a.as_slice() {
-                Ok(flat) if a.is_c_contiguous() => py.detach(|| guarded(|| self.inner.score_flat(m, flat)))?,
+                Ok(flat) if a.is_c_contiguous() => score(n, Some(flat), &|_, _, _| Ok(()))?,
                 _ => {
-                    let flat: Vec<u32> = a.as_array().iter().copied().collect();
-                    py.detach(|| guarded(|| self.inner.score_flat(m, &flat)))?
+                    let view = a.as_array();
+                    score(n, None, &|lo, hi, buf| {
+                        buf.extend(view.rows().into_iter().skip(lo).take(hi - lo).flatten().copied());
+                        Ok(())
+                    })?
                 }
             }
         } else if let Ok(a) = placements.extract::<PyReadonlyArray2<'py, i64>>() {
-            check_width(a.shape(), m)?;
-            let flat = match a.as_slice() {
-                Ok(x) if a.is_c_contiguous() => to_indices(x)?,
-                _ => to_indices(&a.as_array().iter().copied().collect::<Vec<i64>>())?,
-            };
-            py.detach(|| guarded(|| self.inner.score_flat(m, &flat)))?
+            check_width(a.shape(), m, components)?;
+            let n = a.shape()[0];
+            match a.as_slice() {
+                Ok(x) if a.is_c_contiguous() => score(n, None, &|lo, hi, buf| to_indices(&x[lo * m..hi * m], buf))?,
+                _ => {
+                    let view = a.as_array();
+                    score(n, None, &|lo, hi, buf| {
+                        let rows: Vec<i64> =
+                            view.rows().into_iter().skip(lo).take(hi - lo).flatten().copied().collect();
+                        to_indices(&rows, buf)
+                    })?
+                }
+            }
         } else if let Ok(a) = placements.extract::<PyReadonlyArray2<'py, i32>>() {
-            check_width(a.shape(), m)?;
-            let flat = to_indices(&a.as_array().iter().map(|&x| x as i64).collect::<Vec<i64>>())?;
-            py.detach(|| guarded(|| self.inner.score_flat(m, &flat)))?
+            check_width(a.shape(), m, components)?;
+            let (n, view) = (a.shape()[0], a.as_array());
+            score(n, None, &|lo, hi, buf| {
+                let rows: Vec<i64> =
+                    view.rows().into_iter().skip(lo).take(hi - lo).flatten().map(|&x| x as i64).collect();
+                to_indices(&rows, buf)
+            })?
         } else {
             return Err(PyValueError::new_err(
                 "placements: expected a 2-D integer ndarray (uint32, int64 or int32) of shape (n, M)",
             ));
         };
-        Ok(scores.into_iter().map(|s| s.score).collect::<Vec<f64>>().into_pyarray(py))
+        Ok(cols.into_iter().map(|c| c.into_pyarray(py)).collect())
     }
 
     /// The `(C, 3)` joint vectors of `sensor`'s candidates.
@@ -246,7 +382,7 @@ impl Engine {
     }
 }
 
-fn check_width(shape: &[usize], m: usize) -> PyResult<()> {
+fn check_width(shape: &[usize], m: usize, components: bool) -> PyResult<()> {
     if shape[1] != m {
         return Err(PyValueError::new_err(format!(
             "placements: shape ({}, {}) but the scenario has {m} sensors; expected (n, {m})",
@@ -254,9 +390,9 @@ fn check_width(shape: &[usize], m: usize) -> PyResult<()> {
         )));
     }
     // What scoring allocates: a row-major copy of the indices (when the
-    // array is not one already), the scores and the result. A broadcast
-    // array of 10⁹ rows holds no memory of its own but would need that much.
-    let per_row = 4 * m as u64 + std::mem::size_of::<activesense::Scores>() as u64 + 8;
+    // array is not one already) and the columns. A broadcast array of 10⁹
+    // rows holds no memory of its own but would need that much.
+    let per_row = 4 * m as u64 + if components { 24 } else { 8 };
     let bytes = (shape[0] as u64).saturating_mul(per_row);
     if bytes > activesense::output::MAX_KEPT_BYTES {
         return Err(PyValueError::new_err(format!(
@@ -271,15 +407,37 @@ fn check_width(shape: &[usize], m: usize) -> PyResult<()> {
     Ok(())
 }
 
-/// Candidate indices as `u32`, rejecting what does not fit: the range is
-/// checked first (a vectorised min/max), then the values are narrowed.
-fn to_indices(values: &[i64]) -> PyResult<Vec<u32>> {
-    let (lo, hi) = values.iter().fold((0i64, 0i64), |(lo, hi), &x| (lo.min(x), hi.max(x)));
-    if lo < 0 || hi > u32::MAX as i64 {
-        let bad = values.iter().find(|&&x| x < 0 || x > u32::MAX as i64).expect("an index out of range");
+/// What narrows rows `lo..hi` of a batch into candidate indices.
+type Rows<'a> = dyn Fn(usize, usize, &mut Vec<u32>) -> PyResult<()> + Sync + 'a;
+
+/// Rows narrowed and scored at a time by `Engine.score_batch` when they
+/// must be converted.
+const CHUNK_ROWS: usize = 1 << 15;
+
+/// `e` of a chunk starting at row `lo`, its placement index made the batch's.
+fn offset(e: activesense::Error, lo: usize) -> activesense::Error {
+    match e {
+        activesense::Error::Placement { index, message } => {
+            activesense::Error::Placement { index: index + lo, message }
+        }
+        e => e,
+    }
+}
+
+/// Candidate indices narrowed to `u32` into `out`, rejecting what does not
+/// fit, in one pass that narrows and checks together (a negative index is
+/// past `u32::MAX` as a `u64`).
+fn to_indices(values: &[i64], out: &mut Vec<u32>) -> PyResult<()> {
+    let mut bad = false;
+    out.extend(values.iter().map(|&x| {
+        bad |= x as u64 > u32::MAX as u64;
+        x as u32
+    }));
+    if bad {
+        let bad = values.iter().find(|&&x| x as u64 > u32::MAX as u64).expect("an index out of range");
         return Err(PyValueError::new_err(format!("placements: candidate index {bad} is out of range")));
     }
-    Ok(values.iter().map(|&x| x as u32).collect())
+    Ok(())
 }
 
 /// `simulate --json` (without the output files).

@@ -3,7 +3,7 @@
 
 use crate::backend::{self, BackendChoice};
 
-use crate::tracking::scorer::{Backend, Batch, Ranked};
+use crate::tracking::scorer::{Backend, Batch, Columns, Ranked};
 
 use crate::error::{Error, Result};
 use crate::progress::{NoProgress, Progress};
@@ -61,7 +61,9 @@ pub struct Plan {
     /// Whether the placement is proved optimal (exhaustive search, exact
     /// search that finished, any search with one sensor).
     pub optimal: bool,
-    /// Wall time of the search, seconds (the bound not included).
+    /// Wall time of the whole plan, seconds: the search, the certified bound
+    /// (computed on an engine's first plan that needs it, then kept) and
+    /// the result.
     pub seconds: f64,
     /// The sensors that had no association-safe candidate (constrained
     /// form, SPEC 1.7; empty otherwise): the placement is fully
@@ -167,6 +169,22 @@ impl Engine {
         self.backend.score_batch(&self.problem, Batch::new(width, indices))
     }
 
+    /// Scores a flat batch into the caller's columns: the scores, and the
+    /// components where `out` asks for them (only those are computed).
+    ///
+    /// ```
+    /// use activesense::{BackendChoice, Engine, Scenario};
+    /// use activesense::tracking::scorer::Columns;
+    /// let engine = Engine::new(&Scenario::load("scenarios/paper_tracking.json")?, BackendChoice::Cpu)?;
+    /// let mut score = vec![0.0; 2];
+    /// engine.score_into(2, &[364, 364, 0, 728], Columns { score: &mut score, ln_e_all: None, e_assoc: None })?;
+    /// assert_eq!(score[0], engine.score_batch(&[vec![364, 364]])?[0].score);
+    /// # Ok::<(), activesense::Error>(())
+    /// ```
+    pub fn score_into(&self, width: usize, indices: &[u32], out: Columns<'_>) -> Result<()> {
+        self.backend.score_into(&self.problem, Batch::new(width, indices), out)
+    }
+
     /// Plans the next placement with `search`.
     pub fn plan(&self, search: Search) -> Result<Plan> {
         self.plan_with(search, 1, &NoProgress)
@@ -197,7 +215,6 @@ impl Engine {
     ) -> Result<Plan> {
         let start = Instant::now();
         let outcome = search::run_until(search, self.backend.as_ref(), &self.problem, top_k, deadline, progress)?;
-        let seconds = start.elapsed().as_secs_f64();
         let best = outcome.best;
         let score = best.ranked[0].scores.score;
         // A placement proved optimal is its own bound (one sensor: greedy and
@@ -206,7 +223,8 @@ impl Engine {
         let upper_bound = if outcome.optimal {
             score
         } else {
-            let root = crate::tracking::bound::Bounder::new(&self.problem).upper_bound();
+            // Computed once per engine (or by exact search) and kept.
+            let root = self.problem.upper_bound();
             outcome.bound.map_or(root, |b| b.min(root))
         };
         let gap = if outcome.optimal {
@@ -225,6 +243,7 @@ impl Engine {
                 joints: self.problem.sensor(sensor).candidates[candidate as usize].joints,
             })
             .collect();
+        let unsafe_sensors = self.problem.unsafe_sensors().to_vec();
         Ok(Plan {
             search,
             backend: self.backend.name(),
@@ -235,8 +254,9 @@ impl Engine {
             upper_bound,
             gap,
             optimal: outcome.optimal,
-            seconds,
-            unsafe_sensors: self.problem.unsafe_sensors().to_vec(),
+            // Everything the call did: the search, the bound, the plan.
+            seconds: start.elapsed().as_secs_f64(),
+            unsafe_sensors,
         })
     }
 

@@ -29,9 +29,12 @@ pub const MAX_TABLE_BYTES: u64 = 4 << 30;
 /// copies, per candidate its joints and `1/D_j`. Saturates instead of
 /// overflowing.
 pub fn table_bytes(objects: u64, candidates: &[u64]) -> u64 {
-    let per_pair = (std::mem::size_of::<ObjectEntry>() + 3 * 8) as u64;
-    // Joints, 1/D_j, D_j and the allowed index.
-    let per_candidate = (std::mem::size_of::<Candidate>() + 8 + 8 + 4) as u64;
+    // The entry, its `white_soa` column and its part of the rows (3 values,
+    // the rows' padding counted as up to 8 more values per candidate).
+    let per_pair = (std::mem::size_of::<ObjectEntry>() + 3 * 8 + 3 * 8) as u64;
+    // Joints, 1/D_j, D_j, the gain, the rows' own two values and padding,
+    // and the allowed index.
+    let per_candidate = (std::mem::size_of::<Candidate>() + 8 + 8 + 8 + 10 * 8 + 4) as u64;
     candidates.iter().fold(0u64, |acc, &c| {
         acc.saturating_add(c.saturating_mul(objects.saturating_mul(per_pair).saturating_add(per_candidate)))
     })
@@ -103,6 +106,9 @@ pub struct Problem {
     has_gain: bool,
     /// Identity for backends that cache device data per problem.
     id: u64,
+    /// [`Problem::upper_bound`], once computed (by a plan, or by exact
+    /// search's own bounder).
+    upper_bound: std::sync::OnceLock<f64>,
 }
 
 static NEXT_ID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
@@ -192,8 +198,17 @@ impl Problem {
         let id = NEXT_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let has_gain = (n > 1 && cfg.assoc_weight() != 0.0)
             || (cfg.search_weight != 0.0 && sensors.iter().any(|t| t.search.iter().any(|&v| v != 0.0)));
-        let problem =
-            Problem { scenario: owned, objects, sensors, ln_gain_bounds, allowed, unsafe_sensors, has_gain, id };
+        let problem = Problem {
+            scenario: owned,
+            objects,
+            sensors,
+            ln_gain_bounds,
+            allowed,
+            unsafe_sensors,
+            has_gain,
+            id,
+            upper_bound: std::sync::OnceLock::new(),
+        };
         if cfg.form == ScoreForm::Paper {
             let bound = problem.ln_e_all_upper_bound();
             if bound > MAX_PAPER_LN_E_ALL {
@@ -206,6 +221,21 @@ impl Problem {
             }
         }
         Ok(problem)
+    }
+
+    /// The certified upper bound on every full placement's score
+    /// ([`crate::tracking::bound::Bounder::upper_bound`]), computed on first
+    /// use and kept: a problem's bound does not change, so every plan after
+    /// the first (and after an exact search, which builds the bounder
+    /// anyway) reuses it.
+    pub fn upper_bound(&self) -> f64 {
+        *self.upper_bound.get_or_init(|| crate::tracking::bound::Bounder::new(self).upper_bound())
+    }
+
+    /// Keeps `bound`, computed by a bounder of this problem, as
+    /// [`Problem::upper_bound`] (a no-op when it is known already).
+    pub(crate) fn keep_upper_bound(&self, bound: f64) {
+        let _ = self.upper_bound.set(bound);
     }
 
     /// A number unique to this problem (clones share it: they hold the same data).

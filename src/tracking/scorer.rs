@@ -162,6 +162,44 @@ impl<'a> Batch<'a> {
     }
 }
 
+/// Where batch scoring writes ([`Backend::score_into`]): a column per
+/// value, each the batch's length; the score always, the components only
+/// where the caller asks for them (what is not asked for is not computed:
+/// the paper form's score needs no logarithm).
+pub struct Columns<'a> {
+    /// The scores `I` (SPEC 1.4).
+    pub score: &'a mut [f64],
+    /// `ln E_all`, when asked for.
+    pub ln_e_all: Option<&'a mut [f64]>,
+    /// `E_a`, when asked for.
+    pub e_assoc: Option<&'a mut [f64]>,
+}
+
+impl Columns<'_> {
+    /// Copies `scores` in (for backends that score into [`Scores`]).
+    pub fn fill(&mut self, scores: &[Scores]) {
+        for (k, s) in scores.iter().enumerate() {
+            self.score[k] = s.score;
+            if let Some(c) = self.ln_e_all.as_deref_mut() {
+                c[k] = s.ln_e_all;
+            }
+            if let Some(c) = self.e_assoc.as_deref_mut() {
+                c[k] = s.e_assoc;
+            }
+        }
+    }
+
+    /// Checks that every column holds `n` values.
+    pub fn check(&self, n: usize) -> Result<()> {
+        let lens =
+            [Some(self.score.len()), self.ln_e_all.as_ref().map(|c| c.len()), self.e_assoc.as_ref().map(|c| c.len())];
+        if let Some(len) = lens.into_iter().flatten().find(|&l| l != n) {
+            return Err(Error::invalid("out", format!("a column holds {len} values for {n} placements")));
+        }
+        Ok(())
+    }
+}
+
 /// One ranked placement.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Ranked {
@@ -192,6 +230,14 @@ pub trait Backend: Send + Sync {
 
     /// The f64 scores of every placement in `batch`.
     fn score_batch(&self, problem: &Problem, batch: Batch<'_>) -> Result<Vec<Scores>>;
+
+    /// The f64 scores of every placement in `batch` into `out` (the
+    /// columns asked for only). By default through [`Self::score_batch`].
+    fn score_into(&self, problem: &Problem, batch: Batch<'_>, mut out: Columns<'_>) -> Result<()> {
+        out.check(batch.len())?;
+        out.fill(&self.score_batch(problem, batch)?);
+        Ok(())
+    }
 
     /// The `top_k` best placements of `space` (1 ≤ top_k ≤ [`MAX_TOP_K`]).
     fn best(&self, problem: &Problem, space: &SearchSpace, top_k: usize, progress: &dyn Progress) -> Result<Best>;
@@ -269,10 +315,16 @@ pub trait Leaves: Sync {
 /// Checks the arguments of [`Backend::best`]; returns the space's size.
 pub fn check_best_args(problem: &Problem, space: &SearchSpace, top_k: usize) -> Result<u64> {
     space.validate(problem)?;
+    check_top_k(top_k)?;
+    space.count()
+}
+
+/// Checks a top-k request: 1 to [`MAX_TOP_K`].
+pub fn check_top_k(top_k: usize) -> Result<()> {
     if top_k == 0 || top_k > MAX_TOP_K {
         return Err(Error::SearchSpace(format!("top-k must be between 1 and {MAX_TOP_K}, got {top_k}")));
     }
-    space.count()
+    Ok(())
 }
 
 #[cfg(test)]

@@ -59,6 +59,20 @@ pub struct SensorTable {
     /// `white_soa[(i·3 + t)·K + c]` (object `i`, component `t`), the layout
     /// of the fast inner loops.
     pub white_soa: Vec<f64>,
+    /// Every candidate's terms of a placement side by side, in cache lines:
+    /// [`SensorTable::row_values`]`[c·S ..(c + 1)·S] = [g_j(c), 1/D_j(c), w_0,
+    /// …, w_{N−1}, padding]` (each `w_i` the packed `w wᵀ` of object `i`, `S`
+    /// = [`row_stride`]): the layout of batch scoring, one aligned cache line
+    /// per candidate up to two objects.
+    pub rows: Vec<CacheLine>,
+}
+
+impl SensorTable {
+    /// [`SensorTable::rows`] as values.
+    #[inline]
+    pub fn row_values(&self) -> &[f64] {
+        bytemuck::cast_slice(&self.rows)
+    }
 }
 
 /// Problems with fewer (sensor, candidate, object) triples than this (an
@@ -117,14 +131,17 @@ fn sensor_table(
         }
         *out = (min_distance(seen), search_mass(scenario, &sensor.camera, &frame));
     };
-    let rows = n.max(1);
+    let rows_per = n.max(1);
     if !parallel {
         let mut seen = Vec::with_capacity(n);
-        candidates.iter().zip(entries.chunks_mut(rows).zip(per_candidate.iter_mut())).for_each(|x| fill(&mut seen, x));
+        candidates
+            .iter()
+            .zip(entries.chunks_mut(rows_per).zip(per_candidate.iter_mut()))
+            .for_each(|x| fill(&mut seen, x));
     } else {
         candidates
             .par_iter()
-            .zip(entries.par_chunks_mut(rows).zip(per_candidate.par_iter_mut()))
+            .zip(entries.par_chunks_mut(rows_per).zip(per_candidate.par_iter_mut()))
             .for_each_init(|| Vec::with_capacity(n), fill);
     }
     let d_min: Vec<f64> = per_candidate.iter().map(|p| p.0).collect();
@@ -132,17 +149,40 @@ fn sensor_table(
     let search: Vec<f64> =
         if scenario.search.is_empty() { Vec::new() } else { per_candidate.iter().map(|p| p.1).collect() };
     let lambda = if n > 1 { cfg.assoc_weight() } else { 0.0 };
-    let gain = (0..k).map(|c| -lambda * inv_d[c] + search.get(c).map_or(0.0, |&v| cfg.search_weight * v)).collect();
+    let gain: Vec<f64> =
+        (0..k).map(|c| -lambda * inv_d[c] + search.get(c).map_or(0.0, |&v| cfg.search_weight * v)).collect();
     let mut white_soa = vec![0.0; n * 3 * k];
-    for (c, e) in entries.chunks(rows).enumerate() {
+    for (c, e) in entries.chunks(rows_per).enumerate() {
         for (i, e) in e.iter().enumerate() {
             for t in 0..3 {
                 white_soa[(i * 3 + t) * k + c] = e.white[t];
             }
         }
     }
-    SensorTable { candidates, entries, inv_d, d_min, search, gain, white_soa }
+    let stride = row_stride(n);
+    let mut rows = vec![CacheLine::default(); stride * k / 8];
+    let flat: &mut [f64] = bytemuck::cast_slice_mut(&mut rows);
+    for (c, (row, e)) in flat.chunks_mut(stride).zip(entries.chunks(rows_per)).enumerate() {
+        row[0] = gain[c];
+        row[1] = inv_d[c];
+        for (i, e) in e.iter().enumerate() {
+            row[2 + 3 * i..5 + 3 * i].copy_from_slice(&e.white);
+        }
+    }
+    SensorTable { candidates, entries, inv_d, d_min, search, gain, white_soa, rows }
 }
+
+/// Values per candidate in [`SensorTable::rows`] with `n` objects: the
+/// `2 + 3n` terms, padded to whole cache lines (8 values), so that a
+/// candidate's row spans as few lines as it can.
+pub fn row_stride(n: usize) -> usize {
+    (2 + 3 * n).div_ceil(8) * 8
+}
+
+/// One cache line of [`SensorTable::rows`] (64 bytes, aligned to 64).
+#[derive(Debug, Clone, Copy, Default, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+#[repr(C, align(64))]
+pub struct CacheLine(pub [f64; 8]);
 
 /// `v_j(c)`: the search densities' mass that `camera` in `frame` (a
 /// candidate's pose) sees (docs/design/reacquisition.md), summed over the
@@ -265,8 +305,8 @@ mod tests {
                 assert!(a.candidates.len() > 100, "seed {seed}: {} candidates", a.candidates.len());
                 assert_eq!(format!("{:?}", a.entries), format!("{:?}", b.entries), "seed {seed} {detection:?}");
                 assert_eq!(
-                    format!("{:?}", (&a.inv_d, &a.d_min, &a.white_soa, &a.search, &a.gain)),
-                    format!("{:?}", (&b.inv_d, &b.d_min, &b.white_soa, &b.search, &b.gain))
+                    format!("{:?}", (&a.inv_d, &a.d_min, &a.white_soa, &a.search, &a.gain, &a.rows)),
+                    format!("{:?}", (&b.inv_d, &b.d_min, &b.white_soa, &b.search, &b.gain, &b.rows))
                 );
             }
         }

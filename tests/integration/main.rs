@@ -7,6 +7,7 @@
 //! features the rest still builds and runs: `cargo test --no-default-features`.
 
 mod agreement;
+mod batch;
 #[cfg(feature = "cli")]
 mod cli;
 mod common;

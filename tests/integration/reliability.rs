@@ -266,3 +266,18 @@ fn a_space_too_large_to_count_is_described_in_a_line() {
     let e = Engine::new(&s, BackendChoice::Cpu).unwrap().plan(Search::Exhaustive).unwrap_err().to_string();
     assert!(e.contains("27^2500 placements overflow a 64-bit count") && e.len() < 120, "{e}");
 }
+
+/// A top-k of 0 or past the limit is an error of every search, greedy's
+/// and refine's included (their stages on running sums no longer pass
+/// through a backend's argument check).
+#[test]
+fn every_search_checks_its_top_k() {
+    let s = Scenario::load("scenarios/paper_tracking.json").unwrap();
+    let engine = Engine::new(&s, BackendChoice::Cpu).unwrap();
+    for search in [Search::Greedy, Search::Refine, Search::Exhaustive, Search::Exact] {
+        for k in [0, activesense::tracking::scorer::MAX_TOP_K + 1] {
+            let e = engine.plan_with(search, k, &NoProgress).unwrap_err().to_string();
+            assert!(e.contains("top-k must be between 1 and 100000"), "{search:?}, k {k}: {e}");
+        }
+    }
+}

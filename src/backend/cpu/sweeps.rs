@@ -18,53 +18,42 @@
 //! in the ranking are not rescored, so a sweep costs `O(K)` per sensor
 //! and one pass per proposed move.
 
-use super::inner::Prior;
-use super::tracking::lemma_scores;
+use super::placement::{Arith, empty_sum};
 use crate::error::Result;
 use crate::progress::Progress;
 use crate::tracking::problem::Problem;
 use crate::tracking::score::Scores;
+use crate::tracking::stage1::{SensorTable, row_stride};
 use crate::tracking::sweeps::Sweeps;
 use crate::tracking::topk::TopK;
 
 /// [`Sweeps`] on running sums (see the module docs).
 pub(super) struct LemmaSweeps<'a> {
     problem: &'a Problem,
-    prior: Prior,
-    /// `e^shift`, the paper form's numerator.
-    scale: f64,
-    /// Log-space score (log and constrained forms).
-    log: bool,
+    arith: Arith,
     placement: Vec<u32>,
     /// `Σ_j w_ij` of the held sensors, per object, in sensor order.
     white: Vec<[f64; 3]>,
     /// `Σ_j g_j(c_j)` and `Σ_j 1/D_j` of the held sensors, in sensor order.
     gain: f64,
     inv_d: f64,
-    /// Per candidate of the sensor swept: `Σ_i weight_i / det(I + W_i)`.
-    inv: Vec<f64>,
+    /// Per candidate of the sensor swept: `r` ([`super::placement`]), and scratch.
+    r: Vec<f64>,
+    num: Vec<f64>,
     evaluated: u64,
-}
-
-/// The value an empty f64 sum starts from (what `Iterator::sum` folds
-/// from), so that the running sums add exactly as the batch score's do.
-fn empty_sum() -> f64 {
-    std::iter::empty::<f64>().sum()
 }
 
 impl<'a> LemmaSweeps<'a> {
     pub(super) fn new(problem: &'a Problem, placement: &[u32]) -> LemmaSweeps<'a> {
-        let prior = Prior::new(problem);
         let mut s = LemmaSweeps {
             problem,
-            scale: prior.shift.exp(),
-            prior,
-            log: problem.scenario().score.log_space(),
+            arith: Arith::new(problem),
             placement: placement.to_vec(),
             white: vec![[0.0; 3]; problem.n_objects()],
             gain: empty_sum(),
             inv_d: empty_sum(),
-            inv: Vec::new(),
+            r: Vec::new(),
+            num: Vec::new(),
             evaluated: 0,
         };
         s.resum();
@@ -81,30 +70,61 @@ impl<'a> LemmaSweeps<'a> {
         }
     }
 
-    /// `Σ_i weight_i / det(I + W_i + w_i(c))` for candidate `c` of sensor
-    /// `j` on top of the per-object sums `base`.
+    /// `r` of candidate `c` of sensor `j` on top of the per-object sums `base`.
     #[inline]
-    fn inv_with(&self, base: &[[f64; 3]], j: usize, c: u32) -> f64 {
-        let mut inv = 0.0;
-        for (i, (b, wt)) in base.iter().zip(&self.prior.weight).enumerate() {
-            let e = self.problem.entry(j, c as usize, i).white;
-            let w = [b[0] + e[0], b[1] + e[1], b[2] + e[2]];
-            inv += wt / ((1.0 + w[0]) * (1.0 + w[2]) - w[1] * w[1]);
-        }
-        inv
+    fn r_with(&self, base: &[[f64; 3]], j: usize, c: u32) -> f64 {
+        let stride = row_stride(base.len());
+        r_of(&self.arith, base, &self.problem.sensor(j).row_values()[c as usize * stride..(c as usize + 1) * stride])
     }
+}
 
-    /// The score of `inv` and a placement's gain (as the batch score forms it).
-    #[inline]
-    fn score(&self, inv: f64, gain: f64) -> f64 {
-        if self.log { self.prior.shift - inv.ln() + gain } else { self.scale / inv + gain }
-    }
+/// `r` of `base_i + w_i` with `w_i` the objects' terms of one stage-1 row
+/// (the batch score's additions: each sum, then the objects in order).
+#[inline(always)]
+fn r_of(arith: &Arith, base: &[[f64; 3]], row: &[f64]) -> f64 {
+    arith.ratio(base.len(), |i| {
+        let (b, e) = (&base[i], &row[2 + 3 * i..5 + 3 * i]);
+        Arith::det(&[b[0] + e[0], b[1] + e[1], b[2] + e[2]])
+    })
+}
 
-    /// The full scores of `inv`, a gain and a `Σ 1/D_j`.
-    fn scores(&self, inv: f64, gain: f64, inv_d: f64) -> Scores {
-        let e_assoc = if self.problem.n_objects() > 1 { -inv_d } else { 0.0 };
-        Scores { score: self.score(inv, gain), ln_e_all: self.prior.shift - inv.ln(), e_assoc }
+/// [`r_of`] of every allowed candidate of a stage into `r`. With every
+/// candidate allowed, object by object over the structure-of-arrays table
+/// (`white_soa`, contiguous: the divisions vectorise), each candidate's
+/// fraction (or sum) still taken over the objects in order; otherwise row by
+/// row. Dispatched at run time for AVX-512, AVX2 + FMA or the baseline.
+#[multiversion::multiversion(targets(
+    "x86_64+avx+avx2+avx512f+avx512vl+avx512dq+avx512bw+avx512cd+fma+bmi1+bmi2+lzcnt+popcnt",
+    "x86_64+avx+avx2+fma+bmi1+bmi2+lzcnt+popcnt"
+))]
+fn stage_r(
+    arith: &Arith,
+    base: &[[f64; 3]],
+    table: &SensorTable,
+    allowed: &[u32],
+    r: &mut Vec<f64>,
+    num: &mut Vec<f64>,
+) {
+    let k = table.candidates.len();
+    r.clear();
+    if allowed.len() != k {
+        let stride = row_stride(base.len());
+        r.extend(
+            allowed
+                .iter()
+                .map(|&c| r_of(arith, base, &table.row_values()[c as usize * stride..(c as usize + 1) * stride])),
+        );
+        return;
     }
+    // (Sorted and distinct, so the identity.)
+    r.resize(k, 0.0);
+    num.resize(k, 0.0);
+    let col = |i: usize, t: usize| &table.white_soa[(i * 3 + t) * k..(i * 3 + t + 1) * k];
+    let d = |i: usize, q: usize| {
+        let b = &base[i];
+        Arith::det(&[b[0] + col(i, 0)[q], b[1] + col(i, 1)[q], b[2] + col(i, 2)[q]])
+    };
+    arith.ratio_lanes(base.len(), d, r, num);
 }
 
 /// Adds sensor `j` at candidate `c` to the running sums.
@@ -128,28 +148,21 @@ impl Sweeps for LemmaSweeps<'_> {
         let (p, j) = (self.problem, self.placement.len());
         let allowed = p.allowed(j);
         let table = p.sensor(j);
-        let mut inv = std::mem::take(&mut self.inv);
-        inv.clear();
+        let (mut r, mut num) = (std::mem::take(&mut self.r), std::mem::take(&mut self.num));
+        stage_r(&self.arith, &self.white, table, allowed, &mut r, &mut num);
         let mut top = TopK::new(top_k);
-        for (pos, &c) in allowed.iter().enumerate() {
-            let v = self.inv_with(&self.white, j, c);
-            inv.push(v);
-            top.offer(self.score(v, self.gain + table.gain[c as usize]), pos as u64);
+        for (pos, (&c, &v)) in allowed.iter().zip(&r).enumerate() {
+            top.offer(self.arith.score(v, self.gain + table.gain[c as usize]), pos as u64);
         }
         let out = top
             .sorted()
             .iter()
             .map(|&(_, pos)| {
-                let c = allowed[pos as usize];
-                let s = self.scores(
-                    inv[pos as usize],
-                    self.gain + table.gain[c as usize],
-                    self.inv_d + table.inv_d[c as usize],
-                );
-                (c, s)
+                let c = allowed[pos as usize] as usize;
+                (c as u32, self.arith.scores(r[pos as usize], self.gain + table.gain[c], self.inv_d + table.inv_d[c]))
             })
             .collect();
-        self.inv = inv;
+        (self.r, self.num) = (r, num);
         self.evaluated += allowed.len() as u64;
         progress.advance(allowed.len() as u64);
         Ok(out)
@@ -175,7 +188,7 @@ impl Sweeps for LemmaSweeps<'_> {
             })
             .collect();
         let gain = self.gain - table.gain[held as usize];
-        let rank = |c: u32| self.score(self.inv_with(&others, j, c), gain + table.gain[c as usize]);
+        let rank = |c: u32| self.arith.score(self.r_with(&others, j, c), gain + table.gain[c as usize]);
         let mut best: Option<(f64, u32)> = None;
         for &c in allowed {
             let s = rank(c);
@@ -188,7 +201,7 @@ impl Sweeps for LemmaSweeps<'_> {
         progress.advance(allowed.len() as u64);
         let Some((_, c)) = proposed else { return Ok(None) };
         self.placement[j] = c;
-        let exact = lemma_scores(p, &self.prior, &self.placement);
+        let exact = self.arith.of(p, &self.placement);
         self.placement[j] = held;
         Ok((exact.score > current).then_some((c, exact)))
     }

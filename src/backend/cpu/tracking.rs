@@ -20,7 +20,8 @@
 //! number, the outer sensors in parallel chunks and the innermost sensor as a
 //! vectorised loop; each thread keeps its own top-k, merged at the end.
 
-use super::inner::{FactorKernel, InnerKernel, LemmaKernel, Prior, information};
+use super::inner::{FactorKernel, InnerKernel, LemmaKernel, information};
+use super::placement::Arith;
 use super::sweeps::LemmaSweeps;
 use super::{Cpu, Kernel};
 use crate::error::Result;
@@ -28,7 +29,7 @@ use crate::model::packed::Sym4;
 use crate::progress::Progress;
 use crate::tracking::problem::Problem;
 use crate::tracking::score::{Scores, scores, with_gain};
-use crate::tracking::scorer::{Backend, Batch, Best, Leaves, Ranked, SearchSpace, check_best_args};
+use crate::tracking::scorer::{Backend, Batch, Best, Columns, Leaves, Ranked, SearchSpace, check_best_args};
 use crate::tracking::sweeps::Sweeps;
 use crate::tracking::topk::SharedMax;
 use crate::tracking::topk::TopK;
@@ -39,44 +40,6 @@ use rayon::prelude::*;
 const PARALLEL_MIN_PLACEMENTS: u64 = 1 << 16;
 /// Outer prefixes per parallel work item.
 const OUTER_CHUNK: u64 = 16;
-
-/// [`lemma_scores`] of placements `first..first + out.len()` of `batch`,
-/// dispatched at run time for AVX-512, AVX2 + FMA or the baseline (see
-/// `inner.rs`).
-#[multiversion::multiversion(targets(
-    "x86_64+avx+avx2+avx512f+avx512vl+avx512dq+avx512bw+avx512cd+fma+bmi1+bmi2+lzcnt+popcnt",
-    "x86_64+avx+avx2+fma+bmi1+bmi2+lzcnt+popcnt"
-))]
-fn lemma_chunk(problem: &Problem, prior: &Prior, batch: Batch<'_>, first: usize, out: &mut [Scores]) {
-    for (k, o) in out.iter_mut().enumerate() {
-        *o = lemma_scores(problem, prior, batch.get(first + k));
-    }
-}
-
-/// Scores of one placement by the whitened 2×2 form (see the module docs):
-/// one `ln` per placement, no 4×4 algebra.
-#[inline(always)]
-pub(super) fn lemma_scores(problem: &Problem, prior: &Prior, placement: &[u32]) -> Scores {
-    let mut inv = 0.0;
-    for (i, wt) in prior.weight.iter().enumerate() {
-        let mut w = [0.0; 3];
-        for (j, &c) in placement.iter().enumerate() {
-            let e = problem.entry(j, c as usize, i).white;
-            w = [w[0] + e[0], w[1] + e[1], w[2] + e[2]];
-        }
-        inv += wt / ((1.0 + w[0]) * (1.0 + w[2]) - w[1] * w[1]);
-    }
-    let cfg = &problem.scenario().score;
-    let e_assoc = if problem.n_objects() > 1 {
-        -placement.iter().enumerate().map(|(j, &c)| problem.sensor(j).inv_d[c as usize]).sum::<f64>()
-    } else {
-        0.0
-    };
-    let ln_e_all = prior.shift - inv.ln();
-    let gain = problem.gain_of(placement);
-    let score = if cfg.log_space() { ln_e_all + gain } else { prior.shift.exp() / inv + gain };
-    Scores { score, ln_e_all, e_assoc }
-}
 
 /// Scores of one placement by accumulating packed 4×4 information and
 /// factoring it (the generic path).
@@ -361,16 +324,16 @@ impl Cpu {
     /// The f64 scores of one placement with the chosen kernel.
     pub fn score(&self, problem: &Problem, placement: &[u32]) -> Scores {
         match self.kernel {
-            Kernel::Lemma => lemma_scores(problem, &Prior::new(problem), placement),
+            Kernel::Lemma => Arith::new(problem).of(problem, placement),
             Kernel::Factor => factor_scores(problem, placement),
         }
     }
 
     fn scorer<'a>(&self, problem: &'a Problem) -> impl Fn(&[u32]) -> Scores + Sync + 'a {
         let kernel = self.kernel;
-        let prior = Prior::new(problem);
+        let arith = Arith::new(problem);
         move |placement| match kernel {
-            Kernel::Lemma => lemma_scores(problem, &prior, placement),
+            Kernel::Lemma => arith.of(problem, placement),
             Kernel::Factor => factor_scores(problem, placement),
         }
     }
@@ -390,17 +353,21 @@ impl Backend for Cpu {
     }
 
     fn score_batch(&self, problem: &Problem, batch: Batch<'_>) -> Result<Vec<Scores>> {
-        batch.validate(problem)?;
         if self.kernel == Kernel::Lemma {
-            let prior = Prior::new(problem);
-            let mut out = vec![Scores { score: 0.0, ln_e_all: 0.0, e_assoc: 0.0 }; batch.len()];
-            out.par_chunks_mut(4096)
-                .enumerate()
-                .for_each(|(ch, chunk)| lemma_chunk(problem, &prior, batch, ch * 4096, chunk));
-            return Ok(out);
+            return super::batch::scores(problem, batch);
         }
+        batch.validate(problem)?;
         let score = self.scorer(problem);
         Ok((0..batch.len()).into_par_iter().with_min_len(4096).map(|k| score(batch.get(k))).collect())
+    }
+
+    fn score_into(&self, problem: &Problem, batch: Batch<'_>, mut out: Columns<'_>) -> Result<()> {
+        if self.kernel == Kernel::Lemma {
+            return super::batch::score_into(problem, batch, out);
+        }
+        out.check(batch.len())?;
+        out.fill(&self.score_batch(problem, batch)?);
+        Ok(())
     }
 
     fn best(&self, problem: &Problem, space: &SearchSpace, top_k: usize, progress: &dyn Progress) -> Result<Best> {
@@ -456,11 +423,17 @@ mod tests {
     fn bounded_enumeration_keeps_the_exact_top_k() {
         let seed = test_seed("bounded_enumeration_keeps_the_exact_top_k");
         let mut checked = 0;
-        for t in 0..24u64 {
-            let form = [ScoreForm::Paper, ScoreForm::Log, ScoreForm::Constrained][(t % 3) as usize];
+        for t in 0..32u64 {
+            let form = [ScoreForm::Paper, ScoreForm::Log, ScoreForm::Constrained, ScoreForm::Log][(t % 4) as usize];
             let spec =
                 RandomSpec { sensors: 2 + (t % 2) as usize, objects: 1 + (t / 2 % 4) as usize, max_pitches: 2, form };
-            let p = Problem::new(&random_scenario(seed.wrapping_add(t * 7919), &spec)).unwrap();
+            let mut s = random_scenario(seed.wrapping_add(t * 7919), &spec);
+            if t % 4 == 3 {
+                // The log form's bands: λ·E_a ranges up to 10¹².
+                s.score.lambda = [1.0, 1e3, 1e6][(t / 4 % 3) as usize];
+                s.score.d_floor = [1e-3, 1e-6][(t / 4 % 2) as usize];
+            }
+            let p = Problem::new(&s).unwrap();
             let space = SearchSpace::full(&p);
             let total = check_best_args(&p, &space, 1).unwrap();
             let m = space.sensors.len();
@@ -490,6 +463,6 @@ mod tests {
                 }
             }
         }
-        assert_eq!(checked, 24 * 3 * 4);
+        assert_eq!(checked, 32 * 3 * 4);
     }
 }

@@ -196,7 +196,13 @@ fn walk_all(
         visit: Vec::new(),
     };
     let root = bounder.root();
-    let root_bound = if deadline.0.is_some() { bounder.upper_bound() } else { f64::INFINITY };
+    let root_bound = if deadline.0.is_some() {
+        let b = bounder.upper_bound();
+        problem.keep_upper_bound(b);
+        b
+    } else {
+        f64::INFINITY
+    };
     progress.standing(incumbent, root_bound);
     let ctx = WalkContext { bounder: &bounder, leaves, shared: &shared, below: &below, progress, deadline, root_bound };
     let walks: Vec<Walker> = if m == 1 {

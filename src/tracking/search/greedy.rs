@@ -25,6 +25,7 @@ pub(super) fn greedy_from(
     top_k: usize,
     progress: &dyn Progress,
 ) -> Result<Best> {
+    crate::tracking::scorer::check_top_k(top_k)?;
     let m = problem.n_sensors();
     if prefix.len() == m {
         // Through a search, so the scores are the backend's f64 ones.

@@ -189,3 +189,99 @@ impl Blocks {
         &self.rows[self.rows.len() - (4 * n + 1)..]
     }
 }
+
+/// The widest range of `λ ea_k` one band of [`LogBands`] spans, so that
+/// every factor `e_k = exp(λ ea_k − r)` of the band lies in `[e⁻⁶⁰⁰, 1]`,
+/// far inside the f64 range (with `den < e⁶⁰⁰`, `den · e_k` stays finite
+/// and normal).
+pub(crate) const LOG_BAND_SPAN: f64 = 600.0;
+
+/// The log form's inner candidates in bands of their association term
+/// `λ ea_k` (ea_k: the gain `g_j(c)`), each spanning at most
+/// [`LOG_BAND_SPAN`] below its largest `r`. The score
+/// `shift + λ ea₀ + λ ea_k + ln(den/num)` is then compared without a
+/// logarithm per candidate as `den · e_k ≥ num · e^(need − b)` with
+/// `b = shift + λ ea₀ + r` of the band, one exponential per band and
+/// prefix, at any λ and any range of `ea` (one band when the range is
+/// under 600, as the paper scenarios' are). Bands are kept highest `r`
+/// first, so that a prefix stops at the first band whose bound misses.
+pub(crate) struct LogBands {
+    /// Per inner candidate (in the kernel's order): its band's `r` and its
+    /// factor `e_k = exp(λ ea_k − r)`.
+    pub(crate) r: Vec<f64>,
+    pub(crate) e: Vec<f64>,
+    /// The bands, highest `r` first: `(r, inner positions)`.
+    pub(crate) members: Vec<(f64, Vec<u32>)>,
+}
+
+impl LogBands {
+    /// The bands of the association terms `lam_ea[k] = λ ea_k`.
+    pub(crate) fn new(lam_ea: &[f64]) -> LogBands {
+        let mut order: Vec<u32> = (0..lam_ea.len() as u32).collect();
+        order.sort_by(|&a, &b| lam_ea[b as usize].total_cmp(&lam_ea[a as usize]).then(a.cmp(&b)));
+        let mut members: Vec<(f64, Vec<u32>)> = Vec::new();
+        for k in order {
+            let v = lam_ea[k as usize];
+            match members.last_mut() {
+                Some((top, list)) if *top - v <= LOG_BAND_SPAN => list.push(k),
+                _ => members.push((v, vec![k])),
+            }
+        }
+        let (mut r, mut e) = (vec![0.0; lam_ea.len()], vec![0.0; lam_ea.len()]);
+        for (top, list) in &members {
+            for &k in list {
+                r[k as usize] = *top;
+                e[k as usize] = (lam_ea[k as usize] - top).exp();
+            }
+        }
+        // Each band's positions in their natural order (the blocks reorder them).
+        for (_, list) in &mut members {
+            list.sort_unstable();
+        }
+        LogBands { r, e, members }
+    }
+
+    /// The largest `r` (of the first band).
+    pub(crate) fn top(&self) -> f64 {
+        self.members.first().map_or(0.0, |b| b.0)
+    }
+}
+
+/// One band's [`Blocks`] (the paper form has one band of every candidate,
+/// `r = 0`), their `perm` naming the kernel's inner positions.
+pub(crate) struct Band {
+    /// The band's `r` ([`LogBands`]).
+    pub(crate) r: f64,
+    pub(crate) blocks: Blocks,
+}
+
+impl Band {
+    /// The band of `members` (inner positions) of `white` (`[(i·3 + t)·len + k]`,
+    /// `n` objects) with `factor` and `ea` per inner position.
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn new(
+        r: f64,
+        members: &[u32],
+        white: &[f64],
+        n: usize,
+        len: usize,
+        factor: &[f64],
+        ea: &[f64],
+        size: usize,
+    ) -> Band {
+        let b = members.len();
+        let mut sub = Vec::with_capacity(3 * n * b);
+        for f in 0..3 * n {
+            sub.extend(members.iter().map(|&k| white[f * len + k as usize]));
+        }
+        let pick = |v: &[f64]| members.iter().map(|&k| v[k as usize]).collect::<Vec<f64>>();
+        let (factor, ea) = (pick(factor), pick(ea));
+        let mut root = Vec::with_capacity(4 * n + 1);
+        box_row(&sub, n, b, &factor, 0..b, &mut root);
+        let mut blocks = Blocks::new(&sub, n, b, &factor, &ea, size, &root);
+        for q in &mut blocks.perm {
+            *q = members[*q as usize];
+        }
+        Band { r, blocks }
+    }
+}

@@ -3,7 +3,7 @@
 //! with one division per placement, or none (the division-free offer, with
 //! block bounds).
 
-use super::blocks::{Blocks, box_row};
+use super::blocks::{Band, Blocks, LogBands, box_row};
 use super::*;
 
 /// The determinant-lemma kernel (see the module docs).
@@ -12,8 +12,8 @@ pub(crate) struct LemmaKernel<'a> {
     /// `[(i·3 + t)·len + k]`: packed `w wᵀ` of inner candidate `k`, object `i`.
     pub(crate) white: std::borrow::Cow<'a, [f64]>,
     pub(crate) prior: Prior,
-    /// Log form: `exp(λ (ea_k − max ea))` when its range is safe.
-    pub(crate) exp_ea: Option<(Vec<f64>, f64)>,
+    /// Log form: the candidates in bands of `λ ea_k` ([`LogBands`]).
+    pub(crate) bands: Option<LogBands>,
     /// Whether `Π_i det(I + W_i)` is sure to stay finite, so the fused
     /// single-division loop may be used.
     pub(crate) product_safe: bool,
@@ -23,9 +23,10 @@ pub(crate) struct LemmaKernel<'a> {
     pub(crate) margin: Option<CrossMultiplied>,
     /// Candidates per block of [`Blocks`].
     pub(crate) block_size: usize,
-    /// Boxes over blocks of inner candidates (see [`Blocks`]), when the
-    /// fused loop applies; built on first use.
-    pub(crate) blocks: std::sync::OnceLock<Blocks>,
+    /// Boxes over blocks of inner candidates (see [`Blocks`]), one set per
+    /// band (the paper form: one band), when the fused loop applies; built
+    /// on first use.
+    pub(crate) blocks: std::sync::OnceLock<Vec<Band>>,
     /// [`LemmaKernel::root`].
     pub(crate) root: std::sync::OnceLock<Vec<f64>>,
 }
@@ -63,32 +64,22 @@ impl<'a> LemmaKernel<'a> {
             }
             std::borrow::Cow::Owned(white)
         };
-        let exp_ea = if c.log {
-            let hi = c.ea.iter().fold(f64::NEG_INFINITY, |m, &v| m.max(v));
-            let lo = c.ea.iter().fold(f64::INFINITY, |m, &v| m.min(v));
-            // exp(λ (lo − hi)) must stay far from underflow for the proxy to be exact.
-            (c.lambda * (hi - lo) < 600.0)
-                .then(|| (c.ea.iter().map(|&v| (c.lambda * (v - hi)).exp()).collect::<Vec<f64>>(), hi))
-        } else {
-            None
-        };
-        let product_safe =
-            n <= MAX_FUSED_OBJECTS && (0..n).map(|i| problem.ln_gain_upper_bound(i)).sum::<f64>() < 600.0;
+        let product_safe = product_safe(problem);
         let prior = Prior::new(problem);
         let lam_ea: Vec<f64> = c.ea.iter().map(|&v| c.lambda * v).collect();
-        let margin = match (product_safe, c.log, &exp_ea) {
-            (false, _, _) => None,
-            (true, false, _) => {
+        let bands = c.log.then(|| LogBands::new(&lam_ea));
+        let margin = match (product_safe, c.log) {
+            (false, _) => None,
+            (true, false) => {
                 Some(prior.shift.exp()).filter(|s| s.is_finite()).map(|scale| CrossMultiplied::Paper { scale })
             }
-            (true, true, Some((_, hi))) => Some(CrossMultiplied::Log { hi: *hi }),
-            (true, true, None) => None,
+            (true, true) => Some(CrossMultiplied::Log),
         };
         LemmaKernel {
             c,
             white,
             prior,
-            exp_ea,
+            bands,
             product_safe,
             lam_ea,
             margin,
@@ -99,22 +90,34 @@ impl<'a> LemmaKernel<'a> {
     }
 
     /// The association factor the blocks box: `λ ea_k` (paper form) or
-    /// `exp(λ (ea_k − hi))` (log form); `None` without the fused offer.
+    /// `exp(λ ea_k − r)` of its band (log form); `None` without the fused offer.
     fn factor(&self) -> Option<&[f64]> {
         Some(match self.margin.as_ref()? {
             CrossMultiplied::Paper { .. } => &self.lam_ea[..],
-            CrossMultiplied::Log { .. } => &self.exp_ea.as_ref()?.0[..],
+            CrossMultiplied::Log => &self.bands.as_ref()?.e[..],
         })
     }
 
-    /// The [`Blocks`] of the fused offer, built on first use (a greedy stage,
-    /// whose offers all start from an empty top-k, never builds them).
-    /// `None` without the fused offer.
-    fn blocks(&self) -> Option<&Blocks> {
+    /// The bands' [`Blocks`] of the fused offer, built on first use (a
+    /// search whose offers all start from an empty top-k never builds
+    /// them). `None` without the fused offer.
+    fn blocks(&self) -> Option<&[Band]> {
         let factor = self.factor()?;
         let (n, len) = (self.c.problem.n_objects(), self.c.inner.len());
-        let root = self.root()?;
-        Some(self.blocks.get_or_init(|| Blocks::new(&self.white, n, len, factor, &self.c.ea, self.block_size, root)))
+        Some(self.blocks.get_or_init(|| {
+            let all: Vec<u32>;
+            let members: Vec<(f64, &[u32])> = match &self.bands {
+                Some(bands) => bands.members.iter().map(|(r, m)| (*r, &m[..])).collect(),
+                None => {
+                    all = (0..len as u32).collect();
+                    vec![(0.0, &all[..])]
+                }
+            };
+            members
+                .into_iter()
+                .map(|(r, m)| Band::new(r, m, &self.white, n, len, factor, &self.c.ea, self.block_size))
+                .collect()
+        }))
     }
 
     /// The [`Blocks`] row of every candidate (the same as the blocks' own
@@ -167,11 +170,8 @@ impl<'a> LemmaKernel<'a> {
         for i in 0..N {
             (f.det0[i], f.coef[i]) = self.prefix(outer, i);
             f.wt[i] = self.prior.weight[i];
-            let base = i * 3 * len;
-            for t in 0..3 {
-                f.a[i][t] = &white[base + t * len..base + (t + 1) * len];
-            }
         }
+        f.point(white, len);
         f
     }
 
@@ -202,8 +202,8 @@ impl<'a> LemmaKernel<'a> {
         buf: &mut [f64],
         screen: &mut Vec<f64>,
     ) {
-        let blocks = self.blocks().expect("blocks exist with the margin");
-        let f = self.prepare::<N>(outer, buf.len(), &blocks.white);
+        let bands = self.blocks().expect("blocks exist with the margin");
+        let mut f = self.prepare::<N>(outer, bands[0].blocks.white.len() / (3 * N), &bands[0].blocks.white);
         let ea0 = self.c.prefix_assoc(outer);
         let lam = self.c.lambda;
         // The cross-multiplied comparison rounds differently from the score:
@@ -214,16 +214,16 @@ impl<'a> LemmaKernel<'a> {
         // corner's and a candidate's rounding may differ (the candidate's
         // terms are no larger than the corner's: `den`, `num` increase in
         // every `d_i`).
-        let len = buf.len();
         match *margin {
             CrossMultiplied::Paper { scale } => {
                 // scale·den/num + λ(ea0 + ea_k) ≥ need ⇔ scale·den + (λ ea_k + λ ea0 − need)·num ≥ 0 (num > 0).
                 let off = lam * ea0 - need_s;
                 let size = (lam * ea0).abs() + need.abs();
+                let blocks = &bands[0].blocks;
                 // (In block order, as everything the sweep reads.)
-                let (lam_ea, ea) = (&blocks.factor[..len], &blocks.ea[..len]);
+                let (lam_ea, ea) = (&blocks.factor[..], &blocks.ea[..]);
                 f.sweep(
-                    buf,
+                    &mut buf[..blocks.perm.len()],
                     screen,
                     blocks,
                     |fa, den, num| {
@@ -236,23 +236,40 @@ impl<'a> LemmaKernel<'a> {
                     top,
                 );
             }
-            CrossMultiplied::Log { hi, .. } => {
-                // b + ln(den/num · e_k) ≥ need ⇔ den·e_k − e^(need − b)·num ≥ 0; den < e^600
-                // (`product_safe`), so an overflowing e^(need − b) rightly lets nothing through.
-                let b = self.prior.shift + lam * (ea0 + hi);
-                let thr = if need == f64::NEG_INFINITY { f64::NEG_INFINITY } else { (need_s - b).exp() };
-                let e = &blocks.factor[..len];
-                f.sweep(
-                    buf,
-                    screen,
-                    blocks,
-                    |fa, den, num| den * fa - thr * num + BLOCK_SLACK * (den * fa + thr * num),
-                    |k, den, num| den * e[k] - thr * num,
-                    |k, den, num| b + (den / num * e[k]).ln(),
-                    need,
-                    key,
-                    top,
-                );
+            CrossMultiplied::Log => {
+                // In band q: b + ln(den/num · e_k) ≥ need ⇔ den·e_k − e^(need − b)·num ≥ 0 with
+                // b = shift + λ ea0 + r_q; den < e^600 (`product_safe`), so an overflowing
+                // e^(need − b) rightly lets nothing through. Past one band, the root box's
+                // corner bounds every band's scores by b + ln(den/num): the bands come
+                // highest r first, so the first whose bound misses ends the prefix.
+                let corner = if bands.len() > 1 {
+                    let (den, num) = f.upper(self.root().expect("the root row exists with the margin"));
+                    (den / num).ln()
+                } else {
+                    f64::INFINITY
+                };
+                for band in bands {
+                    let b = self.prior.shift + (lam * ea0 + band.r);
+                    if b + corner + BLOCK_SLACK * (b.abs() + corner.abs()) < need_s {
+                        break;
+                    }
+                    let thr = if need == f64::NEG_INFINITY { f64::NEG_INFINITY } else { (need_s - b).exp() };
+                    let blocks = &band.blocks;
+                    let len = blocks.perm.len();
+                    f.point(&blocks.white, len);
+                    let e = &blocks.factor[..];
+                    f.sweep(
+                        &mut buf[..len],
+                        screen,
+                        blocks,
+                        |fa, den, num| den * fa - thr * num + BLOCK_SLACK * (den * fa + thr * num),
+                        |k, den, num| den * e[k] - thr * num,
+                        |k, den, num| b + (den / num * e[k]).ln(),
+                        need,
+                        key,
+                        top,
+                    );
+                }
             }
         }
     }
@@ -270,8 +287,9 @@ impl<'a> LemmaKernel<'a> {
         let ea0 = self.c.lambda * self.c.prefix_assoc(outer);
         let terms = match *margin {
             CrossMultiplied::Paper { scale } => [scale * (den / num), ea0, root[4 * N]],
-            CrossMultiplied::Log { hi, .. } => {
-                [self.prior.shift, ea0 + self.c.lambda * hi, (den / num * root[4 * N]).ln()]
+            CrossMultiplied::Log => {
+                let top = self.bands.as_ref().expect("the log form has bands").top();
+                [self.prior.shift, ea0 + top, (den / num * root[4 * N]).ln()]
             }
         };
         let size = terms.iter().map(|t| t.abs()).sum::<f64>();
@@ -352,7 +370,19 @@ struct FusedPrefix<'s, const N: usize> {
     a: [[&'s [f64]; 3]; N],
 }
 
-impl<const N: usize> FusedPrefix<'_, N> {
+impl<'s, const N: usize> FusedPrefix<'s, N> {
+    /// Points the inner candidates' packed `w wᵀ` at `white`
+    /// (`[(i·3 + t)·len + k]`, `len` candidates: a band's).
+    #[inline(always)]
+    fn point(&mut self, white: &'s [f64], len: usize) {
+        for i in 0..N {
+            let base = i * 3 * len;
+            for t in 0..3 {
+                self.a[i][t] = &white[base + t * len..base + (t + 1) * len];
+            }
+        }
+    }
+
     /// `(den, num) = (Π_i d_i, Σ_i wt_i Π_{l≠i} d_l)` of inner candidate `k`,
     /// with `d_i = det M₀ + wᵀ adj(M₀) w` (determinant lemma): `den / num =
     /// e^shift · E_all`, and `num > 0` because every `d_i ≥ 1` and `wt_i > 0`.
@@ -470,9 +500,9 @@ impl<const N: usize> FusedPrefix<'_, N> {
 pub(crate) enum CrossMultiplied {
     /// Paper form: `score = scale · den/num + λ E_a` (`scale = e^shift`, finite).
     Paper { scale: f64 },
-    /// Log form with `exp(λ (ea_k − hi))` safe (`e_k`, the kernel's
-    /// `exp_ea`): `score = b + ln(den/num · e_k)`.
-    Log { hi: f64 },
+    /// Log form, in the bands of [`LogBands`]: `score = b + ln(den/num · e_k)`
+    /// with `b = shift + λ ea₀ + r` of the candidate's band.
+    Log,
 }
 
 impl InnerKernel for LemmaKernel<'_> {
@@ -516,23 +546,24 @@ impl InnerKernel for LemmaKernel<'_> {
         }
         let ea0 = self.c.prefix_assoc(outer);
         let lam = self.c.lambda;
-        match (self.c.log, &self.exp_ea) {
-            (false, _) => {
+        match &self.bands {
+            None => {
                 let scale = self.prior.shift.exp();
                 for (o, &ea) in out.iter_mut().zip(&self.c.ea) {
                     *o = scale * *o + lam * (ea0 + ea);
                 }
                 KernelValue::Score
             }
-            (true, Some((exp_ea, hi))) => {
-                for (o, &e) in out.iter_mut().zip(exp_ea) {
+            Some(bands) if bands.members.len() == 1 => {
+                for (o, &e) in out.iter_mut().zip(&bands.e) {
                     *o *= e;
                 }
-                KernelValue::LnPlus(self.prior.shift + lam * (ea0 + hi))
+                KernelValue::LnPlus(self.prior.shift + (lam * ea0 + bands.top()))
             }
-            (true, None) => {
-                for (o, &ea) in out.iter_mut().zip(&self.c.ea) {
-                    *o = self.prior.shift + o.ln() + lam * (ea0 + ea);
+            Some(bands) => {
+                // The offer's score of each band (b + ln(den/num · e_k)).
+                for ((o, &e), &r) in out.iter_mut().zip(&bands.e).zip(&bands.r) {
+                    *o = self.prior.shift + (lam * ea0 + r) + (*o * e).ln();
                 }
                 KernelValue::Score
             }

@@ -163,6 +163,14 @@ impl<'a> InnerSpace<'a> {
 /// Object counts with a fused, register-resident inner loop.
 pub(super) const MAX_FUSED_OBJECTS: usize = 4;
 
+/// Whether `Π_i det(I + W_i)` is sure to stay finite over every placement
+/// (at most [`MAX_FUSED_OBJECTS`] objects, their gains' bounds summing under
+/// 600 in the log), so that `E_all` may be one running fraction.
+pub(in crate::backend::cpu) fn product_safe(problem: &Problem) -> bool {
+    let n = problem.n_objects();
+    n <= MAX_FUSED_OBJECTS && (0..n).map(|i| problem.ln_gain_upper_bound(i)).sum::<f64>() < 600.0
+}
+
 #[cfg(test)]
 mod tests {
     use super::blocks::{max_of, min_of};
@@ -178,7 +186,7 @@ mod tests {
     #[test]
     fn division_free_offer_equals_divide_then_filter() {
         let seed = crate::generate::test_seed("division_free_offer_equals_divide_then_filter");
-        let mut checked = 0;
+        let (mut checked, mut banded) = (0, 0);
         for objects in 1..=4 {
             for s_i in 0..12u64 {
                 let form = [ScoreForm::Paper, ScoreForm::Log, ScoreForm::Constrained][(s_i % 3) as usize];
@@ -187,7 +195,9 @@ mod tests {
                     &RandomSpec { sensors: 2, objects, max_pitches: 2, form },
                 );
                 if form == ScoreForm::Log {
-                    s.score.lambda = [1e-3, 0.1, 1.0][(s_i / 3 % 3) as usize];
+                    // Up to λ·E_a ranges of 10¹² (λ 10⁶, d_floor 10⁻⁶): many bands.
+                    s.score.lambda = [1e-3, 1.0, 1e3, 1e6][(s_i / 3 % 4) as usize];
+                    s.score.d_floor = [1e-3, 1e-6][(s_i / 3 % 2) as usize];
                 }
                 let p = Problem::new(&s).unwrap();
                 let space = SearchSpace::full(&p);
@@ -195,11 +205,8 @@ mod tests {
                 // Blocks of the shipped size, of one, of a size that is not a
                 // multiple of the vector width, and of more than all candidates.
                 k.set_block_size([INNER_BLOCK, 1, 5, 4096][(s_i % 4) as usize]);
-                // (A log form whose λ·E_a range overflows exp keeps the filtered offer.)
-                if k.margin.is_none() {
-                    assert!(form == ScoreForm::Log && s.score.lambda >= 0.1, "{form:?}, λ {}", s.score.lambda);
-                    continue;
-                }
+                assert!(k.margin.is_some(), "{form:?}, λ {}: no division-free offer", s.score.lambda);
+                banded += k.bands.as_ref().is_some_and(|b| b.members.len() > 1) as usize;
                 let len = space.sensors[1].len();
                 let mut buf = vec![0.0; len];
                 for outer in [0u32, (s_i as u32 * 97) % 729, 728] {
@@ -232,7 +239,8 @@ mod tests {
                 }
             }
         }
-        assert!(checked >= 4 * 9 * 3 * 5 * 3, "{checked} cases");
+        assert_eq!(checked, 4 * 12 * 3 * 5 * 3);
+        assert!(banded >= 2, "only {banded} cases with several bands");
     }
 
     /// The lane folds of the block boxes are the plain extremes, for every

@@ -1,0 +1,207 @@
+//! The cpu backend's batch scoring (SPEC 1.4): each placement gathered from
+//! the stage-1 rows ([`crate::tracking::stage1::SensorTable::rows`], one
+//! cache line per candidate up to two objects), the object count a
+//! compile-time constant up to four, blocks of placements in parallel, and
+//! only the columns asked for written (the paper form's score needs no
+//! logarithm; `ln E_all` is taken only when asked for or in the log forms).
+//!
+//! The arithmetic is [`super::placement`]'s, the searches' rescoring: a
+//! batch score is the score a search reports for the same placement, to the
+//! bit. The indices are range-checked in the same pass.
+
+use super::placement::{Arith, empty_sum};
+use crate::error::{Error, Result};
+use crate::tracking::problem::Problem;
+use crate::tracking::score::Scores;
+use crate::tracking::scorer::{Batch, Columns};
+use crate::tracking::stage1::row_stride;
+use rayon::prelude::*;
+
+/// Placements per parallel block: large enough that a block's hand-off
+/// (about a microsecond) is noise, small enough that two threads balance.
+const BLOCK: usize = 8192;
+
+/// What a block of placements needs: each sensor's rows and the arithmetic.
+struct Gather<'a> {
+    rows: Vec<&'a [f64]>,
+    arith: Arith,
+}
+
+/// Where a block of placements' scores go: columns, or [`Scores`].
+pub(super) trait Sink: Send {
+    /// Placements in the block.
+    fn len(&self) -> usize;
+    /// Whether `ln E_all` is wanted (beyond the log forms' score).
+    fn wants_ln(&self) -> bool;
+    /// Placement `k`'s values (`ln_e` when taken, `e_assoc` always).
+    fn put(&mut self, k: usize, score: f64, ln_e: f64, e_assoc: f64);
+}
+
+impl Sink for Columns<'_> {
+    fn len(&self) -> usize {
+        self.score.len()
+    }
+    fn wants_ln(&self) -> bool {
+        self.ln_e_all.is_some()
+    }
+    #[inline(always)]
+    fn put(&mut self, k: usize, score: f64, ln_e: f64, e_assoc: f64) {
+        self.score[k] = score;
+        if let Some(c) = self.ln_e_all.as_deref_mut() {
+            c[k] = ln_e;
+        }
+        if let Some(c) = self.e_assoc.as_deref_mut() {
+            c[k] = e_assoc;
+        }
+    }
+}
+
+impl Sink for &mut [Scores] {
+    fn len(&self) -> usize {
+        <[Scores]>::len(self)
+    }
+    fn wants_ln(&self) -> bool {
+        true
+    }
+    #[inline(always)]
+    fn put(&mut self, k: usize, score: f64, ln_e_all: f64, e_assoc: f64) {
+        self[k] = Scores { score, ln_e_all, e_assoc };
+    }
+}
+
+/// Placements gathered before their fractions are taken together.
+const LANES: usize = 64;
+
+/// Scores placements `first..first + out.len()` of `batch` into `out`;
+/// the first placement out of range, if any (`Err(k)`, `k` in the batch).
+/// `N` objects and `W` sensors per placement are compile-time constants
+/// where they are not 0 (0: the problem's, at run time). Per run of
+/// [`LANES`] placements: first each placement's sums, in sensor order, into
+/// columns; then their fractions together (vectorised,
+/// [`Arith::ratio_lanes`]).
+#[inline(always)]
+fn block<const N: usize, const W: usize, S: Sink>(
+    g: &Gather<'_>,
+    batch: Batch<'_>,
+    first: usize,
+    mut out: S,
+) -> std::result::Result<(), usize> {
+    let n = if N > 0 { N } else { g.arith.weight.len() };
+    let width = if W > 0 { W } else { batch.width };
+    let stride = row_stride(n);
+    // Columns of LANES: the 3n sums, then Σ g_j, then Σ 1/D_j.
+    let mut cols = vec![0.0; (3 * n + 2) * LANES];
+    let (mut r, mut num) = ([0.0; LANES], [0.0; LANES]);
+    let mut w_stack = [[0.0; 3]; 4];
+    let mut w_heap = vec![[0.0; 3]; if N > 0 { 0 } else { n }];
+    let (a, wants_ln, len) = (&g.arith, out.wants_ln(), out.len());
+    for base in (0..len).step_by(LANES) {
+        let lanes = LANES.min(len - base);
+        for q in 0..lanes {
+            let k = first + base + q;
+            let placement = &batch.indices[k * width..(k + 1) * width];
+            let w: &mut [[f64; 3]] = if N > 0 { &mut w_stack[..N] } else { &mut w_heap };
+            w.iter_mut().for_each(|x| *x = [0.0; 3]);
+            let (mut gain, mut inv_d) = (empty_sum(), empty_sum());
+            for (j, &c) in placement.iter().enumerate() {
+                let c = c as usize;
+                let row = g.rows[j].get(c * stride..(c + 1) * stride).ok_or(k)?;
+                gain += row[0];
+                inv_d += row[1];
+                for (i, wi) in w.iter_mut().enumerate() {
+                    let e = &row[2 + 3 * i..5 + 3 * i];
+                    *wi = [wi[0] + e[0], wi[1] + e[1], wi[2] + e[2]];
+                }
+            }
+            for (i, wi) in w.iter().enumerate() {
+                for t in 0..3 {
+                    cols[(3 * i + t) * LANES + q] = wi[t];
+                }
+            }
+            cols[3 * n * LANES + q] = gain;
+            cols[(3 * n + 1) * LANES + q] = inv_d;
+        }
+        let d = |i: usize, q: usize| {
+            let at = |t: usize| cols[(3 * i + t) * LANES + q];
+            Arith::det(&[at(0), at(1), at(2)])
+        };
+        a.ratio_lanes(n, d, &mut r[..lanes], &mut num[..lanes]);
+        for q in 0..lanes {
+            let (gain, inv_d) = (cols[3 * n * LANES + q], cols[(3 * n + 1) * LANES + q]);
+            let ln_e = if wants_ln { a.ln_e_all(r[q]) } else { f64::NAN };
+            out.put(base + q, a.score(r[q], gain), ln_e, a.e_assoc(inv_d));
+        }
+    }
+    Ok(())
+}
+
+/// [`block`] for the problem's object count (and two or three sensors per
+/// placement), dispatched at run time for AVX-512, AVX2 + FMA or the baseline.
+#[multiversion::multiversion(targets(
+    "x86_64+avx+avx2+avx512f+avx512vl+avx512dq+avx512bw+avx512cd+fma+bmi1+bmi2+lzcnt+popcnt",
+    "x86_64+avx+avx2+fma+bmi1+bmi2+lzcnt+popcnt"
+))]
+fn dispatched<S: Sink>(g: &Gather<'_>, batch: Batch<'_>, first: usize, out: S) -> std::result::Result<(), usize> {
+    match (g.arith.weight.len(), batch.width) {
+        (1, 2) => block::<1, 2, S>(g, batch, first, out),
+        (2, 2) => block::<2, 2, S>(g, batch, first, out),
+        (3, 2) => block::<3, 2, S>(g, batch, first, out),
+        (4, 2) => block::<4, 2, S>(g, batch, first, out),
+        (1, 3) => block::<1, 3, S>(g, batch, first, out),
+        (2, 3) => block::<2, 3, S>(g, batch, first, out),
+        (3, 3) => block::<3, 3, S>(g, batch, first, out),
+        (4, 3) => block::<4, 3, S>(g, batch, first, out),
+        (1, _) => block::<1, 0, S>(g, batch, first, out),
+        (2, _) => block::<2, 0, S>(g, batch, first, out),
+        (3, _) => block::<3, 0, S>(g, batch, first, out),
+        (4, _) => block::<4, 0, S>(g, batch, first, out),
+        _ => block::<0, 0, S>(g, batch, first, out),
+    }
+}
+
+/// Scores `batch` into `out` (see the module docs).
+pub(super) fn score_into(problem: &Problem, batch: Batch<'_>, out: Columns<'_>) -> Result<()> {
+    out.check(batch.len())?;
+    let Columns { score, ln_e_all, e_assoc } = out;
+    // The columns cut into blocks side by side.
+    let mut ln_blocks = ln_e_all.map(|c| c.chunks_mut(BLOCK));
+    let mut assoc_blocks = e_assoc.map(|c| c.chunks_mut(BLOCK));
+    let blocks = score.chunks_mut(BLOCK).map(|score| {
+        let ln_e_all = ln_blocks.as_mut().and_then(|i| i.next());
+        let e_assoc = assoc_blocks.as_mut().and_then(|i| i.next());
+        Columns { score, ln_e_all, e_assoc }
+    });
+    run(problem, batch, blocks.collect())
+}
+
+/// The [`Scores`] of every placement of `batch`.
+pub(super) fn scores(problem: &Problem, batch: Batch<'_>) -> Result<Vec<Scores>> {
+    let mut out = vec![Scores { score: 0.0, ln_e_all: 0.0, e_assoc: 0.0 }; batch.len()];
+    run(problem, batch, out.chunks_mut(BLOCK).collect())?;
+    Ok(out)
+}
+
+/// Scores `batch` into its consecutive blocks `sinks` (each of [`BLOCK`]
+/// placements but the last), in parallel past one block.
+fn run<S: Sink>(problem: &Problem, batch: Batch<'_>, sinks: Vec<S>) -> Result<()> {
+    let m = problem.n_sensors();
+    if batch.width == 0 || batch.width > m || !batch.indices.len().is_multiple_of(batch.width) {
+        // The shape errors, worded as `Batch::validate` words them.
+        return batch.validate(problem);
+    }
+    let g =
+        Gather { rows: (0..batch.width).map(|j| problem.sensor(j).row_values()).collect(), arith: Arith::new(problem) };
+    let one = |(b, sink): (usize, S)| dispatched(&g, batch, b * BLOCK, sink);
+    let failed = if sinks.len() <= 1 {
+        sinks.into_iter().enumerate().map(one).find_map(|r| r.err())
+    } else {
+        sinks.into_par_iter().enumerate().map(one).filter_map(|r| r.err()).min()
+    };
+    match failed {
+        None => Ok(()),
+        Some(k) => {
+            let message = problem.check_placement(batch.get(k)).expect_err("an index is out of range");
+            Err(Error::Placement { index: k, message })
+        }
+    }
+}
