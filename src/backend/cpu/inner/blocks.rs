@@ -247,11 +247,9 @@ impl LogBands {
     }
 }
 
-/// One band's [`Blocks`] (the paper form has one band of every candidate,
-/// `r = 0`), their `perm` naming the kernel's inner positions.
+/// One band's [`Blocks`] (the paper form has one band of every candidate),
+/// their `perm` naming the kernel's inner positions.
 pub(crate) struct Band {
-    /// The band's `r` ([`LogBands`]).
-    pub(crate) r: f64,
     pub(crate) blocks: Blocks,
 }
 
@@ -260,7 +258,6 @@ impl Band {
     /// `n` objects) with `factor` and `ea` per inner position.
     #[allow(clippy::too_many_arguments)]
     pub(crate) fn new(
-        r: f64,
         members: &[u32],
         white: &[f64],
         n: usize,
@@ -282,6 +279,6 @@ impl Band {
         for q in &mut blocks.perm {
             *q = members[*q as usize];
         }
-        Band { r, blocks }
+        Band { blocks }
     }
 }

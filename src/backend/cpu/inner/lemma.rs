@@ -26,7 +26,7 @@ pub(crate) struct LemmaKernel<'a> {
     /// Boxes over blocks of inner candidates (see [`Blocks`]), one set per
     /// band (the paper form: one band), when the fused loop applies; built
     /// on first use.
-    pub(crate) blocks: std::sync::OnceLock<Vec<Band>>,
+    pub(crate) blocks: std::sync::OnceLock<Vec<std::sync::OnceLock<Band>>>,
     /// [`LemmaKernel::root`].
     pub(crate) root: std::sync::OnceLock<Vec<f64>>,
 }
@@ -98,26 +98,36 @@ impl<'a> LemmaKernel<'a> {
         })
     }
 
-    /// The bands' [`Blocks`] of the fused offer, built on first use (a
-    /// search whose offers all start from an empty top-k never builds
-    /// them). `None` without the fused offer.
-    fn blocks(&self) -> Option<&[Band]> {
-        let factor = self.factor()?;
+    /// The bands of the fused offer (each band's [`Blocks`] built on first
+    /// use, [`Self::band`]: a prefix stops at the first band whose bound
+    /// misses, so at a large λ most bands are never built). `None` without
+    /// the fused offer.
+    fn blocks(&self) -> Option<&[std::sync::OnceLock<Band>]> {
+        self.factor()?;
+        let count = self.bands.as_ref().map_or(1, |b| b.members.len());
+        Some(self.blocks.get_or_init(|| (0..count).map(|_| std::sync::OnceLock::new()).collect()))
+    }
+
+    /// Band `q`'s `r` (0 in the paper form's one band).
+    fn band_r(&self, q: usize) -> f64 {
+        self.bands.as_ref().map_or(0.0, |b| b.members[q].0)
+    }
+
+    /// Band `q` of [`Self::blocks`], built on first use.
+    fn band(&self, q: usize) -> &Band {
         let (n, len) = (self.c.problem.n_objects(), self.c.inner.len());
-        Some(self.blocks.get_or_init(|| {
+        let factor = self.factor().expect("bands exist with the margin");
+        self.blocks().expect("bands exist with the margin")[q].get_or_init(|| {
             let all: Vec<u32>;
-            let members: Vec<(f64, &[u32])> = match &self.bands {
-                Some(bands) => bands.members.iter().map(|(r, m)| (*r, &m[..])).collect(),
+            let members = match &self.bands {
+                Some(bands) => &bands.members[q].1[..],
                 None => {
                     all = (0..len as u32).collect();
-                    vec![(0.0, &all[..])]
+                    &all[..]
                 }
             };
-            members
-                .into_iter()
-                .map(|(r, m)| Band::new(r, m, &self.white, n, len, factor, &self.c.ea, self.block_size))
-                .collect()
-        }))
+            Band::new(members, &self.white, n, len, factor, &self.c.ea, self.block_size)
+        })
     }
 
     /// The [`Blocks`] row of every candidate (the same as the blocks' own
@@ -202,8 +212,9 @@ impl<'a> LemmaKernel<'a> {
         buf: &mut [f64],
         screen: &mut Vec<f64>,
     ) {
-        let bands = self.blocks().expect("blocks exist with the margin");
-        let mut f = self.prepare::<N>(outer, bands[0].blocks.white.len() / (3 * N), &bands[0].blocks.white);
+        let n_bands = self.blocks().expect("blocks exist with the margin").len();
+        let first = self.band(0);
+        let mut f = self.prepare::<N>(outer, first.blocks.perm.len(), &first.blocks.white);
         let ea0 = self.c.prefix_assoc(outer);
         let lam = self.c.lambda;
         // The cross-multiplied comparison rounds differently from the score:
@@ -219,7 +230,7 @@ impl<'a> LemmaKernel<'a> {
                 // scale·den/num + λ(ea0 + ea_k) ≥ need ⇔ scale·den + (λ ea_k + λ ea0 − need)·num ≥ 0 (num > 0).
                 let off = lam * ea0 - need_s;
                 let size = (lam * ea0).abs() + need.abs();
-                let blocks = &bands[0].blocks;
+                let blocks = &first.blocks;
                 // (In block order, as everything the sweep reads.)
                 let (lam_ea, ea) = (&blocks.factor[..], &blocks.ea[..]);
                 f.sweep(
@@ -242,17 +253,18 @@ impl<'a> LemmaKernel<'a> {
                 // e^(need − b) rightly lets nothing through. Past one band, the root box's
                 // corner bounds every band's scores by b + ln(den/num): the bands come
                 // highest r first, so the first whose bound misses ends the prefix.
-                let corner = if bands.len() > 1 {
+                let corner = if n_bands > 1 {
                     let (den, num) = f.upper(self.root().expect("the root row exists with the margin"));
                     (den / num).ln()
                 } else {
                     f64::INFINITY
                 };
-                for band in bands {
-                    let b = self.prior.shift + (lam * ea0 + band.r);
+                for q in 0..n_bands {
+                    let b = self.prior.shift + (lam * ea0 + self.band_r(q));
                     if b + corner + BLOCK_SLACK * (b.abs() + corner.abs()) < need_s {
                         break;
                     }
+                    let band = self.band(q);
                     let thr = if need == f64::NEG_INFINITY { f64::NEG_INFINITY } else { (need_s - b).exp() };
                     let blocks = &band.blocks;
                     let len = blocks.perm.len();
