@@ -21,6 +21,11 @@ pub(crate) struct LemmaKernel<'a> {
     pub(crate) lam_ea: Vec<f64>,
     /// The division-free offer's comparison, when the fused loop applies.
     pub(crate) margin: Option<CrossMultiplied>,
+    /// An upper bound on `ln(den/num)` over every placement:
+    /// `r = 1 / Σ_i weight_i / d_i ≤ d_i / weight_i` for each `i`, so
+    /// `ln r ≤ min_i (ln gain bound_i − ln weight_i)` (the log form's bands
+    /// test it before they take a prefix's corner).
+    pub(crate) ln_r_max: f64,
     /// Candidates per block of [`Blocks`].
     pub(crate) block_size: usize,
     /// Boxes over blocks of inner candidates (see [`Blocks`]), one set per
@@ -68,6 +73,8 @@ impl<'a> LemmaKernel<'a> {
         let prior = Prior::new(problem);
         let lam_ea: Vec<f64> = c.ea.iter().map(|&v| c.lambda * v).collect();
         let bands = c.log.then(|| LogBands::new(&lam_ea));
+        let ln_r_max =
+            (0..n).map(|i| problem.ln_gain_upper_bound(i) - prior.weight[i].ln()).fold(f64::INFINITY, f64::min);
         let margin = match (product_safe, c.log) {
             (false, _) => None,
             (true, false) => {
@@ -83,6 +90,7 @@ impl<'a> LemmaKernel<'a> {
             product_safe,
             lam_ea,
             margin,
+            ln_r_max,
             block_size: INNER_BLOCK,
             blocks: std::sync::OnceLock::new(),
             root: std::sync::OnceLock::new(),
@@ -250,19 +258,26 @@ impl<'a> LemmaKernel<'a> {
             CrossMultiplied::Log => {
                 // In band q: b + ln(den/num · e_k) ≥ need ⇔ den·e_k − e^(need − b)·num ≥ 0 with
                 // b = shift + λ ea0 + r_q; den < e^600 (`product_safe`), so an overflowing
-                // e^(need − b) rightly lets nothing through. Past one band, the root box's
-                // corner bounds every band's scores by b + ln(den/num): the bands come
-                // highest r first, so the first whose bound misses ends the prefix.
-                let corner = if n_bands > 1 {
-                    let (den, num) = f.upper(self.root().expect("the root row exists with the margin"));
-                    (den / num).ln()
-                } else {
-                    f64::INFINITY
-                };
+                // e^(need − b) rightly lets nothing through. Past the first band, every
+                // band's scores are at most b + ln(den/num) at any placement: first
+                // against the problem's bound on it, then against the root box's corner
+                // (taken once, when needed); the bands come highest r first, so the
+                // first whose bound misses ends the prefix.
+                let mut corner = None;
+                let misses = |b: f64, l: f64| b + l + BLOCK_SLACK * (b.abs() + l.abs()) < need_s;
                 for q in 0..n_bands {
                     let b = self.prior.shift + (lam * ea0 + self.band_r(q));
-                    if b + corner + BLOCK_SLACK * (b.abs() + corner.abs()) < need_s {
-                        break;
+                    if q > 0 {
+                        if misses(b, self.ln_r_max) {
+                            break;
+                        }
+                        let c = *corner.get_or_insert_with(|| {
+                            let (den, num) = f.upper(self.root().expect("the root row exists with the margin"));
+                            (den / num).ln()
+                        });
+                        if misses(b, c) {
+                            break;
+                        }
                     }
                     let band = self.band(q);
                     let thr = if need == f64::NEG_INFINITY { f64::NEG_INFINITY } else { (need_s - b).exp() };
