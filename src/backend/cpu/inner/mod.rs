@@ -6,6 +6,7 @@
 
 mod blocks;
 mod factor;
+mod fused;
 mod lemma;
 
 pub(super) use factor::FactorKernel;

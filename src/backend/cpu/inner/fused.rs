@@ -1,0 +1,139 @@
+//! The fused loop's per-prefix state for `N` objects (the determinant
+//! lemma's `det M₀` and adjugate per object, the prior weights, the inner
+//! candidates' packed `w wᵀ`): one placement's running fraction, a block
+//! corner's, and the division-free sweep over a band's blocks.
+
+use super::blocks::Blocks;
+use crate::tracking::topk::TopK;
+
+/// The fused loop's per-prefix constants for `N` objects.
+pub(super) struct FusedPrefix<'s, const N: usize> {
+    pub(super) det0: [f64; N],
+    pub(super) coef: [[f64; 3]; N],
+    pub(super) wt: [f64; N],
+    pub(super) a: [[&'s [f64]; 3]; N],
+}
+
+impl<'s, const N: usize> FusedPrefix<'s, N> {
+    /// Points the inner candidates' packed `w wᵀ` at `white`
+    /// (`[(i·3 + t)·len + k]`, `len` candidates: a band's).
+    #[inline(always)]
+    pub(super) fn point(&mut self, white: &'s [f64], len: usize) {
+        for i in 0..N {
+            let base = i * 3 * len;
+            for t in 0..3 {
+                self.a[i][t] = &white[base + t * len..base + (t + 1) * len];
+            }
+        }
+    }
+
+    /// `(den, num) = (Π_i d_i, Σ_i wt_i Π_{l≠i} d_l)` of inner candidate `k`,
+    /// with `d_i = det M₀ + wᵀ adj(M₀) w` (determinant lemma): `den / num =
+    /// e^shift · E_all`, and `num > 0` because every `d_i ≥ 1` and `wt_i > 0`.
+    #[inline(always)]
+    pub(super) fn parts(&self, k: usize) -> (f64, f64) {
+        self.fraction(|i| {
+            let (a, c) = (&self.a[i], &self.coef[i]);
+            self.det0[i] + c[0] * a[0][k] + c[1] * a[1][k] + c[2] * a[2][k]
+        })
+    }
+
+    /// [`Self::parts`] at the corner of a [`Blocks`] row's box: every `d_i`
+    /// at its largest over the block, so `den / num` at least any of its
+    /// candidates'.
+    #[inline(always)]
+    pub(super) fn upper(&self, row: &[f64]) -> (f64, f64) {
+        self.fraction(|i| {
+            let (b, c) = (&row[4 * i..4 * i + 4], &self.coef[i]);
+            let a1 = if c[1] >= 0.0 { b[2] } else { b[1] };
+            self.det0[i] + c[0] * b[0] + c[1] * a1 + c[2] * b[3]
+        })
+    }
+
+    /// The running fraction `(Π_i d_i, Σ_i wt_i Π_{l≠i} d_l)` of the `d_i`.
+    #[inline(always)]
+    pub(super) fn fraction(&self, d: impl Fn(usize) -> f64) -> (f64, f64) {
+        // Object 0 opens the running fraction as `wt_0 / d_0`.
+        let (mut num, mut den) = (self.wt[0], d(0));
+        for i in 1..N {
+            let d = d(i);
+            num = num * d + self.wt[i] * den;
+            den *= d;
+        }
+        (den, num)
+    }
+
+    /// The prefix's [`FusedPrefix`] at the blocks' box corners: per object the
+    /// columns `max a₀`, `max a₁` or `min a₁` (by the sign of `c₁`) and
+    /// `max a₂` of every block, so that `corner.parts(b)` is
+    /// [`Self::upper`] of block `b`.
+    #[inline(always)]
+    pub(super) fn corner<'b>(&self, blocks: &'b Blocks) -> FusedPrefix<'b, N> {
+        let mut c = FusedPrefix { det0: self.det0, coef: self.coef, wt: self.wt, a: [[&[]; 3]; N] };
+        for i in 0..N {
+            let a1 = if self.coef[i][1] >= 0.0 { 4 * i + 2 } else { 4 * i + 1 };
+            c.a[i] = [blocks.col(4 * i), blocks.col(a1), blocks.col(4 * i + 3)];
+        }
+        c
+    }
+
+    /// The division-free offer with block bounds. First the box of every
+    /// candidate, then one vectorised pass over the blocks' corners
+    /// (`reach(factor, den, num) ≥ 0` when a block may reach `need`, into
+    /// `screen`), then per block that may: `buf[k] = margin(k, den, num)`,
+    /// whose sign is that of `score − need`, counting the non-negative ones;
+    /// then, only if there are any, their exact `score(k, den, num)`
+    /// offered to `top` when it reaches `need`.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn sweep(
+        &self,
+        buf: &mut [f64],
+        screen: &mut Vec<f64>,
+        blocks: &Blocks,
+        reach: impl Fn(f64, f64, f64) -> f64,
+        margin: impl Fn(usize, f64, f64) -> f64,
+        score: impl Fn(usize, f64, f64) -> f64,
+        need: f64,
+        key: u64,
+        top: &mut TopK,
+    ) {
+        let len = buf.len();
+        let root = blocks.root(N);
+        let (den, num) = self.upper(root);
+        if !(reach(root[4 * N], den, num) >= 0.0) {
+            return;
+        }
+        let corner = self.corner(blocks);
+        let factor = blocks.col(4 * N);
+        screen.clear();
+        screen.resize(blocks.n_blocks, 0.0);
+        for (b, m) in screen.iter_mut().enumerate() {
+            let (den, num) = corner.parts(b);
+            *m = reach(factor[b], den, num);
+        }
+        // (A NaN margin, from an overflowing threshold, skips the block:
+        // nothing reaches such a `need`.) Most blocks are skipped, so the
+        // loop over them is the test alone.
+        for b in (0..blocks.n_blocks).filter(|&b| screen[b] >= 0.0) {
+            let lo = b * blocks.size;
+            let hi = (lo + blocks.size).min(len);
+            let mut hits = 0usize;
+            for (k, m) in buf[lo..hi].iter_mut().enumerate() {
+                let (den, num) = self.parts(lo + k);
+                *m = margin(lo + k, den, num);
+                hits += (*m >= 0.0) as usize;
+            }
+            if hits == 0 {
+                continue;
+            }
+            for k in (lo..hi).filter(|&k| buf[k] >= 0.0) {
+                let (den, num) = self.parts(k);
+                let s = score(k, den, num);
+                if s >= need {
+                    top.offer(s, key + blocks.perm[k] as u64);
+                }
+            }
+        }
+    }
+}
