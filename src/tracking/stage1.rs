@@ -73,6 +73,13 @@ impl SensorTable {
     pub fn row_values(&self) -> &[f64] {
         bytemuck::cast_slice(&self.rows)
     }
+
+    /// Candidate `c`'s row ([`SensorTable::rows`], [`row_stride`] values).
+    #[inline]
+    pub fn row(&self, c: usize) -> &[f64] {
+        let stride = self.rows.len() * 8 / self.candidates.len().max(1);
+        &self.row_values()[c * stride..(c + 1) * stride]
+    }
 }
 
 /// Problems with fewer (sensor, candidate, object) triples than this (an

@@ -9,7 +9,7 @@
 //! batch score is the score a search reports for the same placement, to the
 //! bit. The indices are range-checked in the same pass.
 
-use super::placement::{Arith, empty_sum};
+use super::placement::{Arith, add_row, empty_sum};
 use crate::error::{Error, Result};
 use crate::tracking::problem::Problem;
 use crate::tracking::score::Scores;
@@ -106,12 +106,7 @@ fn block<const N: usize, const W: usize, S: Sink>(
             for (j, &c) in placement.iter().enumerate() {
                 let c = c as usize;
                 let row = g.rows[j].get(c * stride..(c + 1) * stride).ok_or(k)?;
-                gain += row[0];
-                inv_d += row[1];
-                for (i, wi) in w.iter_mut().enumerate() {
-                    let e = &row[2 + 3 * i..5 + 3 * i];
-                    *wi = [wi[0] + e[0], wi[1] + e[1], wi[2] + e[2]];
-                }
+                add_row(row, w, &mut gain, &mut inv_d);
             }
             for (i, wi) in w.iter().enumerate() {
                 for t in 0..3 {

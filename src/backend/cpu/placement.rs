@@ -146,14 +146,21 @@ impl Arith {
         };
         let (mut gain, mut inv_d) = (empty_sum(), empty_sum());
         for (j, &c) in placement.iter().enumerate() {
-            let table = problem.sensor(j);
-            gain += table.gain[c as usize];
-            inv_d += table.inv_d[c as usize];
-            for (i, wi) in w.iter_mut().enumerate() {
-                let e = problem.entry(j, c as usize, i).white;
-                *wi = [wi[0] + e[0], wi[1] + e[1], wi[2] + e[2]];
-            }
+            add_row(problem.sensor(j).row(c as usize), w, &mut gain, &mut inv_d);
         }
         self.scores(self.ratio(w.len(), |i| Arith::det(&w[i])), gain, inv_d)
+    }
+}
+
+/// Adds one candidate's stage-1 row (`[g, 1/D, w_0, …]`,
+/// [`crate::tracking::stage1::SensorTable::rows`]) to a placement's running
+/// sums: every path adds a placement's sensors this way, in sensor order.
+#[inline(always)]
+pub(super) fn add_row(row: &[f64], w: &mut [[f64; 3]], gain: &mut f64, inv_d: &mut f64) {
+    *gain += row[0];
+    *inv_d += row[1];
+    for (i, wi) in w.iter_mut().enumerate() {
+        let e = &row[2 + 3 * i..5 + 3 * i];
+        *wi = [wi[0] + e[0], wi[1] + e[1], wi[2] + e[2]];
     }
 }

@@ -18,12 +18,12 @@
 //! in the ranking are not rescored, so a sweep costs `O(K)` per sensor
 //! and one pass per proposed move.
 
-use super::placement::{Arith, empty_sum};
+use super::placement::{Arith, add_row, empty_sum};
 use crate::error::Result;
 use crate::progress::Progress;
 use crate::tracking::problem::Problem;
 use crate::tracking::score::Scores;
-use crate::tracking::stage1::{SensorTable, row_stride};
+use crate::tracking::stage1::SensorTable;
 use crate::tracking::sweeps::Sweeps;
 use crate::tracking::topk::TopK;
 
@@ -66,15 +66,14 @@ impl<'a> LemmaSweeps<'a> {
         self.white.iter_mut().for_each(|w| *w = [0.0; 3]);
         (self.gain, self.inv_d) = (empty_sum(), empty_sum());
         for (j, &c) in self.placement.iter().enumerate() {
-            add_sensor(p, j, c, &mut self.white, &mut self.gain, &mut self.inv_d);
+            add_row(p.sensor(j).row(c as usize), &mut self.white, &mut self.gain, &mut self.inv_d);
         }
     }
 
     /// `r` of candidate `c` of sensor `j` on top of the per-object sums `base`.
     #[inline]
     fn r_with(&self, base: &[[f64; 3]], j: usize, c: u32) -> f64 {
-        let stride = row_stride(base.len());
-        r_of(&self.arith, base, &self.problem.sensor(j).row_values()[c as usize * stride..(c as usize + 1) * stride])
+        r_of(&self.arith, base, self.problem.sensor(j).row(c as usize))
     }
 }
 
@@ -108,12 +107,7 @@ fn stage_r(
     let k = table.candidates.len();
     r.clear();
     if allowed.len() != k {
-        let stride = row_stride(base.len());
-        r.extend(
-            allowed
-                .iter()
-                .map(|&c| r_of(arith, base, &table.row_values()[c as usize * stride..(c as usize + 1) * stride])),
-        );
+        r.extend(allowed.iter().map(|&c| r_of(arith, base, table.row(c as usize))));
         return;
     }
     // (Sorted and distinct, so the identity.)
@@ -125,18 +119,6 @@ fn stage_r(
         Arith::det(&[b[0] + col(i, 0)[q], b[1] + col(i, 1)[q], b[2] + col(i, 2)[q]])
     };
     arith.ratio_lanes(base.len(), d, r, num);
-}
-
-/// Adds sensor `j` at candidate `c` to the running sums.
-#[inline]
-fn add_sensor(p: &Problem, j: usize, c: u32, white: &mut [[f64; 3]], gain: &mut f64, inv_d: &mut f64) {
-    for (i, w) in white.iter_mut().enumerate() {
-        let e = p.entry(j, c as usize, i).white;
-        *w = [w[0] + e[0], w[1] + e[1], w[2] + e[2]];
-    }
-    let table = p.sensor(j);
-    *gain += table.gain[c as usize];
-    *inv_d += table.inv_d[c as usize];
 }
 
 impl Sweeps for LemmaSweeps<'_> {
@@ -170,7 +152,7 @@ impl Sweeps for LemmaSweeps<'_> {
 
     fn push(&mut self, c: u32) {
         let j = self.placement.len();
-        add_sensor(self.problem, j, c, &mut self.white, &mut self.gain, &mut self.inv_d);
+        add_row(self.problem.sensor(j).row(c as usize), &mut self.white, &mut self.gain, &mut self.inv_d);
         self.placement.push(c);
     }
 

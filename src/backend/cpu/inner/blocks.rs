@@ -247,17 +247,13 @@ impl LogBands {
     }
 }
 
-/// One band's [`Blocks`] (the paper form has one band of every candidate),
-/// their `perm` naming the kernel's inner positions.
-pub(crate) struct Band {
-    pub(crate) blocks: Blocks,
-}
-
-impl Band {
-    /// The band of `members` (inner positions) of `white` (`[(i·3 + t)·len + k]`,
-    /// `n` objects) with `factor` and `ea` per inner position.
+impl Blocks {
+    /// The blocks of the candidates `members` (inner positions: a band of
+    /// [`LogBands`], or every candidate) of `white` (`[(i·3 + t)·len + k]`,
+    /// `n` objects) with `factor` and `ea` per inner position, their `perm`
+    /// naming inner positions.
     #[allow(clippy::too_many_arguments)]
-    pub(crate) fn new(
+    pub(crate) fn of_members(
         members: &[u32],
         white: &[f64],
         n: usize,
@@ -265,7 +261,7 @@ impl Band {
         factor: &[f64],
         ea: &[f64],
         size: usize,
-    ) -> Band {
+    ) -> Blocks {
         let b = members.len();
         let mut sub = Vec::with_capacity(3 * n * b);
         for f in 0..3 * n {
@@ -279,6 +275,6 @@ impl Band {
         for q in &mut blocks.perm {
             *q = members[*q as usize];
         }
-        Band { blocks }
+        blocks
     }
 }

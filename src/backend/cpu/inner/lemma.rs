@@ -3,7 +3,7 @@
 //! with one division per placement, or none (the division-free offer, with
 //! block bounds).
 
-use super::blocks::{Band, LogBands, box_row};
+use super::blocks::{Blocks, LogBands, box_row};
 use super::fused::FusedPrefix;
 use super::*;
 
@@ -32,7 +32,7 @@ pub(crate) struct LemmaKernel<'a> {
     /// Boxes over blocks of inner candidates (see [`Blocks`]), one set per
     /// band (the paper form: one band), when the fused loop applies; built
     /// on first use.
-    pub(crate) blocks: std::sync::OnceLock<Vec<std::sync::OnceLock<Band>>>,
+    pub(crate) blocks: std::sync::OnceLock<Vec<std::sync::OnceLock<Blocks>>>,
     /// [`LemmaKernel::root`].
     pub(crate) root: std::sync::OnceLock<Vec<f64>>,
 }
@@ -111,7 +111,7 @@ impl<'a> LemmaKernel<'a> {
     /// use, [`Self::band`]: a prefix stops at the first band whose bound
     /// misses, so at a large λ most bands are never built). `None` without
     /// the fused offer.
-    fn blocks(&self) -> Option<&[std::sync::OnceLock<Band>]> {
+    fn blocks(&self) -> Option<&[std::sync::OnceLock<Blocks>]> {
         self.factor()?;
         let count = self.bands.as_ref().map_or(1, |b| b.members.len());
         Some(self.blocks.get_or_init(|| (0..count).map(|_| std::sync::OnceLock::new()).collect()))
@@ -122,8 +122,8 @@ impl<'a> LemmaKernel<'a> {
         self.bands.as_ref().map_or(0.0, |b| b.members[q].0)
     }
 
-    /// Band `q` of [`Self::blocks`], built on first use.
-    fn band(&self, q: usize) -> &Band {
+    /// Band `q`'s [`Blocks`] ([`Self::blocks`]), built on first use.
+    fn band(&self, q: usize) -> &Blocks {
         let (n, len) = (self.c.problem.n_objects(), self.c.inner.len());
         let factor = self.factor().expect("bands exist with the margin");
         self.blocks().expect("bands exist with the margin")[q].get_or_init(|| {
@@ -135,7 +135,7 @@ impl<'a> LemmaKernel<'a> {
                     &all[..]
                 }
             };
-            Band::new(members, &self.white, n, len, factor, &self.c.ea, self.block_size)
+            Blocks::of_members(members, &self.white, n, len, factor, &self.c.ea, self.block_size)
         })
     }
 
@@ -223,7 +223,7 @@ impl<'a> LemmaKernel<'a> {
     ) {
         let n_bands = self.blocks().expect("blocks exist with the margin").len();
         let first = self.band(0);
-        let mut f = self.prepare::<N>(outer, first.blocks.perm.len(), &first.blocks.white);
+        let mut f = self.prepare::<N>(outer, first.perm.len(), &first.white);
         let ea0 = self.c.prefix_assoc(outer);
         let lam = self.c.lambda;
         // The cross-multiplied comparison rounds differently from the score:
@@ -239,7 +239,7 @@ impl<'a> LemmaKernel<'a> {
                 // scale·den/num + λ(ea0 + ea_k) ≥ need ⇔ scale·den + (λ ea_k + λ ea0 − need)·num ≥ 0 (num > 0).
                 let off = lam * ea0 - need_s;
                 let size = (lam * ea0).abs() + need.abs();
-                let blocks = &first.blocks;
+                let blocks = first;
                 // (In block order, as everything the sweep reads.)
                 let (lam_ea, ea) = (&blocks.factor[..], &blocks.ea[..]);
                 f.sweep(
@@ -280,9 +280,8 @@ impl<'a> LemmaKernel<'a> {
                             break;
                         }
                     }
-                    let band = self.band(q);
+                    let blocks = self.band(q);
                     let thr = if need == f64::NEG_INFINITY { f64::NEG_INFINITY } else { (need_s - b).exp() };
-                    let blocks = &band.blocks;
                     let len = blocks.perm.len();
                     f.point(&blocks.white, len);
                     let e = &blocks.factor[..];
