@@ -248,6 +248,14 @@ pub trait Backend: Send + Sync {
     /// ([`Leaves::offer_children`]).
     fn leaves<'a>(&'a self, problem: &'a Problem, space: &'a SearchSpace, top_k: usize) -> Box<dyn Leaves + 'a>;
 
+    /// Whether [`Self::best`] bounds blocks of placements itself, pruning
+    /// most of a two-sensor space: exact search of two sensors is then this
+    /// search, which costs less than preparing the certified bounds
+    /// (`false` by default).
+    fn bounds_blocks(&self) -> bool {
+        false
+    }
+
     /// The single-sensor searches of greedy search and coordinate ascent
     /// from `placement` ([`Sweeps`]), where the backend has its own that
     /// cost a stage its candidates only; `None` (the default) for

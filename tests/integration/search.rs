@@ -9,6 +9,7 @@ use activesense::progress::NoProgress;
 use activesense::tracking::bound::Bounder;
 use activesense::tracking::scorer::{Backend, Batch};
 use activesense::tracking::search;
+use activesense::tracking::search::Deadline;
 use activesense::{Problem, ScoreForm};
 use proptest::prelude::*;
 use std::time::Duration;
@@ -134,11 +135,16 @@ proptest! {
         let brute = search::exhaustive(&cpu, &p, top_k, &NoProgress).unwrap();
         let start = search::refine(&cpu, &p, 1, &NoProgress).unwrap().ranked[0].scores.score;
         let incumbent = if top_k == 1 { start } else { f64::NEG_INFINITY };
-        let (exact, stats) = search::exact(&Cpu::default(), &p, top_k, incumbent, &NoProgress).unwrap();
+        // The walk itself (two sensors on the cpu otherwise go to the whole-space search)...
+        let (exact, stats) =
+            search::branch_and_bound(&Cpu::default(), &p, top_k, incumbent, Deadline::NONE, &NoProgress).unwrap();
         let placements = |b: &activesense::tracking::scorer::Best| b.ranked.iter().map(|r| r.placement.clone()).collect::<Vec<_>>();
         prop_assert_eq!(placements(&exact), placements(&brute));
         prop_assert!(stats.evaluated <= brute.evaluated);
         prop_assert!(stats.pruned <= stats.bounded);
+        // ... and what a caller of exact search gets.
+        let (routed, _) = search::exact(&Cpu::default(), &p, top_k, incumbent, &NoProgress).unwrap();
+        prop_assert_eq!(placements(&routed), placements(&brute));
     }
 
     /// Refine never loses to greedy and ends at a point no single sensor can improve.
@@ -236,6 +242,29 @@ fn exact_search_on_three_cameras_matches_brute_force_and_prunes() {
     assert_eq!(exact.ranked[0].placement, brute.ranked[0].placement);
     assert!(stats.evaluated < brute.evaluated / 4, "{stats:?}");
     assert!(Bounder::new(&p).upper_bound() >= brute.ranked[0].scores.score);
+}
+
+/// Two sensors on the cpu: exact search is the block-bounded whole-space
+/// search (cheaper than the walk's preparation); the walk, asked for, finds
+/// the same placement and prunes most of the space.
+#[test]
+fn exact_search_on_two_sensors_is_the_whole_space_search() {
+    let p = Problem::new(&activesense::Scenario::load("scenarios/paper_tracking.json").unwrap()).unwrap();
+    let cpu = Cpu::default();
+    let brute = search::exhaustive(&cpu, &p, 3, &NoProgress).unwrap();
+    let (exact, stats) = search::exact(&cpu, &p, 3, f64::NEG_INFINITY, &NoProgress).unwrap();
+    assert_eq!(exact.ranked, brute.ranked);
+    assert_eq!((stats.evaluated, stats.bounded), (729 * 729, 0));
+    let (walked, stats) =
+        search::branch_and_bound(&cpu, &p, 3, f64::NEG_INFINITY, Deadline::NONE, &NoProgress).unwrap();
+    let placements =
+        |b: &activesense::tracking::scorer::Best| b.ranked.iter().map(|r| r.placement.clone()).collect::<Vec<_>>();
+    assert_eq!(placements(&walked), placements(&brute));
+    assert!(stats.evaluated < 729 * 729 / 4 && stats.pruned > 0, "{stats:?}");
+    // A backend without block bounds (the 4×4 Cholesky kernel) walks.
+    let factor = Cpu::with_kernel(activesense::backend::cpu::Kernel::Factor);
+    let (_, stats) = search::exact(&factor, &p, 1, f64::NEG_INFINITY, &NoProgress).unwrap();
+    assert!(stats.bounded > 0, "{stats:?}");
 }
 
 #[test]

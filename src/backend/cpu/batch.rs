@@ -9,7 +9,7 @@
 //! batch score is the score a search reports for the same placement, to the
 //! bit. The indices are range-checked in the same pass.
 
-use super::placement::{Arith, add_row, empty_sum};
+use super::placement::Arith;
 use crate::error::{Error, Result};
 use crate::tracking::problem::Problem;
 use crate::tracking::score::Scores;
@@ -31,27 +31,27 @@ struct Gather<'a> {
 pub(super) trait Sink: Send {
     /// Placements in the block.
     fn len(&self) -> usize;
-    /// Whether `ln E_all` is wanted (beyond the log forms' score).
-    fn wants_ln(&self) -> bool;
-    /// Placement `k`'s values (`ln_e` when taken, `e_assoc` always).
-    fn put(&mut self, k: usize, score: f64, ln_e: f64, e_assoc: f64);
+    /// The values of placements `base..base + r.len()` from their `r`,
+    /// `Σ_j g_j` and `Σ_j 1/D_j` (one slice each, lane by lane): each
+    /// column asked for in a loop of its own, so that it vectorises.
+    fn put_lanes(&mut self, base: usize, a: &Arith, r: &[f64], gain: &[f64], inv_d: &[f64]);
 }
 
 impl Sink for Columns<'_> {
     fn len(&self) -> usize {
         self.score.len()
     }
-    fn wants_ln(&self) -> bool {
-        self.ln_e_all.is_some()
-    }
     #[inline(always)]
-    fn put(&mut self, k: usize, score: f64, ln_e: f64, e_assoc: f64) {
-        self.score[k] = score;
+    fn put_lanes(&mut self, base: usize, a: &Arith, r: &[f64], gain: &[f64], inv_d: &[f64]) {
+        let score = &mut self.score[base..base + r.len()];
+        for ((s, &r), &g) in score.iter_mut().zip(r).zip(gain) {
+            *s = a.score(r, g);
+        }
         if let Some(c) = self.ln_e_all.as_deref_mut() {
-            c[k] = ln_e;
+            c[base..base + r.len()].iter_mut().zip(r).for_each(|(l, &r)| *l = a.ln_e_all(r));
         }
         if let Some(c) = self.e_assoc.as_deref_mut() {
-            c[k] = e_assoc;
+            c[base..base + r.len()].iter_mut().zip(inv_d).for_each(|(e, &v)| *e = a.e_assoc(v));
         }
     }
 }
@@ -60,25 +60,47 @@ impl Sink for &mut [Scores] {
     fn len(&self) -> usize {
         <[Scores]>::len(self)
     }
-    fn wants_ln(&self) -> bool {
-        true
-    }
     #[inline(always)]
-    fn put(&mut self, k: usize, score: f64, ln_e_all: f64, e_assoc: f64) {
-        self[k] = Scores { score, ln_e_all, e_assoc };
+    fn put_lanes(&mut self, base: usize, a: &Arith, r: &[f64], gain: &[f64], inv_d: &[f64]) {
+        for (q, out) in self[base..base + r.len()].iter_mut().enumerate() {
+            *out = a.scores(r[q], gain[q], inv_d[q]);
+        }
     }
 }
 
 /// Placements gathered before their fractions are taken together.
 const LANES: usize = 64;
 
+/// The sum of a placement's rows (`rows[j]`'s row of candidate
+/// `placement[j]`, each `stride` values) into `acc`, a whole row at a time
+/// in sensor order (vectorised across the row): the sums of
+/// [`super::placement::add_row`], whose `empty_sum` start plus the first
+/// row is the first row (its `w` sums, started from `+0`, can differ only
+/// in the sign of a zero, which no `d_i` sees). `None` when an index is
+/// out of range.
+#[inline(always)]
+fn sum_rows(rows: &[&[f64]], placement: &[u32], stride: usize, acc: &mut [f64]) -> Option<()> {
+    let row = |j: usize| {
+        let c = placement[j] as usize;
+        rows[j].get(c * stride..(c + 1) * stride)
+    };
+    acc.copy_from_slice(row(0)?);
+    for j in 1..placement.len() {
+        for (a, &v) in acc.iter_mut().zip(row(j)?) {
+            *a += v;
+        }
+    }
+    Some(())
+}
+
 /// Scores placements `first..first + out.len()` of `batch` into `out`;
 /// the first placement out of range, if any (`Err(k)`, `k` in the batch).
 /// `N` objects and `W` sensors per placement are compile-time constants
 /// where they are not 0 (0: the problem's, at run time). Per run of
-/// [`LANES`] placements: first each placement's sums, in sensor order, into
-/// columns; then their fractions together (vectorised,
-/// [`Arith::ratio_lanes`]).
+/// [`LANES`] placements: first each placement's row sums ([`sum_rows`]),
+/// into one column per term; then their fractions together (vectorised,
+/// [`Arith::ratio_lanes`]); then the columns asked for
+/// ([`Sink::put_lanes`]).
 #[inline(always)]
 fn block<const N: usize, const W: usize, S: Sink>(
     g: &Gather<'_>,
@@ -89,43 +111,31 @@ fn block<const N: usize, const W: usize, S: Sink>(
     let n = if N > 0 { N } else { g.arith.weight.len() };
     let width = if W > 0 { W } else { batch.width };
     let stride = row_stride(n);
-    // Columns of LANES: the 3n sums, then Σ g_j, then Σ 1/D_j.
-    let mut cols = vec![0.0; (3 * n + 2) * LANES];
+    let terms = 2 + 3 * n;
+    // Columns of LANES, one per term of a row: Σ g_j, Σ 1/D_j, then the 3n sums.
+    let mut cols = vec![0.0; terms * LANES];
     let (mut r, mut num) = ([0.0; LANES], [0.0; LANES]);
-    let mut w_stack = [[0.0; 3]; 4];
-    let mut w_heap = vec![[0.0; 3]; if N > 0 { 0 } else { n }];
-    let (a, wants_ln, len) = (&g.arith, out.wants_ln(), out.len());
+    // A placement's row sum: on the stack up to four objects.
+    let mut acc_stack = [0.0; 16];
+    let mut acc_heap = vec![0.0; if N > 0 && N <= 4 { 0 } else { stride }];
+    let (a, len) = (&g.arith, out.len());
     for base in (0..len).step_by(LANES) {
         let lanes = LANES.min(len - base);
         for q in 0..lanes {
             let k = first + base + q;
-            let placement = &batch.indices[k * width..(k + 1) * width];
-            let w: &mut [[f64; 3]] = if N > 0 { &mut w_stack[..N] } else { &mut w_heap };
-            w.iter_mut().for_each(|x| *x = [0.0; 3]);
-            let (mut gain, mut inv_d) = (empty_sum(), empty_sum());
-            for (j, &c) in placement.iter().enumerate() {
-                let c = c as usize;
-                let row = g.rows[j].get(c * stride..(c + 1) * stride).ok_or(k)?;
-                add_row(row, w, &mut gain, &mut inv_d);
+            let acc: &mut [f64] = if N > 0 && N <= 4 { &mut acc_stack[..stride] } else { &mut acc_heap };
+            sum_rows(&g.rows, &batch.indices[k * width..(k + 1) * width], stride, acc).ok_or(k)?;
+            for (t, &v) in acc[..terms].iter().enumerate() {
+                cols[t * LANES + q] = v;
             }
-            for (i, wi) in w.iter().enumerate() {
-                for t in 0..3 {
-                    cols[(3 * i + t) * LANES + q] = wi[t];
-                }
-            }
-            cols[3 * n * LANES + q] = gain;
-            cols[(3 * n + 1) * LANES + q] = inv_d;
         }
         let d = |i: usize, q: usize| {
-            let at = |t: usize| cols[(3 * i + t) * LANES + q];
+            let at = |t: usize| cols[(2 + 3 * i + t) * LANES + q];
             Arith::det(&[at(0), at(1), at(2)])
         };
         a.ratio_lanes(n, d, &mut r[..lanes], &mut num[..lanes]);
-        for q in 0..lanes {
-            let (gain, inv_d) = (cols[3 * n * LANES + q], cols[(3 * n + 1) * LANES + q]);
-            let ln_e = if wants_ln { a.ln_e_all(r[q]) } else { f64::NAN };
-            out.put(base + q, a.score(r[q], gain), ln_e, a.e_assoc(inv_d));
-        }
+        let (gain, inv_d) = cols[..2 * LANES].split_at(LANES);
+        out.put_lanes(base, a, &r[..lanes], &gain[..lanes], &inv_d[..lanes]);
     }
     Ok(())
 }

@@ -394,6 +394,10 @@ impl Backend for Cpu {
         Box::new(CpuLeaves::new(problem, space, top_k))
     }
 
+    fn bounds_blocks(&self) -> bool {
+        self.kernel == Kernel::Lemma
+    }
+
     fn sweeps<'a>(&'a self, problem: &'a Problem, placement: &[u32]) -> Option<Box<dyn Sweeps + 'a>> {
         (self.kernel == Kernel::Lemma).then(|| lemma_sweeps(problem, placement))
     }

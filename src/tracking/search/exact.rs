@@ -122,14 +122,16 @@ pub fn exact_until(
     deadline: Deadline,
     progress: &dyn Progress,
 ) -> Result<(Best, ExactStats)> {
-    let space = SearchSpace::full(problem);
-    let total = crate::tracking::scorer::check_best_args(problem, &space, top_k)?;
-    if incumbent.is_nan() || incumbent == f64::INFINITY {
-        return Err(crate::Error::SearchSpace(format!(
-            "the incumbent of exact search must be finite or −∞, got {incumbent}"
-        )));
-    }
-    if total <= SCORE_ALL_BELOW {
+    let (space, total) = checked(problem, top_k, incumbent)?;
+    // Two sensors under a backend that bounds its own blocks: its search of
+    // the whole space prunes as much as the walk would, without the
+    // walk's preparation (on the paper scenario, 729² placements, about
+    // 0.16 ms against 0.9 ms; 5–10× less up to 2.4·10⁸ placements, cpu).
+    // Under a deadline only where even scoring every placement is quick.
+    let two_bounded = problem.n_sensors() == 2
+        && backend.bounds_blocks()
+        && (deadline.0.is_none() || total <= BOUNDED_WHOLE_UNDER_DEADLINE);
+    if total <= SCORE_ALL_BELOW || two_bounded {
         // Scoring every placement is exact search's result by definition,
         // and cheaper than bounding a handful: no walk as deep as the sensors.
         let best = backend.best(problem, &space, top_k, progress)?;
@@ -142,6 +144,49 @@ pub fn exact_until(
         }
         return Ok((best, stats));
     }
+    walk_pooled(backend, problem, &space, total, top_k, incumbent, deadline, progress)
+}
+
+/// [`exact_until`] by branch and bound alone, also where [`exact_until`]
+/// searches the whole space instead (tiny spaces, two sensors on the cpu):
+/// the walk itself, for its tests and benchmarks.
+pub fn branch_and_bound(
+    backend: &dyn Backend,
+    problem: &Problem,
+    top_k: usize,
+    incumbent: f64,
+    deadline: Deadline,
+    progress: &dyn Progress,
+) -> Result<(Best, ExactStats)> {
+    let (space, total) = checked(problem, top_k, incumbent)?;
+    walk_pooled(backend, problem, &space, total, top_k, incumbent, deadline, progress)
+}
+
+/// The full space of `problem` and its size, after the checks of the
+/// arguments of [`exact_until`].
+fn checked(problem: &Problem, top_k: usize, incumbent: f64) -> Result<(SearchSpace, u64)> {
+    let space = SearchSpace::full(problem);
+    let total = crate::tracking::scorer::check_best_args(problem, &space, top_k)?;
+    if incumbent.is_nan() || incumbent == f64::INFINITY {
+        return Err(crate::Error::SearchSpace(format!(
+            "the incumbent of exact search must be finite or −∞, got {incumbent}"
+        )));
+    }
+    Ok((space, total))
+}
+
+/// [`walk_all`], on threads with deep stacks past [`DEEP_SENSORS`].
+#[allow(clippy::too_many_arguments)]
+fn walk_pooled(
+    backend: &dyn Backend,
+    problem: &Problem,
+    space: &SearchSpace,
+    total: u64,
+    top_k: usize,
+    incumbent: f64,
+    deadline: Deadline,
+    progress: &dyn Progress,
+) -> Result<(Best, ExactStats)> {
     if problem.n_sensors() > DEEP_SENSORS {
         // The walk recurses once per sensor: on threads of their own with a
         // stack to match, rather than the pool's (a stack overflow is an abort).
@@ -149,13 +194,17 @@ pub fn exact_until(
         let pool = rayon::ThreadPoolBuilder::new().stack_size(stack).build().map_err(|e| {
             crate::Error::SearchSpace(format!("exact search over {} sensors: {e}", problem.n_sensors()))
         })?;
-        return pool.install(|| walk_all(backend, problem, &space, total, top_k, incumbent, deadline, progress));
+        return pool.install(|| walk_all(backend, problem, space, total, top_k, incumbent, deadline, progress));
     }
-    walk_all(backend, problem, &space, total, top_k, incumbent, deadline, progress)
+    walk_all(backend, problem, space, total, top_k, incumbent, deadline, progress)
 }
 
 /// Spaces of at most this many placements are scored whole.
 const SCORE_ALL_BELOW: u64 = 4096;
+
+/// Two-sensor spaces of at most this many placements go to the backend's
+/// block-bounded search even under a deadline (unpruned, about 10 ms).
+const BOUNDED_WHOLE_UNDER_DEADLINE: u64 = 1 << 24;
 
 /// Beyond this many sensors the walk runs on a pool with deep stacks.
 const DEEP_SENSORS: usize = 512;

@@ -14,7 +14,7 @@ pub mod greedy;
 pub mod refine;
 
 pub use deadline::Deadline;
-pub use exact::{ExactStats, exact, exact_until};
+pub use exact::{ExactStats, branch_and_bound, exact, exact_until};
 pub use greedy::greedy;
 pub use refine::{MAX_REFINE_SWEEPS, coordinate_ascent, coordinate_ascent_until, refine, refine_until};
 
