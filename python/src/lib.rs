@@ -21,6 +21,7 @@ use activesense::{BackendChoice, Search};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
+use rayon::prelude::*;
 use std::panic::{AssertUnwindSafe, catch_unwind};
 
 /// Runs `f`, turning a library error into `ValueError` and a panic into
@@ -278,36 +279,45 @@ impl Engine {
         let ncols = if components { 3 } else { 1 };
         // Scores the `n` rows that `rows(lo, hi, buf)` narrows into `buf`,
         // CHUNK_ROWS at a time (a buffer that stays in cache: no 8-byte copy
-        // of the whole batch, whose fresh pages cost more than the scoring).
-        // Without `rows`, `flat` is read in place.
+        // of the whole batch, whose fresh pages cost more than the scoring),
+        // the chunks in parallel, each narrowed by the thread that scores
+        // it. Without `rows`, `flat` is read in place.
         let score = |n: usize, flat: Option<&[u32]>, rows: &Rows<'_>| {
             let mut cols = vec![vec![0.0; n]; ncols];
             py.detach(|| -> PyResult<()> {
                 let (score, rest) = cols.split_first_mut().expect("one column at least");
-                let (mut ln_e_all, mut e_assoc) = match rest {
+                let (ln_e_all, e_assoc) = match rest {
                     [l, a] => (Some(&mut l[..]), Some(&mut a[..])),
                     _ => (None, None),
                 };
-                let mut buf = Vec::new();
-                let step = if flat.is_some() { n.max(1) } else { CHUNK_ROWS };
-                for lo in (0..n).step_by(step) {
-                    let hi = (lo + step).min(n);
-                    let indices = match flat {
-                        Some(f) => f,
-                        None => {
-                            buf.clear();
-                            rows(lo, hi, &mut buf)?;
-                            &buf[..]
-                        }
-                    };
-                    let out = Columns {
-                        score: &mut score[lo..hi],
-                        ln_e_all: ln_e_all.as_deref_mut().map(|c| &mut c[lo..hi]),
-                        e_assoc: e_assoc.as_deref_mut().map(|c| &mut c[lo..hi]),
-                    };
-                    guarded(|| self.inner.score_into(m, indices, out).map_err(|e| offset(e, lo)))?;
+                if let Some(indices) = flat {
+                    let out = Columns { score, ln_e_all, e_assoc };
+                    return guarded(|| self.inner.score_into(m, indices, out));
                 }
-                Ok(())
+                // The columns cut into chunks side by side.
+                let mut ln_chunks = ln_e_all.map(|c| c.chunks_mut(CHUNK_ROWS));
+                let mut assoc_chunks = e_assoc.map(|c| c.chunks_mut(CHUNK_ROWS));
+                let chunks: Vec<(usize, Columns<'_>)> = score
+                    .chunks_mut(CHUNK_ROWS)
+                    .enumerate()
+                    .map(|(i, score)| {
+                        let ln_e_all = ln_chunks.as_mut().and_then(|c| c.next());
+                        let e_assoc = assoc_chunks.as_mut().and_then(|c| c.next());
+                        (i * CHUNK_ROWS, Columns { score, ln_e_all, e_assoc })
+                    })
+                    .collect();
+                // The error of the first chunk that has one, as one pass in order would report it.
+                let failed = chunks
+                    .into_par_iter()
+                    .map_init(Vec::new, |buf, (lo, out)| {
+                        buf.clear();
+                        rows(lo, lo + out.score.len(), buf)?;
+                        guarded(|| self.inner.score_into(m, buf, out).map_err(|e| offset(e, lo)))
+                    })
+                    .enumerate()
+                    .filter_map(|(i, r)| r.err().map(|e| (i, e)))
+                    .min_by_key(|(i, _)| *i);
+                failed.map_or(Ok(()), |(_, e)| Err(e))
             })?;
             Ok::<_, PyErr>(cols)
         };
