@@ -294,28 +294,20 @@ impl Engine {
                     let out = Columns { score, ln_e_all, e_assoc };
                     return guarded(|| self.inner.score_into(m, indices, out));
                 }
-                // The columns cut into chunks side by side.
-                let mut ln_chunks = ln_e_all.map(|c| c.chunks_mut(CHUNK_ROWS));
-                let mut assoc_chunks = e_assoc.map(|c| c.chunks_mut(CHUNK_ROWS));
-                let chunks: Vec<(usize, Columns<'_>)> = score
-                    .chunks_mut(CHUNK_ROWS)
-                    .enumerate()
-                    .map(|(i, score)| {
-                        let ln_e_all = ln_chunks.as_mut().and_then(|c| c.next());
-                        let e_assoc = assoc_chunks.as_mut().and_then(|c| c.next());
-                        (i * CHUNK_ROWS, Columns { score, ln_e_all, e_assoc })
-                    })
-                    .collect();
+                let mut out = Columns { score, ln_e_all, e_assoc };
                 // The error of the first chunk that has one, as one pass in order would report it.
-                let failed = chunks
+                let failed = out
+                    .chunks_mut(CHUNK_ROWS)
                     .into_par_iter()
-                    .map_init(Vec::new, |buf, (lo, out)| {
-                        buf.clear();
-                        rows(lo, lo + out.score.len(), buf)?;
-                        guarded(|| self.inner.score_into(m, buf, out).map_err(|e| offset(e, lo)))
-                    })
                     .enumerate()
-                    .filter_map(|(i, r)| r.err().map(|e| (i, e)))
+                    .map_init(Vec::new, |buf, (i, out)| {
+                        let lo = i * CHUNK_ROWS;
+                        buf.clear();
+                        rows(lo, lo + out.score.len(), buf)
+                            .and_then(|()| guarded(|| self.inner.score_into(m, buf, out).map_err(|e| offset(e, lo))))
+                            .map_err(|e| (i, e))
+                    })
+                    .filter_map(|r| r.err())
                     .min_by_key(|(i, _)| *i);
                 failed.map_or(Ok(()), |(_, e)| Err(e))
             })?;

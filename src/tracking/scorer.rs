@@ -13,6 +13,7 @@ use crate::tracking::problem::Problem;
 use crate::tracking::score::Scores;
 use crate::tracking::sweeps::Sweeps;
 use crate::tracking::topk::TopK;
+use rayon::prelude::*;
 use serde::Serialize;
 
 /// The largest `k` a top-k request may ask for.
@@ -155,10 +156,15 @@ impl<'a> Batch<'a> {
                 message: format!("{} indices do not split into placements of {}", self.indices.len(), self.width),
             });
         }
-        for k in 0..self.len() {
-            problem.check_placement(self.get(k)).map_err(|message| Error::Placement { index: k, message })?;
+        // The first bad placement, looked for on every thread.
+        let first_bad = (0..self.len())
+            .into_par_iter()
+            .with_min_len(1 << 14)
+            .find_first(|&k| problem.check_placement(self.get(k)).is_err());
+        match first_bad {
+            Some(k) => problem.check_placement(self.get(k)).map_err(|message| Error::Placement { index: k, message }),
+            None => Ok(()),
         }
-        Ok(())
     }
 }
 
@@ -187,6 +193,21 @@ impl Columns<'_> {
                 c[k] = s.e_assoc;
             }
         }
+    }
+
+    /// The columns cut into chunks of `size` placements, side by side (the
+    /// last may be shorter), for writing the chunks in parallel.
+    pub fn chunks_mut(&mut self, size: usize) -> Vec<Columns<'_>> {
+        let mut ln = self.ln_e_all.as_deref_mut().map(|c| c.chunks_mut(size));
+        let mut assoc = self.e_assoc.as_deref_mut().map(|c| c.chunks_mut(size));
+        self.score
+            .chunks_mut(size)
+            .map(|score| Columns {
+                score,
+                ln_e_all: ln.as_mut().and_then(|c| c.next()),
+                e_assoc: assoc.as_mut().and_then(|c| c.next()),
+            })
+            .collect()
     }
 
     /// Checks that every column holds `n` values.

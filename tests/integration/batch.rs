@@ -42,24 +42,7 @@ fn columns_are_the_batch_scores_whatever_is_asked() {
         let flat = placements(&p, width, n, seed | 1);
         let batch = Batch::new(width, &flat);
         let want = cpu.score_batch(&p, batch).unwrap();
-        for ask in 0..4 {
-            let (mut s, mut l, mut a) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
-            let out = Columns {
-                score: &mut s,
-                ln_e_all: (ask & 1 == 1).then_some(&mut l[..]),
-                e_assoc: (ask & 2 == 2).then_some(&mut a[..]),
-            };
-            cpu.score_into(&p, batch, out).unwrap();
-            for k in 0..n {
-                assert_eq!(s[k].to_bits(), want[k].score.to_bits(), "case {t}, ask {ask}, placement {k}");
-                if ask & 1 == 1 {
-                    assert_eq!(l[k].to_bits(), want[k].ln_e_all.to_bits(), "case {t}: ln E_all of {k}");
-                }
-                if ask & 2 == 2 {
-                    assert_eq!(a[k].to_bits(), want[k].e_assoc.to_bits(), "case {t}: E_a of {k}");
-                }
-            }
-        }
+        common::assert_columns_are_scores(&cpu, &p, batch, &want, &format!("case {t}"));
         // The generic kernel and the reference, on a sample.
         let factor = Cpu { kernel: Kernel::Factor }.score_batch(&p, batch).unwrap();
         for k in (0..n).step_by(997) {

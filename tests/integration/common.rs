@@ -41,6 +41,34 @@ pub fn assert_scores_close(got: &Scores, want: &Scores, what: &str) {
     );
 }
 
+/// Asserts that `backend`'s batch scoring into columns, whichever columns
+/// are asked for, writes `want` (its `score_batch` of `batch`) bit for bit
+/// into those and leaves the others alone.
+pub fn assert_columns_are_scores(
+    backend: &dyn activesense::tracking::scorer::Backend,
+    problem: &Problem,
+    batch: activesense::tracking::scorer::Batch<'_>,
+    want: &[Scores],
+    what: &str,
+) {
+    let n = batch.len();
+    for ask in 0..4 {
+        let (mut s, mut l, mut a) = (vec![f64::NAN; n], vec![7.0; n], vec![7.0; n]);
+        let out = activesense::tracking::scorer::Columns {
+            score: &mut s,
+            ln_e_all: (ask & 1 == 1).then_some(&mut l[..]),
+            e_assoc: (ask & 2 == 2).then_some(&mut a[..]),
+        };
+        backend.score_into(problem, batch, out).unwrap();
+        for k in 0..n {
+            let asked = |bit: usize, v: f64| if ask & bit == bit { v } else { 7.0 };
+            assert_eq!(s[k].to_bits(), want[k].score.to_bits(), "{what}, columns {ask}, placement {k}: score");
+            assert_eq!(l[k].to_bits(), asked(1, want[k].ln_e_all).to_bits(), "{what}, columns {ask}: ln E_all of {k}");
+            assert_eq!(a[k].to_bits(), asked(2, want[k].e_assoc).to_bits(), "{what}, columns {ask}: E_a of {k}");
+        }
+    }
+}
+
 /// Whether `got` is within the tie tolerance of the optimum `best` (both
 /// reference scores): SPEC 1.5 lets a backend return any such placement.
 pub fn within_tie(got: f64, best: f64) -> bool {

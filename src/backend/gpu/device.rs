@@ -23,13 +23,7 @@ impl Gpu {
     }
 
     pub(super) fn buffer(&self, label: &str, bytes: &[u8], usage: wgpu::BufferUsages) -> Result<wgpu::Buffer> {
-        if bytes.len() as u64 > self.limits.max_storage_buffer_binding_size {
-            return Err(backend_error(format!(
-                "{label}: {} bytes exceed the device's largest storage binding ({} bytes)",
-                bytes.len(),
-                self.limits.max_storage_buffer_binding_size
-            )));
-        }
+        self.check_binding(label, bytes.len() as u64)?;
         // Zero-sized bindings are invalid: pad empty data.
         let padded;
         let contents = if bytes.is_empty() {
@@ -39,6 +33,29 @@ impl Gpu {
             bytes
         };
         Ok(self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents, usage }))
+    }
+
+    /// A storage buffer of `size` bytes that a shader writes and the host
+    /// reads back: not filled from the host (wgpu zeroes it on the device).
+    pub(super) fn output(&self, label: &str, size: u64) -> Result<wgpu::Buffer> {
+        self.check_binding(label, size)?;
+        Ok(self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some(label),
+            size: size.max(16),
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+            mapped_at_creation: false,
+        }))
+    }
+
+    /// A binding of `size` bytes fits the device's largest storage binding.
+    fn check_binding(&self, label: &str, size: u64) -> Result<()> {
+        if size > self.limits.max_storage_buffer_binding_size {
+            return Err(backend_error(format!(
+                "{label}: {size} bytes exceed the device's largest storage binding ({} bytes)",
+                self.limits.max_storage_buffer_binding_size
+            )));
+        }
+        Ok(())
     }
 
     pub(super) fn storage(&self, label: &str, bytes: &[u8]) -> Result<wgpu::Buffer> {
@@ -55,6 +72,13 @@ impl Gpu {
 
     /// Copies `size` bytes of `src` back to the host (bounded wait).
     pub(super) fn read(&self, src: &wgpu::Buffer, size: u64) -> Result<Vec<u8>> {
+        self.read_with(src, size, |bytes| Ok(bytes.to_vec()))
+    }
+
+    /// Hands `f` the first `size` bytes of `src`, mapped on the host
+    /// (bounded wait), with no copy beyond the device's into the mapped
+    /// buffer; `f`'s result.
+    pub(super) fn read_with<R>(&self, src: &wgpu::Buffer, size: u64, f: impl FnOnce(&[u8]) -> Result<R>) -> Result<R> {
         let staging = self.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("readback"),
             size: size.max(4),
@@ -86,13 +110,14 @@ impl Gpu {
                 }
             }
         }
-        let bytes = staging
+        let view = staging
             .slice(..size)
             .get_mapped_range()
-            .map_err(|e| backend_error(format!("reading a result buffer failed: {e}")))?
-            .to_vec();
+            .map_err(|e| backend_error(format!("reading a result buffer failed: {e}")))?;
+        let result = f(&view);
+        drop(view);
         staging.unmap();
-        Ok(bytes)
+        result
     }
 
     pub(super) fn dispatch_grid(&self, groups: u32) -> (u32, u32) {

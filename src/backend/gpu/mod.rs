@@ -17,11 +17,13 @@
 //!
 //! Files: this one opens the adapter and holds the limits; `device.rs` the
 //! plumbing (buffers, readback, passes, bind groups); `layout.rs` the host
-//! twins of the WGSL structs; `tracking.rs` stage 1, batch and search
-//! (the [`Backend`] implementation); `tactile.rs` contact selection (the
+//! twins of the WGSL structs; `tracking.rs` stage 1 and search (the
+//! [`Backend`] implementation); `batch.rs` batch scoring into the columns
+//! asked for; `tactile.rs` contact selection (the
 //! `SubsetScorer` implementation); `check.rs` the test-only linear-algebra
 //! kernel.
 
+mod batch;
 mod check;
 mod device;
 pub mod layout;
@@ -277,8 +279,8 @@ impl Gpu {
         })
     }
 
-    /// The same backend with at most `chunk` placements per search dispatch
-    /// (tests use small chunks to exercise the chunked path).
+    /// The same backend with at most `chunk` placements per search or batch
+    /// dispatch (tests use small chunks to exercise the chunked paths).
     pub fn with_chunk(mut self, chunk: u64) -> Gpu {
         self.chunk = chunk.clamp(1, DEFAULT_CHUNK);
         self

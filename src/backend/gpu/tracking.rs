@@ -1,9 +1,10 @@
 //! The tracking application on the GPU backend (paper Sections II–IV):
-//! stage 1 (`shaders/tracking/stage1.wgsl`) once per problem, then batch scoring
-//! (`batch.wgsl`) and searches (`search.wgsl`) over its device-resident table.
+//! stage 1 (`shaders/tracking/stage1.wgsl`) once per problem, then searches
+//! (`search.wgsl`) and batch scoring (`batch.wgsl`, [`super::batch`]) over its
+//! device-resident table.
 
 use super::*;
-use crate::tracking::scorer::Leaves;
+use crate::tracking::scorer::{Columns, Leaves};
 use crate::tracking::sweeps::Sweeps;
 
 /// Sensors past which the gpu backend's greedy stages run on the host
@@ -14,24 +15,24 @@ use crate::tracking::topk::TopK;
 /// Device-resident data of one problem.
 pub(super) struct Prepared {
     problem_id: u64,
-    n_objects: usize,
+    pub(super) n_objects: usize,
     /// First table row of each sensor.
     offsets: Vec<u32>,
-    wtab: wgpu::Buffer,
+    pub(super) wtab: wgpu::Buffer,
     /// `−g_j(c)` per row (f32): the device's `1/D_j` times λ, less the
     /// search term `μ v_j(c)` ([`crate::tracking::problem::SensorTable::gain`]),
     /// which the kernels read as `1/D_j` with weight 1.
-    neg_gain: wgpu::Buffer,
-    weight: wgpu::Buffer,
-    offsets_buf: wgpu::Buffer,
+    pub(super) neg_gain: wgpu::Buffer,
+    pub(super) weight: wgpu::Buffer,
+    pub(super) offsets_buf: wgpu::Buffer,
     /// Host copies of the device's stage-1 table (for the prefix data).
     wtab_host: Vec<[f32; 2]>,
     invd_host: Vec<f32>,
     neg_gain_host: Vec<f32>,
     /// Whether any gain can be non-zero ([`Problem::has_gain`]).
-    with_gain: bool,
+    pub(super) with_gain: bool,
     /// `min_i ln det P_i⁻¹`, and `weight_i = exp(shift − ln det P_i⁻¹)`.
-    shift: f64,
+    pub(super) shift: f64,
 }
 
 /// The device's stage-1 table, read back (for tests and inspection).
@@ -283,56 +284,23 @@ impl Backend for Gpu {
     }
 
     fn score_batch(&self, problem: &Problem, batch: Batch<'_>) -> Result<Vec<Scores>> {
-        batch.validate(problem)?;
-        let p = self.prepare(problem)?;
-        let cfg = problem.scenario().score;
-        let with_assoc = p.with_gain;
-        let mut out = Vec::with_capacity(batch.len());
-        for chunk in batch.indices.chunks(BATCH_CHUNK * batch.width) {
-            let count = (chunk.len() / batch.width) as u32;
-            let grid = self.dispatch_grid(count.div_ceil(256));
-            let params = self.uniform(
-                "batch params",
-                &BatchParams {
-                    n_objects: p.n_objects as u32,
-                    width: batch.width as u32,
-                    count,
-                    with_assoc: with_assoc as u32,
-                    row: grid.0 * 256,
-                    ..Default::default()
-                },
-            )?;
-            let placements = self.storage("placements", cast_slice(chunk))?;
-            let result = self.storage("batch out", &vec![0u8; count as usize * 8])?;
-            let bind = self.bind(
-                &self.pipelines.batch,
-                &[
-                    (0, &params),
-                    (1, &p.wtab),
-                    (2, &p.neg_gain),
-                    (3, &p.offsets_buf),
-                    (4, &p.weight),
-                    (5, &placements),
-                    (6, &result),
-                ],
-            );
-            let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("batch") });
-            self.pass(&mut enc, &self.pipelines.batch, &bind, grid);
-            self.wait(self.queue.submit([enc.finish()]))?;
-            let bytes = self.read(&result, count as u64 * 8)?;
-            let rows = chunk.chunks_exact(batch.width);
-            out.extend(pod_collect_to_vec::<u8, [f32; 2]>(&bytes).into_iter().zip(rows).map(|([ln, gain], row)| {
-                let ln_e_all = p.shift + ln as f64;
-                let gain = if with_assoc { gain as f64 } else { 0.0 };
-                let e_assoc = if p.n_objects > 1 {
-                    -row.iter().enumerate().map(|(j, &c)| problem.sensor(j).inv_d[c as usize]).sum::<f64>()
-                } else {
-                    0.0
-                };
-                Scores { score: with_gain(ln_e_all, gain, &cfg), ln_e_all, e_assoc }
-            }));
-        }
-        Ok(out)
+        let (mut score, mut ln_e_all, mut e_assoc) =
+            (vec![0.0; batch.len()], vec![0.0; batch.len()], vec![0.0; batch.len()]);
+        self.batch_into(
+            problem,
+            batch,
+            Columns { score: &mut score, ln_e_all: Some(&mut ln_e_all), e_assoc: Some(&mut e_assoc) },
+        )?;
+        Ok(score
+            .into_iter()
+            .zip(ln_e_all)
+            .zip(e_assoc)
+            .map(|((score, ln_e_all), e_assoc)| Scores { score, ln_e_all, e_assoc })
+            .collect())
+    }
+
+    fn score_into(&self, problem: &Problem, batch: Batch<'_>, out: Columns<'_>) -> Result<()> {
+        self.batch_into(problem, batch, out)
     }
 
     fn best(&self, problem: &Problem, space: &SearchSpace, top_k: usize, progress: &dyn Progress) -> Result<Best> {

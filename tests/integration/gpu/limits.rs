@@ -134,3 +134,41 @@ fn a_driver_loop_limit_is_an_error_never_a_wrong_answer() {
     let chosen = Reference::score(&p, &got.ranked[0].placement).unwrap().score;
     assert!(within(chosen, best), "bounded runs: chose {chosen} < optimum {best}");
 }
+
+/// Batch scoring into columns on the device: whatever columns are asked
+/// for, each holds what `score_batch` reports for the placement, bit for
+/// bit, and what was not asked for is left alone; with dispatches forced
+/// small (three and a half per batch) and more placements than one host
+/// task writes, so every chunk's offset into the batch and the columns is
+/// used; a bad index in the last dispatch is an error naming it.
+#[test]
+fn batch_columns_are_the_batch_scores_across_dispatches() {
+    use activesense::tracking::scorer::Columns;
+    let Some(g) = gpu() else { return };
+    let seed = common::fresh_seed("batch_columns_are_the_batch_scores_across_dispatches");
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let n = 70_001;
+    let small = Gpu::new(true).unwrap().with_chunk(20_000);
+    for (case, (sensors, objects)) in [(2, 2), (3, 1), (2, 3)].into_iter().enumerate() {
+        let p = lopsided(&mut rng, sensors, objects, 50.0, 1e6);
+        let counts = p.candidate_counts();
+        let idx: Vec<u32> = (0..n)
+            .flat_map(|_| (0..sensors).map(|j| (uniform(&mut rng) * counts[j] as f64) as u32).collect::<Vec<_>>())
+            .collect();
+        let batch = Batch::new(sensors, &idx);
+        let want = g.score_batch(&p, batch).unwrap();
+        assert_eq!(small.score_batch(&p, batch).unwrap(), want, "seed {seed} case {case}: chunked score_batch");
+        common::assert_columns_are_scores(&small, &p, batch, &want, &format!("seed {seed} case {case}"));
+        let mut bad = idx.clone();
+        bad[(n - 3) * sensors + sensors - 1] = counts[sensors - 1] as u32;
+        let err = small
+            .score_into(
+                &p,
+                Batch::new(sensors, &bad),
+                Columns { score: &mut vec![0.0; n], ln_e_all: None, e_assoc: None },
+            )
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains(&(n - 3).to_string()), "seed {seed} case {case}: {err}");
+    }
+}
