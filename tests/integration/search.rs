@@ -260,7 +260,10 @@ fn exact_search_on_two_sensors_is_the_whole_space_search() {
     let placements =
         |b: &activesense::tracking::scorer::Best| b.ranked.iter().map(|r| r.placement.clone()).collect::<Vec<_>>();
     assert_eq!(placements(&walked), placements(&brute));
-    assert!(stats.evaluated < 729 * 729 / 4 && stats.pruned > 0, "{stats:?}");
+    // Most of the space: the walk's threads share their incumbent as they
+    // go, so the count varies from run to run (117 369 to 137 052 of the
+    // 531 441 placements in eight runs on two cores).
+    assert!(stats.evaluated < 729 * 729 / 2 && stats.pruned > 0, "{stats:?}");
     // A backend without block bounds (the 4×4 Cholesky kernel) walks.
     let factor = Cpu::with_kernel(activesense::backend::cpu::Kernel::Factor);
     let (_, stats) = search::exact(&factor, &p, 1, f64::NEG_INFINITY, &NoProgress).unwrap();
