@@ -108,6 +108,21 @@ fn block<const N: usize, const W: usize, S: Sink>(
     g: &Gather<'_>,
     batch: Batch<'_>,
     first: usize,
+    out: S,
+) -> std::result::Result<(), usize> {
+    if g.arith.fused {
+        block_as::<N, W, true, S>(g, batch, first, out)
+    } else {
+        block_as::<N, W, false, S>(g, batch, first, out)
+    }
+}
+
+/// [`block`] with the fraction's form ([`Arith::ratio_as`]) decided outside its loop.
+#[inline(always)]
+fn block_as<const N: usize, const W: usize, const FUSED: bool, S: Sink>(
+    g: &Gather<'_>,
+    batch: Batch<'_>,
+    first: usize,
     mut out: S,
 ) -> std::result::Result<(), usize> {
     let n = if N > 0 { N } else { g.arith.weight.len() };
@@ -124,7 +139,7 @@ fn block<const N: usize, const W: usize, S: Sink>(
             let k = first + base + q;
             let acc: &mut [f64] = if N > 0 && N <= 4 { &mut acc_stack[..stride] } else { &mut acc_heap };
             sum_rows(&g.rows, &batch.indices[k * width..(k + 1) * width], stride, acc).ok_or(k)?;
-            r[q] = a.ratio(n, |i| Arith::det(&[acc[2 + 3 * i], acc[3 + 3 * i], acc[4 + 3 * i]]));
+            r[q] = a.ratio_as::<FUSED>(n, |i| Arith::det(&[acc[2 + 3 * i], acc[3 + 3 * i], acc[4 + 3 * i]]));
             (gain[q], inv_d[q]) = (acc[0], acc[1]);
         }
         out.put_lanes(base, a, &r[..lanes], &gain[..lanes], &inv_d[..lanes]);
@@ -157,18 +172,9 @@ fn dispatched<S: Sink>(g: &Gather<'_>, batch: Batch<'_>, first: usize, out: S) -
 }
 
 /// Scores `batch` into `out` (see the module docs).
-pub(super) fn score_into(problem: &Problem, batch: Batch<'_>, out: Columns<'_>) -> Result<()> {
+pub(super) fn score_into(problem: &Problem, batch: Batch<'_>, mut out: Columns<'_>) -> Result<()> {
     out.check(batch.len())?;
-    let Columns { score, ln_e_all, e_assoc } = out;
-    // The columns cut into blocks side by side.
-    let mut ln_blocks = ln_e_all.map(|c| c.chunks_mut(BLOCK));
-    let mut assoc_blocks = e_assoc.map(|c| c.chunks_mut(BLOCK));
-    let blocks = score.chunks_mut(BLOCK).map(|score| {
-        let ln_e_all = ln_blocks.as_mut().and_then(|i| i.next());
-        let e_assoc = assoc_blocks.as_mut().and_then(|i| i.next());
-        Columns { score, ln_e_all, e_assoc }
-    });
-    run(problem, batch, blocks.collect())
+    run(problem, batch, out.chunks_mut(BLOCK))
 }
 
 /// The [`Scores`] of every placement of `batch`.

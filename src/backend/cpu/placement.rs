@@ -60,8 +60,15 @@ impl Arith {
     /// count, a compile-time constant where the caller's loop has one).
     #[inline(always)]
     pub(super) fn ratio(&self, n: usize, d: impl Fn(usize) -> f64) -> f64 {
+        if self.fused { self.ratio_as::<true>(n, d) } else { self.ratio_as::<false>(n, d) }
+    }
+
+    /// [`Self::ratio`] with `fused` a compile-time constant (for loops that
+    /// decide it once, outside).
+    #[inline(always)]
+    pub(super) fn ratio_as<const FUSED: bool>(&self, n: usize, d: impl Fn(usize) -> f64) -> f64 {
         let weight = &self.weight[..n];
-        if self.fused {
+        if FUSED {
             let (mut num, mut den) = (weight[0], d(0));
             for (i, &wt) in weight.iter().enumerate().skip(1) {
                 let d = d(i);
