@@ -290,11 +290,10 @@ impl Engine {
                     [l, a] => (Some(&mut l[..]), Some(&mut a[..])),
                     _ => (None, None),
                 };
+                let mut out = Columns { score, ln_e_all, e_assoc };
                 if let Some(indices) = flat {
-                    let out = Columns { score, ln_e_all, e_assoc };
                     return guarded(|| self.inner.score_into(m, indices, out));
                 }
-                let mut out = Columns { score, ln_e_all, e_assoc };
                 // The error of the first chunk that has one, as one pass in order would report it.
                 let failed = out
                     .chunks_mut(CHUNK_ROWS)

@@ -98,11 +98,11 @@ fn sum_rows(rows: &[&[f64]], placement: &[u32], stride: usize, acc: &mut [f64]) 
 /// `N` objects and `W` sensors per placement are compile-time constants
 /// where they are not 0 (0: the problem's, at run time). Per run of
 /// [`LANES`] placements: each placement's row sums ([`sum_rows`], on the
-/// stack) and at once its fraction ([`Arith::ratio`]), so the sums never
-/// leave the registers and cache line they were made in (15 % faster than
-/// gathering every term into columns first and taking the fractions of a
-/// run together, on Zen 2 and Zen 4); then the columns asked for
-/// ([`Sink::put_lanes`]).
+/// stack) and at once its fraction ([`Arith::ratio_as`], its form decided
+/// here once per block), so the sums never leave the registers and cache
+/// line they were made in (15–20 % faster on Zen 2 than gathering every term
+/// into columns first and taking the fractions of a run together, measured
+/// side by side); then the columns asked for ([`Sink::put_lanes`]).
 #[inline(always)]
 fn block<const N: usize, const W: usize, S: Sink>(
     g: &Gather<'_>,
