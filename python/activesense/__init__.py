@@ -24,7 +24,34 @@ from typing import Any, Dict, List, Optional, Tuple, Union
 
 import numpy as np
 
-from . import _native
+
+def _quiet_mesa() -> None:
+    """Give Mesa's Vulkan loader a private ``XDG_RUNTIME_DIR`` when none is set.
+
+    Mesa probes window systems when a gpu ``Engine`` opens an adapter and
+    prints a bare ``error: XDG_RUNTIME_DIR is invalid or not set`` without
+    one, which reads like an error of ours; compute needs no display. The
+    command line does the same (``activesense-runtime-$USER`` in the
+    temporary directory, mode 0700). Set here, before the native module
+    loads, while the interpreter's environment is still its own.
+    """
+    if os.environ.get("XDG_RUNTIME_DIR"):
+        return
+    import tempfile
+
+    user = os.environ.get("USER") or "user"
+    path = os.path.join(tempfile.gettempdir(), f"activesense-runtime-{user}")
+    try:
+        os.makedirs(path, mode=0o700, exist_ok=True)
+        os.chmod(path, 0o700)
+    except OSError:
+        return
+    os.environ["XDG_RUNTIME_DIR"] = path
+
+
+_quiet_mesa()
+
+from . import _native  # noqa: E402
 
 __all__ = ["plan", "Engine", "simulate", "tactile", "devices", "__version__"]
 __version__: str = _native.__version__

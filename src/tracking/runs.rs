@@ -115,9 +115,10 @@ pub fn run_all(
         return Err(Error::invalid("policy", "no policy to run"));
     }
     scenario.validate()?;
+    // (Checked before the list of jobs is built: `runs` may be 2⁶⁴ − 1.)
+    check_kept_bytes(scenario, (settings.policies.len() as u64).saturating_mul(runs as u64), steps)?;
     let jobs: Vec<(Policy, usize)> = settings.policies.iter().flat_map(|&p| (0..runs).map(move |r| (p, r))).collect();
     let shown_job = jobs.iter().position(|&(p, r)| p == Policy::Greedy && r == 0).unwrap_or(0);
-    check_kept_bytes(scenario, jobs.len(), steps)?;
     // Runs go in batches of a few per thread, each streaming its rows to a
     // part file; a finished batch's parts are appended in run order.
     let batch = (2 * rayon::current_num_threads()).max(1);
@@ -157,16 +158,18 @@ pub fn run_all(
 /// What `jobs` runs of `steps` steps keep in memory, checked against
 /// [`crate::output::MAX_KEPT_BYTES`] (naming `steps` when one run is too
 /// long, else `runs`).
-fn check_kept_bytes(scenario: &Scenario, jobs: usize, steps: usize) -> Result<()> {
+fn check_kept_bytes(scenario: &Scenario, jobs: u64, steps: usize) -> Result<()> {
     let (n, m) = (scenario.objects.len(), scenario.sensors.len());
-    let kept = (jobs as u64)
-        .saturating_mul(steps as u64 + 1)
+    // (Saturating: `steps + 1` wrapped to 0 at 2⁶⁴ − 1 steps and passed.)
+    let records = (steps as u64).saturating_add(1);
+    let kept = jobs
+        .saturating_mul(records)
         .saturating_mul(simulate::trace_bytes_per_step(n))
-        .saturating_add((steps as u64 + 1).saturating_mul(simulate::step_record_bytes(n, m)));
+        .saturating_add(records.saturating_mul(simulate::step_record_bytes(n, m)));
     // The field to blame: `steps` when one run of them is already too much,
     // otherwise the number of runs.
-    let one_run = (steps as u64 + 1)
-        .saturating_mul(simulate::trace_bytes_per_step(n).saturating_add(simulate::step_record_bytes(n, m)));
+    let one_run =
+        records.saturating_mul(simulate::trace_bytes_per_step(n).saturating_add(simulate::step_record_bytes(n, m)));
     let (field, advice) = if one_run > crate::output::MAX_KEPT_BYTES {
         ("steps", "run fewer steps")
     } else {

@@ -91,6 +91,48 @@ fn too_many_runs_names_runs() {
     assert!(e.starts_with("runs: "), "{e}");
     let e = run(1, 1 << 40);
     assert!(e.starts_with("steps: "), "{e}");
+    // At the extremes: 2⁶⁴ − 1 runs panicked building the list of jobs
+    // ("capacity overflow"), 2⁶⁴ − 1 steps wrapped `steps + 1` to 0 and
+    // ran, and 10⁹ × 10⁹ aborted on an allocation.
+    let e = run(usize::MAX, 1);
+    assert!(e.starts_with("runs: "), "{e}");
+    let e = run(1, usize::MAX);
+    assert!(e.starts_with("steps: "), "{e}");
+    let e = run(1_000_000_000, 1_000_000_000);
+    assert!(e.starts_with("steps: "), "{e}");
+}
+
+/// A GOSPA cutoff whose square overflows the sums is refused (1e160 passed
+/// as positive and finite, and GOSPA came out null and NaN with exit 0).
+#[test]
+fn a_gospa_cutoff_past_1e100_is_refused() {
+    let settings = Settings { gospa_cutoff: 1e160, ..Settings::default() };
+    let e = settings.validate().unwrap_err().to_string();
+    assert!(e.starts_with("gospa_cutoff: must be at most 1e100"), "{e}");
+    assert!(Settings { gospa_cutoff: 1e100, ..Settings::default() }.validate().is_ok());
+}
+
+/// Runs of one to three steps report a GOSPA in every quarter: the step in
+/// which that quarter begins (they were 0.0, and the growth 0.0 with them).
+#[test]
+fn short_runs_have_every_gospa_quarter() {
+    let s = Scenario::load("scenarios/paper_tracking.json").unwrap();
+    let engine = Engine::new(&s, BackendChoice::Cpu).unwrap();
+    for steps in 1..=3usize {
+        let settings = RunsSettings {
+            policies: vec![Policy::Greedy],
+            runs: 1,
+            seed: 1,
+            loop_settings: Settings { steps, ..Settings::default() },
+        };
+        let report = engine.simulate(&settings, &NoProgress, None).unwrap();
+        let g = &report.traces[0].gospa;
+        let summary = &report.summary[0].1;
+        let want: Vec<f64> = (0..4).map(|q| g[q * steps / 4 + 1]).collect();
+        assert_eq!(summary.gospa_by_quarter.to_vec(), want, "{steps} steps: {g:?}");
+        assert!(want.iter().all(|&v| v > 0.0), "{steps} steps: {want:?}");
+        assert_eq!(summary.gospa_growth, want[3] / want[0], "{steps} steps");
+    }
 }
 
 /// A study of a million sensors names `sensors` and the count asked for

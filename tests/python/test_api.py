@@ -2,6 +2,7 @@
 batch scoring against the planner, and every error case."""
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -241,3 +242,24 @@ def test_huge_indices_and_batches_are_refused_by_what_they_are(root):
     huge = np.broadcast_to(np.zeros(2, dtype=np.uint32), (3 * 10**9, 2))
     with pytest.raises(ValueError, match="rows would need"):
         engine.score_batch(huge)
+
+
+def test_a_gpu_engine_prints_nothing_of_mesa(root):
+    """Without XDG_RUNTIME_DIR, a gpu Engine printed Mesa's "error:
+    XDG_RUNTIME_DIR is invalid or not set" lines on stderr; the package gives
+    the loader a private directory at import, as the command line does."""
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k != "XDG_RUNTIME_DIR"}
+    env["WGPU_BACKEND"] = "vulkan"
+    code = (
+        "import activesense\n"
+        "try:\n"
+        "    activesense.Engine('scenarios/paper_tracking.json', backend='gpu')\n"
+        "except ValueError:\n"
+        "    pass\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], cwd=root, env=env, capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert "XDG_RUNTIME_DIR" not in out.stderr, out.stderr

@@ -117,6 +117,9 @@ pub struct Settings {
     pub gospa_cutoff: f64,
 }
 
+/// The largest GOSPA cutoff [`Settings::validate`] accepts.
+pub const MAX_GOSPA_CUTOFF: f64 = 1e100;
+
 impl Settings {
     /// Checks the settings' domains; the error names the setting.
     pub fn validate(&self) -> Result<()> {
@@ -129,6 +132,15 @@ impl Settings {
         };
         positive("coverage_radius", self.coverage_radius)?;
         positive("gospa_cutoff", self.gospa_cutoff)?;
+        // GOSPA adds `c²/2` per missed or false track and `min(d, c)²` per
+        // pair, over every object and step: a cutoff past 10¹⁰⁰ (the walls
+        // are 1 across) would overflow those sums.
+        if self.gospa_cutoff > MAX_GOSPA_CUTOFF {
+            return Err(Error::invalid(
+                "gospa_cutoff",
+                format!("must be at most {MAX_GOSPA_CUTOFF:e} (GOSPA sums its square), got {:e}", self.gospa_cutoff),
+            ));
+        }
         positive("lost_distance", self.lost_distance)?;
         if !(self.gate > 0.0) {
             return Err(Error::invalid("gate", format!("must be positive, got {}", self.gate)));

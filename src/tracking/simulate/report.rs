@@ -30,7 +30,8 @@ pub struct PolicySummary {
     pub gospa: f64,
     /// Mean per step of GOSPA's localisation, missed and false parts of `d²`.
     pub gospa_parts: GospaParts,
-    /// Mean GOSPA `d` in each quarter of the run.
+    /// Mean GOSPA `d` in each quarter of the run (a run of fewer than four
+    /// steps: the step in which each quarter begins).
     pub gospa_by_quarter: [f64; 4],
     /// The last quarter's mean GOSPA over the first's.
     pub gospa_growth: f64,
@@ -92,6 +93,16 @@ pub fn summarise(runs: &[&RunTrace]) -> PolicySummary {
     let mut quarters = [(0.0, 0usize); 4];
     for r in runs {
         let k = r.gospa.len().saturating_sub(1);
+        if (1..4).contains(&k) {
+            // Fewer steps than quarters: each quarter is the step in which
+            // it begins (step ⌊q k / 4⌋ + 1), so that none is empty (an
+            // empty quarter read 0.0, and the growth 0.0 with it).
+            for (q, quarter) in quarters.iter_mut().enumerate() {
+                quarter.0 += r.gospa[q * k / 4 + 1];
+                quarter.1 += 1;
+            }
+            continue;
+        }
         for (t, &g) in r.gospa.iter().enumerate().skip(1) {
             let q = ((t - 1) * 4 / k.max(1)).min(3);
             quarters[q].0 += g;
