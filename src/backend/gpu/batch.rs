@@ -18,6 +18,11 @@ impl Gpu {
     pub(super) fn batch_into(&self, problem: &Problem, batch: Batch<'_>, mut out: Columns<'_>) -> Result<()> {
         batch.validate(problem)?;
         out.check(batch.len())?;
+        if batch_trips(problem.n_objects() as u64, batch.width as u64) > self.loop_budget - LOOP_MARGIN {
+            // One placement overruns an invocation's loop budget (about 250
+            // sensors of two objects): scored on the host, in f64.
+            return self.host.score_into(problem, batch, out);
+        }
         let p = self.prepare(problem)?;
         let (cfg, width, shift, n_objects, with_assoc) =
             (problem.scenario().score, batch.width, p.shift, p.n_objects, p.with_gain);

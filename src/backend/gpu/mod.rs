@@ -102,6 +102,17 @@ fn search_trips(n_objects: u64, n_outer: u64, top_k: u64) -> u64 {
     1 + (n_objects + 1) + n_objects * (n_outer + 1) + (top_k + 1)
 }
 
+/// Loop back-edges of one placement in `batch.wgsl`, counting each loop's
+/// exit test as a trip: per object the loop over the sensors and each
+/// sensor's loop over the earlier ones (Cauchy–Binet's pairs, `M(M+1)/2`),
+/// then the loop over the sensors' `1/D_j`. Past 254 sensors of two
+/// objects this overran [`LOOP_BUDGET`]: lavapipe cut the last loop short
+/// and `λ E_a + μ V` was lost, with no error.
+fn batch_trips(n_objects: u64, width: u64) -> u64 {
+    let per_object = (width + 1) + width * (width + 1) / 2;
+    1 + n_objects.saturating_mul(per_object.saturating_add(1)) + (width + 1)
+}
+
 /// Workgroups of one search dispatch, at most (each thread loops over a run
 /// of placements): 1024 × 256 threads fill a datacentre GPU, while a
 /// software rasterizer runs fastest with few long-running workgroups

@@ -283,6 +283,11 @@ impl Backend for Gpu {
         format!("gpu ({}, {}, {}, {})", a.name, a.backend, a.device_type, a.driver)
     }
 
+    /// Its searches decide in f32 (SPEC 3).
+    fn score_tolerance(&self, problem: &Problem, scores: &Scores) -> f64 {
+        crate::tracking::scorer::f32_tolerance(problem, scores)
+    }
+
     fn score_batch(&self, problem: &Problem, batch: Batch<'_>) -> Result<Vec<Scores>> {
         let (mut score, mut ln_e_all, mut e_assoc) =
             (vec![0.0; batch.len()], vec![0.0; batch.len()], vec![0.0; batch.len()]);

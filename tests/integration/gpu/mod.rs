@@ -544,3 +544,33 @@ fn detection_in_the_tail_of_the_view_matches_the_reference() {
     eprintln!("{in_tail} out-of-view candidates with information above 0.1; worst relative ln E_all error {worst:.2e}");
     assert!(in_tail > 0, "no candidate put the object out of view with information left");
 }
+
+/// Batch scoring of 250 to 600 sensors agrees with the cpu within SPEC 3:
+/// past about 254 sensors of two objects one placement overran lavapipe's
+/// loop budget, which cut the shader's last loop short (the score lost
+/// `λ E_a`, about −340 against −72 926); such batches are scored on the
+/// host.
+#[test]
+fn batch_scores_of_250_to_600_sensors_match_the_cpu() {
+    let Some(g) = gpu() else { return };
+    let cpu = activesense::backend::cpu::Cpu::default();
+    let seed = common::fresh_seed("batch_scores_of_250_to_600_sensors_match_the_cpu");
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    for m in [250, 254, 255, 256, 300, 600] {
+        let mut s = Scenario::load("scenarios/paper_tracking.json").unwrap();
+        s.candidates.max_pitches = 1;
+        s.sensors = (0..m).map(|j| s.sensors[j % 2].clone()).collect();
+        let p = Problem::new(&s).unwrap();
+        let flat: Vec<u32> = (0..8 * m).map(|_| (uniform(&mut rng) * 27.0) as u32 % 27).collect();
+        let batch = Batch::new(m, &flat);
+        let want = cpu.score_batch(&p, batch).unwrap();
+        let got = g.score_batch(&p, batch).unwrap();
+        for (k, (a, b)) in got.iter().zip(&want).enumerate() {
+            let what = format!("{m} sensors, placement {k}");
+            assert_gpu_close(a, b, &what);
+            assert_assoc_close(a, b, &what);
+            let tol = GPU_TOL * b.score.abs().max(1.0);
+            assert!((a.score - b.score).abs() <= tol, "{what}: score {} vs {}", a.score, b.score);
+        }
+    }
+}
