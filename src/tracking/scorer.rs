@@ -269,6 +269,16 @@ pub trait Backend: Send + Sync {
     /// ([`Leaves::offer_children`]).
     fn leaves<'a>(&'a self, problem: &'a Problem, space: &'a SearchSpace, top_k: usize) -> Box<dyn Leaves + 'a>;
 
+    /// How far below the f64 optimum the f64 score of a placement this
+    /// backend's searches picked (scoring `scores`) may lie: 0 for a
+    /// backend that decides in f64 (the default), so exhaustive and
+    /// finished exact search are proved optimal; an f32 backend's twice
+    /// SPEC 3's tolerance (the pick's and the optimum's), by which their
+    /// certificate is widened, and they claim no optimality.
+    fn score_tolerance(&self, _problem: &Problem, _scores: &Scores) -> f64 {
+        0.0
+    }
+
     /// Whether [`Self::best`] bounds blocks of placements itself, pruning
     /// most of a two-sensor space: exact search of two sensors is then this
     /// search, which costs less than preparing the certified bounds
@@ -338,6 +348,21 @@ pub trait Leaves: Sync {
             prefix.pop();
         }
         Ok(())
+    }
+}
+
+/// Twice SPEC 3's f32 tolerance around `scores`, in score units: of
+/// `ln E_all` `10⁻⁴ max(1, |ln E_all|)` (relative, in the paper form's
+/// `E_all`), of the gains `10⁻⁴` of their size. A search on an f32 device
+/// picks a placement whose f64 score is within this of the f64 optimum.
+pub fn f32_tolerance(problem: &Problem, scores: &Scores) -> f64 {
+    let tol = 2e-4;
+    let ln = tol * scores.ln_e_all.abs().max(1.0);
+    if problem.scenario().score.log_space() {
+        ln + tol * (scores.score - scores.ln_e_all).abs()
+    } else {
+        let e_all = scores.ln_e_all.exp();
+        e_all * ln.exp_m1() + tol * (scores.score - e_all).abs()
     }
 }
 

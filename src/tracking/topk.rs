@@ -44,6 +44,11 @@ impl TopK {
         self.floor.map_or(f64::NEG_INFINITY, |f| f.0)
     }
 
+    /// The `k` it keeps.
+    pub fn capacity(&self) -> usize {
+        self.k
+    }
+
     /// Entries held: min(seen, k).
     pub fn len(&self) -> usize {
         self.buf.len().min(self.k)

@@ -166,3 +166,52 @@ fn bad_loop_settings_and_search_targets_name_the_field() {
     sc.score.search_weight = -1.0;
     assert!(sc.validate().unwrap_err().to_string().starts_with("score.search_weight"));
 }
+
+/// The two-sensor shipped geometries and the reproductions' closed loops.
+const TWO_SENSOR_LOOPS: [&str; 10] = [
+    "scenarios/paper_tracking.json",
+    "scenarios/tracking_above_right.json",
+    "scenarios/tracking_corner.json",
+    "scenarios/tracking_four_objects.json",
+    "scenarios/tracking_left_top.json",
+    "scenarios/tracking_opposite.json",
+    "scenarios/tracking_sides.json",
+    "scenarios/tracking_three_objects.json",
+    "tests/data/reliability4/simulate_exact_aborts_constrained_limits.json",
+    "tests/data/reliability4/simulate_exact_aborts_log_limits.json",
+];
+
+/// `simulate --policy exact` lasts 1000 steps on every two-sensor
+/// geometry (it failed on all of them between steps 21 and 30: exact
+/// search found no placement reaching refine's score, an ulp above what
+/// its inner loop had computed for the same placement), and 100 steps on
+/// the three-sensor ones; [`exact_policy_lasts_1000_steps_on_three_sensors`]
+/// runs those for 1000.
+#[test]
+fn exact_policy_lasts_1000_steps_on_every_geometry() {
+    let cpu = Cpu::default();
+    let steps = |path: &str| if Scenario::load(path).unwrap().sensors.len() == 2 { 1000 } else { 100 };
+    for path in TWO_SENSOR_LOOPS.iter().chain(&THREE_SENSOR_LOOPS) {
+        let s = Scenario::load(path).unwrap();
+        let settings = Settings { steps: steps(path), ..Settings::default() };
+        let trace = simulate::run_streamed(&s, Policy::Exact, 0, 3, &settings, &cpu, &NoProgress, &mut |_| Ok(()));
+        assert!(trace.is_ok(), "{path}: {}", trace.unwrap_err());
+    }
+}
+
+/// The three-sensor shipped geometries.
+const THREE_SENSOR_LOOPS: [&str; 2] = ["scenarios/three_cameras.json", "scenarios/tracking_three_arms.json"];
+
+/// [`exact_policy_lasts_1000_steps_on_every_geometry`] for 1000 steps of the
+/// three-sensor geometries (40 s: `cargo test -- --ignored`).
+#[test]
+#[ignore = "slow: 40 s; run with --ignored"]
+fn exact_policy_lasts_1000_steps_on_three_sensors() {
+    let cpu = Cpu::default();
+    for path in THREE_SENSOR_LOOPS {
+        let s = Scenario::load(path).unwrap();
+        let settings = Settings { steps: 1000, ..Settings::default() };
+        let trace = simulate::run_streamed(&s, Policy::Exact, 0, 3, &settings, &cpu, &NoProgress, &mut |_| Ok(()));
+        assert!(trace.is_ok(), "{path}: {}", trace.unwrap_err());
+    }
+}

@@ -8,6 +8,7 @@
 
 mod agreement;
 mod batch;
+mod brute_force;
 #[cfg(feature = "cli")]
 mod cli;
 mod common;

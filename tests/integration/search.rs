@@ -45,9 +45,10 @@ proptest! {
         let bound = Bounder::new(&p).upper_bound();
         prop_assert!(bound >= best - 1e-9 * best.abs(), "bound {bound} < optimum {best}");
         if sensors == 1 {
-            // One sensor: the bound is the exact maximum, rounded outward by PRUNE_MARGIN.
-            let margin = activesense::tracking::bound::PRUNE_MARGIN;
-            prop_assert!(bound >= best && bound - best <= 2.0 * margin * best.abs().max(1.0), "bound {bound} vs optimum {best}");
+            // One sensor: the bound is the exact maximum, rounded outward by
+            // the prune margin (PRUNE_MARGIN, or the problem's rounding slack).
+            let margin = activesense::tracking::bound::margin(&p, best).max(f64::MIN_POSITIVE);
+            prop_assert!(bound >= best && bound - best <= 2.0 * margin, "bound {bound} vs optimum {best}");
         }
     }
 

@@ -20,7 +20,7 @@
 //! number, the outer sensors in parallel chunks and the innermost sensor as a
 //! vectorised loop; each thread keeps its own top-k, merged at the end.
 
-use super::inner::{FactorKernel, InnerKernel, LemmaKernel, information};
+use super::inner::{FactorKernel, Hits, InnerKernel, LemmaKernel, information, offer_decided};
 use super::placement::Arith;
 use super::sweeps::LemmaSweeps;
 use super::{Cpu, Kernel};
@@ -43,7 +43,7 @@ const OUTER_CHUNK: u64 = 16;
 
 /// Scores of one placement by accumulating packed 4×4 information and
 /// factoring it (the generic path).
-fn factor_scores(problem: &Problem, placement: &[u32]) -> Scores {
+pub(super) fn factor_scores(problem: &Problem, placement: &[u32]) -> Scores {
     let n = problem.n_objects();
     // No allocation for the common small N.
     let mut stack = [0.0; 16];
@@ -69,8 +69,9 @@ fn factor_scores(problem: &Problem, placement: &[u32]) -> Scores {
 
 /// Scores every innermost candidate after the outer sensors `outer` and
 /// offers to `top` those that can enter it and reach `floor` (a score every
-/// placement worth keeping reaches; −∞ for none). `base_key` is the key of
-/// the first inner candidate.
+/// placement worth keeping reaches; −∞ for none), decided by the kernel's
+/// [`InnerKernel::score`]. `base_key` is the key of the first inner
+/// candidate.
 #[inline]
 #[allow(clippy::too_many_arguments)]
 fn offer_inner<K: InnerKernel>(
@@ -80,11 +81,25 @@ fn offer_inner<K: InnerKernel>(
     top: &mut TopK,
     top_k: usize,
     floor: f64,
-    buf: &mut [f64],
-    scratch: &mut Vec<f64>,
+    scratch: &mut Scratch,
 ) {
     let need = if top.len() < top_k { floor } else { top.threshold().max(floor) };
-    kernel.offer(outer, base_key, top, need, buf, scratch);
+    offer_decided(kernel, outer, base_key, top, need, &mut scratch.hits, &mut scratch.buf, &mut scratch.kernel);
+}
+
+/// The reusable buffers of one thread's inner loops.
+struct Scratch {
+    /// One slot per inner candidate.
+    buf: Vec<f64>,
+    /// The kernel's own.
+    kernel: Vec<f64>,
+    hits: Hits,
+}
+
+impl Scratch {
+    fn new(inner_len: usize) -> Scratch {
+        Scratch { buf: vec![0.0; inner_len], kernel: Vec::new(), hits: Hits::default() }
+    }
 }
 
 /// The streaming exhaustive enumeration shared by both kernels.
@@ -125,7 +140,7 @@ fn enumerate_with<K: InnerKernel>(
     let n_visit = seed.order.as_ref().map_or(n_outer, |o| o.len() as u64);
     // (What the seed's order leaves out is done with.)
     progress.advance((n_outer - n_visit) * inner_len as u64);
-    let run = |range: std::ops::Range<u64>, top: &mut TopK, buf: &mut Vec<f64>, scratch: &mut Vec<f64>| {
+    let run = |range: std::ops::Range<u64>, top: &mut TopK, scratch: &mut Scratch| {
         let mut outer = vec![0u32; m - 1];
         for pos in range {
             let okey = seed.order.as_ref().map_or(pos, |o| o[pos as usize]);
@@ -142,30 +157,30 @@ fn enumerate_with<K: InnerKernel>(
                 }
             }
             outer_space.decode_into(okey, &mut outer);
-            offer_inner(kernel, &outer, okey * inner_len as u64, top, top_k, shared.get(), buf, scratch);
+            offer_inner(kernel, &outer, okey * inner_len as u64, top, top_k, shared.get(), scratch);
             if top.len() == top_k {
                 shared.raise(top.threshold());
             }
         }
     };
-    let fresh = || (TopK::new(top_k), vec![0.0; inner_len], Vec::new());
+    let fresh = || (TopK::new(top_k), Scratch::new(inner_len));
     if total < PARALLEL_MIN_PLACEMENTS {
-        let (mut top, mut buf, mut scratch) = fresh();
-        run(0..n_visit, &mut top, &mut buf, &mut scratch);
+        let (mut top, mut scratch) = fresh();
+        run(0..n_visit, &mut top, &mut scratch);
         progress.advance(n_visit * inner_len as u64);
         return top;
     }
     let chunks = n_visit.div_ceil(OUTER_CHUNK);
     (0..chunks)
         .into_par_iter()
-        .fold(fresh, |(mut top, mut buf, mut scratch), ch| {
+        .fold(fresh, |(mut top, mut scratch), ch| {
             let lo = ch * OUTER_CHUNK;
             let hi = (lo + OUTER_CHUNK).min(n_visit);
-            run(lo..hi, &mut top, &mut buf, &mut scratch);
+            run(lo..hi, &mut top, &mut scratch);
             progress.advance((hi - lo) * inner_len as u64);
-            (top, buf, scratch)
+            (top, scratch)
         })
-        .map(|(top, _, _)| top)
+        .map(|(top, _)| top)
         .reduce(|| TopK::new(top_k), TopK::merge)
 }
 
@@ -236,20 +251,10 @@ fn seed<K: InnerKernel>(
     let by_bound = |a: &(f64, u64), b: &(f64, u64)| b.0.total_cmp(&a.0);
     let s = SEED_PREFIXES.min(keyed.len());
     keyed.select_nth_unstable_by(s - 1, by_bound);
-    let (mut top, mut buf, mut scratch, mut outer) =
-        (TopK::new(top_k), vec![0.0; inner_len], Vec::new(), vec![0u32; m]);
+    let (mut top, mut scratch, mut outer) = (TopK::new(top_k), Scratch::new(inner_len), vec![0u32; m]);
     for &(_, okey) in &keyed[..s] {
         outer_space.decode_into(okey, &mut outer);
-        offer_inner(
-            kernel,
-            &outer,
-            okey * inner_len as u64,
-            &mut top,
-            top_k,
-            f64::NEG_INFINITY,
-            &mut buf,
-            &mut scratch,
-        );
+        offer_inner(kernel, &outer, okey * inner_len as u64, &mut top, top_k, f64::NEG_INFINITY, &mut scratch);
     }
     let floor = if top.len() < top_k { f64::NEG_INFINITY } else { top.threshold() };
     // Only a prefix whose bound reaches the floor can hold a placement the
@@ -285,7 +290,8 @@ impl Leaves for CpuLeaves<'_> {
     fn offer(&self, outer: &[u32], outer_key: u64, top: &mut TopK, floor: f64, buf: &mut Vec<f64>) {
         buf.resize(self.len(), 0.0);
         let key = outer_key * self.len() as u64;
-        offer_inner(&self.kernel, outer, key, top, self.top_k, floor, buf, &mut Vec::new());
+        let need = if top.len() < self.top_k { floor } else { top.threshold().max(floor) };
+        offer_decided(&self.kernel, outer, key, top, need, &mut Hits::default(), buf, &mut Vec::new());
     }
 
     fn ranked(&self, top: &TopK) -> Vec<Ranked> {
@@ -420,9 +426,9 @@ mod tests {
     /// The enumeration with its seeded floor, its shared floor, its prefix
     /// bounds and its block bounds, in the natural and the sorted prefix
     /// order and with blocks of 32 and of 3, keeps exactly the top-k of
-    /// scoring every placement by the plain division loop: the same keys
-    /// and the same f64 scores, ties included. Two and three sensors, 1–4
-    /// objects, the three forms, k = 1, 3, 17.
+    /// scoring every placement by the placement arithmetic (batch
+    /// scoring's): the same keys and the same f64 scores, ties included.
+    /// Two and three sensors, 1–4 objects, the three forms, k = 1, 3, 17.
     #[test]
     fn bounded_enumeration_keeps_the_exact_top_k() {
         let seed = test_seed("bounded_enumeration_keeps_the_exact_top_k");
@@ -441,18 +447,13 @@ mod tests {
             let space = SearchSpace::full(&p);
             let total = check_best_args(&p, &space, 1).unwrap();
             let m = space.sensors.len();
-            let inner_len = space.sensors[m - 1].len();
-            let outer_space = SearchSpace { sensors: space.sensors[..m - 1].to_vec() };
             let plain = LemmaKernel::new(&p, &space, None);
             for top_k in [1, 3, 17] {
                 let mut want = TopK::new(top_k);
-                let (mut outer, mut buf) = (vec![0u32; m - 1], vec![0.0; inner_len]);
-                for okey in 0..total / inner_len as u64 {
-                    outer_space.decode_into(okey, &mut outer);
-                    let proxy = plain.fill(&outer, &mut buf, &mut Vec::new());
-                    for (k, &v) in buf.iter().enumerate() {
-                        want.offer(proxy.score(v), okey * inner_len as u64 + k as u64);
-                    }
+                let mut placement = vec![0u32; m];
+                for key in 0..total {
+                    space.decode_into(key, &mut placement);
+                    want.offer(plain.score(&placement), key);
                 }
                 for (block, sort) in [(INNER_BLOCK, 0), (INNER_BLOCK, u64::MAX), (3, u64::MAX), (3, 0)] {
                     let kernel = LemmaKernel::with_block_size(&p, &space, block);

@@ -162,9 +162,62 @@ impl Backend for Reference {
         Ok(Best { ranked, evaluated: total })
     }
 
-    /// The reference has no inner loop of its own: exact search on it
-    /// borrows the `cpu` backend's, which scores in f64.
+    /// Exact search on the reference scores its leaves one by one, in the
+    /// reference's own arithmetic, so that its placements, scores and
+    /// certificate are the reference's.
     fn leaves<'a>(&'a self, problem: &'a Problem, space: &'a SearchSpace, top_k: usize) -> Box<dyn Leaves + 'a> {
-        Box::new(crate::backend::cpu::tracking::CpuLeaves::new(problem, space, top_k))
+        match Priors::new(problem) {
+            Ok(priors) => Box::new(ReferenceLeaves { problem, space, priors, top_k }),
+            // (A problem's priors factor: Problem::new checked them.)
+            Err(_) => Box::new(crate::backend::cpu::tracking::CpuLeaves::new(problem, space, top_k)),
+        }
+    }
+}
+
+/// The reference's [`Leaves`]: each last-sensor candidate scored by
+/// [`Reference::score_one`].
+struct ReferenceLeaves<'a> {
+    problem: &'a Problem,
+    space: &'a SearchSpace,
+    priors: Priors,
+    top_k: usize,
+}
+
+impl ReferenceLeaves<'_> {
+    /// The reference's score of `placement`; NaN (which no top-k keeps)
+    /// should its posterior not factor, which a valid prior rules out
+    /// (SPEC 1.4).
+    fn score(&self, placement: &[u32]) -> f64 {
+        Reference::score_one(self.problem, &self.priors, placement).map_or(f64::NAN, |s| s.score)
+    }
+}
+
+impl Leaves for ReferenceLeaves<'_> {
+    fn len(&self) -> usize {
+        self.space.sensors.last().map_or(0, Vec::len)
+    }
+
+    fn offer(&self, outer: &[u32], outer_key: u64, top: &mut TopK, floor: f64, _buf: &mut Vec<f64>) {
+        let mut placement: Vec<u32> = outer.iter().copied().chain(std::iter::once(0)).collect();
+        let last = placement.len() - 1;
+        for (pos, &c) in self.space.sensors[last].iter().enumerate() {
+            placement[last] = c;
+            let need = if top.len() < self.top_k { floor } else { top.threshold().max(floor) };
+            let s = self.score(&placement);
+            if s >= need {
+                top.offer(s, outer_key * self.len() as u64 + pos as u64);
+            }
+        }
+    }
+
+    fn ranked(&self, top: &TopK) -> Vec<Ranked> {
+        top.sorted()
+            .iter()
+            .filter_map(|&(_, key)| {
+                let placement = self.space.decode(key);
+                let scores = Reference::score_one(self.problem, &self.priors, &placement).ok()?;
+                Some(Ranked { scores, placement })
+            })
+            .collect()
     }
 }

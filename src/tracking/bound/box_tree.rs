@@ -177,7 +177,7 @@ impl<'a> Bounder<'a> {
             } else {
                 relax.leaf_scale / s + self.lambda * e
             };
-            if !Self::prunes(value, threshold) {
+            if !self.prunes(value, threshold) {
                 out.push(a as u32);
             }
         }
@@ -239,7 +239,7 @@ impl<'a> Bounder<'a> {
                 whole = value;
             }
             let children = tree.children[at];
-            if Self::prunes(value, threshold) {
+            if self.prunes(value, threshold) {
                 proved = proved.max(value);
             } else if children == 0 {
                 return Err(whole);

@@ -85,6 +85,21 @@ use hull::{groups, hull_vertices, pareto_front};
 /// may sit a few ulps below the true value of the best completion.
 pub const PRUNE_MARGIN: f64 = 1e-9;
 
+/// How far a bound computed in f64 may lie below the best completion's
+/// score in any of the project's arithmetics: [`PRUNE_MARGIN`] of `score`,
+/// or the problem's [`crate::tracking::problem::Rounding::slack`] where
+/// that is more (the leaves' scores and the bound's round differently).
+#[inline]
+pub fn margin(problem: &Problem, score: f64) -> f64 {
+    (PRUNE_MARGIN * score.abs()).max(problem.rounding().slack(score))
+}
+
+/// `bound` rounded outward by [`margin`] (at least the smallest positive
+/// normal number): a certificate that holds in every arithmetic.
+pub fn outward(problem: &Problem, bound: f64) -> f64 {
+    bound + margin(problem, bound).max(f64::MIN_POSITIVE)
+}
+
 /// A Pareto set larger than this is replaced by its coordinate-wise maximum
 /// (one point, still a valid bound, looser).
 const MAX_PARETO: usize = 256;
@@ -360,10 +375,11 @@ impl<'a> Bounder<'a> {
         crate::tracking::score::with_gain(crate::tracking::score::ln_e_all(ln_e), gain, &self.problem.scenario().score)
     }
 
-    /// Whether `bound` proves that no completion beats `threshold`.
+    /// Whether `bound` proves that no completion beats `threshold`: it
+    /// lies below it by more than [`margin`].
     #[inline]
-    pub fn prunes(bound: f64, threshold: f64) -> bool {
-        bound < threshold - PRUNE_MARGIN * threshold.abs()
+    pub fn prunes(&self, bound: f64, threshold: f64) -> bool {
+        bound < threshold - margin(self.problem, threshold)
     }
 
     /// A certified upper bound on the best full placement's score: the
@@ -390,7 +406,7 @@ impl<'a> Bounder<'a> {
         // Rounded outward by the same margin branch and bound prunes with:
         // the bound is evaluated in f64 and may sit a few ulps below the
         // true optimum (2.3e-13 relative with every covariance at 1e-12·I).
-        best + PRUNE_MARGIN * best.abs().max(f64::MIN_POSITIVE)
+        outward(self.problem, best)
     }
 
     /// Whether scores are logarithmic (log and constrained forms) rather

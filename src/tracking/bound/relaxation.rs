@@ -190,7 +190,7 @@ impl<'a> Bounder<'a> {
         } else {
             lagrange.exp() + self.lambda * if with_assoc { e_fixed + relax.alpha_e_rest } else { 0.0 }
         };
-        if Self::prunes(lagrange, threshold) {
+        if self.prunes(lagrange, threshold) {
             return lagrange;
         }
         if j + 2 == p.n_sensors() && !self.last.is_empty() {
@@ -201,7 +201,7 @@ impl<'a> Bounder<'a> {
         }
         // 2''. Two or more free sensors: the Cauchy–Binet bound (module docs).
         let binet = self.binet_bound(node, c, ln_e, e_fixed, extra).min(lagrange);
-        if Self::prunes(binet, threshold) {
+        if self.prunes(binet, threshold) {
             return binet;
         }
         // 2. The trace bound (module docs): per object
@@ -230,7 +230,7 @@ impl<'a> Bounder<'a> {
         // The one-point relaxation of the last sensor first; the Pareto set
         // only when that does not prune.
         let loose = eval(&relax.pareto_max).min(binet);
-        if !pareto || relax.pareto.len() == n + 1 || Self::prunes(loose, threshold) {
+        if !pareto || relax.pareto.len() == n + 1 || self.prunes(loose, threshold) {
             return loose;
         }
         relax.pareto.chunks_exact(n + 1).map(eval).fold(f64::NEG_INFINITY, f64::max).min(loose)

@@ -134,10 +134,13 @@ pub fn exact_until(
     if total <= SCORE_ALL_BELOW || two_bounded {
         // Scoring every placement is exact search's result by definition,
         // and cheaper than bounding a handful: no walk as deep as the sensors.
+        // Its top k are the search's, whatever the incumbent. A best below
+        // the incumbent is an f32 backend's rounding (the caller keeps the
+        // incumbent's placement), unless no placement can reach it at all.
         let best = backend.best(problem, &space, top_k, progress)?;
-        let best = Best { ranked: best.ranked.into_iter().filter(|r| r.scores.score >= incumbent).collect(), ..best };
         let stats = ExactStats { evaluated: best.evaluated, ..ExactStats::default() };
-        if best.ranked.is_empty() {
+        let found = best.ranked.first().map_or(f64::NEG_INFINITY, |r| r.scores.score);
+        if found < incumbent && incumbent > problem.upper_bound() {
             return Err(crate::Error::SearchSpace(format!(
                 "exact search found no placement reaching the incumbent {incumbent} among {total}"
             )));
@@ -269,7 +272,7 @@ fn walk_all(
                 // Past the deadline only the cheap bound: the rest must return soon.
                 let thorough = m > 2 && !w.expired;
                 let b = bounder.child_bound(&root, &relax, c, threshold(&w.top, top_k, &shared), thorough, &mut w.ln_e);
-                if Bounder::prunes(b, threshold(&w.top, top_k, &shared)) {
+                if bounder.prunes(b, threshold(&w.top, top_k, &shared)) {
                     w.stats.pruned += 1;
                     progress.advance(below[1]);
                 } else if w.expired {
@@ -340,7 +343,7 @@ fn walk(ctx: &WalkContext<'_>, w: &mut Walker, node: &crate::tracking::bound::No
     if node.depth + 1 == m {
         // Only the last sensor is free: score its candidates exactly.
         let floor = threshold(&w.top, top_k, shared);
-        let floor = floor - crate::tracking::bound::PRUNE_MARGIN * floor.abs();
+        let floor = floor - crate::tracking::bound::margin(bounder.problem(), floor);
         ctx.leaves.offer(&w.prefix, key, &mut w.top, floor, &mut w.buf);
         w.stats.evaluated += below[m - 1];
         ctx.progress.advance(below[m - 1]);
@@ -354,6 +357,16 @@ fn walk(ctx: &WalkContext<'_>, w: &mut Walker, node: &crate::tracking::bound::No
     }
     let allowed = bounder.problem().allowed(node.depth);
     let k = allowed.len() as u64;
+    if k == 1 {
+        // A sensor with one allowed candidate: its child has the node's own
+        // bound (already above the threshold), so it is entered without
+        // relaxing the node (on 1 000 sensors of which 3 were free, the
+        // relaxations of the forced ones cost 90 s; exhaustive search 0.2 s).
+        w.prefix.push(allowed[0]);
+        let open = walk(ctx, w, &bounder.child(node, allowed[0]), key, bound);
+        w.prefix.pop();
+        return open;
+    }
     if node.depth + 2 == m && ctx.leaves.batches() {
         return walk_batched(ctx, w, node, key, &bounder.relax(node, false));
     }
@@ -394,7 +407,7 @@ fn walk(ctx: &WalkContext<'_>, w: &mut Walker, node: &crate::tracking::bound::No
                 bounder.child_bound(node, relax, c, thr, node.depth + 2 < m && !w.expired, &mut w.ln_e)
             }
         };
-        if Bounder::prunes(b, thr) {
+        if bounder.prunes(b, thr) {
             w.stats.pruned += 1;
             ctx.progress.advance(below[node.depth + 1]);
             continue;
@@ -439,14 +452,14 @@ fn walk_batched(
     for (pos, &c) in allowed.iter().enumerate() {
         w.stats.bounded += 1;
         let b = bounder.child_bound(node, relax, c, thr, false, &mut w.ln_e);
-        if Bounder::prunes(b, thr) {
+        if bounder.prunes(b, thr) {
             w.stats.pruned += 1;
             ctx.progress.advance(below[m - 1]);
         } else {
             children.push((pos as u32, c));
         }
     }
-    let floor = thr - crate::tracking::bound::PRUNE_MARGIN * thr.abs();
+    let floor = thr - crate::tracking::bound::margin(bounder.problem(), thr);
     let offered =
         ctx.leaves.offer_children(&mut w.prefix, key, &children, allowed.len() as u64, &mut w.top, floor, &mut w.buf);
     let scored = children.len() as u64 * below[m - 1];

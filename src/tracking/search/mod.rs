@@ -146,8 +146,7 @@ pub fn run_until(
         }
         Search::Exhaustive => {
             let best = exhaustive(backend, problem, top_k, progress)?;
-            let bound = Some(best.ranked[0].scores.score);
-            Ok(Outcome { best, bound, optimal: true })
+            Ok(certified(backend, problem, best))
         }
         Search::Refine => {
             let best = refine_until(backend, problem, top_k, deadline, progress)?;
@@ -161,9 +160,11 @@ pub fn run_until(
             let (best, stats) = exact_until(backend, problem, top_k, incumbent, deadline, progress)?;
             let evaluated = best.evaluated + start.evaluated;
             if stats.finished() {
-                let best = nonempty(best)?;
-                let bound = Some(best.ranked[0].scores.score);
-                return Ok(Outcome { best: Best { ranked: best.ranked, evaluated }, bound, optimal: true });
+                // (Refine's placements are among the exact top k, with the
+                // same scores, on an f64 backend; an f32 one may have ranked
+                // one of them below what it kept.)
+                let ranked = merge_ranked(nonempty(best)?.ranked, start.ranked, top_k);
+                return Ok(certified(backend, problem, Best { ranked, evaluated }));
             }
             // Stopped: pruned subtrees score below the incumbent or the best
             // found, the rest below their bounds (rounded outward as
@@ -172,10 +173,24 @@ pub fn run_until(
             let ranked = merge_ranked(best.ranked, start.ranked, top_k);
             debug_assert!(ranked[0].scores.score >= found.max(incumbent));
             let b = stats.open_bound.max(found).max(incumbent);
-            let bound = Some(b + crate::tracking::bound::PRUNE_MARGIN * b.abs().max(f64::MIN_POSITIVE));
+            let bound = Some(crate::tracking::bound::outward(problem, b));
             Ok(Outcome { best: Best { ranked, evaluated }, bound, optimal: false })
         }
     }
+}
+
+/// The outcome of a search that scored or bounded every placement: the
+/// optimum, its own bound, on a backend that decides in f64; on an f32 one,
+/// not proved optimal, its bound the pick's score widened by
+/// [`Backend::score_tolerance`] (rounded outward).
+fn certified(backend: &dyn Backend, problem: &Problem, best: Best) -> Outcome {
+    let score = best.ranked[0].scores.score;
+    let tol = backend.score_tolerance(problem, &best.ranked[0].scores);
+    if tol > 0.0 {
+        let bound = Some(crate::tracking::bound::outward(problem, score + tol));
+        return Outcome { best, bound, optimal: false };
+    }
+    Outcome { best, bound: Some(score), optimal: true }
 }
 
 /// The `top_k` best of two ranked lists of real placements, each placement

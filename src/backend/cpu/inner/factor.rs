@@ -25,6 +25,14 @@ impl<'a> FactorKernel<'a> {
 }
 
 impl InnerKernel for FactorKernel<'_> {
+    fn space(&self) -> &InnerSpace<'_> {
+        &self.c
+    }
+
+    fn score(&self, placement: &[u32]) -> f64 {
+        crate::backend::cpu::tracking::factor_scores(self.c.problem, placement).score
+    }
+
     fn fill(&self, outer: &[u32], out: &mut [f64], ln_det: &mut Vec<f64>) -> KernelValue {
         let p = self.c.problem;
         let len = out.len();

@@ -4,7 +4,6 @@
 //! corner's, and the division-free sweep over a band's blocks.
 
 use super::blocks::Blocks;
-use crate::tracking::topk::TopK;
 
 /// The fused loop's per-prefix constants for `N` objects.
 pub(super) struct FusedPrefix<'s, const N: usize> {
@@ -81,9 +80,9 @@ impl<'s, const N: usize> FusedPrefix<'s, N> {
     /// candidate, then one vectorised pass over the blocks' corners
     /// (`reach(factor, den, num) ≥ 0` when a block may reach `need`, into
     /// `screen`), then per block that may: `buf[k] = margin(k, den, num)`,
-    /// whose sign is that of `score − need`, counting the non-negative ones;
-    /// then, only if there are any, their exact `score(k, den, num)`
-    /// offered to `top` when it reaches `need`.
+    /// whose sign is that of `score − floor`, counting the non-negative ones;
+    /// then, only if there are any, their `score(k, den, num)` pushed to
+    /// `hits` (with the candidate's position) when it reaches `floor`.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
     pub(super) fn sweep(
@@ -94,9 +93,8 @@ impl<'s, const N: usize> FusedPrefix<'s, N> {
         reach: impl Fn(f64, f64, f64) -> f64,
         margin: impl Fn(usize, f64, f64) -> f64,
         score: impl Fn(usize, f64, f64) -> f64,
-        need: f64,
-        key: u64,
-        top: &mut TopK,
+        floor: f64,
+        hits: &mut Vec<(f64, u32)>,
     ) {
         let len = buf.len();
         let root = blocks.root(N);
@@ -113,25 +111,25 @@ impl<'s, const N: usize> FusedPrefix<'s, N> {
             *m = reach(factor[b], den, num);
         }
         // (A NaN margin, from an overflowing threshold, skips the block:
-        // nothing reaches such a `need`.) Most blocks are skipped, so the
+        // nothing reaches such a `floor`.) Most blocks are skipped, so the
         // loop over them is the test alone.
         for b in (0..blocks.n_blocks).filter(|&b| screen[b] >= 0.0) {
             let lo = b * blocks.size;
             let hi = (lo + blocks.size).min(len);
-            let mut hits = 0usize;
+            let mut reached = 0usize;
             for (k, m) in buf[lo..hi].iter_mut().enumerate() {
                 let (den, num) = self.parts(lo + k);
                 *m = margin(lo + k, den, num);
-                hits += (*m >= 0.0) as usize;
+                reached += (*m >= 0.0) as usize;
             }
-            if hits == 0 {
+            if reached == 0 {
                 continue;
             }
             for k in (lo..hi).filter(|&k| buf[k] >= 0.0) {
                 let (den, num) = self.parts(k);
                 let s = score(k, den, num);
-                if s >= need {
-                    top.offer(s, key + blocks.perm[k] as u64);
+                if s >= floor {
+                    hits.push((s, blocks.perm[k]));
                 }
             }
         }

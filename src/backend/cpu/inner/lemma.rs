@@ -6,6 +6,7 @@
 use super::blocks::{Blocks, LogBands, box_row};
 use super::fused::FusedPrefix;
 use super::*;
+use crate::backend::cpu::placement::Arith;
 
 /// The determinant-lemma kernel (see the module docs).
 pub(crate) struct LemmaKernel<'a> {
@@ -29,6 +30,12 @@ pub(crate) struct LemmaKernel<'a> {
     pub(crate) ln_r_max: f64,
     /// Candidates per block of [`Blocks`].
     pub(crate) block_size: usize,
+    /// A block or prefix is skipped only when its corner misses by more
+    /// than this much of the magnitudes its score is made of:
+    /// `max(BLOCK_SLACK, 2·delta)` of [`Problem::rounding`].
+    pub(crate) block_slack: f64,
+    /// The placement arithmetic that decides ([`Arith::of`]).
+    pub(crate) arith: Arith,
     /// Boxes over blocks of inner candidates (see [`Blocks`]), one set per
     /// band (the paper form: one band), when the fused loop applies; built
     /// on first use.
@@ -38,8 +45,9 @@ pub(crate) struct LemmaKernel<'a> {
 }
 
 /// A block (or a prefix) is skipped only when its corner misses `need` by
-/// more than this much of the magnitudes its score is made of: far beyond
-/// the few ulps by which the corner's and a candidate's rounding may differ.
+/// more than this much of the magnitudes its score is made of, or by twice
+/// [`Problem::rounding`]'s `delta` where that is more: far beyond the
+/// rounding by which the corner's and a candidate's scores may differ.
 const BLOCK_SLACK: f64 = 1e-9;
 
 /// Inner candidates per block of [`Blocks`]: a multiple of the vector width,
@@ -76,7 +84,10 @@ impl<'a> LemmaKernel<'a> {
         let bands = c.log.then(|| LogBands::new(&lam_ea));
         let ln_r_max =
             (0..n).map(|i| problem.ln_gain_upper_bound(i) - prior.weight[i].ln()).fold(f64::INFINITY, f64::min);
-        let margin = match (product_safe, c.log) {
+        let delta = problem.rounding().delta;
+        // (Past a relative rounding of 10⁻³ the screens let everything
+        // through: every candidate is divided and decided.)
+        let margin = match (product_safe && delta <= 1e-3, c.log) {
             (false, _) => None,
             (true, false) => {
                 Some(prior.shift.exp()).filter(|s| s.is_finite()).map(|scale| CrossMultiplied::Paper { scale })
@@ -93,6 +104,8 @@ impl<'a> LemmaKernel<'a> {
             margin,
             ln_r_max,
             block_size: INNER_BLOCK,
+            block_slack: BLOCK_SLACK.max(2.0 * delta),
+            arith: Arith::new(problem),
             blocks: std::sync::OnceLock::new(),
             root: std::sync::OnceLock::new(),
         }
@@ -205,19 +218,18 @@ impl<'a> LemmaKernel<'a> {
         }
     }
 
-    /// The division-free offer for `N` objects (see [`CrossMultiplied`]): one pass
-    /// computes the sign of `score − need` by cross-multiplication and
+    /// The division-free screen for `N` objects (see [`CrossMultiplied`]): one pass
+    /// computes the sign of `score − floor` by cross-multiplication and
     /// counts the candidates that reach it; only those (after the top-k
-    /// filled, a few per thousand prefixes) are divided and offered.
+    /// filled, a few per thousand prefixes) are divided and become hits.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
-    fn offer_fused<const N: usize>(
+    fn screen_fused<const N: usize>(
         &self,
         margin: &CrossMultiplied,
         outer: &[u32],
-        key: u64,
-        top: &mut TopK,
-        need: f64,
+        floor: f64,
+        hits: &mut Vec<(f64, u32)>,
         buf: &mut [f64],
         screen: &mut Vec<f64>,
     ) {
@@ -226,19 +238,22 @@ impl<'a> LemmaKernel<'a> {
         let mut f = self.prepare::<N>(outer, first.perm.len(), &first.white);
         let ea0 = self.c.prefix_assoc(outer);
         let lam = self.c.lambda;
-        // The cross-multiplied comparison rounds differently from the score:
-        // let through what is within 10⁻¹² of `need`, then decide exactly.
-        let need_s = need - 1e-12 * need.abs();
-        // A block is skipped only when its corner's margin is below −10⁻⁹ of
-        // the magnitudes it is made of: far beyond the few ulps by which the
-        // corner's and a candidate's rounding may differ (the candidate's
+        // `floor` is already below the score to be decided by the rounding
+        // of every arithmetic ([`Problem::rounding`]). The cross-multiplied
+        // margins round differently from `score(k)`, by a few ulps of the
+        // same magnitudes, so they compare against `floor` lowered once more
+        // by that slack (at least 88 ulps of them), and `score(k) ≥ floor`
+        // decides. A block is skipped only when its corner's margin is below
+        // −`block_slack` of the magnitudes it is made of (the candidate's
         // terms are no larger than the corner's: `den`, `num` increase in
         // every `d_i`).
+        let slack = self.block_slack;
+        let floor_m = self.c.problem.rounding().lowered(floor);
         match *margin {
             CrossMultiplied::Paper { scale } => {
-                // scale·den/num + λ(ea0 + ea_k) ≥ need ⇔ scale·den + (λ ea_k + λ ea0 − need)·num ≥ 0 (num > 0).
-                let off = lam * ea0 - need_s;
-                let size = (lam * ea0).abs() + need.abs();
+                // scale·den/num + λ(ea0 + ea_k) ≥ floor ⇔ scale·den + (λ ea_k + λ ea0 − floor)·num ≥ 0 (num > 0).
+                let off = lam * ea0 - floor_m;
+                let size = (lam * ea0).abs() + floor_m.abs();
                 let blocks = first;
                 // (In block order, as everything the sweep reads.)
                 let (lam_ea, ea) = (&blocks.factor[..], &blocks.ea[..]);
@@ -246,14 +261,11 @@ impl<'a> LemmaKernel<'a> {
                     &mut buf[..blocks.perm.len()],
                     screen,
                     blocks,
-                    |fa, den, num| {
-                        scale * den + (fa + off) * num + BLOCK_SLACK * (scale * den + (fa.abs() + size) * num)
-                    },
+                    |fa, den, num| scale * den + (fa + off) * num + slack * (scale * den + (fa.abs() + size) * num),
                     |k, den, num| scale * den + (lam_ea[k] + off) * num,
                     |k, den, num| scale * (den / num) + lam * (ea0 + ea[k]),
-                    need,
-                    key,
-                    top,
+                    floor,
+                    hits,
                 );
             }
             CrossMultiplied::Log => {
@@ -265,7 +277,7 @@ impl<'a> LemmaKernel<'a> {
                 // (taken once, when needed); the bands come highest r first, so the
                 // first whose bound misses ends the prefix.
                 let mut corner = None;
-                let misses = |b: f64, l: f64| b + l + BLOCK_SLACK * (b.abs() + l.abs()) < need_s;
+                let misses = |b: f64, l: f64| b + l + slack * (b.abs() + l.abs()) < floor_m;
                 for q in 0..n_bands {
                     let b = self.prior.shift + (lam * ea0 + self.band_r(q));
                     if q > 0 {
@@ -281,7 +293,7 @@ impl<'a> LemmaKernel<'a> {
                         }
                     }
                     let blocks = self.band(q);
-                    let thr = if need == f64::NEG_INFINITY { f64::NEG_INFINITY } else { (need_s - b).exp() };
+                    let thr = if floor_m == f64::NEG_INFINITY { 0.0 } else { (floor_m - b).exp() };
                     let len = blocks.perm.len();
                     f.point(&blocks.white, len);
                     let e = &blocks.factor[..];
@@ -289,12 +301,11 @@ impl<'a> LemmaKernel<'a> {
                         &mut buf[..len],
                         screen,
                         blocks,
-                        |fa, den, num| den * fa - thr * num + BLOCK_SLACK * (den * fa + thr * num),
+                        |fa, den, num| den * fa - thr * num + slack * (den * fa + thr * num),
                         |k, den, num| den * e[k] - thr * num,
                         |k, den, num| b + (den / num * e[k]).ln(),
-                        need,
-                        key,
-                        top,
+                        floor,
+                        hits,
                     );
                 }
             }
@@ -320,7 +331,7 @@ impl<'a> LemmaKernel<'a> {
             }
         };
         let size = terms.iter().map(|t| t.abs()).sum::<f64>();
-        terms.iter().sum::<f64>() + BLOCK_SLACK * size
+        terms.iter().sum::<f64>() + self.block_slack * size
     }
 
     /// The general loop: `out[k] = 1 / Σ_i wt_i / d_i`, one division per object.
@@ -352,23 +363,22 @@ impl<'a> LemmaKernel<'a> {
 // first call picks the best the CPU has. The loop bodies are
 // `#[inline(always)]` so that each clone vectorises with its own features.
 
-/// [`LemmaKernel::offer_fused`], dispatched.
+/// [`LemmaKernel::screen_fused`], dispatched.
 #[multiversion::multiversion(targets(
     "x86_64+avx+avx2+avx512f+avx512vl+avx512dq+avx512bw+avx512cd+fma+bmi1+bmi2+lzcnt+popcnt",
     "x86_64+avx+avx2+fma+bmi1+bmi2+lzcnt+popcnt"
 ))]
 #[allow(clippy::too_many_arguments)]
-fn offer_fused<const N: usize>(
+fn screen_fused<const N: usize>(
     kernel: &LemmaKernel<'_>,
     margin: &CrossMultiplied,
     outer: &[u32],
-    key: u64,
-    top: &mut TopK,
-    need: f64,
+    floor: f64,
+    hits: &mut Vec<(f64, u32)>,
     buf: &mut [f64],
     screen: &mut Vec<f64>,
 ) {
-    kernel.offer_fused::<N>(margin, outer, key, top, need, buf, screen)
+    kernel.screen_fused::<N>(margin, outer, floor, hits, buf, screen)
 }
 
 /// [`LemmaKernel::fused`], dispatched.
@@ -401,18 +411,26 @@ pub(crate) enum CrossMultiplied {
 }
 
 impl InnerKernel for LemmaKernel<'_> {
+    fn space(&self) -> &InnerSpace<'_> {
+        &self.c
+    }
+
+    fn score(&self, placement: &[u32]) -> f64 {
+        self.arith.of(self.c.problem, placement).score
+    }
+
     #[inline]
-    fn offer(&self, outer: &[u32], key: u64, top: &mut TopK, need: f64, buf: &mut [f64], scratch: &mut Vec<f64>) {
-        // With nothing to compare against yet (the top-k not full, as in every
-        // greedy stage) every candidate enters: divide them all, vectorised.
-        let Some(margin) = self.margin.as_ref().filter(|_| need != f64::NEG_INFINITY) else {
-            return offer_filtered(self, outer, key, top, need, buf, scratch);
+    fn screen(&self, outer: &[u32], floor: f64, hits: &mut Vec<(f64, u32)>, buf: &mut [f64], scratch: &mut Vec<f64>) {
+        // With nothing to compare against yet (the top-k not full) every
+        // candidate is a hit: divide them all, vectorised.
+        let Some(margin) = self.margin.as_ref().filter(|_| floor != f64::NEG_INFINITY) else {
+            return screen_filtered(self, outer, floor, hits, buf, scratch);
         };
         match self.c.problem.n_objects() {
-            1 => offer_fused::<1>(self, margin, outer, key, top, need, buf, scratch),
-            2 => offer_fused::<2>(self, margin, outer, key, top, need, buf, scratch),
-            3 => offer_fused::<3>(self, margin, outer, key, top, need, buf, scratch),
-            _ => offer_fused::<4>(self, margin, outer, key, top, need, buf, scratch),
+            1 => screen_fused::<1>(self, margin, outer, floor, hits, buf, scratch),
+            2 => screen_fused::<2>(self, margin, outer, floor, hits, buf, scratch),
+            3 => screen_fused::<3>(self, margin, outer, floor, hits, buf, scratch),
+            _ => screen_fused::<4>(self, margin, outer, floor, hits, buf, scratch),
         }
     }
 

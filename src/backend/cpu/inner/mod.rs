@@ -9,6 +9,7 @@ mod factor;
 mod fused;
 mod lemma;
 
+pub(super) use self::offer as offer_decided;
 pub(super) use factor::FactorKernel;
 #[cfg(test)]
 pub(super) use lemma::INNER_BLOCK;
@@ -69,19 +70,31 @@ impl KernelValue {
 }
 
 /// One inner loop: all candidates of the innermost sensor for a fixed prefix.
+///
+/// A kernel screens in its own arithmetic and the placement arithmetic
+/// decides ([`offer`]): a search's top-k holds the very scores that
+/// [`InnerKernel::score`] (and so batch scoring) gives its placements, ties
+/// and order included, however the screen rounds.
 pub(super) trait InnerKernel: Sync {
+    /// What the kernel searches.
+    fn space(&self) -> &InnerSpace<'_>;
+
+    /// The score that decides: the backend's own score of `placement`
+    /// (every sensor of the space, in sensor order).
+    fn score(&self, placement: &[u32]) -> f64;
+
     /// Writes one value per inner candidate into `out` and says how it maps to
     /// the score. `outer` holds the candidates of the outer sensors; `scratch`
     /// is the kernel's own reusable buffer.
     fn fill(&self, outer: &[u32], out: &mut [f64], scratch: &mut Vec<f64>) -> KernelValue;
 
-    /// Scores every inner candidate after `outer` and offers to `top` those
-    /// that reach `need` (a score below which nothing is kept; −∞ for none).
-    /// `base_key` is the first inner candidate's key; `buf` has one slot per
-    /// inner candidate. By default [`Self::fill`], then a filter.
+    /// Pushes to `hits` `(score in the kernel's arithmetic, position)` of
+    /// every inner candidate after `outer` whose score reaches `floor` in
+    /// that arithmetic (−∞: every candidate). `buf` has one slot per inner
+    /// candidate. By default [`Self::fill`], then a filter.
     #[inline]
-    fn offer(&self, outer: &[u32], base_key: u64, top: &mut TopK, need: f64, buf: &mut [f64], scratch: &mut Vec<f64>) {
-        offer_filtered(self, outer, base_key, top, need, buf, scratch)
+    fn screen(&self, outer: &[u32], floor: f64, hits: &mut Vec<(f64, u32)>, buf: &mut [f64], scratch: &mut Vec<f64>) {
+        screen_filtered(self, outer, floor, hits, buf, scratch)
     }
 
     /// An upper bound on the score of every inner candidate after `outer`,
@@ -94,23 +107,78 @@ pub(super) trait InnerKernel: Sync {
     fn warm(&self) {}
 }
 
-/// [`InnerKernel::offer`] by [`InnerKernel::fill`] (a division per
+/// [`InnerKernel::screen`] by [`InnerKernel::fill`] (a division per
 /// placement), then a filter on the proxy's threshold.
 #[inline]
-fn offer_filtered<K: InnerKernel + ?Sized>(
+fn screen_filtered<K: InnerKernel + ?Sized>(
+    kernel: &K,
+    outer: &[u32],
+    floor: f64,
+    hits: &mut Vec<(f64, u32)>,
+    buf: &mut [f64],
+    scratch: &mut Vec<f64>,
+) {
+    let proxy = kernel.fill(outer, buf, scratch);
+    // (The proxy's own threshold rounds too: one slack lower.)
+    let lower = kernel.space().problem.rounding().lowered(floor);
+    let thr = if lower == f64::NEG_INFINITY { f64::NEG_INFINITY } else { proxy.threshold(lower) };
+    for (k, &v) in buf.iter().enumerate() {
+        if v >= thr || v.is_nan() {
+            hits.push((proxy.score(v), k as u32));
+        }
+    }
+}
+
+/// Reused buffers of [`offer`].
+#[derive(Default)]
+pub(super) struct Hits {
+    list: Vec<(f64, u32)>,
+    placement: Vec<u32>,
+}
+
+/// Scores every inner candidate after `outer` and offers to `top` those
+/// that reach `need` (−∞ for none), under the scores of
+/// [`InnerKernel::score`]: the kernel screens at `need` lowered by
+/// [`Problem::rounding`], which lets through every candidate whose decided
+/// score reaches `need`, and each hit is then scored by
+/// [`InnerKernel::score`] and offered. While `top` is not full, of more
+/// hits than it keeps only those within three slacks of the `k`-th best
+/// screen score are scored (one outside is below all `k` of those by the
+/// decided scores too). `base_key` is the first inner candidate's key.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn offer<K: InnerKernel + ?Sized>(
     kernel: &K,
     outer: &[u32],
     base_key: u64,
     top: &mut TopK,
     need: f64,
+    hits: &mut Hits,
     buf: &mut [f64],
     scratch: &mut Vec<f64>,
 ) {
-    let proxy = kernel.fill(outer, buf, scratch);
-    let thr = if need == f64::NEG_INFINITY { f64::NEG_INFINITY } else { proxy.threshold(need) };
-    for (k, &v) in buf.iter().enumerate() {
-        if v >= thr {
-            top.offer(proxy.score(v), base_key + k as u64);
+    let space = kernel.space();
+    let rounding = space.problem.rounding();
+    hits.list.clear();
+    kernel.screen(outer, rounding.lowered(need), &mut hits.list, buf, scratch);
+    let k = top.capacity();
+    if top.len() < k && hits.list.len() > k && rounding.delta <= 1e-3 {
+        hits.list.select_nth_unstable_by(k - 1, |a, b| b.0.total_cmp(&a.0));
+        let p = hits.list[k - 1].0;
+        let cut = p - 3.0 * rounding.slack(p);
+        if !cut.is_nan() {
+            hits.list.retain(|h| h.0 >= cut);
+        }
+    }
+    let placement = &mut hits.placement;
+    placement.resize(space.outer_sensors.len() + 1, 0);
+    for (&j, &c) in space.outer_sensors.iter().zip(outer) {
+        placement[j] = c;
+    }
+    for &(_, pos) in &hits.list {
+        placement[space.inner_sensor] = space.inner[pos as usize];
+        let s = kernel.score(placement);
+        if s >= need {
+            top.offer(s, base_key + pos as u64);
         }
     }
 }
@@ -180,9 +248,9 @@ mod tests {
     use crate::scenario::ScoreForm;
 
     /// The division-free offer, with its block bounds, keeps exactly what
-    /// scoring every candidate (one division each) and filtering by `need`
-    /// keeps: same entries, same f64 scores, ties at `need` included, for
-    /// 1–4 objects, the paper, log and constrained forms, several k and
+    /// scoring every candidate by the placement arithmetic and filtering by
+    /// `need` keeps: same entries, same f64 scores, ties at `need` included,
+    /// for 1–4 objects, the paper, log and constrained forms, several k and
     /// block sizes.
     #[test]
     fn division_free_offer_equals_divide_then_filter() {
@@ -212,8 +280,8 @@ mod tests {
                 let mut buf = vec![0.0; len];
                 for outer in [0u32, (s_i as u32 * 97) % 729, 728] {
                     let outer = [space.sensors[0][outer as usize % space.sensors[0].len()]];
-                    let proxy = k.fill(&outer, &mut buf, &mut Vec::new());
-                    let all: Vec<f64> = buf.iter().map(|&v| proxy.score(v)).collect();
+                    // The decided scores: the placement arithmetic's.
+                    let all: Vec<f64> = space.sensors[1].iter().map(|&c| k.score(&[outer[0], c])).collect();
                     let mut sorted = all.clone();
                     sorted.sort_by(|a, b| b.total_cmp(a));
                     // −∞, exact ties with the best, the fourth and the 5 % quantile, and the median.
@@ -228,7 +296,7 @@ mod tests {
                                 }
                             }
                             let mut got = TopK::new(top_k);
-                            k.offer(&outer, 5000, &mut got, need, &mut buf, &mut Vec::new());
+                            offer(&k, &outer, 5000, &mut got, need, &mut Hits::default(), &mut buf, &mut Vec::new());
                             assert_eq!(
                                 got.sorted(),
                                 want.sorted(),
