@@ -194,7 +194,7 @@ fn plan(
 ) -> PyResult<String> {
     interruptible(py, |progress| {
         let until = deadline(deadline_s)?;
-        let engine = activesense::Engine::new(&tracking_scenario(source, is_path)?, backend.parse()?)?;
+        let engine = activesense::Engine::new_with(&tracking_scenario(source, is_path)?, backend.parse()?, progress)?;
         let plan = engine.plan_until(search.parse::<Search>()?, top, until, progress)?;
         Ok(json_text(&plan.to_json()))
     })
@@ -211,11 +211,11 @@ impl Engine {
     #[new]
     #[pyo3(signature = (source, is_path, backend))]
     fn new(py: Python<'_>, source: &str, is_path: bool, backend: &str) -> PyResult<Engine> {
-        py.detach(|| {
-            guarded(|| {
-                let choice: BackendChoice = backend.parse()?;
-                Ok(Engine { inner: activesense::Engine::new(&tracking_scenario(source, is_path)?, choice)? })
-            })
+        // Building the tables can take seconds (a large search target):
+        // [`interruptible`], so that Ctrl-C reaches it.
+        interruptible(py, |progress| {
+            let choice: BackendChoice = backend.parse()?;
+            Ok(Engine { inner: activesense::Engine::new_with(&tracking_scenario(source, is_path)?, choice, progress)? })
         })
     }
 
@@ -463,7 +463,7 @@ fn simulate(
     interruptible(py, |progress| {
         let scenario = tracking_scenario(source, is_path)?;
         let policies = if policy == "all" { Policy::ALL.to_vec() } else { vec![policy.parse()?] };
-        let engine = activesense::Engine::new(&scenario, backend.parse()?)?;
+        let engine = activesense::Engine::new_with(&scenario, backend.parse()?, progress)?;
         let association = association.parse()?;
         let loop_settings = Settings {
             steps,

@@ -112,7 +112,13 @@ impl Engine {
     /// # Ok::<(), activesense::Error>(())
     /// ```
     pub fn new(scenario: &Scenario, choice: BackendChoice) -> Result<Engine> {
-        let problem = Problem::new(scenario)?;
+        Engine::new_with(scenario, choice, &NoProgress)
+    }
+
+    /// [`Engine::new`], advancing `progress` while the problem is built
+    /// ([`Problem::new_with`]).
+    pub fn new_with(scenario: &Scenario, choice: BackendChoice, progress: &dyn Progress) -> Result<Engine> {
+        let problem = Problem::new_with(scenario, progress)?;
         let created = backend::create(choice)?;
         Ok(Engine { problem, backend: created.backend, fallback: created.fallback })
     }

@@ -7,6 +7,7 @@ use crate::error::{Error, Result};
 use crate::model::arm::Candidate;
 use crate::model::motion::Predicted;
 use crate::model::packed::cholesky2;
+use crate::progress::{NoProgress, Progress};
 use crate::scenario::{Scenario, ScoreForm};
 use crate::tracking::stage1::{check_table, sensor_tables};
 
@@ -124,8 +125,15 @@ impl Problem {
     /// assert_eq!(p.candidate_counts(), vec![729, 729]);
     /// ```
     pub fn new(scenario: &Scenario) -> Result<Problem> {
+        Problem::new_with(scenario, &NoProgress)
+    }
+
+    /// [`Problem::new`], advancing `progress` by 0 every few milliseconds
+    /// while the tables are built (a large search target makes that
+    /// seconds of work), so that a hook which stops work is reached.
+    pub fn new_with(scenario: &Scenario, progress: &dyn Progress) -> Result<Problem> {
         scenario.validate()?;
-        Problem::build(scenario.clone())
+        Problem::build(scenario.clone(), progress)
     }
 
     /// The problem of the next step of a closed loop: `next` must differ
@@ -146,6 +154,11 @@ impl Problem {
     /// assert!(p.replan(next).is_err());
     /// ```
     pub fn replan(&self, next: Scenario) -> Result<Problem> {
+        self.replan_with(next, &NoProgress)
+    }
+
+    /// [`Problem::replan`], advancing `progress` as [`Problem::new_with`] does.
+    pub fn replan_with(&self, next: Scenario, progress: &dyn Progress) -> Result<Problem> {
         if !self.scenario.same_setup(&next) {
             return Err(Error::invalid(
                 "scenario",
@@ -153,11 +166,11 @@ impl Problem {
             ));
         }
         next.validate_state()?;
-        Problem::build(next)
+        Problem::build(next, progress)
     }
 
     /// Predicts every object and tabulates every candidate of a validated `scenario`.
-    fn build(owned: Scenario) -> Result<Problem> {
+    fn build(owned: Scenario, progress: &dyn Progress) -> Result<Problem> {
         let scenario = &owned;
         let per_sensor = (2 * scenario.candidates.max_pitches as u64 + 1).saturating_pow(3);
         check_table_bytes(scenario.objects.len() as u64, &vec![per_sensor; scenario.sensors.len()])?;
@@ -191,7 +204,7 @@ impl Problem {
             .collect::<Result<Vec<_>>>()?;
         let n = objects.len();
         let cfg = scenario.score;
-        let sensors = sensor_tables(scenario, per_sensor, &objects, &whiteners);
+        let sensors = sensor_tables(scenario, per_sensor, &objects, &whiteners, progress);
         for (j, table) in sensors.iter().enumerate() {
             check_table(j, table, n)?;
         }

@@ -9,6 +9,7 @@ use crate::error::{Error, Result};
 use crate::model::arm::{Candidate, camera_pose, candidate_joints};
 use crate::model::camera::{Frame, Observation, observe_expected};
 use crate::model::motion::Predicted;
+use crate::progress::Progress;
 use crate::scenario::{Detection, Scenario, Sensor};
 use crate::tracking::score::{association_variance, floored_inverse, min_distance};
 
@@ -92,16 +93,20 @@ const PARALLEL_MIN_ENTRIES: u64 = 1 << 13;
 /// before joint limits, as [`check_table_bytes`] counted them). Sensors and
 /// candidates are independent, so a large problem fills them in parallel,
 /// each row exactly as on one thread.
+/// `progress` is advanced by 0 before each candidate: one candidate is at
+/// most about 10 ms of work, with the largest search target the problem's
+/// work check admits.
 pub(super) fn sensor_tables(
     scenario: &Scenario,
     per_sensor: u64,
     objects: &[Predicted],
     whiteners: &[[f64; 3]],
+    progress: &dyn Progress,
 ) -> Vec<SensorTable> {
     use rayon::prelude::*;
     let entries = per_sensor.saturating_mul(scenario.sensors.len() as u64).saturating_mul(objects.len() as u64);
     let parallel = entries >= PARALLEL_MIN_ENTRIES;
-    let table = |sensor: &Sensor| sensor_table(scenario, sensor, objects, whiteners, parallel);
+    let table = |sensor: &Sensor| sensor_table(scenario, sensor, objects, whiteners, parallel, progress);
     if parallel {
         scenario.sensors.par_iter().map(table).collect()
     } else {
@@ -119,6 +124,7 @@ fn sensor_table(
     objects: &[Predicted],
     whiteners: &[[f64; 3]],
     parallel: bool,
+    progress: &dyn Progress,
 ) -> SensorTable {
     use rayon::prelude::*;
     let n = objects.len();
@@ -131,6 +137,7 @@ fn sensor_table(
     // One candidate's row of every object, its D_j and its v_j, from one
     // frame (`seen`: scratch).
     let fill = |seen: &mut Vec<(f64, f64)>, (cand, (row, out)): (&Candidate, (&mut [ObjectEntry], &mut (f64, f64)))| {
+        progress.advance(0);
         let frame = Frame::new(&camera_pose(sensor, cand.joints));
         seen.clear();
         for ((obj, l), entry) in objects.iter().zip(whiteners).zip(row.iter_mut()) {
@@ -286,8 +293,46 @@ mod tests {
     use super::*;
     use crate::generate::{RandomSpec, random_scenario, test_seed};
     use crate::model::packed::cholesky2;
+    use crate::progress::NoProgress;
     use crate::scenario::ScoreForm;
     use crate::tracking::problem::Problem;
+    use std::sync::atomic::{AtomicU64, Ordering};
+
+    /// Counts `advance` calls and fails the build after `stop` of them, as
+    /// Python's Ctrl-C hook does.
+    struct StopAfter {
+        calls: AtomicU64,
+        stop: u64,
+    }
+
+    impl Progress for StopAfter {
+        fn advance(&self, n: u64) {
+            assert_eq!(n, 0, "a table build evaluates no placement");
+            if self.calls.fetch_add(1, Ordering::Relaxed) + 1 == self.stop {
+                std::panic::panic_any("stopped");
+            }
+        }
+    }
+
+    /// Building the tables checks its progress before every candidate of
+    /// every sensor, on one thread and on the pool, and a hook that stops
+    /// the work stops it there (reliability, fourth round, item 5: a large
+    /// search target made the build seconds long with no check).
+    #[test]
+    fn table_build_checks_progress_before_every_candidate() {
+        let spec = RandomSpec { sensors: 3, objects: 2, max_pitches: 3, form: ScoreForm::Paper };
+        let s = random_scenario(test_seed("table_build_checks_progress_before_every_candidate"), &spec);
+        let counts = Problem::new(&s).unwrap().candidate_counts();
+        let every: u64 = counts.iter().map(|&k| k as u64).sum();
+        let seen = StopAfter { calls: AtomicU64::new(0), stop: u64::MAX };
+        Problem::new_with(&s, &seen).unwrap();
+        assert_eq!(seen.calls.load(Ordering::Relaxed), every, "{counts:?}");
+        for stop in [1, every / 2, every] {
+            let hook = StopAfter { calls: AtomicU64::new(0), stop };
+            let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| Problem::new_with(&s, &hook)));
+            assert!(r.is_err(), "stopping at check {stop} of {every} stops the build");
+        }
+    }
 
     /// The parallel fill of the stage-1 tables is the serial one, bit for bit
     /// (`{:?}` prints every f64 exactly, signs of zero and infinities
@@ -306,8 +351,8 @@ mod tests {
                 p.objects().iter().map(|o| cholesky2(o.cov[0][0], o.cov[0][1], o.cov[1][1]).unwrap()).collect();
             for sensor in &s.sensors {
                 let (a, b) = (
-                    sensor_table(&s, sensor, p.objects(), &whiteners, true),
-                    sensor_table(&s, sensor, p.objects(), &whiteners, false),
+                    sensor_table(&s, sensor, p.objects(), &whiteners, true, &NoProgress),
+                    sensor_table(&s, sensor, p.objects(), &whiteners, false, &NoProgress),
                 );
                 assert!(a.candidates.len() > 100, "seed {seed}: {} candidates", a.candidates.len());
                 assert_eq!(format!("{:?}", a.entries), format!("{:?}", b.entries), "seed {seed} {detection:?}");

@@ -85,24 +85,49 @@ def test_gospa_per_step_matches_stone_soup(root, tmp_path):
     assert unassigned > 0, "some step has a lost track, so the missed part is exercised"
 
 
+@pytest.fixture(scope="module")
+def large_search(root, tmp_path_factory):
+    """A scenario whose search target is as large as validation admits (64
+    targets of 16 384 points): its tables take about 20 s to build
+    (reliability, fourth round, item 5)."""
+    import json
+    import random
+
+    with open(root / "scenarios" / "paper_tracking.json") as f:
+        s = json.load(f)
+    r = random.Random(1)
+    s["search"] = [{"points": [[r.random(), r.random(), 1.0 / 16384 * (1 - 1e-12)] for _ in range(16384)]}
+                   for _ in range(64)]
+    path = tmp_path_factory.mktemp("large") / "large_search.json"
+    path.write_text(json.dumps(s))
+    return str(path)
+
+
 @pytest.mark.parametrize(
     "call",
     [
         "activesense.simulate('scenarios/paper_tracking.json', policy='greedy', runs=2, steps=10**6, backend='cpu')",
         "activesense.plan('scenarios/three_cameras.json', search='exhaustive', backend='reference')",
         "activesense.Engine('scenarios/three_cameras.json', backend='reference').plan('exhaustive')",
+        "activesense.plan(LARGE, search='greedy', backend='cpu')",
+        "activesense.Engine(LARGE, backend='cpu')",
+        "activesense.simulate(LARGE, policy='greedy', runs=1, steps=5, backend='cpu')",
     ],
+    ids=["simulate", "plan", "engine-plan", "plan-large-search", "engine-large-search", "simulate-large-search"],
 )
-def test_ctrl_c_interrupts_a_long_native_call_within_a_second(root, call):
+def test_ctrl_c_interrupts_a_long_native_call_within_a_second(root, call, request):
     """Ctrl-C (SIGINT) during a long native call raises KeyboardInterrupt
     promptly (reliability, third round, item 4): the call runs on a thread of
     its own, the main thread checks for signals every 50 ms, and the work
-    unwinds from its progress hook."""
+    unwinds from its progress hook. Building a problem's tables checks too
+    (fourth round, item 5), the `Engine` constructor included."""
     import signal
     import subprocess
     import sys
     import time
 
+    if "LARGE" in call:
+        call = call.replace("LARGE", repr(request.getfixturevalue("large_search")))
     script = (
         "import time, activesense\n"
         "print('started', flush=True)\n"

@@ -8,7 +8,7 @@ use crate::error::{Error, Result};
 use crate::generate::index;
 use crate::model::arm::camera_pose;
 use crate::model::camera::project;
-use crate::progress::{NoProgress, Progress};
+use crate::progress::{ChecksOnly, Progress};
 use crate::scenario::{Scenario, SearchTarget};
 use crate::tracking::losses::StepEvents;
 use crate::tracking::problem::Problem;
@@ -74,10 +74,10 @@ pub fn run_streamed(
         let view = if policy == Policy::Truth { Some(&truth[..]) } else { None };
         let next = plan_scenario(scenario, &last, &health, view);
         let problem = match previous.take() {
-            Some(p) => p.replan(next)?,
-            None => Problem::new(&next)?,
+            Some(p) => p.replan_with(next, &ChecksOnly(progress))?,
+            None => Problem::new_with(&next, &ChecksOnly(progress))?,
         };
-        let planned = plan(policy, backend, &problem, settings, &mut policy_rng)?;
+        let planned = plan(policy, backend, &problem, settings, &mut policy_rng, &ChecksOnly(progress))?;
         // 2. Move the truth (eq. 10), reflected by the walls.
         move_truth(scenario, &mut truth, &mut rng);
         // 3. Move the arms.
@@ -200,24 +200,26 @@ pub(super) fn record(
     }
 }
 
-/// The policy's next candidate per sensor (none: the arms stay).
+/// The policy's next candidate per sensor (none: the arms stay); the
+/// search advances `progress` (only checks: the loop counts steps).
 pub(super) fn plan(
     policy: Policy,
     backend: &dyn Backend,
     problem: &Problem,
     settings: &Settings,
     rng: &mut ChaCha8Rng,
+    progress: &dyn Progress,
 ) -> Result<Vec<u32>> {
     Ok(match policy {
         Policy::Fixed => Vec::new(),
         Policy::Random => {
             (0..problem.n_sensors()).map(|j| index(rng, problem.sensor(j).candidates.len()) as u32).collect()
         }
-        Policy::Greedy | Policy::Truth => search::greedy(backend, problem, 1, &NoProgress)?.ranked[0].placement.clone(),
-        Policy::Exhaustive => search::exhaustive(backend, problem, 1, &NoProgress)?.ranked[0].placement.clone(),
+        Policy::Greedy | Policy::Truth => search::greedy(backend, problem, 1, progress)?.ranked[0].placement.clone(),
+        Policy::Exhaustive => search::exhaustive(backend, problem, 1, progress)?.ranked[0].placement.clone(),
         Policy::Exact => {
             let deadline = settings.deadline_per_step.map_or(Ok(search::Deadline::NONE), search::Deadline::after)?;
-            let outcome = search::run_until(search::Search::Exact, backend, problem, 1, deadline, &NoProgress)?;
+            let outcome = search::run_until(search::Search::Exact, backend, problem, 1, deadline, progress)?;
             outcome.best.ranked[0].placement.clone()
         }
     })
