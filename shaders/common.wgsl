@@ -2,8 +2,6 @@
 // time (src/backend/gpu.rs), so the small-matrix algebra and the top-k
 // reduction are written once.
 
-// The most objects a stage-1 invocation keeps in private memory.
-const N_MAX: u32 = 32u;
 // The most entries of an on-device top-k list.
 const K_MAX: u32 = 16u;
 // Threads per workgroup of the search, merge and batch passes.
@@ -25,27 +23,6 @@ fn cross2(a: vec2<f32>, b: vec2<f32>) -> f32 {
 fn lemma_term(w: vec2<f32>, wj: vec2<f32>) -> f32 {
     let c = cross2(wj, w);
     return c * c;
-}
-
-// sin and cos to about 1 ulp on any argument: WGSL only promises 2^-11
-// absolute error for the built-ins, too coarse for forward kinematics.
-// Cody–Waite reduction by π/2, then Taylor polynomials on [-π/4, π/4].
-fn sincos(x: f32) -> vec2<f32> {
-    let q = round(x * 0.63661977236758134);      // x / (π/2)
-    // π/2 = C1 + C2 + C3, C1 and C2 exact in f32.
-    var r = x - q * 1.5703125;
-    r = r - q * 4.8375129699707031e-4;
-    r = r - q * 7.5497899548918821e-8;
-    let r2 = r * r;
-    let s = r * (1.0 + r2 * (-1.6666667e-1 + r2 * (8.3333333e-3 + r2 * (-1.9841270e-4 + r2 * 2.7557319e-6))));
-    let c = 1.0 + r2 * (-0.5 + r2 * (4.1666667e-2 + r2 * (-1.3888889e-3 + r2 * (2.4801587e-5 - r2 * 2.7557319e-7))));
-    let quadrant = i32(q) & 3;
-    switch quadrant {
-        case 0: { return vec2<f32>(s, c); }
-        case 1: { return vec2<f32>(c, -s); }
-        case 2: { return vec2<f32>(-s, -c); }
-        default: { return vec2<f32>(-c, s); }
-    }
 }
 
 // ---- top-k lists -----------------------------------------------------------

@@ -3,7 +3,6 @@
 #![allow(dead_code)]
 
 use activesense::backend::Scorer;
-use activesense::model::{arm::camera_pose, camera::camera_frame};
 use activesense::{Problem, Scores};
 
 /// SPEC 3 tolerance on `ln E_all`, applied here to the f64 fast path, which
@@ -167,28 +166,6 @@ pub fn gpu() -> Option<&'static dyn Scorer> {
     return gpu_device().map(|g| g as &dyn Scorer);
     #[cfg(not(feature = "gpu"))]
     None
-}
-
-/// Within `rel` of the f64 boundary of visibility (f32 may legitimately
-/// decide either way there).
-pub fn marginal(problem: &Problem, rel: f64) -> bool {
-    let s = problem.scenario();
-    for (j, sensor) in s.sensors.iter().enumerate() {
-        let cam = &sensor.camera;
-        for cand in &problem.sensor(j).candidates {
-            let pose = camera_pose(sensor, cand.joints);
-            for o in problem.objects() {
-                let (eta, xi) = camera_frame(&pose, o.position());
-                let h = -cam.focal_length * xi / eta;
-                if (eta - cam.min_depth).abs() < rel * eta.abs().max(1.0)
-                    || (eta > cam.min_depth && (h.abs() - cam.half_width).abs() < rel * cam.half_width)
-                {
-                    return true;
-                }
-            }
-        }
-    }
-    false
 }
 
 /// Whether an f32 search's choice `got` is within SPEC 3's tolerance of the

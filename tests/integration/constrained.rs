@@ -12,7 +12,7 @@
 //!   reference against the fast backends on random scenarios.
 
 use crate::common;
-use crate::common::{LN_TOL, gpu, marginal, within_gpu, within_tie};
+use crate::common::{LN_TOL, gpu, within_gpu, within_tie};
 use activesense::backend::cpu::{Cpu, Kernel};
 use activesense::backend::reference::Reference;
 use activesense::generate::{RandomSpec, random_scenario, uniform};
@@ -223,7 +223,7 @@ fn constrained_searches_maximise_ln_e_all_over_the_safe_candidates_on_every_back
                 );
             }
         }
-        if let Some(g) = gpu.filter(|_| !marginal(&p, 1e-4)) {
+        if let Some(g) = gpu {
             on_gpu += 1;
             for r in
                 [search::exhaustive(g, &p, 1, &NoProgress).unwrap(), search::greedy(g, &p, 1, &NoProgress).unwrap()]
@@ -396,7 +396,7 @@ fn probabilistic_detection_agrees_with_the_reference_on_every_backend() {
             let got = search::exhaustive(cpu, &p, 1, &NoProgress).unwrap().ranked[0].scores.score;
             assert!(within_tie(got, best), "{what} {:?}: exhaustive {got} vs {best}", cpu.kernel);
         }
-        if let Some(g) = gpu.filter(|_| !marginal(&p, 1e-4)) {
+        if let Some(g) = gpu {
             let got = g.score_batch(&p, batch).unwrap();
             for k in 0..batch.len() {
                 // The device's Φ (Abramowitz & Stegun 7.1.26, absolute error

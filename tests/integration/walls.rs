@@ -11,7 +11,7 @@
 //!   the two scenarios alike; the twin never touches the wall code.
 
 use crate::common;
-use crate::common::{LN_TOL, gpu, marginal, within_gpu, within_tie};
+use crate::common::{LN_TOL, gpu, within_gpu, within_tie};
 use activesense::backend::cpu::{Cpu, Kernel};
 use activesense::backend::reference::Reference;
 use activesense::generate::{RandomSpec, normal, random_scenario, uniform};
@@ -138,7 +138,7 @@ fn plans_near_walls_match_the_mirror_image_twin_on_every_backend() {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let cpus = [Cpu { kernel: Kernel::Lemma }, Cpu { kernel: Kernel::Factor }];
     let gpu = gpu();
-    let (mut compared_on_gpu, mut cases) = (0, 0);
+    let mut cases = 0;
     while cases < 24 {
         let k = cases as u64;
         let (sensors, objects) = [(1, 1), (2, 2), (2, 3), (3, 2), (1, 4), (3, 3)][cases % 6];
@@ -194,10 +194,6 @@ fn plans_near_walls_match_the_mirror_image_twin_on_every_backend() {
             }
         }
         if let Some(g) = gpu {
-            if marginal(&a, 1e-4) {
-                continue;
-            }
-            compared_on_gpu += 1;
             let got = search::exhaustive(g, &a, 1, &NoProgress).unwrap();
             let chosen = Reference::score(&a, &got.ranked[0].placement).unwrap().score;
             assert!(within_gpu(chosen, best), "case {k} gpu: exhaustive chose {chosen} < optimum {best}");
@@ -207,9 +203,5 @@ fn plans_near_walls_match_the_mirror_image_twin_on_every_backend() {
                 assert!((x - w).abs() <= common::GPU_TOL * w.abs().max(1.0), "case {k} gpu placement {p}: {x} vs {w}");
             }
         }
-    }
-    if gpu.is_some() {
-        eprintln!("gpu compared on {compared_on_gpu} of {cases} cases (the rest had marginal visibility)");
-        assert!(compared_on_gpu >= cases / 2, "too few non-marginal cases for the gpu: {compared_on_gpu}");
     }
 }

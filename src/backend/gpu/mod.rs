@@ -1,10 +1,11 @@
 //! The GPU backend: WGSL compute shaders through wgpu (f32 on the device,
 //! f64 on the host for everything that needs it).
 //!
-//! * **Stage 1** (`shaders/tracking/stage1.wgsl`), one invocation per (sensor,
-//!   candidate): forward kinematics, camera frame, visibility, `h`, Jacobian,
-//!   noise, the whitened information `w = Lᵀ ∂h/∂o / σ` of every object and
-//!   `1/D_j`. The table stays on the device; run once per problem.
+//! * **The table** (stage 1): the host's f64 stage 1 (`tracking::stage1`,
+//!   SPEC 4.5), each object's whitened information `w = Lᵀ ∂h/∂o / σ` and
+//!   each row's gain `−λ/D_j + μ v_j`, rounded once to f32 and uploaded once
+//!   per problem. It stays on the device. (The geometry is not redone in
+//!   f32: `src/backend/gpu/tracking.rs` says why.)
 //! * **Stage 2, search** (`shaders/tracking/search.wgsl`): the placements of a search
 //!   space in chunks; `det(I₂ + Σ w wᵀ)` in the cancellation-free
 //!   Cauchy–Binet form (see `shaders/common.wgsl`), the score, and a top-k
@@ -32,13 +33,11 @@ mod tracking;
 
 pub use tactile::SUBSET_TRIPS;
 use tracking::Prepared;
-pub use tracking::Stage1Table;
 
 use super::cpu::Cpu;
 use crate::error::{Error, Result};
 use crate::model::packed::cholesky2;
 use crate::progress::Progress;
-use crate::scenario::AssociationNoise;
 use crate::tracking::problem::Problem;
 use crate::tracking::score::{Scores, with_gain};
 use crate::tracking::scorer::{Backend, Batch, Best, Ranked, SearchSpace, check_best_args};
@@ -50,8 +49,6 @@ use std::time::Duration;
 
 /// The shared shader code, prepended to every stage.
 pub const COMMON_WGSL: &str = include_str!("../../../shaders/common.wgsl");
-/// Stage 1: the per-candidate table.
-pub const STAGE1_WGSL: &str = include_str!("../../../shaders/tracking/stage1.wgsl");
 /// Stage 2: search with on-device top-k.
 pub const SEARCH_WGSL: &str = include_str!("../../../shaders/tracking/search.wgsl");
 /// Stage 2: batch scoring.
@@ -62,9 +59,8 @@ pub const LINALG_CHECK_WGSL: &str = include_str!("../../../shaders/linalg_check.
 pub const SUBSETS_WGSL: &str = include_str!("../../../shaders/tactile/subsets.wgsl");
 
 /// Every shader as `(name, full source)`, as the device compiles it.
-pub fn shader_sources() -> [(&'static str, String); 5] {
+pub fn shader_sources() -> [(&'static str, String); 4] {
     [
-        ("stage1", format!("{COMMON_WGSL}\n{STAGE1_WGSL}")),
         ("search", format!("{COMMON_WGSL}\n{SEARCH_WGSL}")),
         ("batch", format!("{COMMON_WGSL}\n{BATCH_WGSL}")),
         ("linalg_check", format!("{COMMON_WGSL}\n{LINALG_CHECK_WGSL}")),
@@ -72,8 +68,6 @@ pub fn shader_sources() -> [(&'static str, String); 5] {
     ]
 }
 
-/// The most objects the GPU backend handles (private arrays of stage 1).
-pub const MAX_OBJECTS: usize = 32;
 /// The largest top-k the device reduction keeps.
 pub const MAX_TOP_K: usize = 16;
 /// The longest the host waits for the device before giving up.
@@ -156,7 +150,6 @@ pub fn adapters() -> Vec<AdapterReport> {
 
 /// The compute pipelines, created once.
 struct Pipelines {
-    stage1: wgpu::ComputePipeline,
     search: wgpu::ComputePipeline,
     merge: wgpu::ComputePipeline,
     batch: wgpu::ComputePipeline,
@@ -238,14 +231,13 @@ impl Gpu {
             s.get_or_insert_with(|| e.to_string());
         }));
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let [(_, stage1_src), (_, search_src), (_, batch_src), _, _] = shader_sources();
+        let [(_, search_src), (_, batch_src), _, _] = shader_sources();
         let module = |label: &str, src: &str| {
             device.create_shader_module(wgpu::ShaderModuleDescriptor {
                 label: Some(label),
                 source: wgpu::ShaderSource::Wgsl(std::borrow::Cow::Owned(src.to_string())),
             })
         };
-        let stage1_mod = module("stage1", &stage1_src);
         let search_mod = module("search", &search_src);
         let batch_mod = module("batch", &batch_src);
         let pipeline = |m: &wgpu::ShaderModule, entry: &str| {
@@ -263,7 +255,6 @@ impl Gpu {
             })
         };
         let pipelines = Pipelines {
-            stage1: pipeline(&stage1_mod, "stage1"),
             search: pipeline(&search_mod, "search"),
             merge: pipeline(&search_mod, "merge"),
             batch: pipeline(&batch_mod, "batch"),

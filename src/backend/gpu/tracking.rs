@@ -1,7 +1,7 @@
-//! The tracking application on the GPU backend (paper Sections II–IV):
-//! stage 1 (`shaders/tracking/stage1.wgsl`) once per problem, then searches
-//! (`search.wgsl`) and batch scoring (`batch.wgsl`, [`super::batch`]) over its
-//! device-resident table.
+//! The tracking application on the GPU backend (paper Sections II–IV): the
+//! host's stage-1 table uploaded once per problem, then searches
+//! (`search.wgsl`) and batch scoring (`batch.wgsl`, [`super::batch`]) over
+//! that device-resident table.
 
 use super::*;
 use crate::tracking::scorer::{Columns, Leaves};
@@ -19,15 +19,14 @@ pub(super) struct Prepared {
     /// First table row of each sensor.
     offsets: Vec<u32>,
     pub(super) wtab: wgpu::Buffer,
-    /// `−g_j(c)` per row (f32): the device's `1/D_j` times λ, less the
-    /// search term `μ v_j(c)` ([`crate::tracking::problem::SensorTable::gain`]),
+    /// `−g_j(c)` per row (f32): `1/D_j` times λ, less the search term
+    /// `μ v_j(c)` ([`crate::tracking::problem::SensorTable::gain`]),
     /// which the kernels read as `1/D_j` with weight 1.
     pub(super) neg_gain: wgpu::Buffer,
     pub(super) weight: wgpu::Buffer,
     pub(super) offsets_buf: wgpu::Buffer,
-    /// Host copies of the device's stage-1 table (for the prefix data).
+    /// Host copies of the device's table (for the prefix data).
     wtab_host: Vec<[f32; 2]>,
-    invd_host: Vec<f32>,
     neg_gain_host: Vec<f32>,
     /// Whether any gain can be non-zero ([`Problem::has_gain`]).
     pub(super) with_gain: bool,
@@ -35,129 +34,58 @@ pub(super) struct Prepared {
     pub(super) shift: f64,
 }
 
-/// The device's stage-1 table, read back (for tests and inspection).
-#[derive(Debug, Clone)]
-pub struct Stage1Table {
-    /// `w[(row) * N + i]`, row = sensor offset + candidate; zero when invisible.
-    pub w: Vec<[f32; 2]>,
-    /// `1/D_j` per row.
-    pub inv_d: Vec<f32>,
-    /// First row of each sensor.
-    pub offsets: Vec<u32>,
-}
-
 impl Gpu {
-    /// Runs stage 1 for `problem` (or returns the cached result).
+    /// Uploads `problem`'s table (or returns the cached upload).
     pub(super) fn prepare(&self, problem: &Problem) -> Result<Arc<Prepared>> {
         let mut cache = self.prepared.lock().unwrap_or_else(|p| p.into_inner());
         if let Some(p) = cache.as_ref().filter(|p| p.problem_id == problem.id()) {
             return Ok(p.clone());
         }
         let n = problem.n_objects();
-        if n > MAX_OBJECTS {
-            return Err(backend_error(format!("{n} objects; the GPU backend handles at most {MAX_OBJECTS}")));
-        }
-        let scenario = problem.scenario();
-        let mut sensors = Vec::with_capacity(problem.n_sensors());
-        let mut cands: Vec<CandidateRecord> = Vec::new();
+        // The table the device scores is the host's stage 1 (SPEC 4.5: the
+        // tracking problem as its placement table), each value computed in
+        // f64 and rounded once to f32: w = Lᵀ ∂h/∂o · √(p/σ²) per (row,
+        // object) and 1/D_j per row. The device does not redo the geometry:
+        // in f32, η = (o − p)·e_f of an object near the lens loses its
+        // digits to cancellation (η = 0.0034 from coordinates near 1: a
+        // relative error of 3e-5, and w wᵀ ∝ 1/η⁴ makes ln E_all 1.1e-4 off,
+        // past SPEC 3; reliability, fourth round, item 13). From the f64
+        // table the worst error there is 1.8e-7. The upload is 8 bytes per
+        // (row, object), 35 KiB for 2 × 729 rows of 3 objects, where the
+        // device's own stage 1 cost a dispatch and a readback; and with no
+        // per-object private array the device takes any number of objects.
         let mut offsets = Vec::with_capacity(problem.n_sensors());
-        for (j, s) in scenario.sensors.iter().enumerate() {
-            let c = &s.camera;
-            // The same heading in [−π, π): f32 angles near 0 keep more digits.
-            let heading =
-                (s.base_heading + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
-            sensors.push(SensorRecord {
-                base_x: s.base[0] as f32,
-                base_y: s.base[1] as f32,
-                heading: heading as f32,
-                l1: s.links[0] as f32,
-                l2: s.links[1] as f32,
-                l3: s.links[2] as f32,
-                focal_length: c.focal_length as f32,
-                c1: c.c1 as f32,
-                c2: c.c2 as f32,
-                half_width: c.half_width as f32,
-                min_depth: c.min_depth as f32,
-                _pad: 0.0,
-            });
-            offsets.push(cands.len() as u32);
-            for cand in &problem.sensor(j).candidates {
-                let [q1, q2, q3] = cand.joints.map(|q| q as f32);
-                cands.push(CandidateRecord { q1, q2, q3, sensor: j as u32 });
-            }
-        }
-        let total = cands.len() as u32;
-        let mut objects = Vec::with_capacity(n);
-        for (i, o) in problem.objects().iter().enumerate() {
-            let l = cholesky2(o.cov[0][0], o.cov[0][1], o.cov[1][1]).ok_or_else(|| {
-                Error::invalid(
-                    format!("objects[{i}].covariance"),
-                    "predicted position covariance is not positive definite",
-                )
-            })?;
-            let [x, y, l00, l10, l11, p00, p01, p11] =
-                [o.mean[0], o.mean[1], l[0], l[1], l[2], o.cov[0][0], o.cov[0][1], o.cov[1][1]].map(|v| v as f32);
-            objects.push(ObjectRecord { x, y, l00, l10, l11, p00, p01, p11 });
-        }
-        let mut pairs = Vec::new();
-        for a in 0..n {
-            for b in a + 1..n {
-                let (oa, ob) = (problem.objects()[a].position(), problem.objects()[b].position());
-                pairs.extend([(ob[0] - oa[0]) as f32, (ob[1] - oa[1]) as f32]);
-            }
-        }
-        let groups = total.div_ceil(64);
-        let grid = self.dispatch_grid(groups);
-        let innovation = (scenario.score.association_noise == AssociationNoise::Innovation) as u32;
-        let params = self.uniform(
-            "stage1 params",
-            &Stage1Params {
-                n_objects: n as u32,
-                n_candidates: total,
-                innovation,
-                row: grid.0 * 64,
-                d_floor: scenario.score.d_floor as f32,
-                detection: match scenario.score.detection {
-                    crate::scenario::Detection::Certain => 0,
-                    crate::scenario::Detection::Probabilistic => 1,
-                    crate::scenario::Detection::Bearing => 2,
-                },
-                ..Default::default()
-            },
-        )?;
-        let table_bytes = total as usize * n * 8;
-        let wtab = self.storage("wtab", &vec![0u8; table_bytes])?;
-        let invd = self.storage("invd", &vec![0u8; total as usize * 4])?;
-        let inputs = [
-            self.storage("sensors", cast_slice(&sensors))?,
-            self.storage("objects", cast_slice(&objects))?,
-            self.storage("cands", cast_slice(&cands))?,
-            self.storage("pairs", cast_slice(&pairs))?,
-        ];
-        let bind = self.bind(
-            &self.pipelines.stage1,
-            &[(0, &params), (1, &inputs[0]), (2, &inputs[1]), (3, &inputs[2]), (4, &inputs[3]), (5, &wtab), (6, &invd)],
-        );
-        let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("stage1") });
-        self.pass(&mut enc, &self.pipelines.stage1, &bind, grid);
-        self.wait(self.queue.submit([enc.finish()]))?;
-        let w_bytes = self.read(&wtab, table_bytes as u64)?;
-        let d_bytes = self.read(&invd, total as u64 * 4)?;
-        let wtab_host = pod_collect_to_vec::<u8, [f32; 2]>(&w_bytes);
-        let invd_host = pod_collect_to_vec::<u8, f32>(&d_bytes);
-        let shift = problem.objects().iter().map(|o| o.ln_det_info).fold(f64::INFINITY, f64::min);
-        // g_j(c) = λ(−1/D_j) + μ v_j with the device's 1/D_j (λ = 0 with one
-        // object or in the constrained form).
-        let cfg = &scenario.score;
-        let lambda = if n > 1 { cfg.assoc_weight() } else { 0.0 };
-        let mut neg_gain_host = Vec::with_capacity(invd_host.len());
-        for (j, &first) in offsets.iter().enumerate() {
+        let mut wtab_host: Vec<[f32; 2]> = Vec::new();
+        let whiteners = problem
+            .objects()
+            .iter()
+            .enumerate()
+            .map(|(i, o)| {
+                cholesky2(o.cov[0][0], o.cov[0][1], o.cov[1][1]).ok_or_else(|| {
+                    Error::invalid(
+                        format!("objects[{i}].covariance"),
+                        "predicted position covariance is not positive definite",
+                    )
+                })
+            })
+            .collect::<Result<Vec<_>>>()?;
+        for j in 0..problem.n_sensors() {
             let table = problem.sensor(j);
-            for c in 0..table.candidates.len() {
-                let search = table.search.get(c).map_or(0.0, |&v| cfg.search_weight * v);
-                neg_gain_host.push((lambda * invd_host[first as usize + c] as f64 - search) as f32);
+            offsets.push((wtab_host.len() / n.max(1)) as u32);
+            for row in table.entries.chunks(n.max(1)).take(table.candidates.len()) {
+                for (e, l) in row.iter().zip(&whiteners) {
+                    let (g, weight) = e.info;
+                    let s = weight.sqrt();
+                    wtab_host.push([((l[0] * g[0] + l[1] * g[1]) * s) as f32, (l[2] * g[1] * s) as f32]);
+                }
             }
         }
+        let wtab = self.storage("wtab", cast_slice(&wtab_host))?;
+        let shift = problem.objects().iter().map(|o| o.ln_det_info).fold(f64::INFINITY, f64::min);
+        // −g_j(c) = λ/D_j − μ v_j (λ = 0 with one object or in the
+        // constrained form), from the host's f64 gain.
+        let neg_gain_host: Vec<f32> =
+            (0..problem.n_sensors()).flat_map(|j| problem.sensor(j).gain.iter().map(|&g| (-g) as f32)).collect();
         let weights: Vec<f32> = problem.objects().iter().map(|o| (shift - o.ln_det_info).exp() as f32).collect();
         let prepared = Arc::new(Prepared {
             problem_id: problem.id(),
@@ -168,19 +96,12 @@ impl Gpu {
             wtab,
             neg_gain: self.storage("gain", cast_slice(&neg_gain_host))?,
             wtab_host,
-            invd_host,
             neg_gain_host,
             with_gain: problem.has_gain(),
             shift,
         });
         *cache = Some(prepared.clone());
         Ok(prepared)
-    }
-
-    /// Runs stage 1 on the device and reads its table back.
-    pub fn stage1(&self, problem: &Problem) -> Result<Stage1Table> {
-        let p = self.prepare(problem)?;
-        Ok(Stage1Table { w: p.wtab_host.clone(), inv_d: p.invd_host.clone(), offsets: p.offsets.clone() })
     }
 }
 

@@ -6,7 +6,7 @@ use super::*;
 /// A random scenario of `sensors` sensors and `objects` objects whose
 /// candidate counts are lopsided (each joint's window cut at random between
 /// one candidate and all 2·max_pitches + 1), with `min_total..=max_total`
-/// placements, and whose visibility decisions are not marginal for f32.
+/// placements.
 fn lopsided(rng: &mut ChaCha8Rng, sensors: usize, objects: usize, min_total: f64, max_total: f64) -> Problem {
     loop {
         let form = if uniform(rng) < 0.5 { ScoreForm::Paper } else { ScoreForm::Log };
@@ -29,10 +29,7 @@ fn lopsided(rng: &mut ChaCha8Rng, sensors: usize, objects: usize, min_total: f64
         if total > max_total || total < min_total {
             continue;
         }
-        let p = Problem::new(&s).unwrap();
-        if !marginal(&p, 1e-4) {
-            return p;
-        }
+        return Problem::new(&s).unwrap();
     }
 }
 
@@ -111,10 +108,7 @@ fn a_driver_loop_limit_is_an_error_never_a_wrong_answer() {
     let Some(g) = gpu() else { return };
     let seed = common::fresh_seed("a_driver_loop_limit_is_an_error_never_a_wrong_answer");
     let spec = RandomSpec { sensors: 3, objects: 12, max_pitches: 2, form: ScoreForm::Paper };
-    let p = (0..)
-        .map(|k| Problem::new(&random_scenario(seed.wrapping_add(k), &spec)).unwrap())
-        .find(|p| !marginal(p, 1e-4))
-        .unwrap();
+    let p = Problem::new(&random_scenario(seed, &spec)).unwrap();
     let cpu = activesense::backend::cpu::Cpu::default();
     let best = search::exhaustive(&cpu, &p, 1, &NoProgress).unwrap().ranked[0].scores.score;
     let long = Gpu::new(true).unwrap().with_max_groups(1).with_loop_budget(1 << 40);

@@ -1,5 +1,5 @@
 //! The GPU backend against the f64 reference: shader validation without a
-//! device, and stage-1 tables, batch scores, greedy and exhaustive search on
+//! device, and batch scores, greedy and exhaustive search on
 //! an adapter (lavapipe in CI) over random scenarios drawn fresh every run.
 //!
 //! * [`tactile`] — contact-subset selection on the device;
@@ -9,18 +9,14 @@
 //! `ACTIVESENSE_REQUIRE_GPU=1`, which makes a missing adapter a failure.
 
 use crate::common;
-use crate::common::{GPU_TOL, gpu_device as gpu, marginal, within_gpu as within};
+use crate::common::{GPU_TOL, gpu_device as gpu, within_gpu as within};
 use wgpu::naga;
 
 use activesense::backend::gpu::{Gpu, shader_sources};
 use activesense::backend::reference::Reference;
 use activesense::generate::{RandomSpec, random_scenario, uniform};
-use activesense::model::{
-    arm::camera_pose,
-    camera::{camera_frame, observe},
-};
+use activesense::model::{arm::camera_pose, camera::camera_frame};
 use activesense::progress::NoProgress;
-use activesense::tracking::score::{association_variance, inverse_min_distance};
 use activesense::tracking::scorer::{Backend, Batch, SearchSpace};
 use activesense::tracking::search;
 use activesense::{Problem, Scenario, ScoreForm, Scores};
@@ -30,54 +26,19 @@ use rand_core::SeedableRng;
 mod limits;
 mod tactile;
 
-/// A random scenario whose visibility decisions are not marginal.
+/// A random scenario, with joint limits that remove candidates for one
+/// seed in three. (Visibility decisions near their boundary need no
+/// filtering: the device scores the host's table.)
 fn scenario(seed: u64, sensors: usize, objects: usize, max_pitches: u32, form: ScoreForm) -> Problem {
-    for attempt in 0.. {
-        let mut s = random_scenario(seed.wrapping_add(attempt), &RandomSpec { sensors, objects, max_pitches, form });
-        if attempt % 3 == 1 {
-            // Joint limits that remove candidates.
-            for sensor in &mut s.sensors {
-                let q = sensor.joints;
-                sensor.joint_limits =
-                    Some([[q[0] - 0.05, q[0] + 1.0], [q[1] - 1.0, q[1] + 1.0], [q[2] - 1.0, q[2] + 0.05]]);
-            }
-        }
-        let p = Problem::new(&s).unwrap();
-        if !marginal(&p, 1e-4) {
-            return p;
+    let mut s = random_scenario(seed, &RandomSpec { sensors, objects, max_pitches, form });
+    if seed % 3 == 1 {
+        for sensor in &mut s.sensors {
+            let q = sensor.joints;
+            sensor.joint_limits =
+                Some([[q[0] - 0.05, q[0] + 1.0], [q[1] - 1.0, q[1] + 1.0], [q[2] - 1.0, q[2] + 0.05]]);
         }
     }
-    unreachable!()
-}
-
-/// Whether sensor `j`'s `1/D_j` at candidate `c` is ill-conditioned for f32:
-/// moving the camera by 1e-7 (the rounding of f32 forward kinematics) changes
-/// it by more than 2e-5 relatively. This happens when two objects lie almost
-/// on one ray from the camera, so that their image coordinates nearly cancel;
-/// no f32 evaluation can meet SPEC 3's 1e-4 there, so E_a is compared only
-/// where it is well conditioned (ln E_all is compared everywhere).
-fn ill_conditioned(problem: &Problem, j: usize, c: usize) -> bool {
-    let s = problem.scenario();
-    let sensor = &s.sensors[j];
-    let inv_d = |pose: &activesense::model::arm::CameraPose| {
-        let seen: Vec<(f64, f64)> = problem
-            .objects()
-            .iter()
-            .filter_map(|o| {
-                observe(&sensor.camera, pose, o.position()).map(|ob| {
-                    (ob.h, association_variance(ob.predicted_variance(&o.cov), ob.variance, s.score.association_noise))
-                })
-            })
-            .collect();
-        inverse_min_distance(&seen, s.score.d_floor)
-    };
-    let pose = camera_pose(sensor, problem.sensor(j).candidates[c].joints);
-    let base = inv_d(&pose);
-    [[1e-7, 0.0], [0.0, 1e-7], [-1e-7, 0.0], [0.0, -1e-7]].iter().any(|d| {
-        let mut q = pose;
-        q.position = [pose.position[0] + d[0], pose.position[1] + d[1]];
-        (inv_d(&q) - base).abs() > 2e-5 * base
-    })
+    Problem::new(&s).unwrap()
 }
 
 fn assert_gpu_close(got: &Scores, want: &Scores, what: &str) {
@@ -136,18 +97,6 @@ fn host_structs_match_the_wgsl_layouts() {
         };
     }
     let cases: Vec<(&str, &str, Layout)> = vec![
-        (
-            "stage1",
-            "Stage1Params",
-            host!(Stage1Params, n_objects, n_candidates, innovation, row, d_floor, detection, _pad1, _pad2),
-        ),
-        (
-            "stage1",
-            "SensorRecord",
-            host!(SensorRecord, base_x, base_y, heading, l1, l2, l3, focal_length, c1, c2, half_width, min_depth, _pad),
-        ),
-        ("stage1", "ObjectRecord", host!(ObjectRecord, x, y, l00, l10, l11, p00, p01, p11)),
-        ("stage1", "CandidateRecord", host!(CandidateRecord, q1, q2, q3, sensor)),
         ("batch", "BatchParams", host!(BatchParams, n_objects, width, count, with_assoc, row, _pad0, _pad1, _pad2)),
         (
             "search",
@@ -196,46 +145,6 @@ fn host_structs_match_the_wgsl_layouts() {
 }
 
 #[test]
-fn stage1_table_matches_the_host_model() {
-    let Some(g) = gpu() else { return };
-    let seed = common::fresh_seed("stage1_table_matches_the_host_model");
-    let (mut checked, mut skipped) = (0, 0);
-    for (k, objects) in [1usize, 2, 5].into_iter().enumerate() {
-        let p = scenario(seed + k as u64 * 1000, 3, objects, 2, ScoreForm::Log);
-        let t = g.stage1(&p).unwrap();
-        for j in 0..p.n_sensors() {
-            for c in 0..p.sensor(j).candidates.len() {
-                let row = t.offsets[j] as usize + c;
-                for i in 0..objects {
-                    let host = p.entry(j, c, i);
-                    let w = t.w[row * objects + i].map(|v| v as f64);
-                    let dev = [w[0] * w[0], w[0] * w[1], w[1] * w[1]];
-                    let scale = host.white[0] + host.white[2];
-                    assert_eq!(host.obs.is_some(), scale > 0.0);
-                    for q in 0..3 {
-                        assert!(
-                            (dev[q] - host.white[q]).abs() <= 1e-4 * scale.max(1e-30),
-                            "sensor {j} candidate {c} object {i}: w wᵀ {dev:?} vs {:?}",
-                            host.white
-                        );
-                    }
-                }
-                let want = p.sensor(j).inv_d[c];
-                let got = t.inv_d[row] as f64;
-                if ill_conditioned(&p, j, c) {
-                    skipped += 1;
-                    continue;
-                }
-                checked += 1;
-                assert!((got - want).abs() <= 1e-4 * want, "sensor {j} candidate {c}: 1/D {got} vs {want}");
-            }
-        }
-    }
-    eprintln!("1/D_j compared on {checked} candidates, {skipped} ill-conditioned ones left out");
-    assert!(checked > 10 * skipped, "too few well-conditioned candidates: {checked} vs {skipped}");
-}
-
-#[test]
 fn batch_scores_match_the_reference() {
     let Some(g) = gpu() else { return };
     let seed = common::fresh_seed("batch_scores_match_the_reference");
@@ -255,9 +164,9 @@ fn batch_scores_match_the_reference() {
             for k in 0..batch.len() {
                 let what = format!("case {case} placement {:?}", batch.get(k));
                 assert_gpu_close(&got[k], &want[k], &what);
-                if !batch.get(k).iter().enumerate().any(|(j, &c)| ill_conditioned(&p, j, c as usize)) {
-                    assert_assoc_close(&got[k], &want[k], &what);
-                }
+                // Everywhere: 1/D_j is the host's f64 value rounded once,
+                // so no candidate is ill-conditioned for the device.
+                assert_assoc_close(&got[k], &want[k], &what);
             }
         }
     }
@@ -404,9 +313,6 @@ fn refine_and_exact_with_a_gpu_incumbent() {
         // Three and four sensors: exact search's leaves batched on the device.
         let spec = RandomSpec { sensors: 3 + (k % 2) as usize, objects: 2, max_pitches: 1, form: ScoreForm::Log };
         let p = Problem::new(&random_scenario(seed.wrapping_add(k), &spec)).unwrap();
-        if marginal(&p, 1e-4) {
-            continue;
-        }
         let greedy = search::greedy(&cpu, &p, 1, &NoProgress).unwrap().ranked[0].scores.score;
         let refine = search::refine(g, &p, 1, &NoProgress).unwrap();
         let refined = Reference::score(&p, &refine.ranked[0].placement).unwrap().score;
@@ -572,5 +478,59 @@ fn batch_scores_of_250_to_600_sensors_match_the_cpu() {
             let tol = GPU_TOL * b.score.abs().max(1.0);
             assert!((a.score - b.score).abs() <= tol, "{what}: score {} vs {}", a.score, b.score);
         }
+    }
+}
+
+/// The gpu batch on the two reproductions of reliability's third round,
+/// item 5 (open until the fourth round, item 13): an object 0.0034 in front
+/// of the lens (min_depth 0.00306) and far outside the view, where
+/// `w wᵀ ∝ 1/η⁴` turned the f32 cancellation in `η = (o − p)·e_f` into a
+/// 1.1e-4 error in `ln E_all`; and every placement of a three-sensor problem
+/// under probabilistic detection, tens of which were past SPEC 3. The
+/// device now scores the host's f64 table, rounded once.
+#[test]
+fn probabilistic_objects_at_the_lens_match_the_reference() {
+    let Some(g) = gpu() else { return };
+    for file in ["gpu_probabilistic_lnE.json", "gpu_probabilistic_3sensor.json"] {
+        let s = Scenario::load(format!("tests/data/reliability4/{file}")).unwrap();
+        let p = Problem::new(&s).unwrap();
+        let space = SearchSpace::full(&p);
+        let count = space.count().unwrap().min(20_000);
+        let idx: Vec<u32> = (0..count).flat_map(|k| space.decode(k)).collect();
+        let batch = Batch::new(p.n_sensors(), &idx);
+        let want = Reference.score_batch(&p, batch).unwrap();
+        let got = g.score_batch(&p, batch).unwrap();
+        let mut worst: f64 = 0.0;
+        for k in 0..batch.len() {
+            worst = worst.max((got[k].ln_e_all - want[k].ln_e_all).abs() / want[k].ln_e_all.abs().max(1.0));
+            assert_gpu_close(&got[k], &want[k], &format!("{file} placement {:?}", batch.get(k)));
+        }
+        eprintln!("{file}: {} placements, worst relative ln E_all error {worst:.2e}", batch.len());
+    }
+}
+
+/// Many objects: the device keeps no per-object array, so 40 and 64
+/// objects score as few do (the device's own stage 1 stopped at 32).
+#[test]
+fn batch_scores_of_many_objects_match_the_reference() {
+    let Some(g) = gpu() else { return };
+    let seed = common::fresh_seed("batch_scores_of_many_objects_match_the_reference");
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    for (k, objects) in [33usize, 40, 64].into_iter().enumerate() {
+        let p = scenario(seed.wrapping_add(k as u64), 2, objects, 1, ScoreForm::Log);
+        let counts = p.candidate_counts();
+        let idx: Vec<u32> = (0..400).map(|q| (uniform(&mut rng) * counts[q % 2] as f64) as u32).collect();
+        let batch = Batch::new(2, &idx);
+        let want = Reference.score_batch(&p, batch).unwrap();
+        let got = g.score_batch(&p, batch).unwrap();
+        for k in 0..batch.len() {
+            let what = format!("seed {seed}, {objects} objects, placement {:?}", batch.get(k));
+            assert_gpu_close(&got[k], &want[k], &what);
+            assert_assoc_close(&got[k], &want[k], &what);
+        }
+        let best = search::exhaustive(&Reference, &p, 1, &NoProgress).unwrap().ranked[0].scores.score;
+        let chosen = search::exhaustive(g, &p, 1, &NoProgress).unwrap().ranked[0].placement.clone();
+        let chosen = Reference::score(&p, &chosen).unwrap().score;
+        assert!(within(chosen, best), "seed {seed}, {objects} objects: gpu chose {chosen} < optimum {best}");
     }
 }
