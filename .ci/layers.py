@@ -19,6 +19,7 @@ RANKS = [
     ["scenario"],
     ["generate"],
     ["model"],
+    ["placement"],
     ["tracking", "tactile"],
     ["backend"],
     ["engine"],

@@ -59,9 +59,26 @@
 //! # Ok::<(), activesense::Error>(())
 //! ```
 //!
+//! # Any sensor (paper Section II; SPEC 4)
+//!
+//! A [`placement::Tables`] states one step of the general problem for any
+//! sensor: the objects' predicted covariances and, per sensor, candidate and
+//! object, `H`, `R`, `h` and visibility. [`Engine::from_tables`] plans it with
+//! every search, bound and backend; [`Problem::to_tables`] writes a scenario
+//! as its table (SPEC 4.5).
+//!
+//! ```
+//! use activesense::{BackendChoice, Engine, Search};
+//! let table = activesense::placement::bearing::bearing_tables(1, 2, 2, 5)?; // 2 sensors × 25 stations
+//! let plan = Engine::from_tables(table, BackendChoice::Cpu)?.plan(Search::Exact)?;
+//! assert!(plan.optimal && plan.placement.iter().all(|c| c.joints.is_none()));
+//! # Ok::<(), activesense::Error>(())
+//! ```
+//!
 //! # The house
 //!
-//! Two applications, [`tracking`] and [`tactile`], each owning the scorer
+//! The placement core's input, [`placement`] (tables of any sensor), under
+//! two applications, [`tracking`] and [`tactile`], each owning the scorer
 //! contract its backends implement ([`tracking::scorer::Backend`],
 //! [`tactile::scorer::SubsetScorer`]), on shared parts: [`model`] (the
 //! physics), [`scenario`] (the files), [`progress`], [`stats`]. The
@@ -93,6 +110,7 @@ pub mod error;
 pub mod generate;
 pub mod model;
 pub mod output;
+pub mod placement;
 #[cfg(feature = "plot")]
 pub mod plot;
 pub mod progress;

@@ -59,10 +59,21 @@ __version__: str = _native.__version__
 Scenario = Union[str, "os.PathLike[str]", Dict[str, Any]]
 
 
+def _jsonable(value: Any) -> Any:
+    """numpy arrays and scalars (anything with ``tolist``) as JSON lists and
+    numbers, so a table's arrays can be given as numpy arrays."""
+    tolist = getattr(value, "tolist", None)
+    if callable(tolist):
+        return tolist()
+    raise TypeError(f"{type(value).__name__} is not JSON serialisable")
+
+
 def _source(scenario: Scenario) -> Tuple[str, bool]:
-    """(text or path, is_path) for the native module."""
+    """(text or path, is_path) for the native module: a scenario or a
+    placement table (``"kind": "tables"``, SPEC 4.6), whose arrays may be
+    numpy arrays of the shapes of the file."""
     if isinstance(scenario, dict):
-        return json.dumps(scenario), False
+        return json.dumps(scenario, default=_jsonable), False
     if isinstance(scenario, (str, os.PathLike)):
         return os.fspath(scenario), True
     raise TypeError(f"scenario: expected a path or a dict, got {type(scenario).__name__}")

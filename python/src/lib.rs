@@ -171,6 +171,12 @@ fn tracking_scenario(source: &str, is_path: bool) -> activesense::Result<Scenari
     if is_path { Scenario::load(source) } else { Scenario::from_json(source) }
 }
 
+/// A scenario or a placement table (SPEC 4.6) from a path or JSON text.
+fn tracking_input(source: &str, is_path: bool) -> activesense::Result<activesense::engine::Input> {
+    use activesense::engine::Input;
+    if is_path { Input::load(source) } else { Input::from_json(source) }
+}
+
 fn json_text(v: &serde_json::Value) -> String {
     serde_json::to_string(v).expect("serialisable")
 }
@@ -194,7 +200,7 @@ fn plan(
 ) -> PyResult<String> {
     interruptible(py, |progress| {
         let until = deadline(deadline_s)?;
-        let engine = activesense::Engine::new_with(&tracking_scenario(source, is_path)?, backend.parse()?, progress)?;
+        let engine = activesense::Engine::from_input(tracking_input(source, is_path)?, backend.parse()?, progress)?;
         let plan = engine.plan_until(search.parse::<Search>()?, top, until, progress)?;
         Ok(json_text(&plan.to_json()))
     })
@@ -215,7 +221,7 @@ impl Engine {
         // [`interruptible`], so that Ctrl-C reaches it.
         interruptible(py, |progress| {
             let choice: BackendChoice = backend.parse()?;
-            Ok(Engine { inner: activesense::Engine::new_with(&tracking_scenario(source, is_path)?, choice, progress)? })
+            Ok(Engine { inner: activesense::Engine::from_input(tracking_input(source, is_path)?, choice, progress)? })
         })
     }
 
@@ -245,7 +251,7 @@ impl Engine {
 
     /// The engine's scenario as JSON text (what `Engine.__reduce__` pickles).
     fn scenario_json(&self) -> String {
-        serde_json::to_string(self.inner.problem().scenario()).expect("serialisable")
+        self.inner.problem().input_json().to_string()
     }
 
     /// The backend's name and description.
@@ -364,6 +370,11 @@ impl Engine {
             return Err(PyValueError::new_err(format!(
                 "sensor: {sensor} is out of range (the scenario has {m} sensors)"
             )));
+        }
+        if self.inner.problem().scenario().is_none() {
+            return Err(PyValueError::new_err(
+                "candidates: a placement table's candidates are indices, with no joints",
+            ));
         }
         let rows: Vec<Vec<f64>> =
             self.inner.problem().sensor(sensor).candidates.iter().map(|c| c.joints.to_vec()).collect();

@@ -3,11 +3,14 @@
 //! user makes. The command line and the Python package use only these.
 //!
 //! * [`tracking`] — [`Engine`]: plans, batch scores, the closed loop, the study;
+//! * [`input`] — [`Input`]: a scenario or a placement table, as `Engine` reads it;
 //! * [`tactile`] — [`TactileEngine`]: contact selection and its trials.
 
+pub mod input;
 pub mod tactile;
 pub mod tracking;
 
+pub use input::Input;
 pub use tactile::TactileEngine;
 pub use tracking::{Engine, GapStudy, Plan, SensorChoice};
 

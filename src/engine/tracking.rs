@@ -30,8 +30,10 @@ pub struct SensorChoice {
     pub sensor: usize,
     /// Candidate index (SPEC 1.3).
     pub candidate: u32,
-    /// The joint angles that candidate moves to.
-    pub joints: [f64; 3],
+    /// The joint angles that candidate moves to (`None` for a placement
+    /// table, whose candidates are indices only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub joints: Option<[f64; 3]>,
 }
 
 /// The result of [`Engine::plan`].
@@ -119,6 +121,25 @@ impl Engine {
     /// ([`Problem::new_with`]).
     pub fn new_with(scenario: &Scenario, choice: BackendChoice, progress: &dyn Progress) -> Result<Engine> {
         let problem = Problem::new_with(scenario, progress)?;
+        let created = backend::create(choice)?;
+        Ok(Engine { problem, backend: created.backend, fallback: created.fallback })
+    }
+
+    /// Prepares a placement table (SPEC 4) for the chosen backend: every
+    /// search, bound and backend then works on it as on a scenario.
+    ///
+    /// ```
+    /// use activesense::{BackendChoice, Engine, Scenario, Search};
+    /// let s = Scenario::load("scenarios/paper_tracking.json")?;
+    /// let table = activesense::Problem::new(&s)?.to_tables()?;
+    /// let engine = Engine::from_tables(table, BackendChoice::Cpu)?;
+    /// let best = engine.plan(Search::Exhaustive)?;
+    /// assert_eq!(best.evaluated, 729 * 729);
+    /// assert!(best.placement[0].joints.is_none());
+    /// # Ok::<(), activesense::Error>(())
+    /// ```
+    pub fn from_tables(tables: crate::placement::Tables, choice: BackendChoice) -> Result<Engine> {
+        let problem = Problem::from_tables(tables)?;
         let created = backend::create(choice)?;
         Ok(Engine { problem, backend: created.backend, fallback: created.fallback })
     }
@@ -246,7 +267,10 @@ impl Engine {
             .map(|(sensor, &candidate)| SensorChoice {
                 sensor,
                 candidate,
-                joints: self.problem.sensor(sensor).candidates[candidate as usize].joints,
+                joints: self
+                    .problem
+                    .scenario()
+                    .map(|_| self.problem.sensor(sensor).candidates[candidate as usize].joints),
             })
             .collect();
         let unsafe_sensors = self.problem.unsafe_sensors().to_vec();
@@ -276,7 +300,13 @@ impl Engine {
         progress: &dyn Progress,
         sink: Option<CsvSink<'_>>,
     ) -> Result<RunsReport> {
-        run_all(self.problem.scenario(), settings, self.backend.as_ref(), progress, sink)
+        let Some(scenario) = self.problem.scenario() else {
+            return Err(Error::invalid(
+                "scenario",
+                "simulate needs a scenario (arms, cameras and truth); a placement table is one step of a problem",
+            ));
+        };
+        run_all(scenario, settings, self.backend.as_ref(), progress, sink)
     }
 
     /// The greedy-gap study ([`crate::tracking::study`]): greedy, refine,

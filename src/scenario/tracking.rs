@@ -196,6 +196,29 @@ pub const DEFAULT_SEARCH_WEIGHT: f64 = 4.0;
 pub const DEFAULT_D_SAFE: f64 = 13.27;
 
 impl ScoreConfig {
+    /// Every setting within its domain (SPEC 1.4, 1.7; the search weight of
+    /// docs/design/reacquisition.md), or an error naming `score.<field>`.
+    pub fn validate(&self) -> Result<()> {
+        non_negative("score.lambda", self.lambda)?;
+        positive("score.d_floor", self.d_floor)?;
+        // λ E_a with E_a ≥ −M / d_floor stays finite (and far from overflow).
+        if self.d_floor < 1e-100 {
+            return Err(Error::invalid("score.d_floor", format!("must be at least 1e-100, got {:e}", self.d_floor)));
+        }
+        positive("score.d_safe", self.d_safe)?;
+        if self.lambda > 1e100 {
+            return Err(Error::invalid("score.lambda", format!("must be at most 1e100, got {:e}", self.lambda)));
+        }
+        non_negative("score.search_weight", self.search_weight)?;
+        if self.search_weight > 1e100 {
+            return Err(Error::invalid(
+                "score.search_weight",
+                format!("must be at most 1e100, got {:e}", self.search_weight),
+            ));
+        }
+        Ok(())
+    }
+
     /// The weight of `E_a` in the maximised score: λ, or 0 in the constrained
     /// form, whose `E_a` is reported for information only (SPEC 1.7).
     #[inline]
@@ -363,26 +386,7 @@ impl Scenario {
             positive(&format!("{p}.camera.min_depth"), c.min_depth)?;
             self.validate_candidates(j)?;
         }
-        non_negative("score.lambda", self.score.lambda)?;
-        positive("score.d_floor", self.score.d_floor)?;
-        // λ E_a with E_a ≥ −M / d_floor stays finite (and far from overflow).
-        if self.score.d_floor < 1e-100 {
-            return Err(Error::invalid(
-                "score.d_floor",
-                format!("must be at least 1e-100, got {:e}", self.score.d_floor),
-            ));
-        }
-        positive("score.d_safe", self.score.d_safe)?;
-        if self.score.lambda > 1e100 {
-            return Err(Error::invalid("score.lambda", format!("must be at most 1e100, got {:e}", self.score.lambda)));
-        }
-        non_negative("score.search_weight", self.score.search_weight)?;
-        if self.score.search_weight > 1e100 {
-            return Err(Error::invalid(
-                "score.search_weight",
-                format!("must be at most 1e100, got {:e}", self.score.search_weight),
-            ));
-        }
+        self.score.validate()?;
         self.validate_search()
     }
 

@@ -88,19 +88,25 @@ pub(crate) fn covariance<const N: usize>(field: &str, p: &[[f64; N]; N]) -> Resu
     for (r, row) in p.iter().enumerate() {
         finite_all(&format!("{field}[{r}]"), row)?;
     }
-    let scale = p.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
-    for r in 0..N {
+    square_covariance(field, N, p.as_flattened())
+}
+
+/// [`covariance`] of an `n × n` matrix in row-major order (`p.len() = n²`,
+/// which the caller has checked), every entry finite.
+pub(crate) fn square_covariance(field: &str, n: usize, p: &[f64]) -> Result<()> {
+    if let Some(k) = p.iter().position(|v| !v.is_finite()) {
+        return Err(Error::invalid(format!("{field}[{}][{}]", k / n, k % n), format!("must be finite, got {}", p[k])));
+    }
+    let scale = p.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    for r in 0..n {
         for c in 0..r {
-            if (p[r][c] - p[c][r]).abs() > 1e-9 * scale {
-                return Err(Error::invalid(
-                    field,
-                    format!("not symmetric ([{r}][{c}] = {} but [{c}][{r}] = {})", p[r][c], p[c][r]),
-                ));
+            let (a, b) = (p[r * n + c], p[c * n + r]);
+            if (a - b).abs() > 1e-9 * scale {
+                return Err(Error::invalid(field, format!("not symmetric ([{r}][{c}] = {a} but [{c}][{r}] = {b})")));
             }
         }
     }
-    let m = nalgebra::SMatrix::<f64, N, N>::from_fn(|r, c| p[r][c]);
-    if nalgebra::Cholesky::new(m).is_none() {
+    if nalgebra::DMatrix::from_row_slice(n, n, p).cholesky().is_none() {
         return Err(Error::invalid(field, "not positive definite"));
     }
     Ok(())

@@ -3,6 +3,8 @@
 //! * [`scorer`] — the contract every backend implements: [`scorer::Backend`];
 //! * [`problem`] — a prepared scenario: predictions and the stage-1 table;
 //! * [`stage1`] — that table on the host: measurements, information, `1/D_j`, the search term;
+//! * [`export`] — the problem as its placement table (SPEC 4.5, [`crate::placement`]);
+//! * [`reduce`] — a placement table as a problem: each object on the subspace its Jacobians span;
 //! * [`sweeps`] — the single-sensor searches of greedy and refine, part of that contract;
 //! * [`score`] — `E_all`, `D_j`, `E_a`, `I` (eq. 13–20);
 //! * [`search`] — greedy, refine, exact (branch and bound) and exhaustive;
@@ -16,9 +18,11 @@
 //! * [`topk`] — the k best placements, kept as they are offered.
 
 pub mod bound;
+pub mod export;
 pub mod losses;
 pub mod problem;
 pub mod reacquire;
+pub mod reduce;
 pub mod runs;
 pub mod score;
 pub mod scorer;

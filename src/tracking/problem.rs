@@ -91,10 +91,23 @@ fn check_search_work(scenario: &Scenario, per_sensor: u64) -> Result<()> {
     Ok(())
 }
 
-/// A validated scenario with its predictions and stage-1 tables.
+/// What a [`Problem`] was built from.
+#[derive(Debug, Clone)]
+enum Source {
+    /// The arm cameras' scenario (SPEC 1), through stage 1.
+    Scenario(Scenario),
+    /// A placement table of any sensor (SPEC 4), reduced
+    /// ([`crate::tracking::reduce`]).
+    Tables(crate::placement::Tables),
+}
+
+/// A validated scenario (or placement table) with its predictions and
+/// stage-1 tables.
 #[derive(Debug, Clone)]
 pub struct Problem {
-    scenario: Scenario,
+    source: Source,
+    /// The score settings (a table's, for its sensors of one component).
+    score: crate::scenario::ScoreConfig,
     objects: Vec<Predicted>,
     sensors: Vec<SensorTable>,
     /// [`Problem::ln_gain_upper_bound`] of each object.
@@ -159,7 +172,13 @@ impl Problem {
 
     /// [`Problem::replan`], advancing `progress` as [`Problem::new_with`] does.
     pub fn replan_with(&self, next: Scenario, progress: &dyn Progress) -> Result<Problem> {
-        if !self.scenario.same_setup(&next) {
+        let Source::Scenario(scenario) = &self.source else {
+            return Err(Error::invalid(
+                "scenario",
+                "a problem built from a placement table has no scenario to re-plan",
+            ));
+        };
+        if !scenario.same_setup(&next) {
             return Err(Error::invalid(
                 "scenario",
                 "a re-plan may change only the objects, the joints and the search targets; build a new problem",
@@ -208,14 +227,49 @@ impl Problem {
         for (j, table) in sensors.iter().enumerate() {
             check_table(j, table, n)?;
         }
+        let d_safe = vec![cfg.d_safe; sensors.len()];
+        Problem::assemble(Source::Scenario(owned), cfg, &d_safe, objects, sensors)
+    }
+
+    /// A problem from a placement table (SPEC 4): each object reduced to
+    /// the subspace its Jacobians span ([`crate::tracking::reduce`]), so
+    /// that every search, bound and backend works on it as on a scenario.
+    ///
+    /// ```
+    /// let s = activesense::Scenario::load("scenarios/paper_tracking.json").unwrap();
+    /// let table = activesense::Problem::new(&s).unwrap().to_tables().unwrap();
+    /// let p = activesense::Problem::from_tables(table).unwrap();
+    /// assert_eq!(p.candidate_counts(), vec![729, 729]);
+    /// assert!(p.scenario().is_none() && p.tables().is_some());
+    /// ```
+    pub fn from_tables(tables: crate::placement::Tables) -> Result<Problem> {
+        let (objects, sensors) = crate::tracking::reduce::reduce(&tables)?;
+        let cfg = tables.score().config(1);
+        let d_safe: Vec<f64> =
+            (0..tables.n_sensors()).map(|j| tables.score().config(tables.sensor(j).m).d_safe).collect();
+        Problem::assemble(Source::Tables(tables), cfg, &d_safe, objects, sensors)
+    }
+
+    /// The problem of its tables, whatever their source: bounds, rounding,
+    /// the allowed candidates (each sensor's `d_safe`), and the paper
+    /// form's range check.
+    fn assemble(
+        source: Source,
+        cfg: crate::scenario::ScoreConfig,
+        d_safe: &[f64],
+        objects: Vec<Predicted>,
+        sensors: Vec<SensorTable>,
+    ) -> Result<Problem> {
+        let n = objects.len();
         let ln_gain_bounds = (0..n).map(|i| ln_gain_bound(&sensors, n, i)).collect();
         let rounding = Rounding::new(&sensors, n, &objects, cfg.log_space());
-        let (allowed, unsafe_sensors) = allowed_candidates(&sensors, &cfg);
+        let (allowed, unsafe_sensors) = allowed_candidates(&sensors, cfg.form, d_safe);
         let id = NEXT_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let has_gain = (n > 1 && cfg.assoc_weight() != 0.0)
             || (cfg.search_weight != 0.0 && sensors.iter().any(|t| t.search.iter().any(|&v| v != 0.0)));
         let problem = Problem {
-            scenario: owned,
+            source,
+            score: cfg,
             objects,
             sensors,
             ln_gain_bounds,
@@ -260,9 +314,34 @@ impl Problem {
         self.id
     }
 
-    /// The scenario this problem was built from.
-    pub fn scenario(&self) -> &Scenario {
-        &self.scenario
+    /// The scenario this problem was built from (`None` for a table).
+    pub fn scenario(&self) -> Option<&Scenario> {
+        match &self.source {
+            Source::Scenario(s) => Some(s),
+            Source::Tables(_) => None,
+        }
+    }
+
+    /// The placement table this problem was built from (`None` for a scenario).
+    pub fn tables(&self) -> Option<&crate::placement::Tables> {
+        match &self.source {
+            Source::Tables(t) => Some(t),
+            Source::Scenario(_) => None,
+        }
+    }
+
+    /// What the problem was built from as the JSON of its file: the
+    /// scenario (SPEC 1.6) or the placement table (SPEC 4.6).
+    pub fn input_json(&self) -> serde_json::Value {
+        match &self.source {
+            Source::Scenario(s) => serde_json::to_value(s).expect("a scenario serialises"),
+            Source::Tables(t) => crate::placement::file::to_json(t),
+        }
+    }
+
+    /// The score settings (SPEC 1.4; a table's, SPEC 4.1).
+    pub fn score(&self) -> &crate::scenario::ScoreConfig {
+        &self.score
     }
 
     /// Number of objects N.
@@ -464,18 +543,17 @@ impl Rounding {
 /// Each sensor's allowed candidates and the sensors with no safe one
 /// (SPEC 1.7): in the constrained form the candidates with
 /// `D_j(c) ≥ d_safe`, or all of them when none is; all in the other forms.
-fn allowed_candidates(sensors: &[SensorTable], cfg: &crate::scenario::ScoreConfig) -> (Vec<Vec<u32>>, Vec<usize>) {
+fn allowed_candidates(sensors: &[SensorTable], form: ScoreForm, d_safe: &[f64]) -> (Vec<Vec<u32>>, Vec<usize>) {
     let mut unsafe_sensors = Vec::new();
     let allowed = sensors
         .iter()
         .enumerate()
         .map(|(j, t)| {
             let all = || (0..t.candidates.len() as u32).collect::<Vec<u32>>();
-            if cfg.form != ScoreForm::Constrained {
+            if form != ScoreForm::Constrained {
                 return all();
             }
-            let safe: Vec<u32> =
-                (0..t.candidates.len() as u32).filter(|&c| t.d_min[c as usize] >= cfg.d_safe).collect();
+            let safe: Vec<u32> = (0..t.candidates.len() as u32).filter(|&c| t.d_min[c as usize] >= d_safe[j]).collect();
             if safe.is_empty() {
                 unsafe_sensors.push(j);
                 all()

@@ -358,7 +358,7 @@ pub trait Leaves: Sync {
 pub fn f32_tolerance(problem: &Problem, scores: &Scores) -> f64 {
     let tol = 2e-4;
     let ln = tol * scores.ln_e_all.abs().max(1.0);
-    if problem.scenario().score.log_space() {
+    if problem.score().log_space() {
         ln + tol * (scores.score - scores.ln_e_all).abs()
     } else {
         let e_all = scores.ln_e_all.exp();

@@ -7,7 +7,7 @@
 use super::problem::MAX_WHITENED_INFORMATION;
 use crate::error::{Error, Result};
 use crate::model::arm::{Candidate, camera_pose, candidate_joints};
-use crate::model::camera::{Frame, Observation, observe_expected};
+use crate::model::camera::{Expected, Frame, Observation, observe_expected};
 use crate::model::motion::Predicted;
 use crate::progress::Progress;
 use crate::scenario::{Detection, Scenario, Sensor};
@@ -28,10 +28,21 @@ pub struct ObjectEntry {
     /// ([`crate::model::camera::expected`]; the bearing form:
     /// [`crate::model::camera::expected_bearing`]).
     pub white: [f64; 3],
-    /// `A_ij = weight · Hᵀ H` as `(∂h/∂o, weight)`: `1/R` when visible (or
-    /// `p/R` at the clamped `h` under SPEC 1.8), weight 0 when the camera
-    /// contributes nothing. The generic 4×4 path builds `A_ij` from it.
-    pub info: ([f64; 2], f64),
+    /// The position block of `A_ij = weight · Hᵀ H`, packed
+    /// `[a₀₀, a₀₁, a₁₁]` (the velocity part of a camera's `H` is zero):
+    /// weight `1/R` when visible (or `p/R` at the clamped `h` under SPEC
+    /// 1.8), zero when the camera contributes nothing. The generic 4×4 path
+    /// builds `A_ij` from it. (A placement table's entries, SPEC 4, give
+    /// it in their objects' whitened coordinates, where it equals `white`.)
+    pub info: [f64; 3],
+    /// `white` as one vector when it has rank one (`white = w wᵀ`, the
+    /// sign free): always for a camera (m = 1), `None` for a table entry of
+    /// rank two (SPEC 4, m > 1). The GPU scores these vectors.
+    pub w: Option<[f64; 2]>,
+    /// Under SPEC 1.8 (probabilistic or bearing detection), what the camera
+    /// expects at the mean: `∂h/∂o`, `R` at the clamped `h`, and `p`
+    /// (`None` when `η ≤ min_depth`, or under certain detection).
+    pub expected: Option<Expected>,
 }
 
 /// One sensor's candidates and their stage-1 table.
@@ -158,32 +169,51 @@ fn sensor_table(
             .zip(entries.par_chunks_mut(rows_per).zip(per_candidate.par_iter_mut()))
             .for_each_init(|| Vec::with_capacity(n), fill);
     }
-    let d_min: Vec<f64> = per_candidate.iter().map(|p| p.0).collect();
-    let inv_d: Vec<f64> = d_min.iter().map(|&d| floored_inverse(d, cfg.d_floor)).collect();
-    let search: Vec<f64> =
-        if scenario.search.is_empty() { Vec::new() } else { per_candidate.iter().map(|p| p.1).collect() };
-    let lambda = if n > 1 { cfg.assoc_weight() } else { 0.0 };
-    let gain: Vec<f64> =
-        (0..k).map(|c| -lambda * inv_d[c] + search.get(c).map_or(0.0, |&v| cfg.search_weight * v)).collect();
-    let mut white_soa = vec![0.0; n * 3 * k];
-    for (c, e) in entries.chunks(rows_per).enumerate() {
-        for (i, e) in e.iter().enumerate() {
-            for t in 0..3 {
-                white_soa[(i * 3 + t) * k + c] = e.white[t];
+    let search = if scenario.search.is_empty() { None } else { Some(per_candidate.iter().map(|p| p.1).collect()) };
+    let d_min = per_candidate.iter().map(|p| p.0).collect();
+    SensorTable::assemble(candidates, entries, d_min, search, n, &cfg)
+}
+
+impl SensorTable {
+    /// A sensor's table from its entries (`k` candidates × `n` objects,
+    /// candidate-major), each candidate's unfloored `D_j` (SPEC 1.7) and
+    /// its search mass `v_j` when there are search targets: `1/D_j`, the
+    /// gain `g_j = −λ/D_j + μ v_j` and the loop-order copies of `w wᵀ`.
+    pub(crate) fn assemble(
+        candidates: Vec<Candidate>,
+        entries: Vec<ObjectEntry>,
+        d_min: Vec<f64>,
+        search: Option<Vec<f64>>,
+        n: usize,
+        cfg: &crate::scenario::ScoreConfig,
+    ) -> SensorTable {
+        let k = candidates.len();
+        let rows_per = n.max(1);
+        let inv_d: Vec<f64> = d_min.iter().map(|&d| floored_inverse(d, cfg.d_floor)).collect();
+        let search = search.unwrap_or_default();
+        let lambda = if n > 1 { cfg.assoc_weight() } else { 0.0 };
+        let gain: Vec<f64> =
+            (0..k).map(|c| -lambda * inv_d[c] + search.get(c).map_or(0.0, |&v| cfg.search_weight * v)).collect();
+        let mut white_soa = vec![0.0; n * 3 * k];
+        for (c, e) in entries.chunks(rows_per).enumerate() {
+            for (i, e) in e.iter().enumerate() {
+                for t in 0..3 {
+                    white_soa[(i * 3 + t) * k + c] = e.white[t];
+                }
             }
         }
-    }
-    let stride = row_stride(n);
-    let mut rows = vec![CacheLine::default(); stride * k / 8];
-    let flat: &mut [f64] = bytemuck::cast_slice_mut(&mut rows);
-    for (c, (row, e)) in flat.chunks_mut(stride).zip(entries.chunks(rows_per)).enumerate() {
-        row[0] = gain[c];
-        row[1] = inv_d[c];
-        for (i, e) in e.iter().enumerate() {
-            row[2 + 3 * i..5 + 3 * i].copy_from_slice(&e.white);
+        let stride = row_stride(n);
+        let mut rows = vec![CacheLine::default(); stride * k / 8];
+        let flat: &mut [f64] = bytemuck::cast_slice_mut(&mut rows);
+        for (c, (row, e)) in flat.chunks_mut(stride).zip(entries.chunks(rows_per)).enumerate() {
+            row[0] = gain[c];
+            row[1] = inv_d[c];
+            for (i, e) in e.iter().enumerate() {
+                row[2 + 3 * i..5 + 3 * i].copy_from_slice(&e.white);
+            }
         }
+        SensorTable { candidates, entries, inv_d, d_min, search, gain, white_soa, rows }
     }
-    SensorTable { candidates, entries, inv_d, d_min, search, gain, white_soa, rows }
 }
 
 /// Values per candidate in [`SensorTable::rows`] with `n` objects: the
@@ -237,13 +267,17 @@ fn object_entry(
         expected.map(|e| (e.grad, e.variance, e.p))
     };
     // w = Lᵀ g / σ with L = [[l0, 0], [l1, l2]], packed w wᵀ scaled by p.
-    let (white, info) = contribution.map_or(([0.0; 3], ([0.0; 2], 0.0)), |(g, var, p)| {
+    let (white, info, w) = contribution.map_or(([0.0; 3], [0.0; 3], [0.0; 2]), |(g, var, p)| {
         let s = 1.0 / var.sqrt();
         let w0 = (l[0] * g[0] + l[1] * g[1]) * s;
         let w1 = l[2] * g[1] * s;
-        ([p * w0 * w0, p * w0 * w1, p * w1 * w1], (g, p / var))
+        // The products in Sym4::add_outer's order, so that the 4×4 path
+        // adds what it added from (g, p/R) before.
+        let weight = p / var;
+        let a = [weight * g[0] * g[0], weight * g[1] * g[0], weight * g[1] * g[1]];
+        ([p * w0 * w0, p * w0 * w1, p * w1 * w1], a, [p.sqrt() * w0, p.sqrt() * w1])
     });
-    ObjectEntry { obs, white, info }
+    ObjectEntry { obs, white, info, w: Some(w), expected }
 }
 
 /// Every number of `table` (sensor `j`) is finite and within the
@@ -261,7 +295,7 @@ pub(super) fn check_table(j: usize, table: &SensorTable, n: usize) -> Result<()>
             ));
         }
         for (i, e) in entries.iter().enumerate() {
-            if !e.white.iter().chain(&e.info.0).chain([&e.info.1]).all(|x| x.is_finite())
+            if !e.white.iter().chain(&e.info).all(|x| x.is_finite())
                 || e.obs.is_some_and(|o| !(o.h.is_finite() && o.variance.is_finite()))
             {
                 return Err(Error::invalid(

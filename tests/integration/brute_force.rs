@@ -48,7 +48,7 @@ fn brute_force(engine: &Engine, k: usize) -> Vec<(Vec<u32>, f64)> {
 }
 
 /// Exhaustive and exact search, top 1 and top 3, against the brute force.
-fn assert_brute_force(engine: &Engine, what: &str) {
+pub(crate) fn assert_brute_force(engine: &Engine, what: &str) {
     let want = brute_force(engine, 3);
     for search in [Search::Exhaustive, Search::Exact] {
         for k in [1, 3] {

@@ -497,3 +497,46 @@ fn simulate_reacquisition_options_and_outputs() {
     assert!(dir.join("coverage.png").metadata().unwrap().len() > 1000);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `export` writes a scenario's placement table (SPEC 4.5) and `plan` reads
+/// it as it reads a scenario: the same placement and, to a few ulps, the
+/// same score, with no joints; a table's own errors and the options a
+/// table does not take name their field.
+#[test]
+fn export_and_plan_a_placement_table() {
+    let dir = std::env::temp_dir().join(format!("activesense-cli-tables-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let table = dir.join("paper_table.json");
+    let out = activesense(&["export", "scenarios/paper_tracking.json", "--out", table.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let plan = |path: &str, extra: &[&str]| {
+        let mut args = vec!["plan", path, "--search", "exact", "--backend", "cpu", "--json"];
+        args.extend_from_slice(extra);
+        let out = activesense(&args);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        serde_json::from_slice::<serde_json::Value>(&out.stdout).unwrap()
+    };
+    let (a, b) = (plan("scenarios/paper_tracking.json", &[]), plan(table.to_str().unwrap(), &[]));
+    let cands = |v: &serde_json::Value| {
+        v["placement"].as_array().unwrap().iter().map(|p| p["candidate"].clone()).collect::<Vec<_>>()
+    };
+    assert_eq!(cands(&a), cands(&b));
+    let (sa, sb) = (a["score"].as_f64().unwrap(), b["score"].as_f64().unwrap());
+    assert!((sa - sb).abs() <= 1e-12 * sa.abs(), "{sa} vs {sb}");
+    assert!(b["optimal"].as_bool().unwrap() && b["placement"][0].get("joints").is_none());
+    assert!(a["placement"][0].get("joints").is_some());
+    // The score overrides apply to a table; --detection is not one of them.
+    let log = plan(table.to_str().unwrap(), &["--form", "log", "--lambda", "2"]);
+    let want = log["ln_e_all"].as_f64().unwrap() + 2.0 * log["e_assoc"].as_f64().unwrap();
+    assert!((log["score"].as_f64().unwrap() - want).abs() <= 1e-12 * want.abs().max(1.0), "{log}");
+    let out = activesense(&["plan", table.to_str().unwrap(), "--detection", "probabilistic"]);
+    assert!(String::from_utf8_lossy(&out.stderr).starts_with("error: --detection: a placement table carries"));
+    let out =
+        activesense(&["simulate", table.to_str().unwrap(), "--steps", "2", "--quiet", "--out", dir.to_str().unwrap()]);
+    assert!(String::from_utf8_lossy(&out.stderr).starts_with("error: scenario: this is a placement table"), "{out:?}");
+    std::fs::write(dir.join("bad.json"), r#"{"version": 1, "kind": "tables", "n": 9, "objects": [], "sensors": []}"#)
+        .unwrap();
+    let out = activesense(&["plan", dir.join("bad.json").to_str().unwrap()]);
+    assert_eq!(String::from_utf8_lossy(&out.stderr).trim(), "error: n: the state dimension must be 1 to 6, got 9");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -28,7 +28,7 @@ use rand_core::SeedableRng;
 
 /// `D_j(c)` of SPEC 1.7 for every candidate of sensor `j`, from the model.
 fn distances(p: &Problem, j: usize) -> Vec<f64> {
-    let s = p.scenario();
+    let s = p.scenario().expect("a scenario problem");
     let sensor = &s.sensors[j];
     p.sensor(j)
         .candidates

@@ -177,7 +177,7 @@ fn bad_placements_and_search_spaces() {
         let e = backend.best(&problem, &SearchSpace { sensors: vec![vec![0], vec![]] }, 1, &NoProgress).unwrap_err();
         assert_eq!(e.to_string(), "search space: sensor 1 has no candidate");
     }
-    let engine = Engine::new(problem.scenario(), BackendChoice::Cpu).unwrap();
+    let engine = Engine::new(problem.scenario().unwrap(), BackendChoice::Cpu).unwrap();
     let e = engine.score_batch(&[vec![1, 2], vec![3]]).unwrap_err();
     assert!(matches!(e, Error::Placement { index: 1, .. }), "{e}");
     assert!(engine.score_batch(&[]).unwrap().is_empty());

@@ -21,5 +21,7 @@ mod lasting;
 mod readme;
 mod reliability;
 mod search;
+mod table_problems;
+mod tables;
 mod tactile;
 mod walls;

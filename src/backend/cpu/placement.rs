@@ -44,7 +44,7 @@ impl Arith {
             scale: prior.shift.exp(),
             shift: prior.shift,
             weight: prior.weight,
-            log: problem.scenario().score.log_space(),
+            log: problem.score().log_space(),
             assoc: problem.n_objects() > 1,
             fused: product_safe(problem),
         }

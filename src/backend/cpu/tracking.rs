@@ -63,8 +63,8 @@ pub(super) fn factor_scores(problem: &Problem, placement: &[u32]) -> Scores {
         *out = j_i.ln_det().unwrap_or(f64::NEG_INFINITY);
     }
     let inv_d = placement.iter().enumerate().map(|(j, &c)| problem.sensor(j).inv_d[c as usize]);
-    let s = scores(ln_det, inv_d, 0.0, &problem.scenario().score);
-    Scores { score: with_gain(s.ln_e_all, problem.gain_of(placement), &problem.scenario().score), ..s }
+    let s = scores(ln_det, inv_d, 0.0, problem.score());
+    Scores { score: with_gain(s.ln_e_all, problem.gain_of(placement), problem.score()), ..s }
 }
 
 /// Scores every innermost candidate after the outer sensors `outer` and

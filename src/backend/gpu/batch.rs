@@ -25,7 +25,7 @@ impl Gpu {
         }
         let p = self.prepare(problem)?;
         let (cfg, width, shift, n_objects, with_assoc) =
-            (problem.scenario().score, batch.width, p.shift, p.n_objects, p.with_gain);
+            (*problem.score(), batch.width, p.shift, p.n_objects, p.with_gain);
         let per_dispatch = BATCH_CHUNK.min(self.chunk as usize);
         for (c, mut cols) in out.chunks_mut(per_dispatch).into_iter().enumerate() {
             let count = cols.score.len();

@@ -36,7 +36,6 @@ use tracking::Prepared;
 
 use super::cpu::Cpu;
 use crate::error::{Error, Result};
-use crate::model::packed::cholesky2;
 use crate::progress::Progress;
 use crate::tracking::problem::Problem;
 use crate::tracking::score::{Scores, with_gain};

@@ -44,8 +44,9 @@ impl Gpu {
         let n = problem.n_objects();
         // The table the device scores is the host's stage 1 (SPEC 4.5: the
         // tracking problem as its placement table), each value computed in
-        // f64 and rounded once to f32: w = Lᵀ ∂h/∂o · √(p/σ²) per (row,
-        // object) and 1/D_j per row. The device does not redo the geometry:
+        // f64 and rounded once to f32: w = √p Lᵀ ∂h/∂o / σ per (row,
+        // object), so that w wᵀ is the entry's whitened information, and
+        // the gain per row. The device does not redo the geometry:
         // in f32, η = (o − p)·e_f of an object near the lens loses its
         // digits to cancellation (η = 0.0034 from coordinates near 1: a
         // relative error of 3e-5, and w wᵀ ∝ 1/η⁴ makes ln E_all 1.1e-4 off,
@@ -56,27 +57,17 @@ impl Gpu {
         // per-object private array the device takes any number of objects.
         let mut offsets = Vec::with_capacity(problem.n_sensors());
         let mut wtab_host: Vec<[f32; 2]> = Vec::new();
-        let whiteners = problem
-            .objects()
-            .iter()
-            .enumerate()
-            .map(|(i, o)| {
-                cholesky2(o.cov[0][0], o.cov[0][1], o.cov[1][1]).ok_or_else(|| {
-                    Error::invalid(
-                        format!("objects[{i}].covariance"),
-                        "predicted position covariance is not positive definite",
-                    )
-                })
-            })
-            .collect::<Result<Vec<_>>>()?;
         for j in 0..problem.n_sensors() {
             let table = problem.sensor(j);
             offsets.push((wtab_host.len() / n.max(1)) as u32);
             for row in table.entries.chunks(n.max(1)).take(table.candidates.len()) {
-                for (e, l) in row.iter().zip(&whiteners) {
-                    let (g, weight) = e.info;
-                    let s = weight.sqrt();
-                    wtab_host.push([((l[0] * g[0] + l[1] * g[1]) * s) as f32, (l[2] * g[1] * s) as f32]);
+                for e in row {
+                    wtab_host.push(e.w.map(|w| w.map(|v| v as f32)).ok_or_else(|| {
+                        backend_error(format!(
+                            "sensor {j} has entries of rank 2 (a measurement of m > 1 components spanning both \
+                             whitened dimensions); the device scores rank-one entries only, use cpu or reference"
+                        ))
+                    })?);
                 }
             }
         }
@@ -346,7 +337,7 @@ impl Gpu {
         total: u64,
     ) -> Result<SearchPlan> {
         let n = p.n_objects;
-        let cfg = problem.scenario().score;
+        let cfg = problem.score();
         let m = space.sensors.len();
         let (b_sensor, a_sensor) = (m - 1, m.checked_sub(2));
         let n_outer = m.saturating_sub(2);

@@ -8,8 +8,10 @@
 
 //!
 //! * [`tracking`] — placements of the tracking application;
-//! * [`tactile`] — contact subsets of the tactile application (eq. 60).
+//! * [`tactile`] — contact subsets of the tactile application (eq. 60);
+//! * [`tables`] — placement tables of any sensor (SPEC 4.2).
 
+pub mod tables;
 pub mod tactile;
 pub mod tracking;
 

@@ -15,14 +15,25 @@ use faer::{Mat, Side};
 
 /// Per-problem quantities computed once per call: `P_i(t+1|t)`, its
 /// Cholesky factor `L_i` and `ln det P_i⁻¹`.
-struct Priors {
+struct ScenarioPriors {
     cov: Vec<Mat<f64>>,
     chol: Vec<Mat<f64>>,
     ln_det_info: Vec<f64>,
 }
 
+/// The priors of a scenario's problem, or of a table's: a problem built
+/// from a placement table is scored from the table itself
+/// ([`Reference::score_tables`]), not from its reduction.
+enum Priors {
+    Scenario(ScenarioPriors),
+    Tables(super::tables::TablePriors),
+}
+
 impl Priors {
     fn new(problem: &Problem) -> Result<Priors> {
+        if let Some(t) = problem.tables() {
+            return Ok(Priors::Tables(super::tables::TablePriors::new(t)));
+        }
         let cov: Vec<Mat<f64>> = problem.objects().iter().map(|o| Mat::from_fn(4, 4, |r, c| o.cov[r][c])).collect();
         let chol = cov
             .iter()
@@ -34,7 +45,7 @@ impl Priors {
             })
             .collect::<Result<Vec<_>>>()?;
         let ln_det_info = chol.iter().map(|l| -(0..4).map(|k| 2.0 * l[(k, k)].ln()).sum::<f64>()).collect();
-        Ok(Priors { cov, chol, ln_det_info })
+        Ok(Priors::Scenario(ScenarioPriors { cov, chol, ln_det_info }))
     }
 }
 
@@ -47,7 +58,11 @@ fn ln_det(m: &Mat<f64>) -> Option<f64> {
 
 impl Reference {
     fn score_one(problem: &Problem, priors: &Priors, placement: &[u32]) -> Result<Scores> {
-        let scenario = problem.scenario();
+        let (priors, scenario) = match (priors, problem.scenario(), problem.tables()) {
+            (Priors::Scenario(p), Some(s), _) => (p, s),
+            (Priors::Tables(p), _, Some(t)) => return Ok(Reference::score_table_one(t, p, placement)),
+            _ => return Err(Error::Numerical("reference priors of another problem".into())),
+        };
         let cfg = &scenario.score;
         let n = problem.n_objects();
         // The camera information Σ_j A_ij of eq. 23, per object.

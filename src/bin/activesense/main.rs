@@ -24,9 +24,10 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Plan the next joint angles of every sensor for a scenario.
+    /// Plan the next joint angles of every sensor for a scenario, or the
+    /// next candidate of every sensor for a placement table (SPEC 4).
     Plan {
-        /// Scenario file (JSON, version 1).
+        /// Scenario file or table file (JSON, version 1; `"kind": "tables"`).
         scenario: PathBuf,
         /// Search strategy.
         #[arg(long, value_enum, default_value = "greedy")]
@@ -148,6 +149,17 @@ enum Command {
     Study {
         #[command(subcommand)]
         study: StudyCommand,
+    },
+    /// Write a scenario's placement table (SPEC 4.5): one step of the
+    /// problem, for any planner that reads tables.
+    Export {
+        /// Scenario file (JSON, version 1).
+        scenario: PathBuf,
+        /// The table file to write.
+        #[arg(long)]
+        out: PathBuf,
+        #[command(flatten)]
+        score: commands::ScoreArgs,
     },
     /// List the GPU adapters wgpu can see (honours WGPU_BACKEND).
     Devices {
@@ -344,6 +356,7 @@ fn run(cli: Cli) -> activesense::Result<()> {
                 quiet,
             )
         }
+        Command::Export { scenario, out, score } => commands::plan::export(&scenario, &out, &score),
         Command::Devices { json } => commands::devices::devices(json),
     }
 }

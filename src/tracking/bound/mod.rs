@@ -227,7 +227,7 @@ impl<'a> Bounder<'a> {
                 t.gain.iter().map(|&v| if with_gain { v } else { 0.0 }).collect()
             })
             .collect();
-        let cfg = &problem.scenario().score;
+        let cfg = problem.score();
         let (n, m) = (problem.n_objects(), problem.n_sensors());
         let mut abs_suffix = vec![vec![0.0; n]; m + 1];
         for j in (0..m).rev() {
@@ -372,7 +372,7 @@ impl<'a> Bounder<'a> {
     #[inline]
     fn score(&self, ln_e: &[f64], gain: f64) -> f64 {
         let gain = if self.with_gain { gain } else { 0.0 };
-        crate::tracking::score::with_gain(crate::tracking::score::ln_e_all(ln_e), gain, &self.problem.scenario().score)
+        crate::tracking::score::with_gain(crate::tracking::score::ln_e_all(ln_e), gain, self.problem.score())
     }
 
     /// Whether `bound` proves that no completion beats `threshold`: it

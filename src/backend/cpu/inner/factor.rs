@@ -49,7 +49,7 @@ impl InnerKernel for FactorKernel<'_> {
             }
         }
         let ea0 = self.c.prefix_assoc(outer);
-        let cfg = &p.scenario().score;
+        let cfg = p.score();
         let mut per = vec![0.0; n];
         for k in 0..len {
             for i in 0..n {

@@ -39,8 +39,11 @@ impl Prior {
 /// under SPEC 1.8).
 #[inline]
 pub(super) fn information(problem: &Problem, j: usize, c: usize, i: usize) -> Sym4 {
-    let (g, weight) = problem.entry(j, c, i).info;
-    if weight == 0.0 { Sym4::ZERO } else { Sym4::ZERO.add_outer(&[g[0], g[1], 0.0, 0.0], weight) }
+    let [a00, a10, a11] = problem.entry(j, c, i).info;
+    let mut a = Sym4::ZERO;
+    // Packed lower triangle, row-major: (0,0), (1,0), (1,1) are 0, 1, 2.
+    a.0[..3].copy_from_slice(&[a00, a10, a11]);
+    a
 }
 
 /// How the values a kernel writes relate to the score `I`.
@@ -215,7 +218,7 @@ impl<'a> InnerSpace<'a> {
         let with_assoc = problem.has_gain();
         let table = problem.sensor(inner_sensor);
         let ea = inner.iter().map(|&c| if with_assoc { table.gain[c as usize] } else { 0.0 }).collect();
-        let cfg = &problem.scenario().score;
+        let cfg = problem.score();
         InnerSpace { problem, outer_sensors, inner_sensor, inner, lambda: 1.0, log: cfg.log_space(), ea, with_assoc }
     }
 

@@ -33,10 +33,46 @@ pub(crate) struct ScoreArgs {
 }
 
 impl ScoreArgs {
+    /// Loads the scenario or table file at `path` (a table has `"kind":
+    /// "tables"`) with these overrides. A table carries its own detection
+    /// weights, so `--detection` is an error there.
+    pub(crate) fn load_input(&self, path: &std::path::Path) -> activesense::Result<activesense::engine::Input> {
+        use activesense::engine::Input;
+        let text = read(path)?;
+        if !activesense::placement::file::is_tables(&text) {
+            return self.scenario(&text).map(Input::Scenario);
+        }
+        if self.detection.is_some() {
+            return Err(activesense::Error::invalid(
+                "--detection",
+                "a placement table carries its own detection weights (p); build the table with the model you want",
+            ));
+        }
+        let t = activesense::placement::file::from_json(&text)?;
+        let mut score = *t.score();
+        score.form = self.form.unwrap_or(score.form);
+        score.lambda = self.lambda.unwrap_or(score.lambda);
+        score.d_safe = self.d_safe.or(score.d_safe);
+        score.search_weight = self.search_weight.unwrap_or(score.search_weight);
+        t.with_score(score).map(Input::Tables)
+    }
+
     /// Loads the scenario at `path` with these overrides, validated (a bad
     /// value names its `score.` field).
     pub(crate) fn load(&self, path: &std::path::Path) -> activesense::Result<Scenario> {
-        let mut s = Scenario::load(path)?;
+        let text = read(path)?;
+        if activesense::placement::file::is_tables(&text) {
+            return Err(activesense::Error::invalid(
+                "scenario",
+                "this is a placement table (one step, no arms or truth); this command needs a scenario",
+            ));
+        }
+        self.scenario(&text)
+    }
+
+    /// The scenario of `text` with these overrides, validated.
+    fn scenario(&self, text: &str) -> activesense::Result<Scenario> {
+        let mut s = Scenario::from_json(text)?;
         if let Some(f) = self.form {
             s.score.form = f;
         }
@@ -62,4 +98,9 @@ impl ScoreArgs {
         }
         Ok(s)
     }
+}
+
+/// The text of the file at `path`.
+fn read(path: &std::path::Path) -> activesense::Result<String> {
+    std::fs::read_to_string(path).map_err(|source| activesense::Error::Io { path: path.to_path_buf(), source })
 }

@@ -1,4 +1,5 @@
-//! The `plan` command: one plan of a scenario, as a table or JSON.
+//! The `plan` command: one plan of a scenario or a placement table, as a
+//! table or JSON; and `export`, a scenario's placement table.
 
 use activesense::{BackendChoice, Engine, Plan, Search};
 
@@ -20,8 +21,7 @@ pub(crate) fn plan(
         Some(s) => activesense::tracking::search::Deadline::after(s)?,
         None => activesense::tracking::search::Deadline::NONE,
     };
-    let scenario = score.load(path)?;
-    let engine = Engine::new(&scenario, backend)?;
+    let engine = Engine::from_input(score.load_input(path)?, backend, &activesense::progress::NoProgress)?;
     if let Some(why) = engine.fallback() {
         eprintln!("note: using the cpu backend ({why})");
     }
@@ -46,7 +46,7 @@ pub(crate) fn plan(
 }
 
 pub(crate) fn print_table(engine: &Engine, plan: &Plan) {
-    let cfg = &engine.problem().scenario().score;
+    let cfg = engine.problem().score();
     let form = match cfg.form {
         activesense::ScoreForm::Paper => format!("E_all + λ E_a, λ = {}", cfg.lambda),
         activesense::ScoreForm::Log => format!("ln E_all + λ E_a, λ = {}", cfg.lambda),
@@ -80,18 +80,25 @@ pub(crate) fn print_table(engine: &Engine, plan: &Plan) {
     }
     println!("evaluated  {} placements in {:.3} ms ({rate:.3e} placements/s)", plan.evaluated, plan.seconds * 1e3);
     println!();
-    println!("sensor  candidate  pitches        joints [rad]");
+    if engine.problem().scenario().is_some() {
+        println!("sensor  candidate  pitches        joints [rad]");
+    } else {
+        println!("sensor  candidate");
+    }
     for c in &plan.placement {
         let steps = engine.problem().sensor(c.sensor).candidates[c.candidate as usize].steps;
-        println!(
-            "{:<6}  {:<9}  {:<13}  [{:+.4}, {:+.4}, {:+.4}]",
-            c.sensor,
-            c.candidate,
-            format!("{steps:?}"),
-            c.joints[0],
-            c.joints[1],
-            c.joints[2]
-        );
+        match c.joints {
+            Some(q) => println!(
+                "{:<6}  {:<9}  {:<13}  [{:+.4}, {:+.4}, {:+.4}]",
+                c.sensor,
+                c.candidate,
+                format!("{steps:?}"),
+                q[0],
+                q[1],
+                q[2]
+            ),
+            None => println!("{:<6}  {}", c.sensor, c.candidate),
+        }
     }
     if plan.top.len() > 1 {
         println!();
@@ -107,4 +114,25 @@ pub(crate) fn print_table(engine: &Engine, plan: &Plan) {
             );
         }
     }
+}
+
+/// `export`: the placement table of the scenario at `path` (SPEC 4.5),
+/// written whole to `out` or not at all.
+pub(crate) fn export(
+    path: &std::path::Path,
+    out: &std::path::Path,
+    score: &super::ScoreArgs,
+) -> activesense::Result<()> {
+    let scenario = score.load(path)?;
+    let table = activesense::Problem::new(&scenario)?.to_tables()?;
+    let text = serde_json::to_string(&activesense::placement::file::to_json(&table)).expect("serialisable");
+    let name = out
+        .file_name()
+        .and_then(|n| n.to_str())
+        .ok_or_else(|| activesense::Error::invalid("--out", format!("{} does not name a file", out.display())))?;
+    let dir = out.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(std::path::Path::new("."));
+    let mut staged = activesense::output::Staged::new(dir)?;
+    staged.write(name, text)?;
+    staged.commit()?;
+    Ok(())
 }

@@ -1,0 +1,37 @@
+//! Placement tables (SPEC 4) against the scenario path, side by side in one
+//! run: the paper scenario and its exported table (exhaustive, greedy,
+//! batch scoring of 10⁶ placements, preparation), and a table of a sensor
+//! the paper does not have (bearing-only, 2 × 729 stations).
+
+use activesense::backend::cpu::Cpu;
+use activesense::progress::NoProgress;
+use activesense::tracking::scorer::{Backend, Batch};
+use activesense::tracking::search;
+use activesense::{Problem, Scenario};
+use criterion::Criterion;
+use std::hint::black_box;
+use std::time::Duration;
+
+pub fn tables(c: &mut Criterion) {
+    let s = Scenario::load("scenarios/paper_tracking.json").unwrap();
+    let paper = Problem::new(&s).unwrap();
+    let exported = paper.to_tables().unwrap();
+    let table = Problem::from_tables(exported.clone()).unwrap();
+    let bearing = Problem::from_tables(activesense::placement::bearing::bearing_tables(1, 2, 3, 27).unwrap()).unwrap();
+    let cpu = Cpu::default();
+    let mut g = c.benchmark_group("tables_M2");
+    g.sample_size(10).measurement_time(Duration::from_secs(4));
+    for (name, p) in [("paper_scenario", &paper), ("paper_table", &table), ("bearing_table", &bearing)] {
+        g.bench_function(format!("{name}/exhaustive"), |b| {
+            b.iter(|| search::exhaustive(&cpu, black_box(p), 1, &NoProgress).unwrap())
+        });
+        g.bench_function(format!("{name}/greedy"), |b| {
+            b.iter(|| search::greedy(&cpu, black_box(p), 1, &NoProgress).unwrap())
+        });
+        let flat = activesense::bench::batch_placements(p, 1_000_000);
+        g.bench_function(format!("{name}/batch_1e6"), |b| b.iter(|| cpu.score_batch(p, Batch::new(2, &flat)).unwrap()));
+    }
+    g.bench_function("paper_scenario/prepare", |b| b.iter(|| Problem::new(black_box(&s)).unwrap()));
+    g.bench_function("paper_table/prepare", |b| b.iter(|| Problem::from_tables(black_box(exported.clone())).unwrap()));
+    g.finish();
+}

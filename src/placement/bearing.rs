@@ -1,0 +1,72 @@
+//! A producer of placement tables other than the arm cameras: bearing-only
+//! sensors (a passive direction finder, a camera reduced to its azimuth) on
+//! platforms that can move to a grid of stations, tracking planar objects
+//! with state `[x, vx, y, vy]` (n = 4, m = 1, the bearing angular). It is
+//! the worked example of docs/usage.md and the benchmarks' table of a
+//! sensor the paper does not have.
+
+use super::{TableScore, TableSensor, Tables};
+use crate::error::Result;
+use crate::scenario::ScoreForm;
+
+/// `sensors` bearing-only sensors, each with `side × side` stations on a
+/// square of half-width 0.3 around its base (bases spread on the unit
+/// square's edges), and `objects` objects inside the unit square, each with
+/// a prior of standard deviation about 0.05 in position and 0.2 in
+/// velocity. Noise 0.02 rad; the bearing is wrapped in `D_j`. Deterministic
+/// in `seed`.
+pub fn bearing_tables(seed: u64, sensors: usize, objects: usize, side: usize) -> Result<Tables> {
+    // A small deterministic generator (SplitMix64): tables for benchmarks
+    // and docs, not statistics.
+    let mut state = seed;
+    let mut uniform = move || {
+        state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let means: Vec<[f64; 2]> = (0..objects).map(|_| [0.2 + 0.6 * uniform(), 0.2 + 0.6 * uniform()]).collect();
+    let covariances = (0..objects)
+        .map(|_| {
+            let (sp, sv, r) = (0.04 + 0.02 * uniform(), 0.15 + 0.1 * uniform(), 0.5 * (uniform() - 0.5));
+            // Position and velocity correlated by r along each axis.
+            let (pp, pv, vv) = (sp * sp, r * sp * sv, sv * sv);
+            vec![pp, pv, 0.0, 0.0, pv, vv, 0.0, 0.0, 0.0, 0.0, pp, pv, 0.0, 0.0, pv, vv]
+        })
+        .collect();
+    let candidates = side * side;
+    let table_sensors = (0..sensors)
+        .map(|j| {
+            let t = j as f64 / sensors.max(1) as f64 * std::f64::consts::TAU;
+            let base = [0.5 + 0.7 * t.cos(), 0.5 + 0.7 * t.sin()];
+            let mut s = TableSensor {
+                m: 1,
+                candidates,
+                visible: Vec::with_capacity(candidates * objects),
+                jacobian: Vec::with_capacity(candidates * objects * 4),
+                noise: vec![0.02 * 0.02; candidates * objects],
+                measurement: Vec::with_capacity(candidates * objects),
+                weight: None,
+                angular: vec![true],
+                search: None,
+            };
+            for c in 0..candidates {
+                let step = |k: usize| if side > 1 { -0.3 + 0.6 * k as f64 / (side - 1) as f64 } else { 0.0 };
+                let station = [base[0] + step(c / side), base[1] + step(c % side)];
+                for o in &means {
+                    let (dx, dy) = (o[0] - station[0], o[1] - station[1]);
+                    let r2 = dx * dx + dy * dy;
+                    // Seen within range 1.2 (a sensor's reach).
+                    s.visible.push(r2 <= 1.44);
+                    s.measurement.push(dy.atan2(dx));
+                    // ∂ atan2(dy, dx) / ∂(x, vx, y, vy).
+                    s.jacobian.extend([-dy / r2, 0.0, dx / r2, 0.0]);
+                }
+            }
+            s
+        })
+        .collect();
+    let score = TableScore { form: ScoreForm::Log, lambda: 0.1, ..TableScore::default() };
+    Tables::new(4, covariances, table_sensors, score)
+}

@@ -1,0 +1,182 @@
+//! A placement table (SPEC 4) reduced to the core's whitened 2-D form, so
+//! that every search, bound and backend of the tracking problem runs on it.
+//!
+//! With `P_i = L_i L_iᵀ` and `R = C Cᵀ`, an entry's information in the
+//! prior's own units is `Lᵀ A L = Wᵀ W`, `W = √p C⁻¹ H L` (m × n), and
+//! `det J_i = det P_i⁻¹ · det(I_n + Σ_j W_jᵀ W_j)`. Sylvester's identity
+//! says only the subspace spanned by the rows of every `W` of object `i`
+//! matters: with `Q_i` (n × k) an orthonormal basis of it,
+//! `det(I_n + Σ Wᵀ W) = det(I_k + Σ (W Q)ᵀ (W Q))`. For k ≤ 2 each entry
+//! becomes the packed 2 × 2 `V ᵀ V` (`V = W Q_i`) the core already scores
+//! (a camera of SPEC 1.2 is k = 2: its `H` touches the position only; so is
+//! a planar radar on `[x, vx, y, vy]`). Objects whose entries span k > 2
+//! dimensions (a camera in 3-D) are refused with an error that says so: the
+//! k × k kernels are not built yet. So are sensors of m > 1 components: an
+//! entry's `V ᵀ V` then has rank two, and the fast loops and the bound
+//! extend `M` one rank-one term at a time (the determinant lemma,
+//! `tracking::bound`); the table oracle scores any m.
+//!
+//! `Q_i` is the top two eigenvectors of `Σ Wᵀ W`. An entry's residual
+//! `W − W Q Qᵀ` must vanish to rounding (squared norm at most
+//! [`RESIDUAL`] `· max(1, |W|²)`, where f64 leaves about `ε² |W|²`), so
+//! nothing of the table is dropped beyond its last bits.
+
+use crate::error::{Error, Result};
+use crate::model::motion::Predicted;
+use crate::placement::Tables;
+use crate::placement::tables::wrap_angle;
+use crate::scenario::Candidate;
+use crate::tracking::stage1::{ObjectEntry, SensorTable};
+use nalgebra::{DMatrix, DVector, Matrix4};
+
+/// The largest relative squared residual of an entry outside its object's
+/// two whitened dimensions that counts as rounding (about 10⁶ ε²).
+pub const RESIDUAL: f64 = 1e-24;
+
+/// The largest `|ln det P_i⁻¹|` of a table's object: the reduced prior
+/// carries `e^{ln det P⁻¹ / 2}` as a number.
+pub const MAX_LN_DET: f64 = 1000.0;
+
+/// `√p C⁻¹ H L` of one entry (m × n).
+fn whitened(jacobian: &[f64], noise: &[f64], weight: f64, l: &DMatrix<f64>, m: usize, n: usize) -> DMatrix<f64> {
+    let h = DMatrix::from_row_slice(m, n, jacobian);
+    let c = DMatrix::from_row_slice(m, m, noise).cholesky().expect("a table's R is checked").unpack();
+    let w = c.solve_lower_triangular(&(h * l)).expect("a Cholesky factor is invertible");
+    w * weight.sqrt()
+}
+
+/// The objects (in the reduced coordinates: the prior's position block is
+/// `I₂`, its `ln det P⁻¹` kept) and every sensor's table.
+pub fn reduce(t: &Tables) -> Result<(Vec<Predicted>, Vec<SensorTable>)> {
+    let (n, big) = (t.n(), t.n_objects());
+    let mut chol = Vec::with_capacity(big);
+    let mut objects = Vec::with_capacity(big);
+    for i in 0..big {
+        let p = DMatrix::from_row_slice(n, n, t.covariance(i));
+        let l = p.cholesky().expect("a table's priors are checked").unpack();
+        let ln_det_info = -(0..n).map(|k| 2.0 * l[(k, k)].ln()).sum::<f64>();
+        if !(ln_det_info.abs() <= MAX_LN_DET) {
+            return Err(Error::invalid(
+                format!("objects[{i}].covariance"),
+                format!("ln det P⁻¹ = {ln_det_info:.1}, beyond the ±{MAX_LN_DET} a table's prior may have"),
+            ));
+        }
+        // diag(1, 1, c, c) with c² = det P⁻¹: the 4×4 path's prior, whose
+        // position block is the whitened I₂.
+        let c = (ln_det_info / 2.0).exp();
+        let info = Matrix4::from_diagonal(&nalgebra::Vector4::new(1.0, 1.0, c, c));
+        let cov = [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0 / c, 0.0], [0.0, 0.0, 0.0, 1.0 / c]];
+        objects.push(Predicted { mean: [0.0; 4], cov, info, ln_det_info });
+        chol.push(l);
+    }
+    // Each object's basis Q_i (n × 2) from Σ Wᵀ W over every entry.
+    let mut gram = vec![DMatrix::<f64>::zeros(n, n); big];
+    for j in 0..t.n_sensors() {
+        let s = t.sensor(j);
+        for c in 0..s.candidates {
+            for (i, g) in gram.iter_mut().enumerate() {
+                let e = t.entry(j, c, i);
+                if e.weight > 0.0 {
+                    let w = whitened(e.jacobian, e.noise, e.weight, &chol[i], s.m, n);
+                    *g += w.transpose() * &w;
+                }
+            }
+        }
+    }
+    let basis: Vec<DMatrix<f64>> = gram
+        .into_iter()
+        .map(|g| {
+            let eig = nalgebra::SymmetricEigen::new(g);
+            let mut order: Vec<usize> = (0..n).collect();
+            order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
+            // n = 1: the second direction is absent, its column zero.
+            DMatrix::from_fn(n, 2, |r, k| order.get(k).map_or(0.0, |&o| eig.eigenvectors[(r, o)]))
+        })
+        .collect();
+    let cfg = t.score().config(1);
+    let mut sensors = Vec::with_capacity(t.n_sensors());
+    for j in 0..t.n_sensors() {
+        let s = t.sensor(j);
+        let m = s.m;
+        if m > 1 {
+            return Err(Error::invalid(
+                format!("sensors[{j}].m"),
+                format!(
+                    "a sensor of m = {m} components gives information of rank two per entry; the searches and the \
+                     certified bound take rank-one entries (m = 1) so far, and Reference::score_tables scores any m"
+                ),
+            ));
+        }
+        let mut entries = vec![ObjectEntry::default(); s.candidates * big];
+        let mut d_min = Vec::with_capacity(s.candidates);
+        for c in 0..s.candidates {
+            for i in 0..big {
+                let e = t.entry(j, c, i);
+                let out = &mut entries[c * big + i];
+                out.w = Some([0.0; 2]);
+                if e.weight == 0.0 {
+                    continue;
+                }
+                let w = whitened(e.jacobian, e.noise, e.weight, &chol[i], m, n);
+                let v = &w * &basis[i];
+                let residual = (&w - &v * basis[i].transpose()).norm_squared();
+                if !(residual <= RESIDUAL * w.norm_squared().max(1.0)) {
+                    return Err(Error::invalid(
+                        format!("sensors[{j}].H[{c}][{i}]"),
+                        format!(
+                            "object {i}'s entries span more than two dimensions of its whitened state (this one \
+                             leaves {residual:.3e} outside the two largest); tables of up to two are supported so far"
+                        ),
+                    ));
+                }
+                // Vᵀ V packed, each sum over the m rows in order.
+                let (c0, c1) = (v.column(0), v.column(1));
+                let packed = [c0.dot(&c0), c0.dot(&c1), c1.dot(&c1)];
+                out.white = packed;
+                out.info = packed;
+                out.w = (m == 1).then(|| [v[(0, 0)], v[(0, 1)]]);
+            }
+            d_min.push(min_distance(t, j, c));
+        }
+        let candidates = vec![Candidate { steps: [0; 3], joints: [0.0; 3] }; s.candidates];
+        sensors.push(SensorTable::assemble(candidates, entries, d_min, s.search.clone(), big, &cfg));
+    }
+    Ok((objects, sensors))
+}
+
+/// `D_j(c)` of SPEC 4.2 without the floor: the smallest `Δᵀ (S_a + S_b)⁻¹ Δ`
+/// over pairs of objects visible to sensor `j` at `c`, `+∞` with fewer
+/// than two (SPEC 1.7).
+fn min_distance(t: &Tables, j: usize, c: usize) -> f64 {
+    let (n, m) = (t.n(), t.sensor(j).m);
+    let innovation = t.score().association_noise == crate::scenario::AssociationNoise::Innovation;
+    let seen: Vec<(usize, DMatrix<f64>)> = (0..t.n_objects())
+        .filter(|&i| t.entry(j, c, i).visible)
+        .map(|i| {
+            let e = t.entry(j, c, i);
+            let h = DMatrix::from_row_slice(m, n, e.jacobian);
+            let p = DMatrix::from_row_slice(n, n, t.covariance(i));
+            let mut s = &h * p * h.transpose();
+            if innovation {
+                s += DMatrix::from_row_slice(m, m, e.noise);
+            }
+            (i, s)
+        })
+        .collect();
+    let mut d = f64::INFINITY;
+    for (k, (a, sa)) in seen.iter().enumerate() {
+        for (b, sb) in &seen[k + 1..] {
+            let (ha, hb) = (t.entry(j, c, *a).h, t.entry(j, c, *b).h);
+            let delta =
+                DVector::from_fn(
+                    m,
+                    |q, _| if t.sensor(j).angular[q] { wrap_angle(ha[q] - hb[q]) } else { ha[q] - hb[q] },
+                );
+            // Singular S_a + S_b ("prediction", rank-deficient H): separable.
+            if let Some(chol) = (sa + sb).cholesky() {
+                d = d.min(delta.dot(&chol.solve(&delta)));
+            }
+        }
+    }
+    d
+}

@@ -1,0 +1,207 @@
+//! Placement tables as problems (SPEC 4.2–4.3): random tables of any
+//! sensor (state dimension 1–6, one-component measurements, detection
+//! weights, search masses) reduced to the core, scored by
+//! cpu and gpu against the table oracle (`Reference::score_tables`, the full
+//! n × n algebra), and searched by every search against the brute force.
+
+use crate::brute_force::assert_brute_force;
+use crate::common;
+use activesense::backend::reference::Reference;
+use activesense::generate::uniform;
+use activesense::placement::{TableScore, TableSensor, Tables};
+use activesense::progress::NoProgress;
+use activesense::tracking::scorer::{Backend, Batch};
+use activesense::{BackendChoice, Engine, Problem, ScoreForm, Search};
+use rand_chacha::ChaCha8Rng;
+use rand_core::SeedableRng;
+
+/// A random symmetric positive definite `d × d` matrix, `A Aᵀ + s I`.
+fn spd(rng: &mut ChaCha8Rng, d: usize, s: f64) -> Vec<f64> {
+    let a: Vec<f64> = (0..d * d).map(|_| uniform(rng) - 0.5).collect();
+    (0..d * d)
+        .map(|k| {
+            let (r, c) = (k / d, k % d);
+            (0..d).map(|t| a[r * d + t] * a[c * d + t]).sum::<f64>() + if r == c { s } else { 0.0 }
+        })
+        .collect()
+}
+
+/// The shape of a random table.
+struct Shape {
+    n: usize,
+    objects: usize,
+    m: Vec<usize>,
+    candidates: Vec<usize>,
+    weights: bool,
+    form: ScoreForm,
+}
+
+/// A random table whose every object's Jacobians span two dimensions of
+/// its state (`H = A Bᵢᵀ`, `Bᵢ` fixed per object), as a planar radar's or
+/// camera's do: the reduction keeps all of it.
+fn random_table(rng: &mut ChaCha8Rng, shape: &Shape) -> Tables {
+    let (n, big) = (shape.n, shape.objects);
+    let basis: Vec<Vec<f64>> = (0..big).map(|_| (0..n * 2).map(|_| uniform(rng) - 0.5).collect()).collect();
+    let covariances = (0..big).map(|_| spd(rng, n, 0.05)).collect();
+    let sensors = shape
+        .m
+        .iter()
+        .zip(&shape.candidates)
+        .map(|(&m, &count)| {
+            let e = count * big;
+            let mut s = TableSensor {
+                m,
+                candidates: count,
+                visible: (0..e).map(|_| uniform(rng) < 0.7).collect(),
+                jacobian: Vec::with_capacity(e * m * n),
+                noise: Vec::with_capacity(e * m * m),
+                measurement: (0..e * m).map(|_| 4.0 * uniform(rng) - 2.0).collect(),
+                weight: shape.weights.then(|| (0..e).map(|_| uniform(rng)).collect()),
+                angular: (0..m).map(|_| uniform(rng) < 0.5).collect(),
+                search: (uniform(rng) < 0.5).then(|| (0..count).map(|_| 0.1 * uniform(rng)).collect()),
+            };
+            for k in 0..e {
+                let b = &basis[k % big];
+                let a: Vec<f64> = (0..m * 2).map(|_| 3.0 * (uniform(rng) - 0.5)).collect();
+                for r in 0..m {
+                    for col in 0..n {
+                        s.jacobian.push(a[r * 2] * b[col * 2] + a[r * 2 + 1] * b[col * 2 + 1]);
+                    }
+                }
+                s.noise.extend(spd(rng, m, 0.1));
+            }
+            s
+        })
+        .collect();
+    let score = TableScore { form: shape.form, lambda: 0.5, ..TableScore::default() };
+    Tables::new(n, covariances, sensors, score).unwrap()
+}
+
+fn shapes(rng: &mut ChaCha8Rng) -> Vec<Shape> {
+    let forms = [ScoreForm::Paper, ScoreForm::Log, ScoreForm::Constrained];
+    (0..12)
+        .map(|k| {
+            let sensors = 1 + k % 3;
+            Shape {
+                n: 1 + k % 6,
+                objects: 1 + k % 4,
+                m: vec![1; sensors],
+                candidates: (0..sensors).map(|_| 2 + (uniform(rng) * 14.0) as usize).collect(),
+                weights: k % 2 == 1,
+                form: forms[k % 3],
+            }
+        })
+        .collect()
+}
+
+/// cpu (both kernels) and the reference on the reduced problem agree with
+/// the table oracle on random placements of every width; the reference is
+/// the oracle itself, bit for bit.
+#[test]
+fn table_problems_score_as_the_table_oracle() {
+    let seed = common::fresh_seed("table_problems_score_as_the_table_oracle");
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let cpus = [
+        activesense::backend::cpu::Cpu { kernel: activesense::backend::cpu::Kernel::Lemma },
+        activesense::backend::cpu::Cpu { kernel: activesense::backend::cpu::Kernel::Factor },
+    ];
+    for (case, shape) in shapes(&mut rng).into_iter().enumerate() {
+        let t = random_table(&mut rng, &shape);
+        let p = Problem::from_tables(t.clone()).unwrap();
+        for width in 1..=t.n_sensors() {
+            let counts = t.candidate_counts();
+            let flat: Vec<u32> =
+                (0..40 * width).map(|q| (uniform(&mut rng) * counts[q % width] as f64) as u32).collect();
+            let want = Reference::score_tables_batch(&t, width, &flat).unwrap();
+            let batch = Batch::new(width, &flat);
+            let reference = Reference.score_batch(&p, batch).unwrap();
+            assert_eq!(format!("{reference:?}"), format!("{want:?}"), "seed {seed} case {case}: reference");
+            for cpu in &cpus {
+                let got = cpu.score_batch(&p, batch).unwrap();
+                for (k, (g, w)) in got.iter().zip(&want).enumerate() {
+                    common::assert_scores_close(
+                        g,
+                        w,
+                        &format!("seed {seed} case {case} {:?} placement {k}", cpu.kernel),
+                    );
+                }
+            }
+        }
+    }
+}
+
+/// Exhaustive and exact search on table problems are the brute force's
+/// top k to the bit, ties and certificates included (cpu and reference);
+/// greedy and refine return placements the brute force scores as they say.
+#[test]
+fn table_problems_search_as_the_brute_force() {
+    let seed = common::fresh_seed("table_problems_search_as_the_brute_force");
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    for (case, shape) in shapes(&mut rng).into_iter().enumerate() {
+        let t = random_table(&mut rng, &shape);
+        for choice in [BackendChoice::Cpu, BackendChoice::Reference] {
+            let engine = Engine::from_tables(t.clone(), choice).unwrap();
+            assert_brute_force(&engine, &format!("seed {seed} table case {case}"));
+            for search in [Search::Greedy, Search::Refine] {
+                let plan = engine.plan_with(search, 1, &NoProgress).unwrap();
+                let placement: Vec<u32> = plan.placement.iter().map(|c| c.candidate).collect();
+                let again = engine.score_batch(std::slice::from_ref(&placement)).unwrap()[0];
+                assert_eq!(plan.scores, again, "seed {seed} case {case} {search:?} {placement:?}");
+                assert!(plan.upper_bound >= plan.scores.score, "seed {seed} case {case} {search:?}");
+            }
+        }
+    }
+}
+
+/// The gpu on table problems, within SPEC 3 of the oracle.
+#[cfg(feature = "gpu")]
+#[test]
+fn table_problems_on_the_gpu() {
+    let Some(g) = common::gpu_device() else { return };
+    let seed = common::fresh_seed("table_problems_on_the_gpu");
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    for (case, shape) in shapes(&mut rng).into_iter().enumerate() {
+        let t = random_table(&mut rng, &shape);
+        let p = Problem::from_tables(t.clone()).unwrap();
+        let width = t.n_sensors();
+        let counts = t.candidate_counts();
+        let flat: Vec<u32> = (0..100 * width).map(|q| (uniform(&mut rng) * counts[q % width] as f64) as u32).collect();
+        let want = Reference::score_tables_batch(&t, width, &flat).unwrap();
+        let got = g.score_batch(&p, Batch::new(width, &flat)).unwrap();
+        for (k, (a, b)) in got.iter().zip(&want).enumerate() {
+            let tol = common::GPU_TOL * b.ln_e_all.abs().max(1.0);
+            assert!((a.ln_e_all - b.ln_e_all).abs() <= tol, "seed {seed} case {case} placement {k}: {a:?} vs {b:?}");
+        }
+    }
+}
+
+/// What the core does not take yet is refused with an error naming the
+/// field, never scored wrong: an object whose entries span three
+/// dimensions of its whitened state (k > 2), and a sensor of m > 1
+/// components (entries of rank two). The oracle scores both.
+#[test]
+fn tables_past_the_core_are_refused() {
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let shape = Shape { n: 4, objects: 2, m: vec![1, 2], candidates: vec![5, 5], weights: false, form: ScoreForm::Log };
+    let t = random_table(&mut rng, &shape);
+    let err = Problem::from_tables(t.clone()).unwrap_err().to_string();
+    assert!(err.starts_with("sensors[1].m: a sensor of m = 2 components"), "{err}");
+    assert!(Reference::score_tables(&t, &[0, 4]).unwrap().score.is_finite());
+    let sensors = (0..3)
+        .map(|axis| TableSensor {
+            m: 1,
+            candidates: 2,
+            visible: vec![true; 2],
+            jacobian: (0..6).map(|k| if k % 3 == axis { 1.0 } else { 0.0 }).collect(),
+            noise: vec![1.0; 2],
+            measurement: vec![0.0; 2],
+            weight: None,
+            angular: vec![false],
+            search: None,
+        })
+        .collect();
+    let t = Tables::new(3, vec![spd(&mut rng, 3, 0.1)], sensors, TableScore::default()).unwrap();
+    let err = Problem::from_tables(t.clone()).unwrap_err().to_string();
+    assert!(err.contains("entries span more than two dimensions"), "{err}");
+    assert!(Reference::score_tables(&t, &[1, 0, 1]).unwrap().score.is_finite());
+}

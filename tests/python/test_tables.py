@@ -1,0 +1,120 @@
+"""Placement tables (SPEC 4) from Python: a table built by hand in numpy
+(a bearing-only sensor on two platforms), its plans against the brute
+force over its own batch scores, the exported paper scenario against the
+scenario, pickling, and bad tables."""
+
+import pickle
+
+import numpy as np
+import pytest
+
+import activesense
+
+
+def bearing_table(candidates=12, objects=3, seed=3):
+    """Two bearing-only sensors (m = 1, angular) on platforms that can move
+    to `candidates` stations each, tracking planar objects with state
+    [x, vx, y, vy] (n = 4): h = atan2(y − sy, x − sx), H from its
+    derivative, R = 0.02² rad²."""
+    rng = np.random.default_rng(seed)
+    means = rng.uniform(0.2, 0.8, size=(objects, 2))
+    covs = []
+    for _ in range(objects):
+        a = rng.normal(size=(4, 4)) * 0.05
+        covs.append(a @ a.T + 0.01 * np.eye(4))
+    sensors = []
+    for base in ([0.0, 0.0], [1.0, 0.0]):
+        stations = np.array(base) + rng.uniform(-0.3, 0.3, size=(candidates, 2))
+        h = np.zeros((candidates, objects, 1))
+        jac = np.zeros((candidates, objects, 1, 4))
+        for c, s in enumerate(stations):
+            for i, (x, y) in enumerate(means):
+                dx, dy = x - s[0], y - s[1]
+                r2 = dx * dx + dy * dy
+                h[c, i, 0] = np.arctan2(dy, dx)
+                jac[c, i, 0] = [-dy / r2, 0.0, dx / r2, 0.0]
+        sensors.append({
+            "m": 1,
+            "visible": np.ones((candidates, objects), dtype=bool),
+            "H": jac,
+            "R": np.full((candidates, objects, 1, 1), 0.02 ** 2),
+            "h": h,
+            "angular": [True],
+        })
+    return {
+        "version": 1,
+        "kind": "tables",
+        "n": 4,
+        "objects": [{"covariance": p} for p in covs],
+        "sensors": sensors,
+        "score": {"form": "log", "lambda": 0.1},
+    }
+
+
+def brute_force(engine, counts):
+    grid = np.array(np.meshgrid(*[np.arange(c) for c in counts], indexing="ij")).reshape(len(counts), -1).T
+    scores = engine.score_batch(grid.astype(np.uint32))
+    best = int(np.argmax(scores))  # the first maximum: the smallest placement
+    return list(map(int, grid[best])), float(scores[best])
+
+
+@pytest.mark.parametrize("search", ["exhaustive", "exact"])
+def test_a_numpy_table_plans_as_its_brute_force(search):
+    table = bearing_table()
+    engine = activesense.Engine(table, backend="cpu")
+    plan = engine.plan(search)
+    placement, score = brute_force(engine, [12, 12])
+    assert [p["candidate"] for p in plan["placement"]] == placement
+    assert plan["score"] == score and plan["optimal"]
+    assert plan["upper_bound"] >= score
+    assert all("joints" not in p for p in plan["placement"])
+    greedy = activesense.plan(table, search="greedy", backend="reference")
+    assert greedy["score"] <= score + 1e-9 * abs(score)
+
+
+def test_an_exported_table_plans_as_its_scenario(root, tmp_path):
+    import os
+    import subprocess
+
+    exe = os.environ.get("ACTIVESENSE_CLI", str(root / "target" / "release" / "activesense"))
+    out = tmp_path / "paper_table.json"
+    subprocess.run([exe, "export", str(root / "scenarios" / "paper_tracking.json"), "--out", str(out)], check=True)
+    scenario = activesense.plan(str(root / "scenarios" / "paper_tracking.json"), search="exhaustive", backend="cpu")
+    table = activesense.plan(str(out), search="exhaustive", backend="cpu")
+    assert [p["candidate"] for p in table["placement"]] == [p["candidate"] for p in scenario["placement"]]
+    assert abs(table["score"] - scenario["score"]) <= 1e-10 * abs(scenario["score"])
+
+
+def test_a_table_engine_pickles():
+    engine = activesense.Engine(bearing_table(), backend="cpu")
+    again = pickle.loads(pickle.dumps(engine))
+    a, b = engine.plan("exhaustive"), again.plan("exhaustive")
+    assert (a["placement"], a["score"], a["upper_bound"]) == (b["placement"], b["score"], b["upper_bound"])
+
+
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (lambda t: t["sensors"][0]["R"].__setitem__((2, 1), [[-1.0]]), "sensors[0].R[2][1]: not positive definite"),
+        (lambda t: t["sensors"][1].__setitem__("p", np.full((12, 3), 1.5)), "sensors[1].p[0][0]: must lie in [0, 1]"),
+        (lambda t: t.__setitem__("n", 9), "n: the state dimension must be 1 to 6, got 9"),
+        (lambda t: t["sensors"][0].__setitem__("m", 2), "sensors[0].H[0][0]: expected 2 entries (m), got 1"),
+        (lambda t: t["objects"][1].__setitem__("covariance", np.eye(3)), "objects[1].covariance: expected 4 entries"),
+    ],
+)
+def test_bad_tables_are_value_errors_naming_the_array(edit, message):
+    table = bearing_table()
+    edit(table)
+    with pytest.raises(ValueError) as e:
+        activesense.Engine(table, backend="cpu")
+    assert str(e.value).startswith(message), str(e.value)
+
+
+def test_the_usage_example_runs(root, capsys):
+    """docs/usage.md's numpy table, run as written."""
+    text = (root / "docs" / "usage.md").read_text()
+    start = text.index("# One bearing-only sensor with 9 stations")
+    code = "import numpy as np\nimport activesense\n" + text[start:text.index("```", start)]
+    exec(compile(code, "docs/usage.md", "exec"), {})
+    candidate, score, optimal = capsys.readouterr().out.split()
+    assert 0 <= int(candidate) < 9 and float(score) > 0 and optimal == "True"
