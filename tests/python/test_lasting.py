@@ -1,7 +1,7 @@
 """Tracking that lasts through Python: the metrics of ``simulate``, the
-paper's loop with ``reacquire=False``, bad arguments, and the per-step GOSPA
-of the trajectory against Stone Soup's ``GOSPAMetric`` (skipped when Stone
-Soup is not installed)."""
+paper's loop with ``reacquire=False``, bad arguments, the per-step GOSPA
+of the trajectory against Stone Soup's ``GOSPAMetric`` and MOTA and IDF1
+against py-motmetrics (each skipped when its package is not installed)."""
 
 import csv
 import datetime
@@ -19,7 +19,8 @@ def test_simulate_reports_the_metrics_and_the_papers_loop_declares_nothing(root)
         "policies"
     ]["greedy"]
     for key in ("coverage_own", "coverage_any", "gospa", "gospa_parts", "gospa_by_quarter", "declared_losses",
-                "reacquisitions", "object_losses", "identity_switches", "declarations"):
+                "reacquisitions", "object_losses", "identity_switches", "declarations", "mota", "idf1", "identity",
+                "d_by_quarter"):
         assert key in on, key
     assert 0.0 <= on["coverage_own"] <= on["coverage_any"] <= 1.0
     assert off["declared_losses"] == 0 and off["reacquisitions"] == 0
@@ -83,6 +84,53 @@ def test_gospa_per_step_matches_stone_soup(root, tmp_path):
             unassigned += ours > 0.0 and len(est) < n
     assert checked == 2 * 301
     assert unassigned > 0, "some step has a lost track, so the missed part is exercised"
+
+
+@pytest.mark.parametrize("scenario", ["paper_tracking", "tracking_three_objects", "tracking_four_objects"])
+def test_mota_and_idf1_match_py_motmetrics(root, tmp_path, scenario):
+    """``simulate``'s MOTA, IDF1 and their counts against py-motmetrics on
+    the trajectory's truth and reported estimates (the objects as ground
+    truth, the tracks not declared lost as hypotheses named by their
+    label, squared distances with ``max_d2 = r²``), each run its own
+    sequence and the overall row summed; skipped without py-motmetrics."""
+    mm = pytest.importorskip("motmetrics")
+    import json
+    import os
+    import subprocess
+
+    import numpy as np
+
+    exe = os.environ.get("ACTIVESENSE_CLI", str(root / "target" / "release" / "activesense"))
+    out = tmp_path / "sim"
+    radius = 0.05
+    run = subprocess.run(
+        [exe, "simulate", f"scenarios/{scenario}.json", "--policy", "greedy", "--runs", "3", "--steps", "400",
+         "--backend", "cpu", "--out", str(out), "--quiet", "--json", "--coverage-radius", str(radius)],
+        cwd=root, check=True, capture_output=True, text=True,
+    )
+    ours = json.loads(run.stdout)["policies"]["greedy"]
+    accs = {}
+    with open(out / "trajectory.csv", newline="") as f:
+        for row in csv.DictReader(f):
+            if row["step"] == "0":
+                continue
+            acc = accs.setdefault(row["run"], mm.MOTAccumulator(auto_id=True))
+            n = sum(1 for k in row if k.startswith("true_x"))
+            truth = np.array([[float(row[f"true_x{i}"]), float(row[f"true_y{i}"])] for i in range(n)])
+            hids = [i for i in range(n) if row[f"lost{i}"] == "0"]
+            est = np.array([[float(row[f"est_x{i}"]), float(row[f"est_y{i}"])] for i in hids]).reshape(-1, 2)
+            acc.update(list(range(n)), hids, mm.distances.norm2squared_matrix(truth, est, max_d2=radius * radius))
+    mh = mm.metrics.create()
+    names = ["mota", "idf1", "num_switches", "num_misses", "num_false_positives", "num_objects", "idtp"]
+    summary = mh.compute_many(list(accs.values()), metrics=names, names=list(accs), generate_overall=True)
+    overall = summary.loc["OVERALL"]
+    counts = ours["identity"]
+    assert counts["switches"] == overall["num_switches"], (counts, overall)
+    assert counts["misses"] == overall["num_misses"] and counts["false_positives"] == overall["num_false_positives"]
+    assert counts["objects"] == overall["num_objects"] and counts["idtp"] == overall["idtp"]
+    assert math.isclose(ours["mota"], overall["mota"], rel_tol=1e-12), (ours["mota"], overall["mota"])
+    assert math.isclose(ours["idf1"], overall["idf1"], rel_tol=1e-12), (ours["idf1"], overall["idf1"])
+    assert counts["switches"] > 0 or counts["misses"] > 0, "the runs exercise the measures"
 
 
 @pytest.fixture(scope="module")

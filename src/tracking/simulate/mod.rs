@@ -20,9 +20,11 @@
 //! * [`closed_loop`] — plan, move, measure, track, step after step;
 //! * [`trace`] — what a run keeps of its steps, and what that costs in memory;
 //! * [`metrics`] — coverage, GOSPA, identity switches and object losses;
+//! * [`identity`] — MOTA and IDF1 as py-motmetrics computes them;
 //! * [`report`] — the summary of many runs and the trajectory CSV.
 
 pub mod closed_loop;
+pub mod identity;
 pub mod metrics;
 pub mod report;
 pub mod trace;

@@ -1,6 +1,7 @@
 //! The summary of many runs of a policy, and the trajectory CSV.
 
 use super::Policy;
+use super::identity::IdentityCounts;
 use super::trace::{Declarations, Run, RunTrace, StepRecord};
 use crate::tracking::losses::{Loss, LossCounts};
 use serde::Serialize;
@@ -50,6 +51,15 @@ pub struct PolicySummary {
     pub median_recovery_steps: f64,
     /// Identity switches ([`super::metrics`]).
     pub identity_switches: usize,
+    /// CLEAR MOT accuracy over steps 1..=N and runs ([`super::identity`]).
+    pub mota: f64,
+    /// The identity F1 score ([`super::identity`]).
+    pub idf1: f64,
+    /// Their counts, summed over runs.
+    pub identity: IdentityCounts,
+    /// Mean `d(t)` (each object against its own track, eq. 35) in each
+    /// quarter of the run, as `gospa_by_quarter`.
+    pub d_by_quarter: [f64; 4],
     /// The tracker's declarations against the truth's losses, summed over runs.
     pub declarations: Declarations,
     /// Median delay from a truth loss to its declaration, in steps.
@@ -76,6 +86,32 @@ fn median(mut v: Vec<f64>) -> f64 {
     if k % 2 == 1 { v[k / 2] } else { 0.5 * (v[k / 2 - 1] + v[k / 2]) }
 }
 
+/// The mean of a per-step series (steps 0..=N, step 0 left out) in each
+/// quarter of the run, over `runs`.
+fn by_quarter(runs: &[&RunTrace], series: impl Fn(&RunTrace) -> &[f64]) -> [f64; 4] {
+    let mut quarters = [(0.0, 0usize); 4];
+    for r in runs {
+        let v = series(r);
+        let k = v.len().saturating_sub(1);
+        if (1..4).contains(&k) {
+            // Fewer steps than quarters: each quarter is the step in which
+            // it begins (step ⌊q k / 4⌋ + 1), so that none is empty (an
+            // empty quarter read 0.0, and the growth 0.0 with it).
+            for (q, quarter) in quarters.iter_mut().enumerate() {
+                quarter.0 += v[q * k / 4 + 1];
+                quarter.1 += 1;
+            }
+            continue;
+        }
+        for (t, &g) in v.iter().enumerate().skip(1) {
+            let q = ((t - 1) * 4 / k.max(1)).min(3);
+            quarters[q].0 += g;
+            quarters[q].1 += 1;
+        }
+    }
+    quarters.map(|(s, c)| s / c.max(1) as f64)
+}
+
 /// Summarises the runs of one policy.
 pub fn summarise(runs: &[&RunTrace]) -> PolicySummary {
     let mut d: Vec<f64> = runs.iter().flat_map(|r| r.d[1..].iter().copied()).collect();
@@ -90,26 +126,11 @@ pub fn summarise(runs: &[&RunTrace]) -> PolicySummary {
     let steps: usize = runs.iter().map(|r| r.gospa.len().saturating_sub(1)).sum();
     let pairs = (steps * objects).max(1) as f64;
     let per_step = steps.max(1) as f64;
-    let mut quarters = [(0.0, 0usize); 4];
+    let gospa_by_quarter = by_quarter(runs, |r| &r.gospa);
+    let mut identity = IdentityCounts::default();
     for r in runs {
-        let k = r.gospa.len().saturating_sub(1);
-        if (1..4).contains(&k) {
-            // Fewer steps than quarters: each quarter is the step in which
-            // it begins (step ⌊q k / 4⌋ + 1), so that none is empty (an
-            // empty quarter read 0.0, and the growth 0.0 with it).
-            for (q, quarter) in quarters.iter_mut().enumerate() {
-                quarter.0 += r.gospa[q * k / 4 + 1];
-                quarter.1 += 1;
-            }
-            continue;
-        }
-        for (t, &g) in r.gospa.iter().enumerate().skip(1) {
-            let q = ((t - 1) * 4 / k.max(1)).min(3);
-            quarters[q].0 += g;
-            quarters[q].1 += 1;
-        }
+        identity.add(&r.identity);
     }
-    let gospa_by_quarter = quarters.map(|(s, c)| s / c.max(1) as f64);
     let mut declarations = Declarations::default();
     for r in runs {
         declarations.truth_losses += r.declarations.truth_losses;
@@ -137,6 +158,10 @@ pub fn summarise(runs: &[&RunTrace]) -> PolicySummary {
         object_losses_recovered: recovered.len(),
         median_recovery_steps: median(recovered),
         identity_switches: runs.iter().map(|r| r.identity_switches).sum(),
+        mota: identity.mota(),
+        idf1: identity.idf1(),
+        identity,
+        d_by_quarter: by_quarter(runs, |r| &r.d),
         median_declaration_delay: median(declarations.delays.iter().map(|&d| d as f64).collect()),
         declarations,
         mean_d,

@@ -1,6 +1,7 @@
 //! What a run keeps of its steps: every step in full ([`Run`]) or only
 //! what the summary and Fig. 2 need ([`RunTrace`]), and the bytes each costs.
 
+use super::identity::{IdentityAccumulator, IdentityCounts};
 use super::metrics::{StepMetrics, loss_spells, step_metrics};
 use super::world::position_error;
 use super::{Policy, Settings};
@@ -93,6 +94,9 @@ pub struct RunTrace {
     pub gospa_parts: [f64; 3],
     /// Identity switches ([`super::metrics`]).
     pub identity_switches: usize,
+    /// CLEAR MOT's and the identity measures' counts over steps 1..=N
+    /// ([`super::identity`]), complete once the run is finished.
+    pub identity: IdentityCounts,
     /// `(step, track)` of every loss the tracker declared.
     pub declared: Vec<(usize, usize)>,
     /// `(step, track, steps lost)` of every re-initialisation.
@@ -107,6 +111,7 @@ pub struct RunTrace {
     far_own: Vec<bool>,
     last_label: Vec<Option<usize>>,
     lost_since: Vec<Option<usize>>,
+    accumulator: IdentityAccumulator,
 }
 
 /// How the tracker's own loss declarations compare with the truth's: a
@@ -157,6 +162,7 @@ impl RunTrace {
             any_covered_total: 0,
             gospa_parts: [0.0; 3],
             identity_switches: 0,
+            identity: IdentityCounts::default(),
             declared: Vec::new(),
             restarted: Vec::new(),
             object_losses: Vec::new(),
@@ -165,6 +171,7 @@ impl RunTrace {
             far_own: Vec::new(),
             last_label: Vec::new(),
             lost_since: Vec::new(),
+            accumulator: IdentityAccumulator::default(),
         }
     }
 
@@ -202,6 +209,8 @@ impl RunTrace {
             self.gospa_parts[0] += m.localisation;
             self.gospa_parts[1] += half_c2 * m.missed as f64;
             self.gospa_parts[2] += half_c2 * m.false_tracks as f64;
+            let truth: Vec<[f64; 2]> = s.truth.iter().map(|t| [t[0], t[1]]).collect();
+            self.accumulator.update(&truth, &reported, settings.coverage_radius);
         }
         for (i, label) in labels.into_iter().enumerate() {
             if let Some(l) = label {
@@ -265,6 +274,7 @@ impl RunTrace {
         self.lost_tracks = self.losses.len();
         self.events = Vec::new();
         self.finish_metrics();
+        self.identity = self.accumulator.counts();
     }
 }
 

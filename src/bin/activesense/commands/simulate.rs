@@ -124,12 +124,22 @@ pub(crate) fn simulate(
             );
         }
         println!(
-            "{:<11} {:>9} {:>9} {:>8} {:>8} {:>9} {:>9} {:>9} {:>8}",
-            "", "cover own", "cover any", "GOSPA", "growth", "declared", "restarts", "obj. lost", "switches"
+            "{:<11} {:>9} {:>9} {:>8} {:>8} {:>9} {:>9} {:>9} {:>8} {:>7} {:>7}",
+            "",
+            "cover own",
+            "cover any",
+            "GOSPA",
+            "growth",
+            "declared",
+            "restarts",
+            "obj. lost",
+            "switches",
+            "MOTA",
+            "IDF1"
         );
         for (p, s) in &report.summary {
             println!(
-                "{:<11} {:>9.3} {:>9.3} {:>8.4} {:>8.2} {:>9} {:>9} {:>4}/{:<4} {:>8}",
+                "{:<11} {:>9.3} {:>9.3} {:>8.4} {:>8.2} {:>9} {:>9} {:>4}/{:<4} {:>8} {:>7.3} {:>7.3}",
                 p.name(),
                 s.coverage_own,
                 s.coverage_any,
@@ -139,7 +149,9 @@ pub(crate) fn simulate(
                 s.reacquisitions,
                 s.object_losses_recovered,
                 s.object_losses,
-                s.identity_switches
+                s.identity_switches,
+                s.mota,
+                s.idf1
             );
         }
         println!(

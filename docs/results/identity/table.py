@@ -1,0 +1,23 @@
+"""The table of docs/results/identity from the JSON beside this file."""
+import json
+import pathlib
+
+here = pathlib.Path(__file__).parent
+geometries = [
+    ("paper_tracking", "shipped"), ("three_cameras", "shipped"), ("tracking_three_objects", "shipped"),
+    ("tracking_corner", "ablation"), ("tracking_above_right", "ablation"), ("tracking_four_objects", "ablation"),
+    ("tracking_sides", "ablation"),
+    ("tracking_left_top", "new"), ("tracking_opposite", "new"), ("tracking_three_arms", "new"),
+]
+print("| geometry | set | MOTA | IDF1 | CLEAR switches | GOSPA switches | coverage (own) | coverage (any) | "
+      "mean d | d by quarter |")
+print("|---|---|---:|---:|---:|---:|---:|---:|---:|---|")
+for g, kind in geometries:
+    path = here / f"{g}-greedy.json"
+    if not path.exists():
+        continue
+    p = json.loads(path.read_text())["policies"]["greedy"]
+    quarters = " / ".join(f"{q:.3f}" for q in p["d_by_quarter"])
+    print(f"| {g} | {kind} | {p['mota']:.3f} | {p['idf1']:.3f} | {p['identity']['switches']} | "
+          f"{p['identity_switches']} | {p['coverage_own']:.3f} | {p['coverage_any']:.3f} | {p['mean_d']:.4f} | "
+          f"{quarters} |")
