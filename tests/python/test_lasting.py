@@ -20,7 +20,7 @@ def test_simulate_reports_the_metrics_and_the_papers_loop_declares_nothing(root)
     ]["greedy"]
     for key in ("coverage_own", "coverage_any", "gospa", "gospa_parts", "gospa_by_quarter", "declared_losses",
                 "reacquisitions", "object_losses", "identity_switches", "declarations", "mota", "idf1", "identity",
-                "d_by_quarter"):
+                "switch_causes", "d_by_quarter"):
         assert key in on, key
     assert 0.0 <= on["coverage_own"] <= on["coverage_any"] <= 1.0
     assert off["declared_losses"] == 0 and off["reacquisitions"] == 0
@@ -131,6 +131,7 @@ def test_mota_and_idf1_match_py_motmetrics(root, tmp_path, scenario):
     assert math.isclose(ours["mota"], overall["mota"], rel_tol=1e-12), (ours["mota"], overall["mota"])
     assert math.isclose(ours["idf1"], overall["idf1"], rel_tol=1e-12), (ours["idf1"], overall["idf1"])
     assert counts["switches"] > 0 or counts["misses"] > 0, "the runs exercise the measures"
+    assert sum(ours["switch_causes"].values()) == counts["switches"], "each switch has one cause in the account"
 
 
 @pytest.fixture(scope="module")

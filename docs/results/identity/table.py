@@ -12,6 +12,7 @@ geometries = [
 print("| geometry | set | MOTA | IDF1 | CLEAR switches | GOSPA switches | coverage (own) | coverage (any) | "
       "mean d | d by quarter |")
 print("|---|---|---:|---:|---:|---:|---:|---:|---:|---|")
+causes = []
 for g, kind in geometries:
     path = here / f"{g}-greedy.json"
     if not path.exists():
@@ -21,3 +22,11 @@ for g, kind in geometries:
     print(f"| {g} | {kind} | {p['mota']:.3f} | {p['idf1']:.3f} | {p['identity']['switches']} | "
           f"{p['identity_switches']} | {p['coverage_own']:.3f} | {p['coverage_any']:.3f} | {p['mean_d']:.4f} | "
           f"{quarters} |")
+    c = p["switch_causes"]
+    total = max(1, sum(c.values()))
+    causes.append(f"| {g} | {sum(c.values())} | " + " | ".join(
+        f"{100 * c[k] / total:.0f} %" for k in ("restart", "false_declaration", "association", "merged", "other")) + " |")
+print()
+print("| geometry | CLEAR switches | restart | false declaration | association | merged | other |")
+print("|---|---:|---:|---:|---:|---:|---:|")
+print("\n".join(causes))

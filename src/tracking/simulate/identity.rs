@@ -68,6 +68,102 @@ impl IdentityCounts {
     }
 }
 
+/// One CLEAR switch: `object` matched to track `to`, its last match having
+/// been track `from` at step `since` (steps counted by
+/// [`IdentityAccumulator::update`] from 1).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Switch {
+    /// The object.
+    pub object: usize,
+    /// The track it was last matched to.
+    pub from: usize,
+    /// The track it is matched to now.
+    pub to: usize,
+    /// When it was last matched.
+    pub since: usize,
+}
+
+/// The most steps before a switch in which its cause is looked for.
+pub const CAUSE_WINDOW: usize = 50;
+
+/// Why objects changed tracks (the account of identity switches): each
+/// CLEAR switch counted once, by the first of these that happened to the
+/// object or its tracks from 5 steps before its last match to the switch
+/// (at most [`CAUSE_WINDOW`] steps).
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct SwitchCauses {
+    /// Its new track was started again (re-initialised from a detection) in
+    /// that span: a restart took the object.
+    pub restart: u64,
+    /// Its old track was declared lost while still within the lost distance
+    /// of it: a false declaration let it go.
+    pub false_declaration: u64,
+    /// Association confused it with another object (a detection taken by
+    /// the other's track, or the other's taken by its own): two objects close
+    /// in one camera's image.
+    pub association: u64,
+    /// Two reported tracks lay within the lost distance of one object (any
+    /// object): tracks merged on one object, which leaves another uncovered.
+    pub merged: u64,
+    /// None of these.
+    pub other: u64,
+}
+
+impl SwitchCauses {
+    /// Counts one switch of cause `cause` (a name of [`cause_of`]).
+    pub fn count(&mut self, cause: &str) {
+        match cause {
+            "restart" => self.restart += 1,
+            "false_declaration" => self.false_declaration += 1,
+            "association" => self.association += 1,
+            "merged" => self.merged += 1,
+            _ => self.other += 1,
+        }
+    }
+
+    /// The sum of two accounts.
+    pub fn add(&mut self, o: &SwitchCauses) {
+        self.restart += o.restart;
+        self.false_declaration += o.false_declaration;
+        self.association += o.association;
+        self.merged += o.merged;
+        self.other += o.other;
+    }
+}
+
+/// What one step leaves for the account of later switches.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct StepCauses {
+    /// Tracks started again.
+    pub restarted: Vec<usize>,
+    /// Tracks declared lost, each with the objects within the lost
+    /// distance of its estimate then.
+    pub declared: Vec<(usize, Vec<usize>)>,
+    /// Per object: association confused it.
+    pub confused: Vec<bool>,
+    /// Per object: two or more reported tracks within the lost distance.
+    pub crowded: Vec<bool>,
+}
+
+/// The cause of `s` (see [`SwitchCauses`]) from the history of the steps
+/// before and at it, `history[k]` being step `first + k`.
+pub fn cause_of(s: &Switch, history: &std::collections::VecDeque<StepCauses>, first: usize) -> &'static str {
+    let now = first + history.len().saturating_sub(1);
+    let from = s.since.saturating_sub(5).max(now.saturating_sub(CAUSE_WINDOW)).max(first);
+    let span = || history.iter().skip(from - first);
+    if span().any(|h| h.restarted.contains(&s.to)) {
+        "restart"
+    } else if span().any(|h| h.declared.iter().any(|(t, near)| *t == s.from && near.contains(&s.object))) {
+        "false_declaration"
+    } else if span().any(|h| h.confused.get(s.object).copied().unwrap_or(false)) {
+        "association"
+    } else if span().any(|h| h.crowded.iter().any(|&c| c)) {
+        "merged"
+    } else {
+        "other"
+    }
+}
+
 /// One run's accumulator.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct IdentityAccumulator {
@@ -78,18 +174,25 @@ pub struct IdentityAccumulator {
     /// matchable (the identity measures' co-occurrences).
     both: Vec<u64>,
     tracks: usize,
+    /// Steps so far, and per object the step of its last match.
+    step: usize,
+    last_step: Vec<usize>,
 }
 
 impl IdentityAccumulator {
     /// Adds one step: the objects' true positions and each track's reported
-    /// estimate (`None`: declared lost), matchable within `radius`.
-    pub fn update(&mut self, truth: &[[f64; 2]], reported: &[Option<[f64; 2]>], radius: f64) {
+    /// estimate (`None`: declared lost), matchable within `radius`. Returns
+    /// the step's switches.
+    pub fn update(&mut self, truth: &[[f64; 2]], reported: &[Option<[f64; 2]>], radius: f64) -> Vec<Switch> {
+        let mut switched = Vec::new();
         let (n, m) = (truth.len(), reported.len());
         if self.last.len() != n || self.tracks != m {
             self.last = vec![None; n];
             self.both = vec![0; n * m];
             self.tracks = m;
+            self.last_step = vec![0; n];
         }
+        self.step += 1;
         let r2 = radius * radius;
         // Squared distances, `None` where not matchable (or not reported).
         let d2: Vec<Option<f64>> = truth
@@ -113,6 +216,7 @@ impl IdentityAccumulator {
                 object_done[o] = true;
                 track_done[h] = true;
                 self.counts.matches += 1;
+                self.last_step[o] = self.step;
             }
         }
         // 2. The rest: most pairs, then least total d² (motmetrics' expensive
@@ -138,10 +242,12 @@ impl IdentityAccumulator {
                 if d2[o * m + h].is_none() {
                     continue;
                 }
-                if self.last[o].is_some_and(|l| l != h) {
+                if let Some(l) = self.last[o].filter(|&l| l != h) {
                     self.counts.switches += 1;
+                    switched.push(Switch { object: o, from: l, to: h, since: self.last_step[o] });
                 }
                 self.last[o] = Some(h);
+                self.last_step[o] = self.step;
                 object_done[o] = true;
                 track_done[h] = true;
                 self.counts.matches += 1;
@@ -150,6 +256,18 @@ impl IdentityAccumulator {
         // 3. Misses and false positives.
         self.counts.misses += object_done.iter().filter(|&&d| !d).count() as u64;
         self.counts.false_positives += present.iter().filter(|&&h| !track_done[h]).count() as u64;
+        switched
+    }
+
+    /// The accumulator's step count when object `o` was last matched (steps
+    /// counted from 1 by [`Self::update`]; 0: never).
+    pub fn last_matched(&self, o: usize) -> usize {
+        self.last_step.get(o).copied().unwrap_or(0)
+    }
+
+    /// Steps given to [`Self::update`].
+    pub fn steps(&self) -> usize {
+        self.step
     }
 
     /// The run's counts, IDTP from the best fixed assignment of tracks to
@@ -189,9 +307,12 @@ mod tests {
     fn a_trade_of_objects_counts_as_motmetrics_does() {
         let mut acc = IdentityAccumulator::default();
         let truth = [[0.0, 0.0], [1.0, 0.0]];
-        acc.update(&truth, &[Some([0.0, 0.01]), Some([1.0, 0.01])], 0.05);
-        acc.update(&truth, &[Some([1.0, 0.0]), Some([0.0, 0.0])], 0.05);
-        acc.update(&truth, &[Some([1.0, 0.02]), None], 0.05);
+        assert!(acc.update(&truth, &[Some([0.0, 0.01]), Some([1.0, 0.01])], 0.05).is_empty());
+        let switched = acc.update(&truth, &[Some([1.0, 0.0]), Some([0.0, 0.0])], 0.05);
+        let sw = |object, from, to| Switch { object, from, to, since: 1 };
+        assert_eq!(switched, vec![sw(0, 0, 1), sw(1, 1, 0)]);
+        assert!(acc.update(&truth, &[Some([1.0, 0.02]), None], 0.05).is_empty());
+        assert_eq!((acc.last_matched(0), acc.last_matched(1), acc.steps()), (2, 3, 3));
         let c = acc.counts();
         let want = IdentityCounts {
             objects: 6,
@@ -211,5 +332,36 @@ mod tests {
         far.update(&[[0.0, 0.0]], &[Some([0.1, 0.0])], 0.05);
         let c = far.counts();
         assert_eq!((c.misses, c.false_positives, c.matches, c.idtp), (1, 1, 0, 0));
+    }
+
+    /// Each cause found in the span before a switch, in the order of
+    /// [`SwitchCauses`], and none outside it.
+    #[test]
+    fn switch_causes_are_found_in_the_span_before_the_switch() {
+        use std::collections::VecDeque;
+        let step = |f: &dyn Fn(&mut StepCauses)| {
+            let mut c = StepCauses { confused: vec![false; 2], crowded: vec![false; 2], ..StepCauses::default() };
+            f(&mut c);
+            c
+        };
+        let quiet = || step(&|_| {});
+        let switch = Switch { object: 0, from: 0, to: 1, since: 8 };
+        // History of steps 1..=10; the span is steps 3..=10.
+        let with = |k: usize, f: &dyn Fn(&mut StepCauses)| -> VecDeque<StepCauses> {
+            (1..=10).map(|t| if t == k { step(f) } else { quiet() }).collect()
+        };
+        assert_eq!(cause_of(&switch, &with(4, &|c| c.restarted.push(1)), 1), "restart");
+        assert_eq!(cause_of(&switch, &with(4, &|c| c.restarted.push(0)), 1), "other");
+        assert_eq!(cause_of(&switch, &with(9, &|c| c.declared.push((0, vec![0]))), 1), "false_declaration");
+        assert_eq!(cause_of(&switch, &with(9, &|c| c.declared.push((0, vec![1]))), 1), "other");
+        assert_eq!(cause_of(&switch, &with(10, &|c| c.confused[0] = true), 1), "association");
+        assert_eq!(cause_of(&switch, &with(10, &|c| c.confused[1] = true), 1), "other");
+        assert_eq!(cause_of(&switch, &with(5, &|c| c.crowded[1] = true), 1), "merged");
+        assert_eq!(cause_of(&switch, &with(2, &|c| c.restarted.push(1)), 1), "other", "before the span");
+        let mut account = SwitchCauses::default();
+        for cause in ["restart", "merged", "other", "restart"] {
+            account.count(cause);
+        }
+        assert_eq!((account.restart, account.merged, account.other), (2, 1, 1));
     }
 }

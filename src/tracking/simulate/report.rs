@@ -1,7 +1,7 @@
 //! The summary of many runs of a policy, and the trajectory CSV.
 
 use super::Policy;
-use super::identity::IdentityCounts;
+use super::identity::{IdentityCounts, SwitchCauses};
 use super::trace::{Declarations, Run, RunTrace, StepRecord};
 use crate::tracking::losses::{Loss, LossCounts};
 use serde::Serialize;
@@ -57,6 +57,8 @@ pub struct PolicySummary {
     pub idf1: f64,
     /// Their counts, summed over runs.
     pub identity: IdentityCounts,
+    /// The causes of the CLEAR switches, summed over runs.
+    pub switch_causes: SwitchCauses,
     /// Mean `d(t)` (each object against its own track, eq. 35) in each
     /// quarter of the run, as `gospa_by_quarter`.
     pub d_by_quarter: [f64; 4],
@@ -127,9 +129,10 @@ pub fn summarise(runs: &[&RunTrace]) -> PolicySummary {
     let pairs = (steps * objects).max(1) as f64;
     let per_step = steps.max(1) as f64;
     let gospa_by_quarter = by_quarter(runs, |r| &r.gospa);
-    let mut identity = IdentityCounts::default();
+    let (mut identity, mut switch_causes) = (IdentityCounts::default(), SwitchCauses::default());
     for r in runs {
         identity.add(&r.identity);
+        switch_causes.add(&r.switch_causes);
     }
     let mut declarations = Declarations::default();
     for r in runs {
@@ -161,6 +164,7 @@ pub fn summarise(runs: &[&RunTrace]) -> PolicySummary {
         mota: identity.mota(),
         idf1: identity.idf1(),
         identity,
+        switch_causes,
         d_by_quarter: by_quarter(runs, |r| &r.d),
         median_declaration_delay: median(declarations.delays.iter().map(|&d| d as f64).collect()),
         declarations,

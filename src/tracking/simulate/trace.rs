@@ -1,7 +1,7 @@
 //! What a run keeps of its steps: every step in full ([`Run`]) or only
 //! what the summary and Fig. 2 need ([`RunTrace`]), and the bytes each costs.
 
-use super::identity::{IdentityAccumulator, IdentityCounts};
+use super::identity::{CAUSE_WINDOW, IdentityAccumulator, IdentityCounts, StepCauses, SwitchCauses, cause_of};
 use super::metrics::{StepMetrics, loss_spells, step_metrics};
 use super::world::position_error;
 use super::{Policy, Settings};
@@ -97,6 +97,8 @@ pub struct RunTrace {
     /// CLEAR MOT's and the identity measures' counts over steps 1..=N
     /// ([`super::identity`]), complete once the run is finished.
     pub identity: IdentityCounts,
+    /// The causes of its switches ([`super::identity::SwitchCauses`]).
+    pub switch_causes: SwitchCauses,
     /// `(step, track)` of every loss the tracker declared.
     pub declared: Vec<(usize, usize)>,
     /// `(step, track, steps lost)` of every re-initialisation.
@@ -112,6 +114,10 @@ pub struct RunTrace {
     last_label: Vec<Option<usize>>,
     lost_since: Vec<Option<usize>>,
     accumulator: IdentityAccumulator,
+    /// The last steps' [`StepCauses`] (at most [`CAUSE_WINDOW`] + 1), the
+    /// first of them the accumulator's step `history_first`.
+    history: std::collections::VecDeque<StepCauses>,
+    history_first: usize,
 }
 
 /// How the tracker's own loss declarations compare with the truth's: a
@@ -163,6 +169,7 @@ impl RunTrace {
             gospa_parts: [0.0; 3],
             identity_switches: 0,
             identity: IdentityCounts::default(),
+            switch_causes: SwitchCauses::default(),
             declared: Vec::new(),
             restarted: Vec::new(),
             object_losses: Vec::new(),
@@ -172,6 +179,8 @@ impl RunTrace {
             last_label: Vec::new(),
             lost_since: Vec::new(),
             accumulator: IdentityAccumulator::default(),
+            history: std::collections::VecDeque::new(),
+            history_first: 1,
         }
     }
 
@@ -209,8 +218,7 @@ impl RunTrace {
             self.gospa_parts[0] += m.localisation;
             self.gospa_parts[1] += half_c2 * m.missed as f64;
             self.gospa_parts[2] += half_c2 * m.false_tracks as f64;
-            let truth: Vec<[f64; 2]> = s.truth.iter().map(|t| [t[0], t[1]]).collect();
-            self.accumulator.update(&truth, &reported, settings.coverage_radius);
+            self.push_identity(s, &reported, settings);
         }
         for (i, label) in labels.into_iter().enumerate() {
             if let Some(l) = label {
@@ -237,6 +245,37 @@ impl RunTrace {
             self.far_own.push(position_error(t, &s.estimate[i]) > settings.lost_distance);
         }
         m
+    }
+
+    /// MOTA's and IDF1's step, and the causes of its switches from the last
+    /// steps' events.
+    fn push_identity(&mut self, s: &StepRecord, reported: &[Option<[f64; 2]>], settings: &Settings) {
+        let near = |e: &[f64; 2], t: &[f64; 4]| {
+            ((t[0] - e[0]).powi(2) + (t[1] - e[1]).powi(2)).sqrt() <= settings.lost_distance
+        };
+        let causes = StepCauses {
+            restarted: s.changes.restarted.clone(),
+            declared: s
+                .changes
+                .declared
+                .iter()
+                .map(|&k| {
+                    let e = [s.estimate[k][0], s.estimate[k][1]];
+                    (k, (0..s.truth.len()).filter(|&i| near(&e, &s.truth[i])).collect())
+                })
+                .collect(),
+            confused: s.events.iter().map(|e| e.was_confused()).collect(),
+            crowded: s.truth.iter().map(|t| reported.iter().flatten().filter(|e| near(e, t)).count() >= 2).collect(),
+        };
+        self.history.push_back(causes);
+        if self.history.len() > CAUSE_WINDOW + 1 {
+            self.history.pop_front();
+            self.history_first += 1;
+        }
+        let truth: Vec<[f64; 2]> = s.truth.iter().map(|t| [t[0], t[1]]).collect();
+        for switch in self.accumulator.update(&truth, reported, settings.coverage_radius) {
+            self.switch_causes.count(cause_of(&switch, &self.history, self.history_first));
+        }
     }
 
     /// Object losses and the declarations' account, from the kept flags.
