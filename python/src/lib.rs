@@ -11,7 +11,6 @@
 #![forbid(unsafe_code)]
 
 use activesense::progress::Progress;
-use activesense::scenario::Scenario;
 use activesense::tactile::{Setup, select::Strategy, trial};
 use activesense::tracking::runs::RunsSettings;
 use activesense::tracking::scorer::Columns;
@@ -164,11 +163,6 @@ fn to_py<'py>(py: Python<'py>, v: &serde_json::Value) -> PyResult<Bound<'py, PyA
             d.into_any()
         }
     })
-}
-
-/// A tracking scenario from a path (`is_path`) or JSON text.
-fn tracking_scenario(source: &str, is_path: bool) -> activesense::Result<Scenario> {
-    if is_path { Scenario::load(source) } else { Scenario::from_json(source) }
 }
 
 /// A scenario or a placement table (SPEC 4.6) from a path or JSON text.
@@ -472,9 +466,11 @@ fn simulate(
     gospa_cutoff: f64,
 ) -> PyResult<String> {
     interruptible(py, |progress| {
-        let scenario = tracking_scenario(source, is_path)?;
+        // A placement table is read as one (its error says simulate needs a
+        // scenario), not as a scenario with an unknown field `kind`.
+        let input = tracking_input(source, is_path)?;
         let policies = if policy == "all" { Policy::ALL.to_vec() } else { vec![policy.parse()?] };
-        let engine = activesense::Engine::new_with(&scenario, backend.parse()?, progress)?;
+        let engine = activesense::Engine::from_input(input, backend.parse()?, progress)?;
         let association = association.parse()?;
         let loop_settings = Settings {
             steps,

@@ -118,3 +118,8 @@ def test_the_usage_example_runs(root, capsys):
     exec(compile(code, "docs/usage.md", "exec"), {})
     candidate, score, optimal = capsys.readouterr().out.split()
     assert 0 <= int(candidate) < 9 and float(score) > 0 and optimal == "True"
+
+
+def test_simulate_on_a_table_says_it_needs_a_scenario():
+    with pytest.raises(ValueError, match=r"^scenario: simulate needs a scenario"):
+        activesense.simulate(bearing_table(), policy="greedy", runs=1, steps=2, backend="cpu")
