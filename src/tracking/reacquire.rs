@@ -37,6 +37,10 @@ pub const DIFFUSION_SECONDS: f64 = 2.0;
 pub const HEALTHY_CLEARANCE: f64 = 0.08;
 /// How much cheaper (in `−ln` density) a triangulated candidate is.
 pub const TRIANGULATED_BONUS: f64 = 3.0;
+
+/// Candidates past which re-initialisation keeps only each lost track's
+/// cheapest before the assignment (its cost matrix is square in them).
+pub const MAX_ASSIGNED_CANDIDATES: usize = 1024;
 /// Velocity standard deviation of a re-initialised track.
 pub const REINIT_SPEED: f64 = 0.3;
 
@@ -324,6 +328,29 @@ pub fn reinitialise(
         let d = health[i].lost.as_ref().map_or(0.0, |g| g.at(walls, c.position));
         -(d + 1e-9).ln() - if c.triangulated { TRIANGULATED_BONUS } else { 0.0 }
     };
+    if candidates.len() > MAX_ASSIGNED_CANDIDATES {
+        // Thousands of cameras give as many candidates, and a square cost
+        // matrix of them would not fit in memory. Some optimal assignment
+        // gives each of the k lost tracks one of its k cheapest candidates
+        // (were a track's candidate outside them, one of its k cheapest is
+        // free, and cheaper), so only those are kept, in their order.
+        let k = lost.len();
+        let mut keep = vec![false; candidates.len()];
+        for &i in &lost {
+            let mut order: Vec<(f64, usize)> =
+                candidates.iter().enumerate().map(|(c, cand)| (cost_of(i, cand), c)).collect();
+            let k = k.min(order.len());
+            order.select_nth_unstable_by(k - 1, |a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            for &(_, c) in &order[..k] {
+                keep[c] = true;
+            }
+        }
+        let mut c = 0;
+        candidates.retain(|_| {
+            c += 1;
+            keep[c - 1]
+        });
+    }
     let size = lost.len().max(candidates.len());
     let none = 1e6;
     let mut cost = vec![none; size * size];
@@ -521,5 +548,35 @@ mod tests {
         reinitialise(&s, &joints, &[vec![z[0]], vec![z[1]]], &mut tracks, &mut health);
         let gap = ((tracks[0].mean[0] - point[0]).powi(2) + (tracks[0].mean[1] - point[1]).powi(2)).sqrt();
         assert!(health[0].is_lost() || gap > HEALTHY_CLEARANCE, "{gap}");
+    }
+
+    /// Thousands of cameras each with an unclaimed detection give more
+    /// candidates than a square cost matrix of them can hold (the fuzz test
+    /// met 890 GB at 2 000-odd sensors): only each lost track's cheapest
+    /// are assigned, and the track still starts on the point all the rays
+    /// cross, as with two cameras.
+    #[test]
+    fn reinitialisation_over_thousands_of_cameras_is_bounded() {
+        let mut s = paper();
+        let point = [0.55, 0.6];
+        s.sensors = (0..1500).map(|j| s.sensors[j % 2].clone()).collect();
+        let joints: Vec<[f64; 3]> = s.sensors.iter().map(|x| x.joints).collect();
+        let z: Vec<Vec<f64>> = (0..s.sensors.len())
+            .map(|j| {
+                let o =
+                    crate::model::camera::observe(&s.sensors[j].camera, &camera_pose(&s.sensors[j], joints[j]), point);
+                vec![o.expect("the paper's cameras both see the middle").h]
+            })
+            .collect();
+        let vague =
+            Track { mean: [0.2, 0.2, 0.0, 0.0], cov: [[0.1, 0.0, 0.0, 0.0], [0.0, 0.1, 0.0, 0.0], [0.0; 4], [0.0; 4]] };
+        let mut tracks = vec![vague, vague];
+        let lost = || Health { lost: Some(Density::at_loss(&vague, &s.walls, 10)), ..Health::default() };
+        let mut health = vec![lost(), lost()];
+        let started = reinitialise(&s, &joints, &z, &mut tracks, &mut health);
+        assert!(!started.is_empty());
+        let gap =
+            ((tracks[started[0]].mean[0] - point[0]).powi(2) + (tracks[started[0]].mean[1] - point[1]).powi(2)).sqrt();
+        assert!(gap < 1e-6, "{gap}");
     }
 }
