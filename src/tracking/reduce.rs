@@ -69,19 +69,36 @@ pub fn reduce(t: &Tables) -> Result<(Vec<Predicted>, Vec<SensorTable>)> {
         objects.push(Predicted { mean: [0.0; 4], cov, info, ln_det_info });
         chol.push(l);
     }
-    // Each object's basis Q_i (n × 2) from Σ Wᵀ W over every entry.
+    for j in 0..t.n_sensors() {
+        let m = t.sensor(j).m;
+        if m > 1 {
+            return Err(Error::invalid(
+                format!("sensors[{j}].m"),
+                format!(
+                    "a sensor of m = {m} components gives information of rank two per entry; the searches and the \
+                     certified bound take rank-one entries (m = 1) so far, and Reference::score_tables scores any m"
+                ),
+            ));
+        }
+    }
+    // Every entry's W (kept for the reduction below), and each object's
+    // basis Q_i (n × 2) from Σ Wᵀ W over every entry.
     let mut gram = vec![DMatrix::<f64>::zeros(n, n); big];
+    let mut white: Vec<Vec<Option<DMatrix<f64>>>> = Vec::with_capacity(t.n_sensors());
     for j in 0..t.n_sensors() {
         let s = t.sensor(j);
+        let mut of_sensor = Vec::with_capacity(s.candidates * big);
         for c in 0..s.candidates {
             for (i, g) in gram.iter_mut().enumerate() {
                 let e = t.entry(j, c, i);
-                if e.weight > 0.0 {
-                    let w = whitened(e.jacobian, e.noise, e.weight, &chol[i], s.m, n);
-                    *g += w.transpose() * &w;
+                let w = (e.weight > 0.0).then(|| whitened(e.jacobian, e.noise, e.weight, &chol[i], s.m, n));
+                if let Some(w) = &w {
+                    *g += w.transpose() * w;
                 }
+                of_sensor.push(w);
             }
         }
+        white.push(of_sensor);
     }
     let basis: Vec<DMatrix<f64>> = gram
         .into_iter()
@@ -98,26 +115,13 @@ pub fn reduce(t: &Tables) -> Result<(Vec<Predicted>, Vec<SensorTable>)> {
     for j in 0..t.n_sensors() {
         let s = t.sensor(j);
         let m = s.m;
-        if m > 1 {
-            return Err(Error::invalid(
-                format!("sensors[{j}].m"),
-                format!(
-                    "a sensor of m = {m} components gives information of rank two per entry; the searches and the \
-                     certified bound take rank-one entries (m = 1) so far, and Reference::score_tables scores any m"
-                ),
-            ));
-        }
         let mut entries = vec![ObjectEntry::default(); s.candidates * big];
         let mut d_min = Vec::with_capacity(s.candidates);
         for c in 0..s.candidates {
             for i in 0..big {
-                let e = t.entry(j, c, i);
                 let out = &mut entries[c * big + i];
                 out.w = Some([0.0; 2]);
-                if e.weight == 0.0 {
-                    continue;
-                }
-                let w = whitened(e.jacobian, e.noise, e.weight, &chol[i], m, n);
+                let Some(w) = white[j][c * big + i].take() else { continue };
                 let v = &w * &basis[i];
                 let residual = (&w - &v * basis[i].transpose()).norm_squared();
                 if !(residual <= RESIDUAL * w.norm_squared().max(1.0)) {
