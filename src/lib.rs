@@ -69,7 +69,7 @@
 //!
 //! ```
 //! use activesense::{BackendChoice, Engine, Search};
-//! let table = activesense::placement::bearing::bearing_tables(1, 2, 2, 5)?; // 2 sensors × 25 stations
+//! let table = activesense::placement::stations::bearing_tables(1, 2, 2, 5)?; // 2 sensors × 25 stations
 //! let plan = Engine::from_tables(table, BackendChoice::Cpu)?.plan(Search::Exact)?;
 //! assert!(plan.optimal && plan.placement.iter().all(|c| c.joints.is_none()));
 //! # Ok::<(), activesense::Error>(())

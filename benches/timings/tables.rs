@@ -1,13 +1,16 @@
 //! Placement tables (SPEC 4) against the scenario path, side by side in one
 //! run: the paper scenario and its exported table (exhaustive, greedy,
 //! batch scoring of 10⁶ placements, preparation), and a table of a sensor
-//! the paper does not have (bearing-only, 2 × 729 stations).
+//! the paper does not have (bearing-only, 2 × 729 stations), and of two
+//! range-bearing radars (m = 2: entries of rank two, 2 × 729 stations, two
+//! objects and the score settings of the paper's).
 
 use activesense::backend::cpu::Cpu;
+use activesense::placement::TableScore;
 use activesense::progress::NoProgress;
 use activesense::tracking::scorer::{Backend, Batch};
 use activesense::tracking::search;
-use activesense::{Problem, Scenario};
+use activesense::{Problem, Scenario, ScoreForm};
 use criterion::Criterion;
 use std::hint::black_box;
 use std::time::Duration;
@@ -17,11 +20,27 @@ pub fn tables(c: &mut Criterion) {
     let paper = Problem::new(&s).unwrap();
     let exported = paper.to_tables().unwrap();
     let table = Problem::from_tables(exported.clone()).unwrap();
-    let bearing = Problem::from_tables(activesense::placement::bearing::bearing_tables(1, 2, 3, 27).unwrap()).unwrap();
+    use activesense::placement::stations::{bearing_tables, radar_tables};
+    let bearing = Problem::from_tables(bearing_tables(1, 2, 3, 27).unwrap()).unwrap();
+    // The radars under the paper's score settings (its form and λ), so that
+    // the two differ in their sensors only.
+    let radar = radar_tables(1, 2, 2, 27).unwrap().with_score(*exported.score()).unwrap();
+    let radar = Problem::from_tables(radar).unwrap();
+    // Both in the log form too (a form a user may choose: `ln` per placement).
+    let log = TableScore { form: ScoreForm::Log, ..*exported.score() };
+    let paper_log = Problem::from_tables(exported.clone().with_score(log).unwrap()).unwrap();
+    let radar_log = Problem::from_tables(radar_tables(1, 2, 2, 27).unwrap().with_score(log).unwrap()).unwrap();
     let cpu = Cpu::default();
     let mut g = c.benchmark_group("tables_M2");
     g.sample_size(10).measurement_time(Duration::from_secs(4));
-    for (name, p) in [("paper_scenario", &paper), ("paper_table", &table), ("bearing_table", &bearing)] {
+    for (name, p) in [
+        ("paper_scenario", &paper),
+        ("paper_table", &table),
+        ("bearing_table", &bearing),
+        ("radar_table", &radar),
+        ("paper_table_log", &paper_log),
+        ("radar_table_log", &radar_log),
+    ] {
         g.bench_function(format!("{name}/exhaustive"), |b| {
             b.iter(|| search::exhaustive(&cpu, black_box(p), 1, &NoProgress).unwrap())
         });

@@ -1,8 +1,9 @@
 """activesense's Stone Soup sensor manager in a closed loop, beside Stone
 Soup's own managers, on a scenario modelled on Stone Soup's multi-sensor
-management tutorial: rotating bearing-only radars (30° beams that turn in 30°
-steps), several targets on near-constant-velocity paths, 100 steps, each
-track updated by its own target's detection (known association, as there).
+management tutorial: rotating bearing-range radars (30° beams that turn in
+30° steps; ``--radar bearing`` for bearing-only ones), several targets on
+near-constant-velocity paths, 100 steps, each track updated by its own
+target's detection (known association, as there).
 
 For each manager the run's mean OSPA and GOSPA (Stone Soup's metric
 generators) and the decision time per step, and on every step whether
@@ -12,7 +13,7 @@ updates; ties aside).
 
 Runs only where stonesoup is installed (``pip install stonesoup``); otherwise
 it says so and exits 0. From the repository root after ``pip install .``:
-    python examples/python/stonesoup_manager.py [--steps 100] [--targets 3] [--sensors 2]
+    python examples/python/stonesoup_manager.py [--steps 100] [--targets 3] [--sensors 2] [--radar bearing-range]
 """
 
 import argparse
@@ -27,7 +28,7 @@ try:
     from stonesoup.metricgenerator.ospametric import GOSPAMetric, OSPAMetric
     from stonesoup.models.transition.linear import CombinedLinearGaussianTransitionModel, ConstantVelocity
     from stonesoup.predictor.kalman import KalmanPredictor
-    from stonesoup.sensor.radar.radar import RadarRotatingBearing
+    from stonesoup.sensor.radar.radar import RadarRotatingBearing, RadarRotatingBearingRange
     from stonesoup.sensormanager import BruteForceSensorManager
     from stonesoup.sensormanager.reward import UncertaintyRewardFunction
     from stonesoup.types.angle import Angle
@@ -45,7 +46,7 @@ except ImportError:
 from activesense.stonesoup import ActiveSensingReward, ActiveSensingSensorManager
 
 
-def world(steps, targets, sensors, seed=1):
+def world(steps, targets, sensors, radar, seed=1):
     rng = np.random.default_rng(seed)
     start = datetime.datetime(2026, 1, 1)
     transition = CombinedLinearGaussianTransitionModel([ConstantVelocity(0.05), ConstantVelocity(0.05)])
@@ -62,17 +63,20 @@ def world(steps, targets, sensors, seed=1):
     radars = []
     for j in range(sensors):
         a = 2 * np.pi * j / sensors
-        s = RadarRotatingBearing(
-            position_mapping=(0, 2), noise_covar=np.array([[np.radians(1.0) ** 2]]), ndim_state=4,
-            position=np.array([[25 * np.cos(a)], [10 + 25 * np.sin(a)]]), rpm=60, fov_angle=np.radians(30),
-            dwell_centre=StateVector([0.0]), resolution=Angle(np.radians(30)))
+        common = dict(position_mapping=(0, 2), ndim_state=4, position=np.array([[25 * np.cos(a)], [10 + 25 * np.sin(a)]]),
+                      rpm=60, fov_angle=np.radians(30), dwell_centre=StateVector([0.0]), resolution=Angle(np.radians(30)))
+        if radar == "bearing":
+            s = RadarRotatingBearing(noise_covar=np.array([[np.radians(1.0) ** 2]]), **common)
+        else:
+            # Stone Soup's tutorial radar: 1° in bearing, range variance 1.
+            s = RadarRotatingBearingRange(noise_covar=np.diag([np.radians(1.0) ** 2, 1.0]), **common)
         s.timestamp = start
         radars.append(s)
     return start, transition, truths, radars
 
 
-def run(name, make_manager, steps, targets, sensors, check=None):
-    start, transition, truths, radars = world(steps, targets, sensors)
+def run(name, make_manager, steps, targets, sensors, radar, check=None):
+    start, transition, truths, radars = world(steps, targets, sensors, radar)
     predictor = KalmanPredictor(transition)
     updater = ExtendedKalmanUpdater(measurement_model=None)
     tracks = [Track([GaussianState(t[0].state_vector, np.diag([1.5, 0.5, 1.5, 0.5]), timestamp=start)]) for t in truths]
@@ -115,6 +119,7 @@ def main():
     parser.add_argument("--steps", type=int, default=100)
     parser.add_argument("--targets", type=int, default=3)
     parser.add_argument("--sensors", type=int, default=2)
+    parser.add_argument("--radar", choices=["bearing-range", "bearing"], default="bearing-range")
     a = parser.parse_args()
     reward_of = {}
 
@@ -130,13 +135,13 @@ def main():
         return int(reward_of["r"](config, tracks, now) >= best[0] - 1e-9 * abs(best[0]))
 
     rows = [
-        run("activesense (exact)", ours, a.steps, a.targets, a.sensors, check),
+        run("activesense (exact)", ours, a.steps, a.targets, a.sensors, a.radar, check),
         run("brute force, UncertaintyRewardFunction",
             lambda r, p, u: BruteForceSensorManager(
                 sensors=set(r), reward_function=UncertaintyRewardFunction(predictor=p, updater=u)),
-            a.steps, a.targets, a.sensors),
+            a.steps, a.targets, a.sensors, a.radar),
     ]
-    print(f"{a.sensors} rotating bearing radars, {a.targets} targets, {a.steps} steps")
+    print(f"{a.sensors} rotating {a.radar} radars, {a.targets} targets, {a.steps} steps")
     print(f"{'manager':<40} {'OSPA':>8} {'GOSPA':>8} {'s/step':>9}")
     for name, o, g, t, _ in rows:
         print(f"{name:<40} {o:>8.3f} {g:>8.3f} {t:>9.4f}")

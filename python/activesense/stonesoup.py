@@ -12,8 +12,9 @@ components Stone Soup returns as angles are angular. The table then goes to
 activesense's searches: ``exact`` (the default, with its certified bound),
 ``exhaustive``, ``refine`` or ``greedy``.
 
-So far the core plans sensors of one measurement component (a bearing, a
-range); a table of sensors of more is refused with an error that says so.
+Sensors of any number of measurement components are planned on cpu (a
+bearing-range radar's entries have rank two, SPEC 4); the gpu backend takes
+sensors of one component.
 """
 
 from __future__ import annotations

@@ -12,13 +12,14 @@
 //!
 //! * [`tables`] — the [`Tables`] type, its accessors and its checks (SPEC 4.1, 4.4);
 //! * [`file`] — the JSON table file (SPEC 4.6);
-//! * [`bearing`] — an example producer: bearing-only sensors on movable platforms.
+//! * [`stations`] — example producers: bearing-only sensors and range-bearing
+//!   radars on movable platforms.
 //!
 //! The f64 oracle of a table's scores (SPEC 4.2) is
 //! `backend::reference::Reference::score_tables`.
 
-pub mod bearing;
 pub mod file;
+pub mod stations;
 pub mod tables;
 
 pub use tables::{Entry, TableScore, TableSensor, Tables};

@@ -120,6 +120,8 @@ pub struct Problem {
     unsafe_sensors: Vec<usize>,
     /// Whether any `g_j(c)` can be non-zero ([`Problem::has_gain`]).
     has_gain: bool,
+    /// [`Problem::rank_two`].
+    rank_two: bool,
     /// Identity for backends that cache device data per problem.
     id: u64,
     /// [`Problem::upper_bound`], once computed (by a plan, or by exact
@@ -267,8 +269,10 @@ impl Problem {
         let id = NEXT_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let has_gain = (n > 1 && cfg.assoc_weight() != 0.0)
             || (cfg.search_weight != 0.0 && sensors.iter().any(|t| t.search.iter().any(|&v| v != 0.0)));
+        let rank_two = sensors.iter().any(|t| t.entries.iter().any(|e| e.w.is_none()));
         let problem = Problem {
             source,
+            rank_two,
             score: cfg,
             objects,
             sensors,
@@ -396,6 +400,14 @@ impl Problem {
     /// skip it.
     pub fn has_gain(&self) -> bool {
         self.has_gain
+    }
+
+    /// Whether some entry's whitened information has rank two (a placement
+    /// table's sensor of m > 1 components, SPEC 4: `ObjectEntry::w` is
+    /// `None`), so that `det(M + W) = det M + tr(adj(M) W) + det W` keeps its
+    /// last term; never for the arm cameras (SPEC 1.2, m = 1).
+    pub fn rank_two(&self) -> bool {
+        self.rank_two
     }
 
     /// `Σ_j g_j(c_j)` of a placement of the first `placement.len()` sensors.

@@ -11,10 +11,11 @@
 //! (a camera of SPEC 1.2 is k = 2: its `H` touches the position only; so is
 //! a planar radar on `[x, vx, y, vy]`). Objects whose entries span k > 2
 //! dimensions (a camera in 3-D) are refused with an error that says so: the
-//! k × k kernels are not built yet. So are sensors of m > 1 components: an
-//! entry's `V ᵀ V` then has rank two, and the fast loops and the bound
-//! extend `M` one rank-one term at a time (the determinant lemma,
-//! `tracking::bound`); the table oracle scores any m.
+//! k × k kernels are not built yet. A sensor of m > 1 components (range and
+//! bearing) gives each entry a `Vᵀ V` of rank two, kept packed: the fast
+//! loops and the bound then keep the `det W` term of
+//! `det(M + W) = det M + tr(adj(M) W) + det W` ([`Problem::rank_two`],
+//! `ObjectEntry::w` is `None`); the GPU scores rank-one entries only.
 //!
 //! `Q_i` is the top two eigenvectors of `Σ Wᵀ W`. An entry's residual
 //! `W − W Q Qᵀ` must vanish to rounding (squared norm at most
@@ -26,6 +27,8 @@ use crate::model::motion::Predicted;
 use crate::placement::Tables;
 use crate::placement::tables::wrap_angle;
 use crate::scenario::Candidate;
+#[cfg(doc)]
+use crate::tracking::problem::Problem;
 use crate::tracking::stage1::{ObjectEntry, SensorTable};
 use nalgebra::{DMatrix, DVector, Matrix4};
 
@@ -68,18 +71,6 @@ pub fn reduce(t: &Tables) -> Result<(Vec<Predicted>, Vec<SensorTable>)> {
         let cov = [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0 / c, 0.0], [0.0, 0.0, 0.0, 1.0 / c]];
         objects.push(Predicted { mean: [0.0; 4], cov, info, ln_det_info });
         chol.push(l);
-    }
-    for j in 0..t.n_sensors() {
-        let m = t.sensor(j).m;
-        if m > 1 {
-            return Err(Error::invalid(
-                format!("sensors[{j}].m"),
-                format!(
-                    "a sensor of m = {m} components gives information of rank two per entry; the searches and the \
-                     certified bound take rank-one entries (m = 1) so far, and Reference::score_tables scores any m"
-                ),
-            ));
-        }
     }
     // Every entry's W (kept for the reduction below), and each object's
     // basis Q_i (n × 2) from Σ Wᵀ W over every entry.

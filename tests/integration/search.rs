@@ -60,71 +60,30 @@ proptest! {
     fn node_bounds_cover_every_completion(seed in any::<u64>(), sensors in 3usize..=4, objects in 1usize..=3,
                                           form in forms(), thorough in any::<bool>(), pareto in any::<bool>()) {
         let Some(p) = problem(seed, sensors, objects, form, 1) else { return Ok(()) };
-        // The best completion of every prefix of one and two sensors.
-        let mut best_of: std::collections::HashMap<Vec<u32>, f64> = std::collections::HashMap::new();
-        for (pl, s) in all_scores(&p) {
-            // The bound covers the placements a search may return (SPEC 1.7's allowed candidates).
-            if !pl.iter().enumerate().all(|(j, &c)| p.is_allowed(j, c)) {
-                continue;
-            }
-            for len in 1..=2 {
-                let e = best_of.entry(pl[..len].to_vec()).or_insert(f64::NEG_INFINITY);
-                *e = e.max(s);
-            }
-        }
-        let b = Bounder::new(&p);
-        let mut buf = Vec::new();
-        let (mut sum, mut kept) = (Vec::new(), Vec::new());
-        for c0 in [0u32, 13, 26].into_iter().filter(|&c| p.is_allowed(0, c)) {
-            let root = b.root();
-            for (node, prefix) in [(root.clone(), vec![]), (b.child(&root, c0), vec![c0])] {
-                let relax = b.relax(&node, thorough);
-                if node.depth + 2 == sensors {
-                    // The leaf screen only drops children whose best completion is
-                    // below its threshold (here: each child's best in turn).
-                    let light = b.leaf_relax(&node).expect("a box tree");
-                    let allowed = p.allowed(node.depth);
-                    let best_of_child = |c: u32| {
-                        let mut fixed = prefix.clone();
-                        fixed.push(c);
-                        best_of.get(&fixed).copied().unwrap_or(f64::NEG_INFINITY)
-                    };
-                    for &t in allowed.iter() {
-                        let t = best_of_child(t);
-                        b.leaf_screen(&node, &light, t, &mut sum, &mut kept);
-                        for (pos, &c) in allowed.iter().enumerate() {
-                            if !kept.contains(&(pos as u32)) {
-                                let best = best_of_child(c);
-                                prop_assert!(best < t, "prefix {prefix:?} + {c}: screened out at {t}, best {best}");
-                            }
-                        }
-                    }
-                }
-                for &c in p.allowed(node.depth) {
-                    let bound = b.child_bound(&node, &relax, c, f64::NEG_INFINITY, pareto, &mut buf);
-                    let mut fixed = prefix.clone();
-                    fixed.push(c);
-                    let best = best_of.get(&fixed).copied().unwrap_or(f64::NEG_INFINITY);
-                    prop_assert!(bound >= best - 1e-9 * best.abs(), "prefix {fixed:?}: bound {bound} < best {best}");
-                    if node.depth + 2 == sensors {
-                        // The box tree never proves a leaf child below its own best
-                        // completion, and what it proves is a bound.
-                        let light = b.leaf_relax(&node).expect("a box tree");
-                        for r in [&light, &relax] {
-                            let at_best = b.leaf_bound(&node, r, c, best);
-                            prop_assert!(at_best.is_err(), "prefix {fixed:?} pruned at its best {best}");
-                            let whole = at_best.unwrap_err();
-                            prop_assert!(whole >= best - 1e-9 * best.abs(), "prefix {fixed:?}: root box {whole} < best {best}");
-                            let above = best + 0.5 * best.abs().max(1e-300);
-                            if let Ok(proved) = b.leaf_bound(&node, r, c, above) {
-                                prop_assert!(proved >= best - 1e-9 * best.abs() && proved < above,
-                                             "prefix {fixed:?}: tree bound {proved} vs best {best}");
-                            }
-                        }
-                    }
-                }
-            }
-        }
+        node_bounds_hold(&p, thorough, pareto)?;
+    }
+
+    /// [`node_bounds_cover_every_completion`] on random placement tables
+    /// whose sensors measure two or three components (entries of rank two,
+    /// SPEC 4), of 6–14 candidates.
+    #[test]
+    fn node_bounds_of_rank_two_tables_cover_every_completion(seed in any::<u64>(), sensors in 3usize..=4,
+                                                             objects in 1usize..=3, form in forms(),
+                                                             thorough in any::<bool>(), pareto in any::<bool>()) {
+        use rand_core::SeedableRng;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let most = if sensors == 4 { 8 } else { 14 };
+        let shape = crate::table_problems::Shape {
+            n: 2 + (seed % 5) as usize,
+            objects,
+            m: (0..sensors).map(|j| 2 + (j + seed as usize) % 2).collect(),
+            candidates: (0..sensors).map(|j| 6 + (seed as usize / 7 + 3 * j) % (most - 5)).collect(),
+            weights: seed % 2 == 0,
+            form,
+        };
+        let p = Problem::from_tables(crate::table_problems::random_table(&mut rng, &shape)).unwrap();
+        prop_assert!(p.rank_two());
+        node_bounds_hold(&p, thorough, pareto)?;
     }
 
     /// Exact search returns exhaustive search's placements (top-k too), scoring fewer.
@@ -300,4 +259,83 @@ fn exact_search_with_many_objects_uses_the_fallback_bounds() {
         let best = brute.ranked[0].scores.score;
         assert!(Bounder::new(&p).upper_bound() >= best - 1e-9 * best.abs(), "seed {seed}");
     }
+}
+
+/// The node checks of [`node_bounds_cover_every_completion`] on `p` (three
+/// or four sensors): every child bound, leaf screen and box-tree bound of
+/// the root's and three of its children's nodes against the brute force.
+fn node_bounds_hold(p: &Problem, thorough: bool, pareto: bool) -> Result<(), TestCaseError> {
+    let sensors = p.n_sensors();
+    // The best completion of every prefix of one and two sensors.
+    let mut best_of: std::collections::HashMap<Vec<u32>, f64> = std::collections::HashMap::new();
+    for (pl, s) in all_scores(p) {
+        // The bound covers the placements a search may return (SPEC 1.7's allowed candidates).
+        if !pl.iter().enumerate().all(|(j, &c)| p.is_allowed(j, c)) {
+            continue;
+        }
+        for len in 1..=2 {
+            let e = best_of.entry(pl[..len].to_vec()).or_insert(f64::NEG_INFINITY);
+            *e = e.max(s);
+        }
+    }
+    let b = Bounder::new(p);
+    let mut buf = Vec::new();
+    let (mut sum, mut kept) = (Vec::new(), Vec::new());
+    let k0 = p.candidate_counts()[0] as u32;
+    for c0 in [0u32, 13.min(k0 / 2), 26.min(k0 - 1)].into_iter().filter(|&c| p.is_allowed(0, c)) {
+        let root = b.root();
+        for (node, prefix) in [(root.clone(), vec![]), (b.child(&root, c0), vec![c0])] {
+            let relax = b.relax(&node, thorough);
+            if node.depth + 2 == sensors {
+                // The leaf screen only drops children whose best completion is
+                // below its threshold (here: each child's best in turn).
+                let light = b.leaf_relax(&node).expect("a box tree");
+                let allowed = p.allowed(node.depth);
+                let best_of_child = |c: u32| {
+                    let mut fixed = prefix.clone();
+                    fixed.push(c);
+                    best_of.get(&fixed).copied().unwrap_or(f64::NEG_INFINITY)
+                };
+                for &t in allowed.iter() {
+                    let t = best_of_child(t);
+                    b.leaf_screen(&node, &light, t, &mut sum, &mut kept);
+                    for (pos, &c) in allowed.iter().enumerate() {
+                        if !kept.contains(&(pos as u32)) {
+                            let best = best_of_child(c);
+                            prop_assert!(best < t, "prefix {prefix:?} + {c}: screened out at {t}, best {best}");
+                        }
+                    }
+                }
+            }
+            for &c in p.allowed(node.depth) {
+                let bound = b.child_bound(&node, &relax, c, f64::NEG_INFINITY, pareto, &mut buf);
+                let mut fixed = prefix.clone();
+                fixed.push(c);
+                let best = best_of.get(&fixed).copied().unwrap_or(f64::NEG_INFINITY);
+                prop_assert!(bound >= best - 1e-9 * best.abs(), "prefix {fixed:?}: bound {bound} < best {best}");
+                if node.depth + 2 == sensors {
+                    // The box tree never proves a leaf child below its own best
+                    // completion, and what it proves is a bound.
+                    let light = b.leaf_relax(&node).expect("a box tree");
+                    for r in [&light, &relax] {
+                        let at_best = b.leaf_bound(&node, r, c, best);
+                        prop_assert!(at_best.is_err(), "prefix {fixed:?} pruned at its best {best}");
+                        let whole = at_best.unwrap_err();
+                        prop_assert!(
+                            whole >= best - 1e-9 * best.abs(),
+                            "prefix {fixed:?}: root box {whole} < best {best}"
+                        );
+                        let above = best + 0.5 * best.abs().max(1e-300);
+                        if let Ok(proved) = b.leaf_bound(&node, r, c, above) {
+                            prop_assert!(
+                                proved >= best - 1e-9 * best.abs() && proved < above,
+                                "prefix {fixed:?}: tree bound {proved} vs best {best}"
+                            );
+                        }
+                    }
+                }
+            }
+        }
+    }
+    Ok(())
 }

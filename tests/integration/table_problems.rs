@@ -1,6 +1,6 @@
 //! Placement tables as problems (SPEC 4.2–4.3): random tables of any
-//! sensor (state dimension 1–6, one-component measurements, detection
-//! weights, search masses) reduced to the core, scored by
+//! sensor (state dimension 1–6, measurements of 1–3 components, so entries
+//! of rank one and two, detection weights, search masses) reduced to the core, scored by
 //! cpu and gpu against the table oracle (`Reference::score_tables`, the full
 //! n × n algebra), and searched by every search against the brute force.
 
@@ -16,7 +16,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_core::SeedableRng;
 
 /// A random symmetric positive definite `d × d` matrix, `A Aᵀ + s I`.
-fn spd(rng: &mut ChaCha8Rng, d: usize, s: f64) -> Vec<f64> {
+pub(crate) fn spd(rng: &mut ChaCha8Rng, d: usize, s: f64) -> Vec<f64> {
     let a: Vec<f64> = (0..d * d).map(|_| uniform(rng) - 0.5).collect();
     (0..d * d)
         .map(|k| {
@@ -27,19 +27,19 @@ fn spd(rng: &mut ChaCha8Rng, d: usize, s: f64) -> Vec<f64> {
 }
 
 /// The shape of a random table.
-struct Shape {
-    n: usize,
-    objects: usize,
-    m: Vec<usize>,
-    candidates: Vec<usize>,
-    weights: bool,
-    form: ScoreForm,
+pub(crate) struct Shape {
+    pub(crate) n: usize,
+    pub(crate) objects: usize,
+    pub(crate) m: Vec<usize>,
+    pub(crate) candidates: Vec<usize>,
+    pub(crate) weights: bool,
+    pub(crate) form: ScoreForm,
 }
 
 /// A random table whose every object's Jacobians span two dimensions of
 /// its state (`H = A Bᵢᵀ`, `Bᵢ` fixed per object), as a planar radar's or
 /// camera's do: the reduction keeps all of it.
-fn random_table(rng: &mut ChaCha8Rng, shape: &Shape) -> Tables {
+pub(crate) fn random_table(rng: &mut ChaCha8Rng, shape: &Shape) -> Tables {
     let (n, big) = (shape.n, shape.objects);
     let basis: Vec<Vec<f64>> = (0..big).map(|_| (0..n * 2).map(|_| uniform(rng) - 0.5).collect()).collect();
     let covariances = (0..big).map(|_| spd(rng, n, 0.05)).collect();
@@ -77,17 +77,22 @@ fn random_table(rng: &mut ChaCha8Rng, shape: &Shape) -> Tables {
     Tables::new(n, covariances, sensors, score).unwrap()
 }
 
+/// Random shapes: every form, one to four sensors (four for the bound's
+/// Cauchy–Binet terms and hulls), the even cases of one-component sensors
+/// (rank-one entries, as a camera's), the odd ones of 1–3 components
+/// (rank two where m > 1, as a range-bearing radar's).
 fn shapes(rng: &mut ChaCha8Rng) -> Vec<Shape> {
     let forms = [ScoreForm::Paper, ScoreForm::Log, ScoreForm::Constrained];
-    (0..12)
+    (0..16)
         .map(|k| {
-            let sensors = 1 + k % 3;
+            let sensors = 1 + k % 4;
+            let most = if sensors == 4 { 6.0 } else { 14.0 };
             Shape {
                 n: 1 + k % 6,
                 objects: 1 + k % 4,
-                m: vec![1; sensors],
-                candidates: (0..sensors).map(|_| 2 + (uniform(rng) * 14.0) as usize).collect(),
-                weights: k % 2 == 1,
+                m: (0..sensors).map(|_| if k % 2 == 0 { 1 } else { 1 + (uniform(rng) * 3.0) as usize }).collect(),
+                candidates: (0..sensors).map(|_| 2 + (uniform(rng) * most) as usize).collect(),
+                weights: k % 3 == 1,
                 form: forms[k % 3],
             }
         })
@@ -163,6 +168,12 @@ fn table_problems_on_the_gpu() {
     for (case, shape) in shapes(&mut rng).into_iter().enumerate() {
         let t = random_table(&mut rng, &shape);
         let p = Problem::from_tables(t.clone()).unwrap();
+        if p.rank_two() {
+            // The device takes rank-one entries; it says so.
+            let err = g.score_batch(&p, Batch::new(1, &[0])).unwrap_err().to_string();
+            assert!(err.contains("the device scores rank-one entries only"), "seed {seed} case {case}: {err}");
+            continue;
+        }
         let width = t.n_sensors();
         let counts = t.candidate_counts();
         let flat: Vec<u32> = (0..100 * width).map(|q| (uniform(&mut rng) * counts[q % width] as f64) as u32).collect();
@@ -175,18 +186,30 @@ fn table_problems_on_the_gpu() {
     }
 }
 
+/// Two planar radars of SPEC 4's kind (`[x, vx, y, vy]`, range and bearing,
+/// m = 2) with many candidates: the box tree, the blocks and the bound's
+/// groups of rank-two entries, searched as the brute force says.
+#[test]
+fn rank_two_radars_search_as_the_brute_force() {
+    let seed = common::fresh_seed("rank_two_radars_search_as_the_brute_force");
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    for (case, (objects, form)) in
+        [(1, ScoreForm::Log), (2, ScoreForm::Paper), (3, ScoreForm::Constrained)].into_iter().enumerate()
+    {
+        let shape = Shape { n: 4, objects, m: vec![2, 2], candidates: vec![90, 70], weights: case == 1, form };
+        let t = random_table(&mut rng, &shape);
+        let engine = Engine::from_tables(t.clone(), BackendChoice::Cpu).unwrap();
+        assert!(engine.problem().rank_two());
+        assert_brute_force(&engine, &format!("seed {seed} radar case {case}"));
+    }
+}
+
 /// What the core does not take yet is refused with an error naming the
 /// field, never scored wrong: an object whose entries span three
-/// dimensions of its whitened state (k > 2), and a sensor of m > 1
-/// components (entries of rank two). The oracle scores both.
+/// dimensions of its whitened state (k > 2). The oracle scores it.
 #[test]
 fn tables_past_the_core_are_refused() {
     let mut rng = ChaCha8Rng::seed_from_u64(7);
-    let shape = Shape { n: 4, objects: 2, m: vec![1, 2], candidates: vec![5, 5], weights: false, form: ScoreForm::Log };
-    let t = random_table(&mut rng, &shape);
-    let err = Problem::from_tables(t.clone()).unwrap_err().to_string();
-    assert!(err.starts_with("sensors[1].m: a sensor of m = 2 components"), "{err}");
-    assert!(Reference::score_tables(&t, &[0, 4]).unwrap().score.is_finite());
     let sensors = (0..3)
         .map(|axis| TableSensor {
             m: 1,

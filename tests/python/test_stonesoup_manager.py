@@ -2,7 +2,8 @@
 ``BruteForceSensorManager`` run with ``ActiveSensingReward`` (the same score
 through Stone Soup's EKF updates): on every step of a small two-radar,
 three-target scenario the manager's choice scores the brute force's best
-(ties aside). Skipped when Stone Soup is not installed."""
+(ties aside), with bearing-only radars (m = 1) and bearing-range radars
+(m = 2, entries of rank two). Skipped when Stone Soup is not installed."""
 
 import datetime
 import time
@@ -13,10 +14,10 @@ import pytest
 stonesoup = pytest.importorskip("stonesoup")
 
 
-def scenario(steps=8):
+def scenario(kind="bearing"):
     from stonesoup.models.transition.linear import CombinedLinearGaussianTransitionModel, ConstantVelocity
     from stonesoup.predictor.kalman import KalmanPredictor
-    from stonesoup.sensor.radar.radar import RadarRotatingBearing
+    from stonesoup.sensor.radar.radar import RadarRotatingBearing, RadarRotatingBearingRange
     from stonesoup.types.angle import Angle
     from stonesoup.types.array import StateVector
     from stonesoup.types.state import GaussianState
@@ -29,10 +30,12 @@ def scenario(steps=8):
     updater = ExtendedKalmanUpdater(measurement_model=None)
     sensors = []
     for x, y in [(-10.0, 0.0), (10.0, 5.0)]:
-        s = RadarRotatingBearing(
-            position_mapping=(0, 2), noise_covar=np.array([[np.radians(1.0) ** 2]]), ndim_state=4,
-            position=np.array([[x], [y]]), rpm=60, fov_angle=np.radians(40), dwell_centre=StateVector([0.0]),
-            resolution=Angle(np.radians(30)))
+        common = dict(position_mapping=(0, 2), ndim_state=4, position=np.array([[x], [y]]), rpm=60,
+                      fov_angle=np.radians(40), dwell_centre=StateVector([0.0]), resolution=Angle(np.radians(30)))
+        if kind == "bearing":
+            s = RadarRotatingBearing(noise_covar=np.array([[np.radians(1.0) ** 2]]), **common)
+        else:
+            s = RadarRotatingBearingRange(noise_covar=np.diag([np.radians(1.0) ** 2, 0.1]), **common)
         s.timestamp = start
         sensors.append(s)
     rng = np.random.default_rng(5)
@@ -43,7 +46,8 @@ def scenario(steps=8):
     return start, predictor, updater, sensors, tracks
 
 
-def test_the_manager_chooses_what_brute_force_chooses():
+@pytest.mark.parametrize("kind", ["bearing", "bearing-range"])
+def test_the_manager_chooses_what_brute_force_chooses(kind):
     from stonesoup.sensormanager import BruteForceSensorManager
     from stonesoup.types.detection import Detection
     from stonesoup.types.groundtruth import GroundTruthState
@@ -51,7 +55,8 @@ def test_the_manager_chooses_what_brute_force_chooses():
 
     from activesense.stonesoup import ActiveSensingReward, ActiveSensingSensorManager
 
-    start, predictor, updater, sensors, tracks = scenario()
+    start, predictor, updater, sensors, tracks = scenario(kind)
+    assert sensors[0].measurement_model.ndim_meas == (1 if kind == "bearing" else 2)
     reward = ActiveSensingReward(predictor=predictor, updater=updater, lambda_=0.0)
     ours = ActiveSensingSensorManager(sensors=set(sensors), predictor=predictor, search="exact")
     brute = BruteForceSensorManager(sensors=set(sensors), reward_function=reward)
@@ -81,21 +86,3 @@ def test_the_manager_chooses_what_brute_force_chooses():
                     state = updater.update(SingleHypothesis(state, det))
             track.append(state)
     print(f"decision time over 8 steps: activesense {times['ours']:.3f} s, brute force {times['brute']:.3f} s")
-
-
-def test_a_sensor_of_two_components_is_refused_with_a_clear_error():
-    from stonesoup.sensor.radar.radar import RadarRotatingBearingRange
-    from stonesoup.types.angle import Angle
-    from stonesoup.types.array import StateVector
-
-    from activesense.stonesoup import ActiveSensingSensorManager
-
-    start, predictor, _, _, tracks = scenario()
-    radar = RadarRotatingBearingRange(
-        position_mapping=(0, 2), noise_covar=np.diag([np.radians(1.0) ** 2, 0.1]), ndim_state=4,
-        position=np.array([[0.0], [0.0]]), rpm=60, fov_angle=np.radians(40), dwell_centre=StateVector([0.0]),
-        resolution=Angle(np.radians(30)))
-    radar.timestamp = start
-    manager = ActiveSensingSensorManager(sensors={radar}, predictor=predictor)
-    with pytest.raises(ValueError, match=r"sensors\[0\]\.m: a sensor of m = 2 components"):
-        manager.choose_actions(tracks, start + datetime.timedelta(seconds=1))

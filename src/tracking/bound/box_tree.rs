@@ -15,7 +15,8 @@ const MAX_TREE_DEPTH: usize = 24;
 /// the packed coordinate (of any object) they spread most in. The gain of
 /// a candidate over the child's `M'` is a linear form in its packed `w wᵀ`
 /// (`q = adj(M') · v`), so its maximum over a box is at a corner: one
-/// bound per box, three multiplications per object. A child whose every
+/// bound per box, three multiplications per object. (A table's rank-two
+/// entry adds `det W ≤ max v0 · max v2` over the box, [`Problem::rank_two`].) A child whose every
 /// completion is proved below the threshold by the boxes (most of them
 /// after the first levels) is pruned without its inner loop; where a leaf
 /// box (at most [`TREE_LEAF`] candidates) does not prove it, the inner loop
@@ -160,11 +161,13 @@ impl<'a> Bounder<'a> {
             let m = node.m[i];
             let (h0, l1, h1, h2) = (root[4 * i], root[4 * i + 1], root[4 * i + 2], root[4 * i + 3]);
             let r = relax.leaf[i];
+            // Rank-two entries: det W ≤ max a₀ · max a₂ over the box (W ⪰ 0).
+            let det_w = if p.rank_two() { h0 * h2 } else { 0.0 };
             for (a, s) in sum.iter_mut().enumerate() {
                 let (a0, a1, a2) = (m[0] + v0[a], m[1] + v1[a], m[2] + v2[a]);
                 let det = a0 * a2 - a1 * a1;
                 let sel = if a1 <= 0.0 { h1 } else { l1 };
-                let q = a2 * h0 - 2.0 * a1 * sel + a0 * h2;
+                let q = a2 * h0 - 2.0 * a1 * sel + a0 * h2 + det_w;
                 *s += r / (det + q);
             }
         }
@@ -203,6 +206,7 @@ impl<'a> Bounder<'a> {
         let n = p.n_objects();
         let tree = &self.tree;
         let with_assoc = self.with_gain;
+        let rank_two = p.rank_two();
         let s = relax.leaf_shift;
         let scale = relax.leaf_scale;
         let e_fixed = if with_assoc { node.e_assoc + self.e[j][c as usize] } else { 0.0 };
@@ -230,6 +234,7 @@ impl<'a> Bounder<'a> {
             for i in 0..n {
                 let (v, k) = (&bx[4 * i..4 * i + 4], &coef[i]);
                 let q = k[0] * v[0] + k[1] * v[col[i]] + k[2] * v[3];
+                let q = if rank_two { q + v[0] * v[3] } else { q };
                 sum += relax.leaf[i] / (k[3] + q);
             }
             let e = if with_assoc { e_fixed + bx[4 * n] } else { 0.0 };

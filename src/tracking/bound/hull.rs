@@ -3,6 +3,84 @@
 
 use super::*;
 
+/// The hull of a set of candidates' packed entries for one object (module
+/// docs of [`super`]): the packed `w wᵀ` at the vertices of the convex hull
+/// of their `±w`, over which a convex quadratic form `q(w) = wᵀ B w`
+/// (`B ⪰ 0`, linear in the packed `w wᵀ`) takes its maximum.
+///
+/// A placement table's entry of rank two (SPEC 4, m > 1) is `W = u uᵀ + v vᵀ`
+/// by its eigen-decomposition (`u` the major axis), so the linear form
+/// `tr(B W) = q(u) + q(v)` is at most the maximum over the major axes' hull
+/// plus that over the minor axes' hull, and `det W = (u × v)²`, the
+/// Cauchy–Binet term of the pair, is at most `det_max`. For rank-one
+/// entries (every camera) `minor` is empty and `det_max` is 0, so the bounds
+/// add exact zeros.
+#[derive(Debug, Clone, Default)]
+pub(super) struct Hull {
+    pub(super) major: Vec<[f64; 3]>,
+    pub(super) minor: Vec<[f64; 3]>,
+    pub(super) det_max: f64,
+}
+
+impl Hull {
+    /// The hull of `white` (packed entries, of rank two where `rank_two`).
+    pub(super) fn of(white: &[[f64; 3]], rank_two: bool) -> Hull {
+        let vertices = |pts: &[[f64; 3]]| hull_vertices(pts).into_iter().map(|k| pts[k]).collect::<Vec<_>>();
+        if !rank_two {
+            return Hull { major: vertices(white), minor: Vec::new(), det_max: 0.0 };
+        }
+        let (major, minor): (Vec<[f64; 3]>, Vec<[f64; 3]>) = white.iter().map(axes).unzip();
+        let det_max = white.iter().map(|w| (w[0] * w[2] - w[1] * w[1]).max(0.0)).fold(0.0, f64::max);
+        Hull { major: vertices(&major), minor: vertices(&minor), det_max }
+    }
+
+    /// The largest linear form `q` (of a packed `w wᵀ`) over the hull's
+    /// entries: `max q(u) + max q(v)`, each at least 0.
+    #[inline]
+    pub(super) fn max_linear(&self, q: impl Fn(&[f64; 3]) -> f64) -> f64 {
+        let top = |pts: &[[f64; 3]]| pts.iter().map(&q).fold(0.0, f64::max);
+        top(&self.major) + top(&self.minor)
+    }
+
+    /// The largest `tr W` of the hull's entries, or more.
+    pub(super) fn norm(&self) -> f64 {
+        self.max_linear(|v| v[0] + v[2])
+    }
+
+    /// The largest `Σ (x × y)²` over one entry of each hull, `x` and `y`
+    /// running over the entries' axes (Cauchy–Binet: the cross part of
+    /// `det(W_a + W_b)`): `max (w × v)²` over two sets is attained at hull
+    /// vertices (`|w × v|` is linear in each argument), and
+    /// `(w × v)² = w0² v1² − 2 w0w1 v0v1 + w1² v0²` in the packed entries.
+    pub(super) fn cross_max(a: &Hull, b: &Hull) -> f64 {
+        let pair = |x: &[[f64; 3]], y: &[[f64; 3]]| {
+            x.iter()
+                .flat_map(|u| y.iter().map(move |v| u[0] * v[2] - 2.0 * u[1] * v[1] + u[2] * v[0]))
+                .fold(0.0, f64::max)
+        };
+        pair(&a.major, &b.major) + pair(&a.major, &b.minor) + pair(&a.minor, &b.major) + pair(&a.minor, &b.minor)
+    }
+}
+
+/// The packed `λ₁ e₁ e₁ᵀ` and `λ₂ e₂ e₂ᵀ` of a packed PSD `W` (its
+/// eigen-decomposition, `λ₁ ≥ λ₂ ≥ 0`), whose sum is `W` to rounding.
+pub(super) fn axes(w: &[f64; 3]) -> ([f64; 3], [f64; 3]) {
+    let (a, b, c) = (w[0], w[1], w[2]);
+    let mean = 0.5 * (a + c);
+    let r = (0.5 * (a - c)).hypot(b);
+    let (l1, l2) = (mean + r, (mean - r).max(0.0));
+    // The major eigenvector, from the row that keeps its length.
+    let e = if a >= c { [l1 - c, b] } else { [b, l1 - a] };
+    let len2 = e[0] * e[0] + e[1] * e[1];
+    if !(len2 > 0.0) {
+        // W = λ I (or 0): any orthonormal pair.
+        return ([l1, 0.0, 0.0], [0.0, 0.0, l2]);
+    }
+    let (x, y) = (e[0] * e[0] / len2, e[0] * e[1] / len2);
+    let z = e[1] * e[1] / len2;
+    ([l1 * x, l1 * y, l1 * z], [l2 * z, -l2 * y, l2 * x])
+}
+
 /// The allowed candidates of sensor `j` grouped by the set of objects they
 /// see, each group with its per-object hull vertices and its largest `e`.
 pub(super) fn groups(problem: &Problem, j: usize, e: &[f64]) -> Vec<Group> {
@@ -29,7 +107,7 @@ pub(super) fn groups(problem: &Problem, j: usize, e: &[f64]) -> Vec<Group> {
             hull: (0..n)
                 .map(|i| {
                     let white: Vec<[f64; 3]> = list.iter().map(|&c| problem.entry(j, c as usize, i).white).collect();
-                    hull_vertices(&white).into_iter().map(|k| white[k]).collect()
+                    Hull::of(&white, problem.rank_two())
                 })
                 .collect(),
             e_max: list.iter().map(|&c| e[c as usize]).fold(f64::NEG_INFINITY, f64::max),

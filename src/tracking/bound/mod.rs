@@ -79,7 +79,9 @@ mod relaxation;
 use crate::tracking::problem::Problem;
 use box_tree::BoxTree;
 pub(crate) use box_tree::{median_split, widest_feature};
-use hull::{groups, hull_vertices, pareto_front};
+use hull::{Hull, groups, pareto_front};
+#[cfg(test)]
+use hull::{axes, hull_vertices};
 
 /// Relative safety margin applied before pruning: a bound computed in f64
 /// may sit a few ulps below the true value of the best completion.
@@ -112,9 +114,9 @@ const MAX_GROUPS: usize = 16;
 /// docs, exact last-sensor bound).
 #[derive(Debug, Clone)]
 struct Group {
-    /// Per object, the packed `w wᵀ` of the candidates at the vertices of
-    /// the convex hull of the group's `±w` (empty when none sees it).
-    hull: Vec<Vec<[f64; 3]>>,
+    /// Per object, the [`Hull`] of the group's entries (empty when none
+    /// sees it).
+    hull: Vec<Hull>,
     /// The group's largest `e_j(c)`.
     e_max: f64,
 }
@@ -185,9 +187,9 @@ pub struct Bounder<'a> {
     /// column per object and entry (`[i][t][position]`), for
     /// [`Bounder::leaf_screen`].
     screen_white: Vec<[Vec<f64>; 3]>,
-    /// `hulls[j][i]`: the packed `w wᵀ` at the hull vertices of sensor
-    /// `j`'s allowed candidates' `±w_ij` (module docs, Cauchy–Binet bound).
-    hulls: Vec<Vec<Vec<[f64; 3]>>>,
+    /// `hulls[j][i]`: the [`Hull`] of sensor `j`'s allowed candidates'
+    /// entries of object `i` (module docs, Cauchy–Binet bound).
+    hulls: Vec<Vec<Hull>>,
     /// `cross_suffix[j][i] = Σ_{j ≤ a < b} max_{c, c'} (w_ia(c) × w_ib(c'))²`
     /// over every pair but the last two sensors `(M − 2, M − 1)`, which
     /// [`Bounder::pair_cross`] bounds group by group.
@@ -205,11 +207,14 @@ pub struct Bounder<'a> {
 /// cross term; beyond it, the product of their largest norms (linear in M).
 const PAIRWISE_SENSORS: usize = 512;
 
-/// `ln(det(M + w wᵀ) / det M)` for packed `M` and packed `w wᵀ` (the
-/// determinant lemma: `det(M + w wᵀ) = det M + wᵀ adj(M) w`).
+/// `ln(det(M + W) / det M)` for packed `M` and packed `W` (for 2 × 2
+/// matrices `det(M + W) = det M + tr(adj(M) W) + det W`, and `det W = 0`
+/// for `W = w wᵀ`, the determinant lemma; `rank_two`: [`Problem::rank_two`]).
 #[inline(always)]
-fn gain(m: &[f64; 3], det: f64, w: &[f64; 3]) -> f64 {
-    (1.0 + (m[2] * w[0] - 2.0 * m[1] * w[1] + m[0] * w[2]) / det).ln()
+fn gain(m: &[f64; 3], det: f64, w: &[f64; 3], rank_two: bool) -> f64 {
+    let lin = m[2] * w[0] - 2.0 * m[1] * w[1] + m[0] * w[2];
+    let lin = if rank_two { lin + (w[0] * w[2] - w[1] * w[1]).max(0.0) } else { lin };
+    (1.0 + lin / det).ln()
 }
 
 #[inline(always)]
@@ -260,31 +265,24 @@ impl<'a> Bounder<'a> {
         // Only the Cauchy–Binet bound (children with two or more free
         // sensors, M ≥ 3) needs hulls, and only from four sensors on any
         // but the last two's groups: sensors 1..M when M ≥ 4.
-        let hulls: Vec<Vec<Vec<[f64; 3]>>> = (0..m)
+        let hulls: Vec<Vec<Hull>> = (0..m)
             .map(|j| {
                 (0..if m >= 4 && j >= 1 { n } else { 0 })
                     .map(|i| {
                         let white: Vec<[f64; 3]> =
                             problem.allowed(j).iter().map(|&c| problem.entry(j, c as usize, i).white).collect();
-                        hull_vertices(&white).into_iter().map(|k| white[k]).collect()
+                        Hull::of(&white, problem.rank_two())
                     })
                     .collect()
             })
             .collect();
-        // max (w × v)² over two sets is attained at hull vertices (|w × v| is
-        // linear in each argument), and (w × v)² = w0² v1² − 2 w0w1 v0v1 + w1² v0²
-        // in the packed entries.
-        let cross_max = |a: &[[f64; 3]], b: &[[f64; 3]]| {
-            a.iter()
-                .flat_map(|u| b.iter().map(move |v| u[0] * v[2] - 2.0 * u[1] * v[1] + u[2] * v[0]))
-                .fold(0.0, f64::max)
-        };
+        let cross_max = Hull::cross_max;
         // `cross_suffix[0]` is never read (sensor 0 is fixed at the root's children).
         let mut cross_suffix = vec![vec![0.0; n]; m + 1];
         // Beyond PAIRWISE_SENSORS the pairs would cost O(M²): each pair's
         // max (w × v)² is bounded by max |w|² · max |v|² (Cauchy–Schwarz),
         // summed in O(M) through per-object suffix sums of the maxima.
-        let norm = |hull: &[[f64; 3]]| hull.iter().map(|v| v[0] + v[2]).fold(0.0, f64::max);
+        let norm = Hull::norm;
         let pairwise = m <= PAIRWISE_SENSORS;
         let mut norm_suffix = vec![vec![0.0; n]; m + 1];
         if !pairwise {
@@ -360,7 +358,7 @@ impl<'a> Bounder<'a> {
         for (i, (m, ln_e)) in out.m.iter_mut().zip(out.ln_e.iter_mut()).enumerate() {
             let w = self.problem.entry(j, c as usize, i).white;
             let det = det2(m);
-            *ln_e += gain(m, det, &w);
+            *ln_e += gain(m, det, &w, self.problem.rank_two());
             *m = [m[0] + w[0], m[1] + w[1], m[2] + w[2]];
         }
         out.e_assoc += self.e[j][c as usize];
@@ -471,6 +469,62 @@ mod tests {
         let m = [2.0, 0.3, 1.5];
         let w = [0.25, -0.1, 0.04]; // w = (0.5, −0.2)
         let after = [m[0] + w[0], m[1] + w[1], m[2] + w[2]];
-        assert!((gain(&m, det2(&m), &w) - (det2(&after) / det2(&m)).ln()).abs() < 1e-15);
+        assert!((gain(&m, det2(&m), &w, false) - (det2(&after) / det2(&m)).ln()).abs() < 1e-15);
+        assert!((gain(&m, det2(&m), &w, true) - (det2(&after) / det2(&m)).ln()).abs() < 1e-15);
+        // A rank-two W: only the full 2 × 2 identity gives the ratio.
+        let w = [0.5, 0.1, 0.3];
+        let after = [m[0] + w[0], m[1] + w[1], m[2] + w[2]];
+        assert!((gain(&m, det2(&m), &w, true) - (det2(&after) / det2(&m)).ln()).abs() < 1e-15);
+        assert!(gain(&m, det2(&m), &w, false) < (det2(&after) / det2(&m)).ln() - 1e-3);
+    }
+
+    /// The axes of a packed PSD `W` sum to it, each of rank one, the major
+    /// carrying the larger eigenvalue; and the two-hull bound of a set of
+    /// rank-two entries holds every linear form and cross term, by brute
+    /// force on random sets.
+    #[test]
+    fn axes_and_rank_two_hulls_bound_every_entry() {
+        use rand::RngExt;
+        use rand_core::SeedableRng;
+        let seed = crate::generate::test_seed("axes_and_rank_two_hulls_bound_every_entry");
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let random_psd = |rng: &mut rand_chacha::ChaCha8Rng| -> [f64; 3] {
+            let v = |r: &mut rand_chacha::ChaCha8Rng| [r.random_range(-2.0..2.0), r.random_range(-2.0..2.0)];
+            let (x, y) = (v(rng), v(rng));
+            let t = rng.random_range(0..5);
+            // Rank two, rank one (y = 0), a multiple of I, and zero.
+            match t {
+                0 => [x[0] * x[0], x[0] * x[1], x[1] * x[1]],
+                1 => [1.5, 0.0, 1.5],
+                2 => [0.0; 3],
+                _ => [x[0] * x[0] + y[0] * y[0], x[0] * x[1] + y[0] * y[1], x[1] * x[1] + y[1] * y[1]],
+            }
+        };
+        for trial in 0..200 {
+            let w = random_psd(&mut rng);
+            let (u, v) = axes(&w);
+            for t in 0..3 {
+                assert!((u[t] + v[t] - w[t]).abs() <= 1e-14 * (1.0 + w[0] + w[2]), "seed {seed} trial {trial}");
+            }
+            assert!(u[0] * u[2] - u[1] * u[1] <= 1e-14 * (1.0 + u[0] * u[2]) && u[0] + u[2] >= v[0] + v[2]);
+            let k = 1 + trial % 30;
+            let a: Vec<[f64; 3]> = (0..k).map(|_| random_psd(&mut rng)).collect();
+            let b: Vec<[f64; 3]> = (0..k).map(|_| random_psd(&mut rng)).collect();
+            let (ha, hb) = (Hull::of(&a, true), Hull::of(&b, true));
+            let (x, y, z): (f64, f64, f64) =
+                (rng.random_range(-2.0..2.0), rng.random_range(-2.0..2.0), rng.random_range(-2.0..2.0));
+            let q = |v: &[f64; 3]| (x * x + 1e-3) * v[0] + 2.0 * x * y * v[1] + (y * y + z * z + 1e-3) * v[2];
+            let slack = 1e-12 * (1.0 + a.iter().chain(&b).map(|v| v[0] + v[2]).fold(0.0, f64::max)).powi(2);
+            for (p, wa) in a.iter().enumerate() {
+                assert!(q(wa) <= ha.max_linear(q) + slack, "seed {seed} trial {trial}: linear form of entry {p}");
+                assert!(wa[0] * wa[2] - wa[1] * wa[1] <= ha.det_max + slack);
+                assert!(wa[0] + wa[2] <= ha.norm() + slack);
+                for wb in &b {
+                    let s = [wa[0] + wb[0], wa[1] + wb[1], wa[2] + wb[2]];
+                    let cross = det2(&s) - det2(wa) - det2(wb);
+                    assert!(cross <= Hull::cross_max(&ha, &hb) + slack, "seed {seed} trial {trial}: cross term");
+                }
+            }
+        }
     }
 }

@@ -25,7 +25,7 @@ impl<'a> Bounder<'a> {
                 let mut v = vec![0.0; allowed.len() * dim];
                 for (out, &c) in v.chunks_exact_mut(dim).zip(allowed) {
                     for i in 0..n {
-                        out[i] = gain(&node.m[i], dets[i], &p.entry(j, c as usize, i).white);
+                        out[i] = gain(&node.m[i], dets[i], &p.entry(j, c as usize, i).white, p.rank_two());
                     }
                     out[n] = self.e[j][c as usize];
                 }
@@ -175,7 +175,7 @@ impl<'a> Bounder<'a> {
             let w = p.entry(j, c as usize, i).white;
             let m = &node.m[i];
             let det = det2(m);
-            let g = gain(m, det, &w);
+            let g = gain(m, det, &w, p.rank_two());
             ln_e[i] = node.ln_e[i] + g;
             det_child[i] = det2(&[m[0] + w[0], m[1] + w[1], m[2] + w[2]]);
             lagrange += relax.alpha[i] * g;
@@ -248,12 +248,12 @@ impl<'a> Bounder<'a> {
         // 1/det M', and the weight e^{shift − ln E_i} of 1/E_i.
         let shift = ln_e.iter().fold(f64::INFINITY, |m, &v| m.min(v));
         let mut best = f64::NEG_INFINITY;
-        let mut coef = [[0.0; 4]; 8];
+        let mut coef = [[0.0; 5]; 8];
         let mut coef_vec;
-        let coef: &mut [[f64; 4]] = if n <= 8 {
+        let coef: &mut [[f64; 5]] = if n <= 8 {
             &mut coef[..n]
         } else {
-            coef_vec = vec![[0.0; 4]; n];
+            coef_vec = vec![[0.0; 5]; n];
             &mut coef_vec
         };
         for (i, k) in coef.iter_mut().enumerate() {
@@ -261,13 +261,13 @@ impl<'a> Bounder<'a> {
             let m = &node.m[i];
             let mc = [m[0] + w[0], m[1] + w[1], m[2] + w[2]];
             let inv_det = 1.0 / det2(&mc);
-            // q/det M' = (m'11 v0 − 2 m'01 v1 + m'00 v2) / det M'.
-            *k = [mc[2] * inv_det, -2.0 * mc[1] * inv_det, mc[0] * inv_det, (shift - ln_e[i]).exp()];
+            // q/det M' = (m'11 v0 − 2 m'01 v1 + m'00 v2) / det M' (+ det W / det M').
+            *k = [mc[2] * inv_det, -2.0 * mc[1] * inv_det, mc[0] * inv_det, (shift - ln_e[i]).exp(), inv_det];
         }
         for group in &self.last {
             let mut sum = 0.0;
             for (k, hull) in coef.iter().zip(&group.hull) {
-                let q = hull.iter().map(|v| k[0] * v[0] + k[1] * v[1] + k[2] * v[2]).fold(0.0, f64::max);
+                let q = hull.max_linear(|v| k[0] * v[0] + k[1] * v[1] + k[2] * v[2]) + hull.det_max * k[4];
                 sum += k[3] / (1.0 + q);
             }
             let e = if with_assoc { e_fixed + group.e_max } else { 0.0 };
@@ -296,14 +296,14 @@ impl<'a> Bounder<'a> {
             let q = |v: &[f64; 3]| mc[2] * v[0] - 2.0 * mc[1] * v[1] + mc[0] * v[2];
             let mut grow = self.cross_suffix[j + 1][i];
             for hull in &self.hulls[j + 1..m - 2] {
-                grow += hull[i].iter().map(q).fold(0.0, f64::max);
+                grow += hull[i].max_linear(q) + hull[i].det_max;
             }
             let inv_det = 1.0 / det2(&mc);
             fixed[3 * i] = (shift - ln_e[i]).exp();
             fixed[3 * i + 1] = 1.0 + grow * inv_det;
             fixed[3 * i + 2] = inv_det;
             for (k, g) in self.penultimate.iter().chain(&self.last).enumerate() {
-                groups[k * n + i] = g.hull[i].iter().map(q).fold(0.0, f64::max);
+                groups[k * n + i] = g.hull[i].max_linear(q) + g.hull[i].det_max;
             }
         }
         let e_rest = if self.with_gain { e_fixed + self.e_suffix[j + 1] - self.e_suffix[m - 2] } else { 0.0 };

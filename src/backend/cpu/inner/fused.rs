@@ -2,18 +2,26 @@
 //! lemma's `det M₀` and adjugate per object, the prior weights, the inner
 //! candidates' packed `w wᵀ`): one placement's running fraction, a block
 //! corner's, and the division-free sweep over a band's blocks.
+//!
+//! `R2`: whether an inner candidate's packed `W = (a₀, a₁, a₂)` may have
+//! rank two (a placement table's sensor of m > 1 components, SPEC 4). For
+//! 2 × 2 matrices `det(M₀ + W) = det M₀ + tr(adj(M₀) W) + det W` exactly,
+//! and `det W = a₀ a₂ − a₁²` vanishes for `W = w wᵀ`: the rank-one loops
+//! (`R2 = false`, every camera) leave it out, so their arithmetic is the
+//! lemma's alone. Over a box, `0 ≤ det W ≤ a₀ a₂ ≤ max a₀ · max a₂`
+//! (`W ⪰ 0`), the corner's term.
 
 use super::blocks::Blocks;
 
 /// The fused loop's per-prefix constants for `N` objects.
-pub(super) struct FusedPrefix<'s, const N: usize> {
+pub(super) struct FusedPrefix<'s, const N: usize, const R2: bool> {
     pub(super) det0: [f64; N],
     pub(super) coef: [[f64; 3]; N],
     pub(super) wt: [f64; N],
     pub(super) a: [[&'s [f64]; 3]; N],
 }
 
-impl<'s, const N: usize> FusedPrefix<'s, N> {
+impl<'s, const N: usize, const R2: bool> FusedPrefix<'s, N, R2> {
     /// Points the inner candidates' packed `w wᵀ` at `white`
     /// (`[(i·3 + t)·len + k]`, `len` candidates: a band's).
     #[inline(always)]
@@ -33,7 +41,21 @@ impl<'s, const N: usize> FusedPrefix<'s, N> {
     pub(super) fn parts(&self, k: usize) -> (f64, f64) {
         self.fraction(|i| {
             let (a, c) = (&self.a[i], &self.coef[i]);
-            self.det0[i] + c[0] * a[0][k] + c[1] * a[1][k] + c[2] * a[2][k]
+            let (a0, a1, a2) = (a[0][k], a[1][k], a[2][k]);
+            let d = self.det0[i] + c[0] * a0 + c[1] * a1 + c[2] * a2;
+            if R2 { d + (a0 * a2 - a1 * a1) } else { d }
+        })
+    }
+
+    /// [`Self::parts`] of a box corner ([`Self::corner`]'s columns): with
+    /// rank-two entries `det W` is bounded by `max a₀ · max a₂` (module docs).
+    #[inline(always)]
+    fn corner_parts(&self, k: usize) -> (f64, f64) {
+        self.fraction(|i| {
+            let (a, c) = (&self.a[i], &self.coef[i]);
+            let (a0, a1, a2) = (a[0][k], a[1][k], a[2][k]);
+            let d = self.det0[i] + c[0] * a0 + c[1] * a1 + c[2] * a2;
+            if R2 { d + a0 * a2 } else { d }
         })
     }
 
@@ -45,7 +67,8 @@ impl<'s, const N: usize> FusedPrefix<'s, N> {
         self.fraction(|i| {
             let (b, c) = (&row[4 * i..4 * i + 4], &self.coef[i]);
             let a1 = if c[1] >= 0.0 { b[2] } else { b[1] };
-            self.det0[i] + c[0] * b[0] + c[1] * a1 + c[2] * b[3]
+            let d = self.det0[i] + c[0] * b[0] + c[1] * a1 + c[2] * b[3];
+            if R2 { d + b[0] * b[3] } else { d }
         })
     }
 
@@ -64,10 +87,10 @@ impl<'s, const N: usize> FusedPrefix<'s, N> {
 
     /// The prefix's [`FusedPrefix`] at the blocks' box corners: per object the
     /// columns `max a₀`, `max a₁` or `min a₁` (by the sign of `c₁`) and
-    /// `max a₂` of every block, so that `corner.parts(b)` is
+    /// `max a₂` of every block, so that `corner.corner_parts(b)` is
     /// [`Self::upper`] of block `b`.
     #[inline(always)]
-    pub(super) fn corner<'b>(&self, blocks: &'b Blocks) -> FusedPrefix<'b, N> {
+    pub(super) fn corner<'b>(&self, blocks: &'b Blocks) -> FusedPrefix<'b, N, R2> {
         let mut c = FusedPrefix { det0: self.det0, coef: self.coef, wt: self.wt, a: [[&[]; 3]; N] };
         for i in 0..N {
             let a1 = if self.coef[i][1] >= 0.0 { 4 * i + 2 } else { 4 * i + 1 };
@@ -107,7 +130,7 @@ impl<'s, const N: usize> FusedPrefix<'s, N> {
         screen.clear();
         screen.resize(blocks.n_blocks, 0.0);
         for (b, m) in screen.iter_mut().enumerate() {
-            let (den, num) = corner.parts(b);
+            let (den, num) = corner.corner_parts(b);
             *m = reach(factor[b], den, num);
         }
         // (A NaN margin, from an overflowing threshold, skips the block:

@@ -1,5 +1,5 @@
 //! The determinant-lemma kernel: per object `det(I + W₀ + w wᵀ) = det M₀ +
-//! wᵀ adj(M₀) w`, fused for up to four objects into one running fraction
+//! wᵀ adj(M₀) w` (plus `det W` for a table's rank-two entries, SPEC 4), fused for up to four objects into one running fraction
 //! with one division per placement, or none (the division-free offer, with
 //! block bounds).
 
@@ -197,7 +197,12 @@ impl<'a> LemmaKernel<'a> {
     /// outer sensors' `det M₀` and adjugate, its prior weight and the inner
     /// candidates' packed `w wᵀ`.
     #[inline(always)]
-    fn prepare<'s, const N: usize>(&self, outer: &[u32], len: usize, white: &'s [f64]) -> FusedPrefix<'s, N> {
+    fn prepare<'s, const N: usize, const R2: bool>(
+        &self,
+        outer: &[u32],
+        len: usize,
+        white: &'s [f64],
+    ) -> FusedPrefix<'s, N, R2> {
         let mut f = FusedPrefix { det0: [0.0; N], coef: [[0.0; 3]; N], wt: [0.0; N], a: [[&[]; 3]; N] };
         for i in 0..N {
             (f.det0[i], f.coef[i]) = self.prefix(outer, i);
@@ -210,8 +215,8 @@ impl<'a> LemmaKernel<'a> {
     /// The fused loop for `N` objects: `out[k] = Π_i d_i / Σ_i wt_i Π_{l≠i} d_l
     /// = e^shift / E_all⁻¹`, one division per placement, everything in registers.
     #[inline(always)]
-    pub(crate) fn fused<const N: usize>(&self, outer: &[u32], out: &mut [f64]) {
-        let f = self.prepare::<N>(outer, out.len(), &self.white);
+    pub(crate) fn fused<const N: usize, const R2: bool>(&self, outer: &[u32], out: &mut [f64]) {
+        let f = self.prepare::<N, R2>(outer, out.len(), &self.white);
         for (k, o) in out.iter_mut().enumerate() {
             let (den, num) = f.parts(k);
             *o = den / num;
@@ -224,7 +229,7 @@ impl<'a> LemmaKernel<'a> {
     /// filled, a few per thousand prefixes) are divided and become hits.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
-    fn screen_fused<const N: usize>(
+    fn screen_fused<const N: usize, const R2: bool>(
         &self,
         margin: &CrossMultiplied,
         outer: &[u32],
@@ -235,7 +240,7 @@ impl<'a> LemmaKernel<'a> {
     ) {
         let n_bands = self.blocks().expect("blocks exist with the margin").len();
         let first = self.band(0);
-        let mut f = self.prepare::<N>(outer, first.perm.len(), &first.white);
+        let mut f = self.prepare::<N, R2>(outer, first.perm.len(), &first.white);
         let ea0 = self.c.prefix_assoc(outer);
         let lam = self.c.lambda;
         // `floor` is already below the score to be decided by the rounding
@@ -318,9 +323,9 @@ impl<'a> LemmaKernel<'a> {
     /// a bound after rounding too: a prefix whose bound is below `need` has
     /// no placement that reaches it).
     #[inline(always)]
-    fn root_bound<const N: usize>(&self, outer: &[u32]) -> f64 {
+    fn root_bound<const N: usize, const R2: bool>(&self, outer: &[u32]) -> f64 {
         let (Some(margin), Some(root)) = (&self.margin, self.root()) else { return f64::INFINITY };
-        let f = self.prepare::<N>(outer, self.c.inner.len(), &self.white);
+        let f = self.prepare::<N, R2>(outer, self.c.inner.len(), &self.white);
         let (den, num) = f.upper(root);
         let ea0 = self.c.lambda * self.c.prefix_assoc(outer);
         let terms = match *margin {
@@ -334,10 +339,13 @@ impl<'a> LemmaKernel<'a> {
         terms.iter().sum::<f64>() + self.block_slack * size
     }
 
-    /// The general loop: `out[k] = 1 / Σ_i wt_i / d_i`, one division per object.
+    /// The general loop: `out[k] = 1 / Σ_i wt_i / d_i`, one division per
+    /// object (with rank-two entries `d_i` adds `det W`, see
+    /// [`FusedPrefix`]'s module docs).
     #[inline(always)]
     pub(crate) fn general(&self, outer: &[u32], out: &mut [f64]) {
         let len = out.len();
+        let rank_two = self.c.problem.rank_two();
         out.fill(0.0);
         for i in 0..self.c.problem.n_objects() {
             let (det0, [c0, c1, c2]) = self.prefix(outer, i);
@@ -346,9 +354,16 @@ impl<'a> LemmaKernel<'a> {
             let a0 = &self.white[base..base + len];
             let a1 = &self.white[base + len..base + 2 * len];
             let a2 = &self.white[base + 2 * len..base + 3 * len];
-            for k in 0..len {
-                let det = det0 + c0 * a0[k] + c1 * a1[k] + c2 * a2[k];
-                out[k] += wt / det;
+            if rank_two {
+                for k in 0..len {
+                    let det = det0 + c0 * a0[k] + c1 * a1[k] + c2 * a2[k] + (a0[k] * a2[k] - a1[k] * a1[k]);
+                    out[k] += wt / det;
+                }
+            } else {
+                for k in 0..len {
+                    let det = det0 + c0 * a0[k] + c1 * a1[k] + c2 * a2[k];
+                    out[k] += wt / det;
+                }
             }
         }
         for o in out.iter_mut() {
@@ -369,7 +384,7 @@ impl<'a> LemmaKernel<'a> {
     "x86_64+avx+avx2+fma+bmi1+bmi2+lzcnt+popcnt"
 ))]
 #[allow(clippy::too_many_arguments)]
-fn screen_fused<const N: usize>(
+fn screen_fused<const N: usize, const R2: bool>(
     kernel: &LemmaKernel<'_>,
     margin: &CrossMultiplied,
     outer: &[u32],
@@ -378,7 +393,7 @@ fn screen_fused<const N: usize>(
     buf: &mut [f64],
     screen: &mut Vec<f64>,
 ) {
-    kernel.screen_fused::<N>(margin, outer, floor, hits, buf, screen)
+    kernel.screen_fused::<N, R2>(margin, outer, floor, hits, buf, screen)
 }
 
 /// [`LemmaKernel::fused`], dispatched.
@@ -386,8 +401,8 @@ fn screen_fused<const N: usize>(
     "x86_64+avx+avx2+avx512f+avx512vl+avx512dq+avx512bw+avx512cd+fma+bmi1+bmi2+lzcnt+popcnt",
     "x86_64+avx+avx2+fma+bmi1+bmi2+lzcnt+popcnt"
 ))]
-fn fused<const N: usize>(kernel: &LemmaKernel<'_>, outer: &[u32], out: &mut [f64]) {
-    kernel.fused::<N>(outer, out)
+fn fused<const N: usize, const R2: bool>(kernel: &LemmaKernel<'_>, outer: &[u32], out: &mut [f64]) {
+    kernel.fused::<N, R2>(outer, out)
 }
 
 /// [`LemmaKernel::general`], dispatched.
@@ -426,11 +441,15 @@ impl InnerKernel for LemmaKernel<'_> {
         let Some(margin) = self.margin.as_ref().filter(|_| floor != f64::NEG_INFINITY) else {
             return screen_filtered(self, outer, floor, hits, buf, scratch);
         };
-        match self.c.problem.n_objects() {
-            1 => screen_fused::<1>(self, margin, outer, floor, hits, buf, scratch),
-            2 => screen_fused::<2>(self, margin, outer, floor, hits, buf, scratch),
-            3 => screen_fused::<3>(self, margin, outer, floor, hits, buf, scratch),
-            _ => screen_fused::<4>(self, margin, outer, floor, hits, buf, scratch),
+        match (self.c.problem.rank_two(), self.c.problem.n_objects()) {
+            (false, 1) => screen_fused::<1, false>(self, margin, outer, floor, hits, buf, scratch),
+            (false, 2) => screen_fused::<2, false>(self, margin, outer, floor, hits, buf, scratch),
+            (false, 3) => screen_fused::<3, false>(self, margin, outer, floor, hits, buf, scratch),
+            (false, _) => screen_fused::<4, false>(self, margin, outer, floor, hits, buf, scratch),
+            (true, 1) => screen_fused::<1, true>(self, margin, outer, floor, hits, buf, scratch),
+            (true, 2) => screen_fused::<2, true>(self, margin, outer, floor, hits, buf, scratch),
+            (true, 3) => screen_fused::<3, true>(self, margin, outer, floor, hits, buf, scratch),
+            (true, _) => screen_fused::<4, true>(self, margin, outer, floor, hits, buf, scratch),
         }
     }
 
@@ -440,21 +459,29 @@ impl InnerKernel for LemmaKernel<'_> {
 
     fn bound(&self, outer: &[u32]) -> Option<f64> {
         self.margin.as_ref()?;
-        Some(match self.c.problem.n_objects() {
-            1 => self.root_bound::<1>(outer),
-            2 => self.root_bound::<2>(outer),
-            3 => self.root_bound::<3>(outer),
-            _ => self.root_bound::<4>(outer),
+        Some(match (self.c.problem.rank_two(), self.c.problem.n_objects()) {
+            (false, 1) => self.root_bound::<1, false>(outer),
+            (false, 2) => self.root_bound::<2, false>(outer),
+            (false, 3) => self.root_bound::<3, false>(outer),
+            (false, _) => self.root_bound::<4, false>(outer),
+            (true, 1) => self.root_bound::<1, true>(outer),
+            (true, 2) => self.root_bound::<2, true>(outer),
+            (true, 3) => self.root_bound::<3, true>(outer),
+            (true, _) => self.root_bound::<4, true>(outer),
         })
     }
 
     fn fill(&self, outer: &[u32], out: &mut [f64], _: &mut Vec<f64>) -> KernelValue {
         // out[k] = E_all · e^−shift, the shifted estimate term of eq. 19.
-        match (self.product_safe, self.c.problem.n_objects()) {
-            (true, 1) => fused::<1>(self, outer, out),
-            (true, 2) => fused::<2>(self, outer, out),
-            (true, 3) => fused::<3>(self, outer, out),
-            (true, 4) => fused::<4>(self, outer, out),
+        match (self.product_safe, self.c.problem.rank_two(), self.c.problem.n_objects()) {
+            (true, false, 1) => fused::<1, false>(self, outer, out),
+            (true, false, 2) => fused::<2, false>(self, outer, out),
+            (true, false, 3) => fused::<3, false>(self, outer, out),
+            (true, false, 4) => fused::<4, false>(self, outer, out),
+            (true, true, 1) => fused::<1, true>(self, outer, out),
+            (true, true, 2) => fused::<2, true>(self, outer, out),
+            (true, true, 3) => fused::<3, true>(self, outer, out),
+            (true, true, 4) => fused::<4, true>(self, outer, out),
             _ => general(self, outer, out),
         }
         let ea0 = self.c.prefix_assoc(outer);

@@ -271,47 +271,74 @@ mod tests {
                     s.score.lambda = [1e-3, 1.0, 1e3, 1e6][(s_i / 3 % 4) as usize];
                     s.score.d_floor = [1e-3, 1e-6][(s_i / 3 % 2) as usize];
                 }
-                let p = Problem::new(&s).unwrap();
-                let space = SearchSpace::full(&p);
-                let mut k = LemmaKernel::new(&p, &space, None);
-                // Blocks of the shipped size, of one, of a size that is not a
-                // multiple of the vector width, and of more than all candidates.
-                k.set_block_size([INNER_BLOCK, 1, 5, 4096][(s_i % 4) as usize]);
-                assert!(k.margin.is_some(), "{form:?}, λ {}: no division-free offer", s.score.lambda);
-                banded += k.bands.as_ref().is_some_and(|b| b.members.len() > 1) as usize;
-                let len = space.sensors[1].len();
-                let mut buf = vec![0.0; len];
-                for outer in [0u32, (s_i as u32 * 97) % 729, 728] {
-                    let outer = [space.sensors[0][outer as usize % space.sensors[0].len()]];
-                    // The decided scores: the placement arithmetic's.
-                    let all: Vec<f64> = space.sensors[1].iter().map(|&c| k.score(&[outer[0], c])).collect();
-                    let mut sorted = all.clone();
-                    sorted.sort_by(|a, b| b.total_cmp(a));
-                    // −∞, exact ties with the best, the fourth and the 5 % quantile, and the median.
-                    for need in
-                        [f64::NEG_INFINITY, sorted[0], sorted[3.min(len - 1)], sorted[len / 20], sorted[len / 2]]
-                    {
-                        for top_k in [1, 3, 40] {
-                            let mut want = TopK::new(top_k);
-                            for (c, &v) in all.iter().enumerate() {
-                                if v >= need {
-                                    want.offer(v, 5000 + c as u64);
+                // The scenario's problem, and two radars' (entries of rank two,
+                // SPEC 4) in the same form: 27 × 27 and 9 × 9 stations.
+                let scenario = Problem::new(&s).unwrap();
+                let radar = crate::placement::stations::radar_tables(seed ^ s_i, 2, objects, [27, 9][s_i as usize % 2])
+                    .and_then(|t| {
+                        let score = crate::placement::TableScore {
+                            form,
+                            lambda: s.score.lambda,
+                            d_floor: s.score.d_floor,
+                            ..*t.score()
+                        };
+                        t.with_score(score)
+                    })
+                    .and_then(Problem::from_tables)
+                    .unwrap();
+                assert!(radar.rank_two() && !scenario.rank_two());
+                for p in [scenario, radar] {
+                    let space = SearchSpace::full(&p);
+                    let mut k = LemmaKernel::new(&p, &space, None);
+                    // Blocks of the shipped size, of one, of a size that is not a
+                    // multiple of the vector width, and of more than all candidates.
+                    k.set_block_size([INNER_BLOCK, 1, 5, 4096][(s_i % 4) as usize]);
+                    assert!(k.margin.is_some(), "{form:?}, λ {}: no division-free offer", s.score.lambda);
+                    banded += k.bands.as_ref().is_some_and(|b| b.members.len() > 1) as usize;
+                    let len = space.sensors[1].len();
+                    let mut buf = vec![0.0; len];
+                    let outers = space.sensors[0].len() as u32;
+                    for outer in [0u32, (s_i as u32 * 97) % outers, outers - 1] {
+                        let outer = [space.sensors[0][outer as usize % space.sensors[0].len()]];
+                        // The decided scores: the placement arithmetic's.
+                        let all: Vec<f64> = space.sensors[1].iter().map(|&c| k.score(&[outer[0], c])).collect();
+                        let mut sorted = all.clone();
+                        sorted.sort_by(|a, b| b.total_cmp(a));
+                        // −∞, exact ties with the best, the fourth and the 5 % quantile, and the median.
+                        for need in
+                            [f64::NEG_INFINITY, sorted[0], sorted[3.min(len - 1)], sorted[len / 20], sorted[len / 2]]
+                        {
+                            for top_k in [1, 3, 40] {
+                                let mut want = TopK::new(top_k);
+                                for (c, &v) in all.iter().enumerate() {
+                                    if v >= need {
+                                        want.offer(v, 5000 + c as u64);
+                                    }
                                 }
+                                let mut got = TopK::new(top_k);
+                                offer(
+                                    &k,
+                                    &outer,
+                                    5000,
+                                    &mut got,
+                                    need,
+                                    &mut Hits::default(),
+                                    &mut buf,
+                                    &mut Vec::new(),
+                                );
+                                assert_eq!(
+                                    got.sorted(),
+                                    want.sorted(),
+                                    "{objects} objects, {form:?}, need {need}, k {top_k}"
+                                );
+                                checked += 1;
                             }
-                            let mut got = TopK::new(top_k);
-                            offer(&k, &outer, 5000, &mut got, need, &mut Hits::default(), &mut buf, &mut Vec::new());
-                            assert_eq!(
-                                got.sorted(),
-                                want.sorted(),
-                                "{objects} objects, {form:?}, need {need}, k {top_k}"
-                            );
-                            checked += 1;
                         }
                     }
                 }
             }
         }
-        assert_eq!(checked, 4 * 12 * 3 * 5 * 3);
+        assert_eq!(checked, 2 * 4 * 12 * 3 * 5 * 3);
         assert!(banded >= 2, "only {banded} cases with several bands");
     }
 
@@ -344,23 +371,37 @@ mod tests {
                     seed * 7 + objects as u64,
                     &RandomSpec { sensors: 2, objects, max_pitches: 2, form },
                 );
-                let p = Problem::new(&s).unwrap();
-                let space = SearchSpace::full(&p);
-                let k = LemmaKernel::new(&p, &space, None);
-                assert!(k.product_safe);
-                let len = space.sensors[1].len();
-                let (mut a, mut b) = (vec![0.0; len], vec![0.0; len]);
-                for outer in [0u32, 17, 124] {
-                    let outer = [outer];
-                    match objects {
-                        1 => k.fused::<1>(&outer, &mut a),
-                        2 => k.fused::<2>(&outer, &mut a),
-                        3 => k.fused::<3>(&outer, &mut a),
-                        _ => k.fused::<4>(&outer, &mut a),
-                    }
-                    k.general(&outer, &mut b);
-                    for (x, y) in a.iter().zip(&b) {
-                        assert!((x - y).abs() <= 1e-13 * y.abs(), "{x} vs {y}");
+                let scenario = Problem::new(&s).unwrap();
+                let radar = crate::placement::stations::radar_tables(seed, 2, objects, 13)
+                    .and_then(Problem::from_tables)
+                    .unwrap();
+                for p in [scenario, radar] {
+                    let space = SearchSpace::full(&p);
+                    let k = LemmaKernel::new(&p, &space, None);
+                    assert!(k.product_safe);
+                    let len = space.sensors[1].len();
+                    let (mut a, mut b) = (vec![0.0; len], vec![0.0; len]);
+                    for outer in [0u32, 17, 124] {
+                        let outer = [outer];
+                        match (p.rank_two(), objects) {
+                            (false, 1) => k.fused::<1, false>(&outer, &mut a),
+                            (false, 2) => k.fused::<2, false>(&outer, &mut a),
+                            (false, 3) => k.fused::<3, false>(&outer, &mut a),
+                            (false, _) => k.fused::<4, false>(&outer, &mut a),
+                            (true, 1) => k.fused::<1, true>(&outer, &mut a),
+                            (true, 2) => k.fused::<2, true>(&outer, &mut a),
+                            (true, 3) => k.fused::<3, true>(&outer, &mut a),
+                            (true, _) => k.fused::<4, true>(&outer, &mut a),
+                        }
+                        k.general(&outer, &mut b);
+                        for (q, (x, y)) in a.iter().zip(&b).enumerate() {
+                            assert!((x - y).abs() <= 1e-13 * y.abs(), "{x} vs {y}");
+                            // And both are the placement arithmetic's r (the score's
+                            // e^-shift E_all), which the radar's rank two keeps.
+                            let placement = [outer[0], space.sensors[1][q]];
+                            let r = (k.arith.of(&p, &placement).ln_e_all - k.prior.shift).exp();
+                            assert!((x - r).abs() <= 1e-12 * r.abs(), "{x} vs {r} at {placement:?}");
+                        }
                     }
                 }
             }

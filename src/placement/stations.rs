@@ -1,9 +1,10 @@
-//! A producer of placement tables other than the arm cameras: bearing-only
-//! sensors (a passive direction finder, a camera reduced to its azimuth) on
+//! Producers of placement tables other than the arm cameras: sensors on
 //! platforms that can move to a grid of stations, tracking planar objects
-//! with state `[x, vx, y, vy]` (n = 4, m = 1, the bearing angular). It is
-//! the worked example of docs/usage.md and the benchmarks' table of a
-//! sensor the paper does not have.
+//! with state `[x, vx, y, vy]` (n = 4): bearing-only sensors (a passive
+//! direction finder, a camera reduced to its azimuth; m = 1, the bearing
+//! angular) and range-bearing radars (m = 2, entries of rank two). They are
+//! the worked examples of docs/usage.md and the benchmarks' tables of
+//! sensors the paper does not have.
 
 use super::{TableScore, TableSensor, Tables};
 use crate::error::Result;
@@ -16,6 +17,20 @@ use crate::scenario::ScoreForm;
 /// velocity. Noise 0.02 rad; the bearing is wrapped in `D_j`. Deterministic
 /// in `seed`.
 pub fn bearing_tables(seed: u64, sensors: usize, objects: usize, side: usize) -> Result<Tables> {
+    station_tables(seed, sensors, objects, side, false)
+}
+
+/// [`bearing_tables`]' geometry with range-bearing radars: `h = (ρ, θ)`,
+/// `ρ = |o − s|`, `θ = atan2(dy, dx)`, noise 0.01 in range and 0.02 rad in
+/// bearing (the bearing wrapped in `D_j`). Each entry's information has
+/// rank two in the position plane.
+pub fn radar_tables(seed: u64, sensors: usize, objects: usize, side: usize) -> Result<Tables> {
+    station_tables(seed, sensors, objects, side, true)
+}
+
+/// The tables of [`bearing_tables`] (`range = false`) and [`radar_tables`].
+fn station_tables(seed: u64, sensors: usize, objects: usize, side: usize, range: bool) -> Result<Tables> {
+    let m = 1 + range as usize;
     // A small deterministic generator (SplitMix64): tables for benchmarks
     // and docs, not statistics.
     let mut state = seed;
@@ -40,15 +55,16 @@ pub fn bearing_tables(seed: u64, sensors: usize, objects: usize, side: usize) ->
         .map(|j| {
             let t = j as f64 / sensors.max(1) as f64 * std::f64::consts::TAU;
             let base = [0.5 + 0.7 * t.cos(), 0.5 + 0.7 * t.sin()];
+            let noise: &[f64] = if range { &[0.01 * 0.01, 0.0, 0.0, 0.02 * 0.02] } else { &[0.02 * 0.02] };
             let mut s = TableSensor {
-                m: 1,
+                m,
                 candidates,
                 visible: Vec::with_capacity(candidates * objects),
-                jacobian: Vec::with_capacity(candidates * objects * 4),
-                noise: vec![0.02 * 0.02; candidates * objects],
-                measurement: Vec::with_capacity(candidates * objects),
+                jacobian: Vec::with_capacity(candidates * objects * 4 * m),
+                noise: noise.repeat(candidates * objects),
+                measurement: Vec::with_capacity(candidates * objects * m),
                 weight: None,
-                angular: vec![true],
+                angular: if range { vec![false, true] } else { vec![true] },
                 search: None,
             };
             for c in 0..candidates {
@@ -59,6 +75,12 @@ pub fn bearing_tables(seed: u64, sensors: usize, objects: usize, side: usize) ->
                     let r2 = dx * dx + dy * dy;
                     // Seen within range 1.2 (a sensor's reach).
                     s.visible.push(r2 <= 1.44);
+                    let rho = r2.sqrt();
+                    if range {
+                        // ∂ρ / ∂(x, vx, y, vy).
+                        s.measurement.push(rho);
+                        s.jacobian.extend([dx / rho, 0.0, dy / rho, 0.0]);
+                    }
                     s.measurement.push(dy.atan2(dx));
                     // ∂ atan2(dy, dx) / ∂(x, vx, y, vy).
                     s.jacobian.extend([-dy / r2, 0.0, dx / r2, 0.0]);
