@@ -12,9 +12,8 @@ components Stone Soup returns as angles are angular. The table then goes to
 activesense's searches: ``exact`` (the default, with its certified bound),
 ``exhaustive``, ``refine`` or ``greedy``.
 
-Sensors of any number of measurement components are planned on cpu (a
-bearing-range radar's entries have rank two, SPEC 4); the gpu backend takes
-sensors of one component.
+Sensors of any number of measurement components are planned (a
+bearing-range radar's entries have rank two, SPEC 4), on every backend.
 """
 
 from __future__ import annotations

@@ -8,12 +8,13 @@ struct BatchParams {
     count: u32,       // placements in this chunk
     with_assoc: u32,
     row: u32,         // invocations per row of the 2-D grid
-    _pad0: u32,
+    rank: u32,        // vectors per entry: 1 (w), or 2 (u, v: W = u uᵀ + v vᵀ, SPEC 4's m > 1)
     _pad1: u32,
     _pad2: u32,
 }
 
 @group(0) @binding(0) var<uniform> B: BatchParams;
+// Per (row, object) `rank` vectors: w, or the eigen-axes u, v of a rank-two entry.
 @group(0) @binding(1) var<storage, read> wtab: array<vec2<f32>>;
 @group(0) @binding(2) var<storage, read> invd: array<f32>;
 @group(0) @binding(3) var<storage, read> offsets: array<u32>;    // first table row of each sensor
@@ -30,14 +31,29 @@ fn batch(@builtin(global_invocation_id) gid: vec3<u32>) {
     let n = B.n_objects;
     let m = B.width;
     let first = k * m;
+    let r = B.rank;
     var inv = 0.0;
     for (var i = 0u; i < n; i = i + 1u) {
+        // det(I + Σ_j W_j) = 1 + Σ |x|² + Σ_{pairs} (x × y)² over every
+        // vector x of the placement's entries (Cauchy–Binet).
         var d = 1.0;
         for (var j = 0u; j < m; j = j + 1u) {
-            let w = wtab[(offsets[j] + placements[first + j]) * n + i];
+            let e = ((offsets[j] + placements[first + j]) * n + i) * r;
+            let w = wtab[e];
             d = d + dot(w, w);
+            var v = vec2<f32>(0.0, 0.0);
+            if (r == 2u) {
+                v = wtab[e + 1u];
+                d = d + dot(v, v) + lemma_term(w, v);
+            }
             for (var l = 0u; l < j; l = l + 1u) {
-                d = d + lemma_term(w, wtab[(offsets[l] + placements[first + l]) * n + i]);
+                let f = ((offsets[l] + placements[first + l]) * n + i) * r;
+                let x = wtab[f];
+                d = d + lemma_term(w, x);
+                if (r == 2u) {
+                    let y = wtab[f + 1u];
+                    d = d + lemma_term(w, y) + lemma_term(v, x) + lemma_term(v, y);
+                }
             }
         }
         inv = inv + weight[i] / d;

@@ -24,7 +24,7 @@ struct SearchParams {
     chunk: u32,       // chunk number (second half of the key)
     row: u32,         // workgroups per row of the 2-D grid
     fused: u32,       // 1: E_all as one running fraction (products within f32, host-checked)
-    _pad1: u32,
+    rank: u32,        // vectors per entry: 1 (w), or 2 (u, v: W = u uᵀ + v vᵀ, SPEC 4's m > 1)
 }
 
 @group(0) @binding(0) var<uniform> S: SearchParams;
@@ -33,8 +33,9 @@ struct SearchParams {
 @group(0) @binding(3) var<storage, read> list_a: array<u32>;
 @group(0) @binding(4) var<storage, read> list_b: array<u32>;
 @group(0) @binding(5) var<storage, read> weight: array<f32>;
-// Per slot: base_i = 1 + Σ|w|² + Σ cross² of the outer sensors (N floats),
-// then their E_a, then their w's (n_outer · N vec2, sensor-major).
+// Per slot: base_i = 1 + Σ|w|² + Σ cross² of the outer sensors' vectors (N
+// floats), then their E_a, then their vectors (n_outer · N · rank vec2,
+// sensor-major). `wtab` holds `rank` vectors per (row, object).
 @group(0) @binding(6) var<storage, read> prefix: array<f32>;
 @group(0) @binding(7) var<storage, read_write> results: array<vec4<u32>>;
 @group(0) @binding(8) var<storage, read_write> acc: array<vec4<u32>>;
@@ -68,19 +69,39 @@ fn score_parts(slot: u32, a_pos: u32, b_pos: u32) -> vec3<f32> {
     var num = 0.0;
     var den = 1.0;
     var i = 0u;
+    let r = S.rank;
     for (; i < n; i = i + 1u) {
-        let wb = wtab[gb * n + i];
-        // det(I + Σ_j w_j w_jᵀ), one rank-one term at a time (Cauchy–Binet).
+        let eb = (gb * n + i) * r;
+        let wb = wtab[eb];
+        // det(I + Σ_j W_j), one rank-one term at a time (Cauchy–Binet): a
+        // rank-two entry is its two axes (vb, va, vj below; zero for rank one).
         var d = prefix[base + i] + dot(wb, wb);
+        var vb = vec2<f32>(0.0, 0.0);
+        if (r == 2u) {
+            vb = wtab[eb + 1u];
+            d = d + dot(vb, vb) + lemma_term(wb, vb);
+        }
         var wa = vec2<f32>(0.0, 0.0);
+        var va = vec2<f32>(0.0, 0.0);
         if (S.has_a == 1u) {
-            wa = wtab[ga * n + i];
+            let ea = (ga * n + i) * r;
+            wa = wtab[ea];
             d = d + dot(wa, wa) + lemma_term(wb, wa);
+            if (r == 2u) {
+                va = wtab[ea + 1u];
+                d = d + dot(va, va) + lemma_term(wa, va) + lemma_term(wb, va) + lemma_term(vb, wa)
+                    + lemma_term(vb, va);
+            }
         }
         for (var j = 0u; j < S.n_outer; j = j + 1u) {
-            let o = wbase + (j * n + i) * 2u;
+            let o = wbase + (j * n + i) * r * 2u;
             let wj = vec2<f32>(prefix[o], prefix[o + 1u]);
             d = d + lemma_term(wb, wj) + lemma_term(wa, wj);
+            if (r == 2u) {
+                let vj = vec2<f32>(prefix[o + 2u], prefix[o + 3u]);
+                d = d + lemma_term(vb, wj) + lemma_term(va, wj) + lemma_term(wb, vj) + lemma_term(wa, vj)
+                    + lemma_term(vb, vj) + lemma_term(va, vj);
+            }
         }
         if (S.fused == 1u) {
             num = num * d + weight[i] * den;

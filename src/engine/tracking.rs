@@ -138,21 +138,8 @@ impl Engine {
     /// assert!(best.placement[0].joints.is_none());
     /// # Ok::<(), activesense::Error>(())
     /// ```
-    ///
-    /// A table whose sensors measure more than one component (entries of
-    /// rank two, [`Problem::rank_two`]) is scored by cpu and reference; the
-    /// gpu backend takes rank-one entries only, so `auto` chooses cpu for it
-    /// (saying why) and `gpu` is refused.
     pub fn from_tables(tables: crate::placement::Tables, choice: BackendChoice) -> Result<Engine> {
         let problem = Problem::from_tables(tables)?;
-        if problem.rank_two() && matches!(choice, BackendChoice::Auto | BackendChoice::Gpu) {
-            let why = "the table's sensors of m > 1 components give entries of rank two, which the gpu backend \
-                       does not score (it takes rank-one entries); cpu and reference do";
-            if choice == BackendChoice::Gpu {
-                return Err(crate::Error::Backend { backend: "gpu".into(), message: why.into() });
-            }
-            return Ok(Engine { problem, backend: Box::<backend::cpu::Cpu>::default(), fallback: Some(why.into()) });
-        }
         let created = backend::create(choice)?;
         Ok(Engine { problem, backend: created.backend, fallback: created.fallback })
     }

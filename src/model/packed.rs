@@ -148,6 +148,29 @@ pub fn cholesky2(a: f64, b: f64, c: f64) -> Option<[f64; 3]> {
     Some([l00, l10, d.sqrt()])
 }
 
+/// The eigen-axes `u = √λ₁ e₁`, `v = √λ₂ e₂` of a packed 2×2 positive
+/// semidefinite `W = [w₀₀, w₀₁, w₁₁]` (`λ₁ ≥ λ₂ ≥ 0`), so that
+/// `W = u uᵀ + v vᵀ` to rounding and `det W = (u × v)²`: a rank-two entry of
+/// a placement table (SPEC 4, m > 1) as two rank-one terms, for the
+/// Cauchy–Binet forms of the bound and the GPU. `v = 0` when `W` has rank
+/// one (to rounding).
+pub fn eigen_axes(w: &[f64; 3]) -> ([f64; 2], [f64; 2]) {
+    let (a, b, c) = (w[0], w[1], w[2]);
+    let mean = 0.5 * (a + c);
+    let r = (0.5 * (a - c)).hypot(b);
+    let (l1, l2) = (mean + r, (mean - r).max(0.0));
+    // The major eigenvector, from the row of `W − λ₂ I` that keeps its length.
+    let e = if a >= c { [l1 - c, b] } else { [b, l1 - a] };
+    let len = e[0].hypot(e[1]);
+    if !(len > 0.0) {
+        // W = λ I (or 0): any orthonormal pair.
+        return ([l1.sqrt(), 0.0], [0.0, l2.sqrt()]);
+    }
+    let (x, y) = (e[0] / len, e[1] / len);
+    let (s1, s2) = (l1.sqrt(), l2.sqrt());
+    ([s1 * x, s1 * y], [-s2 * y, s2 * x])
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -15,7 +15,7 @@
 //! bearing) gives each entry a `Vᵀ V` of rank two, kept packed: the fast
 //! loops and the bound then keep the `det W` term of
 //! `det(M + W) = det M + tr(adj(M) W) + det W` ([`Problem::rank_two`],
-//! `ObjectEntry::w` is `None`); the GPU scores rank-one entries only.
+//! `ObjectEntry::w` is `None`); the GPU receives each entry's two eigen-axes.
 //!
 //! `Q_i` is the top two eigenvectors of `Σ Wᵀ W`. An entry's residual
 //! `W − W Q Qᵀ` must vanish to rounding (squared norm at most

@@ -37,7 +37,8 @@ pub struct ObjectEntry {
     pub info: [f64; 3],
     /// `white` as one vector when it has rank one (`white = w wᵀ`, the
     /// sign free): always for a camera (m = 1), `None` for a table entry of
-    /// rank two (SPEC 4, m > 1). The GPU scores these vectors.
+    /// rank two (SPEC 4, m > 1). The GPU scores these vectors (and a rank-two
+    /// entry's eigen-axes, [`crate::model::packed::eigen_axes`]).
     pub w: Option<[f64; 2]>,
     /// Under SPEC 1.8 (probabilistic or bearing detection), what the camera
     /// expects at the mean: `∂h/∂o`, `R` at the clamped `h`, and `p`

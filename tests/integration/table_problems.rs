@@ -158,22 +158,20 @@ fn table_problems_search_as_the_brute_force() {
     }
 }
 
-/// The gpu on table problems, within SPEC 3 of the oracle.
+/// The gpu on table problems, within SPEC 3 of the oracle: batch scoring,
+/// and exhaustive and exact search against the cpu's (the device's top
+/// placement scores the cpu's best to SPEC 3's tolerance), rank-two entries
+/// (their eigen-axes on the device) included.
 #[cfg(feature = "gpu")]
 #[test]
 fn table_problems_on_the_gpu() {
     let Some(g) = common::gpu_device() else { return };
     let seed = common::fresh_seed("table_problems_on_the_gpu");
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut ranks = [0; 2];
     for (case, shape) in shapes(&mut rng).into_iter().enumerate() {
         let t = random_table(&mut rng, &shape);
         let p = Problem::from_tables(t.clone()).unwrap();
-        if p.rank_two() {
-            // The device takes rank-one entries; it says so.
-            let err = g.score_batch(&p, Batch::new(1, &[0])).unwrap_err().to_string();
-            assert!(err.contains("the device scores rank-one entries only"), "seed {seed} case {case}: {err}");
-            continue;
-        }
         let width = t.n_sensors();
         let counts = t.candidate_counts();
         let flat: Vec<u32> = (0..100 * width).map(|q| (uniform(&mut rng) * counts[q % width] as f64) as u32).collect();
@@ -182,6 +180,47 @@ fn table_problems_on_the_gpu() {
         for (k, (a, b)) in got.iter().zip(&want).enumerate() {
             let tol = common::GPU_TOL * b.ln_e_all.abs().max(1.0);
             assert!((a.ln_e_all - b.ln_e_all).abs() <= tol, "seed {seed} case {case} placement {k}: {a:?} vs {b:?}");
+        }
+        ranks[p.rank_two() as usize] += 1;
+        let cpu = activesense::backend::cpu::Cpu::default();
+        // The top 16 (the device's most) rank by rank (each rescored in f64): a device score
+        // that loses a term reorders them.
+        for (search, k) in [(Search::Exhaustive, 16), (Search::Exact, 1)] {
+            let device = activesense::tracking::search::run(search, g, &p, k, &NoProgress).unwrap();
+            let host = activesense::tracking::search::run(search, &cpu, &p, k, &NoProgress).unwrap();
+            assert_eq!(device.ranked.len(), host.ranked.len(), "seed {seed} case {case} {search:?}");
+            for (r, (d, h)) in device.ranked.iter().zip(&host.ranked).enumerate() {
+                let (a, b) = (d.scores.score, h.scores.score);
+                let tol = common::GPU_TOL * b.abs().max(1.0);
+                assert!((a - b).abs() <= tol, "seed {seed} case {case} {search:?} rank {r}: device {a} vs host {b}");
+            }
+        }
+    }
+    assert!(ranks[0] > 0 && ranks[1] > 0, "rank one and two both covered: {ranks:?}");
+    // Four radars of strong measurements (whitened axes of 2–5, so every
+    // cross term of the two axes of an entry and of the outer sensors' axes
+    // moves the scores): the device's top 16 rank by rank, both forms.
+    let cpu = activesense::backend::cpu::Cpu::default();
+    for form in [ScoreForm::Log, ScoreForm::Paper] {
+        let t = activesense::placement::stations::radar_tables(seed, 4, 3, 3).unwrap();
+        let t = t.clone().with_score(TableScore { form, ..*t.score() }).unwrap();
+        let p = Problem::from_tables(t.clone()).unwrap();
+        let flat: Vec<u32> = (0..4 * 200).map(|_| (uniform(&mut rng) * 9.0) as u32).collect();
+        let want = Reference::score_tables_batch(&t, 4, &flat).unwrap();
+        let got = g.score_batch(&p, Batch::new(4, &flat)).unwrap();
+        for (k, (a, b)) in got.iter().zip(&want).enumerate() {
+            let tol = common::GPU_TOL * b.ln_e_all.abs().max(1.0);
+            assert!(
+                (a.ln_e_all - b.ln_e_all).abs() <= tol,
+                "seed {seed} radars {form:?} placement {k}: {a:?} vs {b:?}"
+            );
+        }
+        let device = activesense::tracking::search::exhaustive(g, &p, 16, &NoProgress).unwrap();
+        let host = activesense::tracking::search::exhaustive(&cpu, &p, 16, &NoProgress).unwrap();
+        for (r, (d, h)) in device.ranked.iter().zip(&host.ranked).enumerate() {
+            let (a, b) = (d.scores.score, h.scores.score);
+            let tol = common::GPU_TOL * b.abs().max(1.0);
+            assert!((a - b).abs() <= tol, "seed {seed} radars {form:?} rank {r}: device {a} vs host {b}");
         }
     }
 }

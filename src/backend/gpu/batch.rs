@@ -39,6 +39,7 @@ impl Gpu {
                     count: count as u32,
                     with_assoc: with_assoc as u32,
                     row: grid.0 * 256,
+                    rank: p.rank as u32,
                     ..Default::default()
                 },
             )?;

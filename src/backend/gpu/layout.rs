@@ -22,8 +22,8 @@ pub struct BatchParams {
     pub with_assoc: u32,
     /// Invocations per row of the 2-D grid.
     pub row: u32,
-    /// Padding to 32 bytes.
-    pub _pad0: u32,
+    /// Vectors per table entry: 1, or 2 for rank-two entries (SPEC 4, m > 1).
+    pub rank: u32,
     /// Padding.
     pub _pad1: u32,
     /// Padding.
@@ -74,8 +74,8 @@ pub struct SearchParams {
     /// 1: `E_all` as one running fraction, compared without dividing (the
     /// host has shown that its products stay within f32).
     pub fused: u32,
-    /// Padding to 80 bytes.
-    pub _pad1: u32,
+    /// Vectors per table entry: 1, or 2 for rank-two entries (SPEC 4, m > 1).
+    pub rank: u32,
 }
 
 /// `SubsetParams` of `shaders/tactile/subsets.wgsl` (uniform).

@@ -5,9 +5,10 @@
 //!   SPEC 4.5), each object's whitened information `w = Lᵀ ∂h/∂o / σ` and
 //!   each row's gain `−λ/D_j + μ v_j`, rounded once to f32 and uploaded once
 //!   per problem. It stays on the device. (The geometry is not redone in
-//!   f32: `src/backend/gpu/tracking.rs` says why.)
+//!   f32: `src/backend/gpu/tracking.rs` says why.) A placement table's
+//!   entry of rank two (SPEC 4, m > 1) goes as its two eigen-axes.
 //! * **Stage 2, search** (`shaders/tracking/search.wgsl`): the placements of a search
-//!   space in chunks; `det(I₂ + Σ w wᵀ)` in the cancellation-free
+//!   space in chunks; `det(I₂ + Σ w wᵀ)` (over every axis of the entries) in the cancellation-free
 //!   Cauchy–Binet form (see `shaders/common.wgsl`), the score, and a top-k
 //!   reduction per workgroup, then a merge pass into a running top-k, so only
 //!   k entries ever travel back. The host rescores those in f64.

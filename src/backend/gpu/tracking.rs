@@ -16,6 +16,9 @@ use crate::tracking::topk::TopK;
 pub(super) struct Prepared {
     problem_id: u64,
     pub(super) n_objects: usize,
+    /// Vectors per (row, object) in `wtab`: 1, or 2 where the problem has
+    /// rank-two entries ([`Problem::rank_two`]: their eigen-axes).
+    pub(super) rank: usize,
     /// First table row of each sensor.
     offsets: Vec<u32>,
     pub(super) wtab: wgpu::Buffer,
@@ -55,19 +58,27 @@ impl Gpu {
         // (row, object), 35 KiB for 2 × 729 rows of 3 objects, where the
         // device's own stage 1 cost a dispatch and a readback; and with no
         // per-object private array the device takes any number of objects.
+        // A table's rank-two entry (SPEC 4, m > 1) goes as its two eigen-axes
+        // u, v (W = u uᵀ + v vᵀ, `eigen_axes`), 16 bytes, and the shaders add
+        // their Cauchy–Binet terms (`rank` = 2): with rank-one entries only,
+        // one vector each and the same arithmetic as before.
+        let rank = if problem.rank_two() { 2 } else { 1 };
         let mut offsets = Vec::with_capacity(problem.n_sensors());
         let mut wtab_host: Vec<[f32; 2]> = Vec::new();
+        let f32s = |w: [f64; 2]| w.map(|v| v as f32);
         for j in 0..problem.n_sensors() {
             let table = problem.sensor(j);
-            offsets.push((wtab_host.len() / n.max(1)) as u32);
+            offsets.push((wtab_host.len() / (n.max(1) * rank)) as u32);
             for row in table.entries.chunks(n.max(1)).take(table.candidates.len()) {
                 for e in row {
-                    wtab_host.push(e.w.map(|w| w.map(|v| v as f32)).ok_or_else(|| {
-                        backend_error(format!(
-                            "sensor {j} has entries of rank 2 (a measurement of m > 1 components spanning both \
-                             whitened dimensions); the device scores rank-one entries only, use cpu or reference"
-                        ))
-                    })?);
+                    match (rank, e.w) {
+                        (1, Some(w)) => wtab_host.push(f32s(w)),
+                        (2, _) => {
+                            let (u, v) = crate::model::packed::eigen_axes(&e.white);
+                            wtab_host.extend([f32s(u), f32s(v)]);
+                        }
+                        _ => unreachable!("a problem without rank-two entries has every w"),
+                    }
                 }
             }
         }
@@ -81,6 +92,7 @@ impl Gpu {
         let prepared = Arc::new(Prepared {
             problem_id: problem.id(),
             n_objects: n,
+            rank,
             weight: self.storage("weight", cast_slice(&weights))?,
             offsets_buf: self.storage("offsets", cast_slice(&offsets))?,
             offsets,
@@ -345,7 +357,7 @@ impl Gpu {
         let list_b = list(b_sensor);
         let list_a = a_sensor.map(list).unwrap_or_else(|| vec![0]);
         let inner = list_b.len() as u64 * a_sensor.map_or(1, |j| space.sensors[j].len() as u64);
-        let stride = n + 1 + 2 * n_outer * n;
+        let stride = n + 1 + 2 * n_outer * n * p.rank;
         let max_groups = self.max_groups.unwrap_or(if self.adapter.software {
             MAX_SEARCH_GROUPS_SOFTWARE
         } else {
@@ -391,6 +403,7 @@ impl Gpu {
             stride: stride as u32,
             // Π_i det(I + W_i) < e^80 < f32::MAX over every placement.
             fused: ((0..n).map(|i| problem.ln_gain_upper_bound(i)).sum::<f64>() < 80.0) as u32,
+            rank: p.rank as u32,
             ..Default::default()
         };
         Ok(SearchPlan {
@@ -448,21 +461,24 @@ impl Gpu {
 
 /// The prefix data of slots `slots` (outer sensors fixed), in f64 from the
 /// device's own f32 table, rounded once: per object the Cauchy–Binet base
-/// `1 + Σ_j |w_j|² + Σ_{l<j} (w_l × w_j)²`, then `−Σ_j 1/D_j`, then the
-/// outer sensors' `w` rows.
+/// `1 + Σ |x|² + Σ_{pairs} (x × y)²` over the outer sensors' vectors (one per
+/// entry, or a rank-two entry's two axes), then `−Σ_j 1/D_j`, then the outer
+/// sensors' vectors.
 fn prefix_data(p: &Prepared, plan: &SearchPlan, slots: std::ops::RangeInclusive<u64>, outer: &mut [u32]) -> Vec<f32> {
-    let (n, n_outer) = (p.n_objects, plan.n_outer);
+    let (n, n_outer, rank) = (p.n_objects, plan.n_outer, p.rank);
     let mut prefix = Vec::with_capacity((slots.end() - slots.start() + 1) as usize * plan.stride);
     for slot in slots {
         plan.outer_space.decode_into(slot, outer);
-        let row = |j: usize, i: usize| p.wtab_host[(p.offsets[j] + outer[j]) as usize * n + i].map(|v| v as f64);
+        // Vector q of object i: entry q / rank's axis q % rank.
+        let first = |j: usize, i: usize| ((p.offsets[j] + outer[j]) as usize * n + i) * rank;
+        let vector = |q: usize, i: usize| p.wtab_host[first(q / rank, i) + q % rank].map(|v| v as f64);
         let mut base = vec![1.0f64; n];
         for (i, b) in base.iter_mut().enumerate() {
-            for j in 0..n_outer {
-                let w = row(j, i);
+            for q in 0..n_outer * rank {
+                let w = vector(q, i);
                 *b += w[0] * w[0] + w[1] * w[1];
-                for l in 0..j {
-                    let v = row(l, i);
+                for l in 0..q {
+                    let v = vector(l, i);
                     let x = v[0] * w[1] - v[1] * w[0];
                     *b += x * x;
                 }
@@ -477,7 +493,7 @@ fn prefix_data(p: &Prepared, plan: &SearchPlan, slots: std::ops::RangeInclusive<
         prefix.push(ea as f32);
         for j in 0..n_outer {
             for i in 0..n {
-                prefix.extend(p.wtab_host[(p.offsets[j] + outer[j]) as usize * n + i]);
+                prefix.extend(p.wtab_host[first(j, i)..first(j, i) + rank].iter().flatten());
             }
         }
     }

@@ -62,23 +62,12 @@ impl Hull {
     }
 }
 
-/// The packed `λ₁ e₁ e₁ᵀ` and `λ₂ e₂ e₂ᵀ` of a packed PSD `W` (its
-/// eigen-decomposition, `λ₁ ≥ λ₂ ≥ 0`), whose sum is `W` to rounding.
+/// The packed `u uᵀ` and `v vᵀ` of a packed PSD `W`'s eigen-axes
+/// ([`crate::model::packed::eigen_axes`]), whose sum is `W` to rounding.
 pub(super) fn axes(w: &[f64; 3]) -> ([f64; 3], [f64; 3]) {
-    let (a, b, c) = (w[0], w[1], w[2]);
-    let mean = 0.5 * (a + c);
-    let r = (0.5 * (a - c)).hypot(b);
-    let (l1, l2) = (mean + r, (mean - r).max(0.0));
-    // The major eigenvector, from the row that keeps its length.
-    let e = if a >= c { [l1 - c, b] } else { [b, l1 - a] };
-    let len2 = e[0] * e[0] + e[1] * e[1];
-    if !(len2 > 0.0) {
-        // W = λ I (or 0): any orthonormal pair.
-        return ([l1, 0.0, 0.0], [0.0, 0.0, l2]);
-    }
-    let (x, y) = (e[0] * e[0] / len2, e[0] * e[1] / len2);
-    let z = e[1] * e[1] / len2;
-    ([l1 * x, l1 * y, l1 * z], [l2 * z, -l2 * y, l2 * x])
+    let (u, v) = crate::model::packed::eigen_axes(w);
+    let packed = |x: [f64; 2]| [x[0] * x[0], x[0] * x[1], x[1] * x[1]];
+    (packed(u), packed(v))
 }
 
 /// The allowed candidates of sensor `j` grouped by the set of objects they

@@ -97,7 +97,7 @@ fn host_structs_match_the_wgsl_layouts() {
         };
     }
     let cases: Vec<(&str, &str, Layout)> = vec![
-        ("batch", "BatchParams", host!(BatchParams, n_objects, width, count, with_assoc, row, _pad0, _pad1, _pad2)),
+        ("batch", "BatchParams", host!(BatchParams, n_objects, width, count, with_assoc, row, rank, _pad1, _pad2)),
         (
             "search",
             "SearchParams",
@@ -122,7 +122,7 @@ fn host_structs_match_the_wgsl_layouts() {
                 chunk,
                 row,
                 fused,
-                _pad1
+                rank
             ),
         ),
         ("subsets", "SubsetParams", host!(SubsetParams, n, k, outer, offset, block, blocks, _pad0, _pad1)),
