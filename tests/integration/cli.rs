@@ -540,3 +540,37 @@ fn export_and_plan_a_placement_table() {
     assert_eq!(String::from_utf8_lossy(&out.stderr).trim(), "error: n: the state dimension must be 1 to 6, got 9");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// A table of range-bearing radars (m = 2, entries of rank two) written as
+/// a file and planned by the CLI: exact search on cpu is the library's
+/// plan to the bit and certified; on the gpu (where an adapter opens) its
+/// placement scores the optimum to SPEC 3's tolerance.
+#[test]
+fn plan_a_radar_table_file_on_every_backend() {
+    use activesense::{BackendChoice, Engine, Search};
+    let dir = std::env::temp_dir().join(format!("activesense-cli-radar-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let t = activesense::placement::stations::radar_tables(3, 2, 2, 7).unwrap();
+    let path = dir.join("radars.json");
+    std::fs::write(&path, activesense::placement::file::to_json(&t).to_string()).unwrap();
+    let want = Engine::from_tables(t, BackendChoice::Cpu).unwrap().plan(Search::Exact).unwrap();
+    let plan = |backend: &str| {
+        let out = activesense(&["plan", path.to_str().unwrap(), "--search", "exact", "--backend", backend, "--json"]);
+        assert!(out.status.success(), "{backend}: {}", String::from_utf8_lossy(&out.stderr));
+        serde_json::from_slice::<serde_json::Value>(&out.stdout).unwrap()
+    };
+    let cands = |v: &serde_json::Value| -> Vec<u64> {
+        v["placement"].as_array().unwrap().iter().map(|p| p["candidate"].as_u64().unwrap()).collect()
+    };
+    let cpu = plan("cpu");
+    let expect: Vec<u64> = want.placement.iter().map(|c| c.candidate as u64).collect();
+    assert_eq!(cands(&cpu), expect);
+    assert_eq!(cpu["score"].as_f64().unwrap(), want.scores.score);
+    assert!(cpu["optimal"].as_bool().unwrap() && cpu["upper_bound"].as_f64().unwrap() >= want.scores.score);
+    if crate::common::gpu().is_some() {
+        let gpu = plan("gpu");
+        let got = gpu["score"].as_f64().unwrap();
+        assert!(crate::common::within_gpu(got, want.scores.score), "gpu {got} vs cpu {}", want.scores.score);
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -11,11 +11,14 @@ import pytest
 import activesense
 
 
-def bearing_table(candidates=12, objects=3, seed=3):
+def bearing_table(candidates=12, objects=3, seed=3, radar=False):
     """Two bearing-only sensors (m = 1, angular) on platforms that can move
     to `candidates` stations each, tracking planar objects with state
     [x, vx, y, vy] (n = 4): h = atan2(y − sy, x − sx), H from its
-    derivative, R = 0.02² rad²."""
+    derivative, R = 0.02² rad². With `radar`, range-bearing radars
+    (m = 2: h = (|o − s|, atan2), R = diag(0.01², 0.02²)), whose entries
+    have rank two."""
+    m = 2 if radar else 1
     rng = np.random.default_rng(seed)
     means = rng.uniform(0.2, 0.8, size=(objects, 2))
     covs = []
@@ -25,21 +28,26 @@ def bearing_table(candidates=12, objects=3, seed=3):
     sensors = []
     for base in ([0.0, 0.0], [1.0, 0.0]):
         stations = np.array(base) + rng.uniform(-0.3, 0.3, size=(candidates, 2))
-        h = np.zeros((candidates, objects, 1))
-        jac = np.zeros((candidates, objects, 1, 4))
+        h = np.zeros((candidates, objects, m))
+        jac = np.zeros((candidates, objects, m, 4))
         for c, s in enumerate(stations):
             for i, (x, y) in enumerate(means):
                 dx, dy = x - s[0], y - s[1]
                 r2 = dx * dx + dy * dy
-                h[c, i, 0] = np.arctan2(dy, dx)
-                jac[c, i, 0] = [-dy / r2, 0.0, dx / r2, 0.0]
+                h[c, i, m - 1] = np.arctan2(dy, dx)
+                jac[c, i, m - 1] = [-dy / r2, 0.0, dx / r2, 0.0]
+                if radar:
+                    r = np.sqrt(r2)
+                    h[c, i, 0] = r
+                    jac[c, i, 0] = [dx / r, 0.0, dy / r, 0.0]
+        noise = np.diag([0.01 ** 2, 0.02 ** 2]) if radar else np.array([[0.02 ** 2]])
         sensors.append({
-            "m": 1,
+            "m": m,
             "visible": np.ones((candidates, objects), dtype=bool),
             "H": jac,
-            "R": np.full((candidates, objects, 1, 1), 0.02 ** 2),
+            "R": np.broadcast_to(noise, (candidates, objects, m, m)).copy(),
             "h": h,
-            "angular": [True],
+            "angular": [False, True] if radar else [True],
         })
     return {
         "version": 1,
@@ -58,9 +66,10 @@ def brute_force(engine, counts):
     return list(map(int, grid[best])), float(scores[best])
 
 
+@pytest.mark.parametrize("radar", [False, True])
 @pytest.mark.parametrize("search", ["exhaustive", "exact"])
-def test_a_numpy_table_plans_as_its_brute_force(search):
-    table = bearing_table()
+def test_a_numpy_table_plans_as_its_brute_force(search, radar):
+    table = bearing_table(radar=radar)
     engine = activesense.Engine(table, backend="cpu")
     plan = engine.plan(search)
     placement, score = brute_force(engine, [12, 12])
@@ -70,6 +79,13 @@ def test_a_numpy_table_plans_as_its_brute_force(search):
     assert all("joints" not in p for p in plan["placement"])
     greedy = activesense.plan(table, search="greedy", backend="reference")
     assert greedy["score"] <= score + 1e-9 * abs(score)
+    try:
+        gpu = activesense.Engine(table, backend="gpu")
+    except Exception as e:  # no adapter here: the cpu half stands
+        print(f"SKIPPED (gpu half): {e}")
+        return
+    # The device's choice scores the optimum to SPEC 3's tolerance (1e-4).
+    assert gpu.plan(search)["score"] >= score - 1e-4 * max(1.0, abs(score))
 
 
 def test_an_exported_table_plans_as_its_scenario(root, tmp_path):
