@@ -43,6 +43,10 @@ pub struct Measurement {
     pub placements_per_second: Option<f64>,
     /// Runs timed (after one warm-up run).
     pub runs: usize,
+    /// Device queue submissions of one run (gpu only: dispatches and
+    /// readbacks, [`crate::tracking::scorer::Backend::submits`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub submits: Option<u64>,
     /// Why it was skipped, if it was.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub skipped: Option<String>,
@@ -245,8 +249,12 @@ pub fn run(options: &Options, mut progress: impl FnMut(&str)) -> Result<Report> 
                 results.push(Measurement::skipped(bench, name, units, why));
                 continue;
             }
+            let before = scorer.submits();
             let (seconds, runs) = time(options.budget, max_runs, || suite.run(workload, scorer.as_ref()))?;
-            results.push(Measurement::timed(bench, name, units, seconds, runs));
+            let mut m = Measurement::timed(bench, name, units, seconds, runs);
+            // Every run (the warm-up too) submits alike.
+            m.submits = scorer.submits().zip(before).map(|(after, before)| (after - before) / (runs as u64 + 1));
+            results.push(m);
         }
     }
     Ok(Report { machine: host_description(), device, results })
@@ -261,6 +269,7 @@ impl Measurement {
             seconds: Some(seconds),
             placements_per_second: Some(placements as f64 / seconds),
             runs,
+            submits: None,
             skipped: None,
         }
     }
@@ -273,6 +282,7 @@ impl Measurement {
             seconds: None,
             placements_per_second: None,
             runs: 0,
+            submits: None,
             skipped: Some(why.to_string()),
         }
     }

@@ -71,13 +71,19 @@ pub struct Plan {
     /// form, SPEC 1.7; empty otherwise): the placement is fully
     /// association-safe when this is empty.
     pub unsafe_sensors: Vec<usize>,
+    /// Device queue submissions during the call (dispatches and readbacks;
+    /// gpu only, `None` on the host backends): each is one round trip's
+    /// worth of fixed cost. Counted on the backend, so calls running at
+    /// once on one engine share the count.
+    pub submits: Option<u64>,
 }
 
 impl Plan {
     /// The JSON object of `activesense plan --json`:
     /// `{"search", "backend", "score", "ln_e_all", "e_assoc", "upper_bound", "gap", "optimal", "placement",
     /// "evaluated", "seconds", "unsafe_sensors"}`,
-    /// plus `"top"` when more than one placement was requested.
+    /// plus `"top"` when more than one placement was requested and
+    /// `"submits"` on the gpu.
     pub fn to_json(&self) -> serde_json::Value {
         let mut v = serde_json::json!({
             "search": self.search.name(),
@@ -95,6 +101,9 @@ impl Plan {
         });
         if self.top.len() > 1 {
             v["top"] = serde_json::to_value(&self.top).expect("serialisable");
+        }
+        if let Some(n) = self.submits {
+            v["submits"] = n.into();
         }
         v
     }
@@ -241,6 +250,7 @@ impl Engine {
         progress: &dyn Progress,
     ) -> Result<Plan> {
         let start = Instant::now();
+        let submits_before = self.backend.submits();
         let outcome = search::run_until(search, self.backend.as_ref(), &self.problem, top_k, deadline, progress)?;
         let best = outcome.best;
         let score = best.ranked[0].scores.score;
@@ -287,6 +297,7 @@ impl Engine {
             // Everything the call did: the search, the bound, the plan.
             seconds: start.elapsed().as_secs_f64(),
             unsafe_sensors,
+            submits: self.backend.submits().zip(submits_before).map(|(after, before)| after - before),
         })
     }
 

@@ -249,6 +249,13 @@ pub trait Backend: Send + Sync {
         self.name().to_string()
     }
 
+    /// Device queue submissions so far (dispatches and readbacks), for a
+    /// backend with a device (gpu); `None` for the host backends. A plan
+    /// reports the difference over its call ([`crate::Plan::submits`]).
+    fn submits(&self) -> Option<u64> {
+        None
+    }
+
     /// The f64 scores of every placement in `batch`.
     fn score_batch(&self, problem: &Problem, batch: Batch<'_>) -> Result<Vec<Scores>>;
 

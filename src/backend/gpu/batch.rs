@@ -59,7 +59,7 @@ impl Gpu {
             );
             let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("batch") });
             self.pass(&mut enc, &self.pipelines.batch, &bind, grid);
-            self.wait(self.queue.submit([enc.finish()]))?;
+            self.wait(self.submit(enc.finish()))?;
             self.read_with(&result, count as u64 * 8, |bytes| {
                 let values: &[[f32; 2]] = bytemuck::try_cast_slice(bytes)
                     .map_err(|e| backend_error(format!("reading the batch's result: {e}")))?;

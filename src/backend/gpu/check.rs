@@ -23,7 +23,7 @@ impl Gpu {
         let bind = self.bind(pipeline, &[(0, &params), (1, &input), (2, &output)]);
         let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("check") });
         self.pass(&mut enc, pipeline, &bind, self.dispatch_grid(count.div_ceil(64)));
-        self.wait(self.queue.submit([enc.finish()]))?;
+        self.wait(self.submit(enc.finish()))?;
         let bytes = self.read(&output, mats.len() as u64 * 4)?;
         Ok(pod_collect_to_vec::<u8, f32>(&bytes))
     }

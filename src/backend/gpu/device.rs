@@ -15,6 +15,17 @@ impl Gpu {
         Ok(())
     }
 
+    /// Submits one command buffer, counted ([`Backend::submits`]).
+    pub(super) fn submit(&self, commands: wgpu::CommandBuffer) -> wgpu::SubmissionIndex {
+        self.submits.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        self.queue.submit([commands])
+    }
+
+    /// Queue submissions so far ([`Backend::submits`]).
+    pub(super) fn submitted(&self) -> u64 {
+        self.submits.load(std::sync::atomic::Ordering::Relaxed)
+    }
+
     pub(super) fn wait(&self, submission: wgpu::SubmissionIndex) -> Result<()> {
         self.device
             .poll(wgpu::PollType::Wait { submission_index: Some(submission), timeout: Some(DEVICE_TIMEOUT) })
@@ -87,7 +98,7 @@ impl Gpu {
         });
         let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("readback") });
         enc.copy_buffer_to_buffer(src, 0, &staging, 0, size);
-        let idx = self.queue.submit([enc.finish()]);
+        let idx = self.submit(enc.finish());
         let status = Arc::new(Mutex::new(None));
         let s = status.clone();
         staging.slice(..size).map_async(wgpu::MapMode::Read, move |r| *s.lock().unwrap() = Some(r));

@@ -171,6 +171,8 @@ pub struct Gpu {
     /// Workgroups per search dispatch, when tests force it.
     max_groups: Option<u32>,
     prepared: Mutex<Option<Arc<Prepared>>>,
+    /// Queue submissions so far, dispatches and readbacks ([`Gpu::submit`]).
+    submits: std::sync::atomic::AtomicU64,
     lost: Arc<AtomicBool>,
     uncaptured: Arc<Mutex<Option<String>>>,
     /// The check pipeline of the shared matrix code, built on first use.
@@ -273,6 +275,7 @@ impl Gpu {
             max_binding: limits.max_storage_buffer_binding_size,
             max_groups: None,
             prepared: Mutex::new(None),
+            submits: std::sync::atomic::AtomicU64::new(0),
             lost,
             uncaptured,
             linalg_check: std::sync::OnceLock::new(),

@@ -103,7 +103,7 @@ impl crate::tactile::scorer::SubsetScorer for Gpu {
                 self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("subsets") });
             self.pass(&mut enc, pipeline, &bind, self.dispatch_grid(groups));
             self.pass(&mut enc, reduce, &bind_reduce, (1, 1));
-            self.wait(self.queue.submit([enc.finish()]))?;
+            self.wait(self.submit(enc.finish()))?;
             let r: SubsetResult = pod_collect_to_vec::<u8, SubsetResult>(&self.read(&result, 16)?)[0];
             if best.as_ref().is_none_or(|b| better(&r, b)) {
                 best = Some(r);

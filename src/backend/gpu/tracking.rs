@@ -184,6 +184,10 @@ impl Leaves for GpuLeaves<'_> {
 }
 
 impl Backend for Gpu {
+    fn submits(&self) -> Option<u64> {
+        Some(self.submitted())
+    }
+
     fn name(&self) -> &'static str {
         "gpu"
     }
@@ -300,7 +304,7 @@ impl Backend for Gpu {
             self.pass(&mut enc, &self.pipelines.search, &search_bind, grid);
             self.pass(&mut enc, &self.pipelines.merge, &merge_bind, (1, 1));
             enc.copy_buffer_to_buffer(&status, 0, &acc, MAX_TOP_K as u64 * 16, 16);
-            let idx = self.queue.submit([enc.finish()]);
+            let idx = self.submit(enc.finish());
             // Bound the staging memory of queued writes.
             if c % 16 == 15 {
                 self.wait(idx)?;

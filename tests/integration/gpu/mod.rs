@@ -534,3 +534,28 @@ fn batch_scores_of_many_objects_match_the_reference() {
         assert!(within(chosen, best), "seed {seed}, {objects} objects: gpu chose {chosen} < optimum {best}");
     }
 }
+
+/// A plan on the gpu reports its queue submissions (dispatches and
+/// readbacks), counted from what the host code does: the paper's
+/// exhaustive search is one chunk (its search pass and merge in one
+/// submit, then the top-k's readback), greedy two device searches; the
+/// host backends report none.
+#[test]
+fn gpu_plans_count_their_submits() {
+    use activesense::{BackendChoice, Engine, Search};
+    if gpu().is_none() {
+        return;
+    }
+    let s = Scenario::load("scenarios/paper_tracking.json").unwrap();
+    let engine = Engine::new(&s, BackendChoice::Gpu).unwrap();
+    // The first plan uploads the table (writes, not submits) and computes
+    // no bound on the device.
+    assert_eq!(engine.plan(Search::Exhaustive).unwrap().submits, Some(2));
+    assert_eq!(engine.plan(Search::Exhaustive).unwrap().submits, Some(2));
+    assert_eq!(engine.plan(Search::Greedy).unwrap().submits, Some(4));
+    let json = engine.plan(Search::Exhaustive).unwrap().to_json();
+    assert_eq!(json["submits"], 2);
+    let cpu = Engine::new(&s, BackendChoice::Cpu).unwrap().plan(Search::Exhaustive).unwrap();
+    assert_eq!(cpu.submits, None);
+    assert!(cpu.to_json().get("submits").is_none());
+}

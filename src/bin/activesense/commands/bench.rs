@@ -26,8 +26,8 @@ fn print_bench(report: &activesense::bench::Report, quick: bool) {
     }
     println!();
     println!(
-        "{:<32} {:<10} {:>12} {:>12} {:>16} {:>10}",
-        "benchmark", "backend", "placements", "seconds", "placements/s", "vs cpu"
+        "{:<32} {:<10} {:>12} {:>12} {:>16} {:>10} {:>8}",
+        "benchmark", "backend", "placements", "seconds", "placements/s", "vs cpu", "submits"
     );
     for m in &report.results {
         let cpu =
@@ -35,14 +35,16 @@ fn print_bench(report: &activesense::bench::Report, quick: bool) {
         match (m.seconds, &m.skipped) {
             (Some(s), _) => {
                 let ratio = cpu.map(|c| format!("{:.2}×", c / s)).unwrap_or_default();
+                let submits = m.submits.map(|n| n.to_string()).unwrap_or_default();
                 println!(
-                    "{:<32} {:<10} {:>12} {:>12.6} {:>16.4e} {:>10}",
+                    "{:<32} {:<10} {:>12} {:>12.6} {:>16.4e} {:>10} {:>8}",
                     m.benchmark,
                     m.backend,
                     m.placements,
                     s,
                     m.placements_per_second.unwrap_or(0.0),
-                    ratio
+                    ratio,
+                    submits
                 );
             }
             (None, why) => println!("{:<32} {:<10} skipped: {}", m.benchmark, m.backend, why.as_deref().unwrap_or("")),
