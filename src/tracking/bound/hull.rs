@@ -30,7 +30,7 @@ impl Hull {
             return Hull { major: vertices(white), minor: Vec::new(), det_max: 0.0 };
         }
         let (major, minor): (Vec<[f64; 3]>, Vec<[f64; 3]>) = white.iter().map(axes).unzip();
-        let det_max = white.iter().map(|w| (w[0] * w[2] - w[1] * w[1]).max(0.0)).fold(0.0, f64::max);
+        let det_max = white.iter().map(|w| det2(w).max(0.0)).fold(0.0, f64::max);
         Hull { major: vertices(&major), minor: vertices(&minor), det_max }
     }
 

@@ -213,7 +213,7 @@ const PAIRWISE_SENSORS: usize = 512;
 #[inline(always)]
 fn gain(m: &[f64; 3], det: f64, w: &[f64; 3], rank_two: bool) -> f64 {
     let lin = m[2] * w[0] - 2.0 * m[1] * w[1] + m[0] * w[2];
-    let lin = if rank_two { lin + (w[0] * w[2] - w[1] * w[1]).max(0.0) } else { lin };
+    let lin = if rank_two { lin + det2(w).max(0.0) } else { lin };
     (1.0 + lin / det).ln()
 }
 

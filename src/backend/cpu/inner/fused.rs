@@ -39,24 +39,24 @@ impl<'s, const N: usize, const R2: bool> FusedPrefix<'s, N, R2> {
     /// e^shift · E_all`, and `num > 0` because every `d_i ≥ 1` and `wt_i > 0`.
     #[inline(always)]
     pub(super) fn parts(&self, k: usize) -> (f64, f64) {
-        self.fraction(|i| {
-            let (a, c) = (&self.a[i], &self.coef[i]);
-            let (a0, a1, a2) = (a[0][k], a[1][k], a[2][k]);
-            let d = self.det0[i] + c[0] * a0 + c[1] * a1 + c[2] * a2;
-            if R2 { d + (a0 * a2 - a1 * a1) } else { d }
-        })
+        self.fraction(|i| self.d(i, k, |a0, a1, a2| a0 * a2 - a1 * a1))
     }
 
     /// [`Self::parts`] of a box corner ([`Self::corner`]'s columns): with
     /// rank-two entries `det W` is bounded by `max a₀ · max a₂` (module docs).
     #[inline(always)]
     fn corner_parts(&self, k: usize) -> (f64, f64) {
-        self.fraction(|i| {
-            let (a, c) = (&self.a[i], &self.coef[i]);
-            let (a0, a1, a2) = (a[0][k], a[1][k], a[2][k]);
-            let d = self.det0[i] + c[0] * a0 + c[1] * a1 + c[2] * a2;
-            if R2 { d + a0 * a2 } else { d }
-        })
+        self.fraction(|i| self.d(i, k, |a0, _, a2| a0 * a2))
+    }
+
+    /// `d_i = det M₀ + c · a` of candidate (or corner) `k`, plus
+    /// `det_w(a₀, a₁, a₂)` with rank-two entries (`R2`).
+    #[inline(always)]
+    fn d(&self, i: usize, k: usize, det_w: impl Fn(f64, f64, f64) -> f64) -> f64 {
+        let (a, c) = (&self.a[i], &self.coef[i]);
+        let (a0, a1, a2) = (a[0][k], a[1][k], a[2][k]);
+        let d = self.det0[i] + c[0] * a0 + c[1] * a1 + c[2] * a2;
+        if R2 { d + det_w(a0, a1, a2) } else { d }
     }
 
     /// [`Self::parts`] at the corner of a [`Blocks`] row's box: every `d_i`
