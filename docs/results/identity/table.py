@@ -4,10 +4,8 @@ import pathlib
 
 here = pathlib.Path(__file__).parent
 geometries = [
-    ("paper_tracking", "shipped"), ("three_cameras", "shipped"), ("tracking_three_objects", "shipped"),
-    ("tracking_corner", "ablation"), ("tracking_above_right", "ablation"), ("tracking_four_objects", "ablation"),
-    ("tracking_sides", "ablation"),
-    ("tracking_left_top", "new"), ("tracking_opposite", "new"), ("tracking_three_arms", "new"),
+    tuple(line.split()) for line in (here.parent / "geometries.txt").read_text().splitlines()
+    if line.strip() and not line.startswith("#")
 ]
 print("| geometry | set | MOTA | IDF1 | CLEAR switches | GOSPA switches | coverage (own) | coverage (any) | "
       "mean d | d by quarter |")

@@ -9,9 +9,8 @@ cd "$(dirname "$0")/../../.."
 exe="${1:-target/release/activesense}"
 out=docs/results/lasting
 scratch="$(mktemp -d)"
-for g in paper_tracking three_cameras tracking_three_objects \
-         tracking_corner tracking_above_right tracking_four_objects tracking_sides \
-         tracking_left_top tracking_opposite tracking_three_arms; do
+mapfile -t geometries < <(awk '!/^#/ && NF { print $1 }' docs/results/geometries.txt)
+for g in "${geometries[@]}"; do
   for setting in greedy paper_loop truth; do
     case $setting in
       greedy) args=(--policy greedy) ;;
