@@ -3,7 +3,8 @@
 //! batch scoring of 10⁶ placements, preparation), and a table of a sensor
 //! the paper does not have (bearing-only, 2 × 729 stations), and of two
 //! range-bearing radars (m = 2: entries of rank two, 2 × 729 stations, two
-//! objects and the score settings of the paper's).
+//! objects and the score settings of the paper's), and of two pan-tilt
+//! cameras over objects in 3-D (n = 6, m = 2, k = 3: the 3 × 3 kernels).
 
 use activesense::backend::cpu::Cpu;
 use activesense::placement::TableScore;
@@ -20,7 +21,7 @@ pub fn tables(c: &mut Criterion) {
     let paper = Problem::new(&s).unwrap();
     let exported = paper.to_tables().unwrap();
     let table = Problem::from_tables(exported.clone()).unwrap();
-    use activesense::placement::stations::{bearing_tables, radar_tables};
+    use activesense::placement::stations::{bearing_tables, pan_tilt_tables, radar_tables};
     let bearing = Problem::from_tables(bearing_tables(1, 2, 3, 27).unwrap()).unwrap();
     // The radars under the paper's score settings (its form and λ), so that
     // the two differ in their sensors only.
@@ -30,6 +31,11 @@ pub fn tables(c: &mut Criterion) {
     let log = TableScore { form: ScoreForm::Log, ..*exported.score() };
     let paper_log = Problem::from_tables(exported.clone().with_score(log).unwrap()).unwrap();
     let radar_log = Problem::from_tables(radar_tables(1, 2, 2, 27).unwrap().with_score(log).unwrap()).unwrap();
+    // Two pan-tilt cameras in 3-D, in both forms of the paper's settings.
+    let pan_tilt =
+        Problem::from_tables(pan_tilt_tables(1, 2, 2, 27).unwrap().with_score(*exported.score()).unwrap()).unwrap();
+    let pan_tilt_log = Problem::from_tables(pan_tilt_tables(1, 2, 2, 27).unwrap().with_score(log).unwrap()).unwrap();
+    assert!(pan_tilt.wide() && pan_tilt_log.wide());
     let cpu = Cpu::default();
     let mut g = c.benchmark_group("tables_M2");
     g.sample_size(10).measurement_time(Duration::from_secs(4));
@@ -40,6 +46,8 @@ pub fn tables(c: &mut Criterion) {
         ("radar_table", &radar),
         ("paper_table_log", &paper_log),
         ("radar_table_log", &radar_log),
+        ("pan_tilt_table", &pan_tilt),
+        ("pan_tilt_table_log", &pan_tilt_log),
     ] {
         g.bench_function(format!("{name}/exhaustive"), |b| {
             b.iter(|| search::exhaustive(&cpu, black_box(p), 1, &NoProgress).unwrap())

@@ -171,6 +171,89 @@ pub fn eigen_axes(w: &[f64; 3]) -> ([f64; 2], [f64; 2]) {
     ([s1 * x, s1 * y], [-s2 * y, s2 * x])
 }
 
+/// A symmetric 3×3 in packed lower-triangular storage, row-major:
+/// `[m₀₀, m₁₀, m₁₁, m₂₀, m₂₁, m₂₂]` (the order of [`Sym4`]'s first six, so
+/// that its leading 2×2 is the packed 2×2 of the rest of the crate). The
+/// whitened information of an object whose table entries span three
+/// dimensions (SPEC 4, a camera in 3-D).
+pub type Packed3 = [f64; 6];
+
+/// `det M` of a packed 3×3 (cofactor expansion along the first row).
+#[inline(always)]
+pub fn det3(m: &Packed3) -> f64 {
+    let [a, b, c, d, e, f] = *m;
+    a * (c * f - e * e) - b * (b * f - e * d) + d * (b * e - c * d)
+}
+
+/// `det M` of a packed symmetric positive definite 3×3 as the product of
+/// its `L D Lᵀ` pivots. Backward stable (as Cholesky is), so its relative
+/// error is a few `ε κ(M)`, where [`det3`]'s cofactors lose `ε κ(M)²` to
+/// cancellation (for `M = I + λ u uᵀ` the 2 × 2 minors cancel `λ²` down to
+/// `λ`): the arithmetic that decides a 3-D table's scores.
+#[inline(always)]
+pub fn det3_spd(m: &Packed3) -> f64 {
+    let [a, b, c, d, e, f] = *m;
+    let (l10, l20) = (b / a, d / a);
+    let p1 = c - l10 * b;
+    let l21 = (e - l20 * b) / p1;
+    let p2 = f - l20 * d - l21 * (e - l20 * b);
+    a * p1 * p2
+}
+
+/// `det(I + W)` of a packed positive semidefinite 3×3 `W` ([`det3_spd`]).
+#[inline(always)]
+pub fn det3_plus_identity(w: &Packed3) -> f64 {
+    det3_spd(&[1.0 + w[0], w[1], 1.0 + w[2], w[3], w[4], 1.0 + w[5]])
+}
+
+/// The adjugate (transposed cofactors, symmetric here) of a packed 3×3:
+/// `adj M = det M · M⁻¹` where `M` is invertible.
+#[inline(always)]
+pub fn adj3(m: &Packed3) -> Packed3 {
+    let [a, b, c, d, e, f] = *m;
+    [c * f - e * e, d * e - b * f, a * f - d * d, b * e - c * d, b * d - a * e, a * c - b * b]
+}
+
+/// `⟨A, B⟩ = tr(A B)` of two packed symmetric 3×3 (off-diagonal terms twice).
+#[inline(always)]
+pub fn dot3(a: &Packed3, b: &Packed3) -> f64 {
+    a[0] * b[0] + a[2] * b[2] + a[5] * b[5] + 2.0 * (a[1] * b[1] + a[3] * b[3] + a[4] * b[4])
+}
+
+/// `tr M` of a packed 3×3.
+#[inline(always)]
+pub fn trace3(m: &Packed3) -> f64 {
+    m[0] + m[2] + m[5]
+}
+
+/// The coefficients of `det(M + W)` as an affine function of a candidate's
+/// [`mixed_terms`]: for symmetric 3×3 matrices
+/// `det(M + W) = det M + tr(adj(M) W) + tr(M adj(W)) + det W` exactly (the
+/// expansion of `det(M + tW)` in `t`, evaluated at 1), so with `M` fixed
+/// (a prefix of sensors) each candidate costs one 13-term dot product.
+/// Returns `(det M, [adj M, M, 1])`, off-diagonal coefficients doubled.
+#[inline(always)]
+pub fn mixed_coefficients(m: &Packed3) -> (f64, [f64; 13]) {
+    let adj = adj3(m);
+    let twice = |x: &Packed3| [x[0], 2.0 * x[1], x[2], 2.0 * x[3], 2.0 * x[4], x[5]];
+    let (a, b) = (twice(&adj), twice(m));
+    let mut c = [0.0; 13];
+    c[..6].copy_from_slice(&a);
+    c[6..12].copy_from_slice(&b);
+    c[12] = 1.0;
+    (det3(m), c)
+}
+
+/// A candidate's side of [`mixed_coefficients`]: `[W, adj W, det W]`.
+#[inline(always)]
+pub fn mixed_terms(w: &Packed3) -> [f64; 13] {
+    let mut x = [0.0; 13];
+    x[..6].copy_from_slice(w);
+    x[6..12].copy_from_slice(&adj3(w));
+    x[12] = det3(w);
+    x
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -220,5 +303,59 @@ mod tests {
         let w = [1.0, 0.5, -0.25, 2.0];
         let dv: f64 = v.iter().zip(&w).map(|(x, y)| x * y).sum();
         assert!((b.quad(&w) - (a.quad(&w) + 2.0 * dv * dv)).abs() < 1e-13);
+    }
+
+    /// The 3×3 helpers against faer on random symmetric matrices, and the
+    /// mixed expansion of `det(M + W)` against the determinant of the sum.
+    #[test]
+    fn packed_3x3_determinant_adjugate_and_mixed_expansion() {
+        use rand::RngExt;
+        use rand_core::SeedableRng;
+        let seed = crate::generate::test_seed("packed_3x3_determinant_adjugate_and_mixed_expansion");
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let full = |m: &Packed3| {
+            let ix = [[0, 1, 3], [1, 2, 4], [3, 4, 5]];
+            faer::Mat::<f64>::from_fn(3, 3, |r, c| m[ix[r][c]])
+        };
+        for trial in 0..200 {
+            let mut m: Packed3 = [0.0; 6];
+            let mut w: Packed3 = [0.0; 6];
+            m.iter_mut().chain(w.iter_mut()).for_each(|x| *x = rng.random_range(-2.0..2.0));
+            let (fm, fw) = (full(&m), full(&w));
+            let det = fm.determinant();
+            assert!((det3(&m) - det).abs() <= 1e-12 * (1.0 + det.abs()), "seed {seed} trial {trial}");
+            // adj M · M = det M · I.
+            let adj = full(&adj3(&m)) * &fm;
+            for r in 0..3 {
+                for c in 0..3 {
+                    let want = if r == c { det } else { 0.0 };
+                    assert!((adj[(r, c)] - want).abs() <= 1e-12 * 30.0, "seed {seed} trial {trial} ({r},{c})");
+                }
+            }
+            assert!((dot3(&m, &w) - (&fm * &fw).diagonal().column_vector().sum()).abs() <= 1e-12 * 30.0);
+            let sum = (&fm + &fw).determinant();
+            let (d0, coef) = mixed_coefficients(&m);
+            let x = mixed_terms(&w);
+            let affine = d0 + coef.iter().zip(&x).map(|(a, b)| a * b).sum::<f64>();
+            assert!((affine - sum).abs() <= 1e-11 * (1.0 + sum.abs()), "seed {seed} trial {trial}: {affine} vs {sum}");
+            let spd = [m[0] * m[0] + 1.0, 0.0, 1.0, 0.0, 0.0, 1.0];
+            let chol = |x: &Packed3| {
+                full(x)
+                    .llt(faer::Side::Lower)
+                    .unwrap()
+                    .L()
+                    .diagonal()
+                    .column_vector()
+                    .iter()
+                    .map(|v| v * v)
+                    .product::<f64>()
+            };
+            assert!((det3_spd(&spd) - chol(&spd)).abs() <= 1e-13 * chol(&spd));
+            let psd = [w[0] * w[0], w[0] * w[1], w[1] * w[1], w[0] * w[3], w[1] * w[3], w[3] * w[3] + w[5] * w[5]];
+            let plus = det3_plus_identity(&psd);
+            let want = (faer::Mat::<f64>::identity(3, 3) + full(&psd)).determinant();
+            assert!((plus - want).abs() <= 1e-12 * want, "seed {seed} trial {trial}: {plus} vs {want}");
+            assert_eq!(trace3(&w), w[0] + w[2] + w[5]);
+        }
     }
 }

@@ -3,6 +3,7 @@
 //! * [`scorer`] — the contract every backend implements: [`scorer::Backend`];
 //! * [`problem`] — a prepared scenario: predictions and the stage-1 table;
 //! * [`stage1`] — that table on the host: measurements, information, `1/D_j`, the search term;
+//! * [`magnitudes`] — the bounds on a problem's information and the rounding of its scores;
 //! * [`export`] — the problem as its placement table (SPEC 4.5, [`crate::placement`]);
 //! * [`reduce`] — a placement table as a problem: each object on the subspace its Jacobians span;
 //! * [`sweeps`] — the single-sensor searches of greedy and refine, part of that contract;
@@ -20,6 +21,7 @@
 pub mod bound;
 pub mod export;
 pub mod losses;
+pub mod magnitudes;
 pub mod problem;
 pub mod reacquire;
 pub mod reduce;

@@ -9,7 +9,10 @@ use crate::model::motion::Predicted;
 use crate::model::packed::cholesky2;
 use crate::progress::{NoProgress, Progress};
 use crate::scenario::{Scenario, ScoreForm};
+use crate::tracking::magnitudes::ln_gain_bound;
 use crate::tracking::stage1::{check_table, sensor_tables};
+
+pub use crate::tracking::magnitudes::{ROUNDING_ULPS, Rounding};
 
 pub use crate::tracking::stage1::{ObjectEntry, SensorTable};
 
@@ -122,6 +125,8 @@ pub struct Problem {
     has_gain: bool,
     /// [`Problem::rank_two`].
     rank_two: bool,
+    /// [`Problem::wide`].
+    wide: bool,
     /// Identity for backends that cache device data per problem.
     id: u64,
     /// [`Problem::upper_bound`], once computed (by a plan, or by exact
@@ -263,16 +268,18 @@ impl Problem {
         sensors: Vec<SensorTable>,
     ) -> Result<Problem> {
         let n = objects.len();
+        let wide = sensors.iter().any(|t| !t.wide.is_empty());
         let ln_gain_bounds = (0..n).map(|i| ln_gain_bound(&sensors, n, i)).collect();
         let rounding = Rounding::new(&sensors, n, &objects, cfg.log_space());
         let (allowed, unsafe_sensors) = allowed_candidates(&sensors, cfg.form, d_safe);
         let id = NEXT_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let has_gain = (n > 1 && cfg.assoc_weight() != 0.0)
             || (cfg.search_weight != 0.0 && sensors.iter().any(|t| t.search.iter().any(|&v| v != 0.0)));
-        let rank_two = sensors.iter().any(|t| t.entries.iter().any(|e| e.w.is_none()));
+        let rank_two = !wide && sensors.iter().any(|t| t.entries.iter().any(|e| e.w.is_none()));
         let problem = Problem {
             source,
             rank_two,
+            wide,
             score: cfg,
             objects,
             sensors,
@@ -410,6 +417,36 @@ impl Problem {
         self.rank_two
     }
 
+    /// Whether the problem is a 3-D table's (SPEC 4, an object whose
+    /// entries span three whitened dimensions, [`crate::tracking::reduce`]):
+    /// its information is the packed 3 × 3 of [`SensorTable::wide`], and
+    /// the 2 × 2 parts of its entries (`white`, `info`) are zero.
+    pub fn wide(&self) -> bool {
+        self.wide
+    }
+
+    /// `tr W` of one entry's whitened information (2 × 2, or 3 × 3 when
+    /// [`Problem::wide`]): positive exactly when the sensor sees the object.
+    pub fn entry_trace(&self, j: usize, c: usize, i: usize) -> f64 {
+        if self.wide {
+            crate::model::packed::trace3(&self.sensors[j].wide[c * self.objects.len() + i])
+        } else {
+            let w = self.entry(j, c, i).white;
+            w[0] + w[2]
+        }
+    }
+
+    /// `det(I + W)` of one entry's whitened information alone (2 × 2, or
+    /// 3 × 3 when [`Problem::wide`]).
+    pub fn entry_det(&self, j: usize, c: usize, i: usize) -> f64 {
+        if self.wide {
+            crate::model::packed::det3_plus_identity(&self.sensors[j].wide[c * self.objects.len() + i])
+        } else {
+            let w = self.entry(j, c, i).white;
+            (1.0 + w[0]) * (1.0 + w[2]) - w[1] * w[1]
+        }
+    }
+
     /// `Σ_j g_j(c_j)` of a placement of the first `placement.len()` sensors.
     #[inline]
     pub fn gain_of(&self, placement: &[u32]) -> f64 {
@@ -470,85 +507,6 @@ impl Problem {
             }
         }
         Ok(())
-    }
-}
-
-/// See [`Problem::ln_gain_upper_bound`].
-fn ln_gain_bound(sensors: &[SensorTable], n: usize, i: usize) -> f64 {
-    2.0 * (1.0 + 0.5 * trace_bound(sensors, n, i)).ln()
-}
-
-/// `Σ_j max_c tr(w_ij wᵀ_ij)`, a bound on `tr W_i` of every placement.
-fn trace_bound(sensors: &[SensorTable], n: usize, i: usize) -> f64 {
-    sensors.iter().map(|t| t.entries.chunks(n).map(|e| e[i].white[0] + e[i].white[2]).fold(0.0, f64::max)).sum()
-}
-
-/// The most by which two f64 evaluations of one placement's score may
-/// differ: the cpu's lemma loops (`det M₀ + wᵀ adj(M₀) w`), its one
-/// placement arithmetic (the sums in sensor order, then `det(I + W)`), the
-/// block corners, and the reference's 4×4 Cholesky compute the same
-/// function with different roundings.
-///
-/// Each computes `d_i = det(I + W_i)` from sums of `M` non-negative (or,
-/// off the diagonal, Cauchy–Schwarz-bounded) terms and a few products, so
-/// its error is at most about `(M + 8) ε (1 + W₀₀)(1 + W₁₁)`, and
-/// `d_i ≥ 1 + W₀₀ + W₁₁` (as `W₀₁² ≤ W₀₀ W₁₁`), which makes the relative
-/// error at most `(M + 8) ε (1 + tr W_i)`; a Cholesky factor's is of the
-/// same order (its condition number is at most `1 + tr W_i`). `r = 1 / Σ_i
-/// weight_i / d_i` (or its running fraction) adds `O(N ε)` relative, and
-/// the score's additions `O(M ε)` of the magnitudes added. With
-/// `tr W_i ≤ Σ_j max_c |w_ij(c)|²` this gives one relative `delta` per
-/// problem, [`ROUNDING_ULPS`] times the sum of those counts, and the slack
-/// of [`Rounding::slack`] around a score.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Rounding {
-    /// The relative error bound on `r` (and on each gain sum).
-    pub delta: f64,
-    /// `Σ_j max_c |g_j(c)|`: the largest magnitude of any placement's gain
-    /// sum, or of any part of it.
-    pub gain: f64,
-    /// The log-space forms: `|shift|` of `ln E_all = shift + ln r`, the
-    /// largest of the objects' `|ln det P_i⁻¹|`; `None` in the paper form.
-    pub log_shift: Option<f64>,
-}
-
-/// The safety factor of [`Rounding`] over its operation counts.
-pub const ROUNDING_ULPS: f64 = 8.0;
-
-impl Rounding {
-    fn new(sensors: &[SensorTable], n: usize, objects: &[Predicted], log: bool) -> Rounding {
-        let tr = (0..n).map(|i| trace_bound(sensors, n, i)).fold(0.0, f64::max);
-        let ops = (sensors.len() + n + 8) as f64;
-        let delta = ROUNDING_ULPS * ops * f64::EPSILON * (1.0 + tr);
-        let gain = sensors.iter().map(|t| t.gain.iter().fold(0.0, |m: f64, g| m.max(g.abs()))).sum();
-        let log_shift = log.then(|| objects.iter().map(|o| o.ln_det_info.abs()).fold(0.0, f64::max));
-        Rounding { delta, gain, log_shift }
-    }
-
-    /// How far from `score` another f64 evaluation of a placement scoring
-    /// `score` may lie: `delta · (|score| + 2 Σ_j max |g_j|)` in the paper
-    /// form (the error of `e^shift r` is relative to `|score − gain|`),
-    /// `delta · (1 + |score| + 2 Σ_j max |g_j| + 2 |shift|)` in the log forms
-    /// (`ln r` errs by `delta` absolutely, the additions relatively). Not
-    /// finite (a screen then lets everything through) where `delta` is not.
-    #[inline]
-    pub fn slack(&self, score: f64) -> f64 {
-        let size = score.abs() + 2.0 * self.gain;
-        let size = match self.log_shift {
-            Some(shift) => 1.0 + size + 2.0 * shift,
-            None => size,
-        };
-        let s = self.delta * size;
-        if s.is_nan() { f64::INFINITY } else { s }
-    }
-
-    /// `score − slack(score)`: a screen at this value lets through every
-    /// placement whose score in any of the project's arithmetics reaches
-    /// `score` (−∞ for −∞, and where the slack is not finite).
-    #[inline]
-    pub fn lowered(&self, score: f64) -> f64 {
-        let s = score - self.slack(score);
-        if s.is_nan() { f64::NEG_INFINITY } else { s }
     }
 }
 

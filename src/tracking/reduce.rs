@@ -1,23 +1,25 @@
-//! A placement table (SPEC 4) reduced to the core's whitened 2-D form, so
-//! that every search, bound and backend of the tracking problem runs on it.
+//! A placement table (SPEC 4) reduced to the core's whitened form, so that
+//! every search, bound and backend of the tracking problem runs on it.
 //!
 //! With `P_i = L_i L_iᵀ` and `R = C Cᵀ`, an entry's information in the
 //! prior's own units is `Lᵀ A L = Wᵀ W`, `W = √p C⁻¹ H L` (m × n), and
 //! `det J_i = det P_i⁻¹ · det(I_n + Σ_j W_jᵀ W_j)`. Sylvester's identity
 //! says only the subspace spanned by the rows of every `W` of object `i`
 //! matters: with `Q_i` (n × k) an orthonormal basis of it,
-//! `det(I_n + Σ Wᵀ W) = det(I_k + Σ (W Q)ᵀ (W Q))`. For k ≤ 2 each entry
-//! becomes the packed 2 × 2 `V ᵀ V` (`V = W Q_i`) the core already scores
-//! (a camera of SPEC 1.2 is k = 2: its `H` touches the position only; so is
-//! a planar radar on `[x, vx, y, vy]`). Objects whose entries span k > 2
-//! dimensions (a camera in 3-D) are refused with an error that says so: the
-//! k × k kernels are not built yet. A sensor of m > 1 components (range and
-//! bearing) gives each entry a `Vᵀ V` of rank two, kept packed: the fast
-//! loops and the bound then keep the `det W` term of
-//! `det(M + W) = det M + tr(adj(M) W) + det W` ([`Problem::rank_two`],
-//! `ObjectEntry::w` is `None`); the GPU receives each entry's two eigen-axes.
+//! `det(I_n + Σ Wᵀ W) = det(I_k + Σ (W Q)ᵀ (W Q))`. A table whose every
+//! object has k ≤ 2 becomes the packed 2 × 2 `Vᵀ V` (`V = W Q_i`) the
+//! core's cameras use (a camera of SPEC 1.2 is k = 2: its `H` touches the
+//! position only; so is a planar radar on `[x, vx, y, vy]`). A sensor of
+//! m > 1 components (range and bearing) gives each entry a `Vᵀ V` of rank
+//! two, kept packed: the fast loops and the bound then keep the `det W`
+//! term of `det(M + W) = det M + tr(adj(M) W) + det W`
+//! ([`Problem::rank_two`], `ObjectEntry::w` is `None`); the GPU receives
+//! each entry's two eigen-axes. A table with an object of k = 3 (a camera
+//! or radar in 3-D) is reduced whole to packed 3 × 3 `Vᵀ V`
+//! ([`SensorTable::wide`], [`Problem::wide`]), scored by the 3 × 3 kernels;
+//! more than [`MAX_DIMENSIONS`] is refused with an error that says so.
 //!
-//! `Q_i` is the top two eigenvectors of `Σ Wᵀ W`. An entry's residual
+//! `Q_i` is the leading eigenvectors of `Σ Wᵀ W`. An entry's residual
 //! `W − W Q Qᵀ` must vanish to rounding (squared norm at most
 //! [`RESIDUAL`] `· max(1, |W|²)`, where f64 leaves about `ε² |W|²`), so
 //! nothing of the table is dropped beyond its last bits.
@@ -33,7 +35,7 @@ use crate::tracking::stage1::{ObjectEntry, SensorTable};
 use nalgebra::{DMatrix, DVector, Matrix4};
 
 /// The largest relative squared residual of an entry outside its object's
-/// two whitened dimensions that counts as rounding (about 10⁶ ε²).
+/// leading whitened dimensions that counts as rounding (about 10⁶ ε²).
 pub const RESIDUAL: f64 = 1e-24;
 
 /// The largest `|ln det P_i⁻¹|` of a table's object: the reduced prior
@@ -53,7 +55,7 @@ fn whitened(jacobian: &[f64], noise: &[f64], weight: f64, l: &DMatrix<f64>, m: u
 pub fn reduce(t: &Tables) -> Result<(Vec<Predicted>, Vec<SensorTable>)> {
     let (n, big) = (t.n(), t.n_objects());
     let mut chol = Vec::with_capacity(big);
-    let mut objects = Vec::with_capacity(big);
+    let mut objects: Vec<Predicted> = Vec::with_capacity(big);
     for i in 0..big {
         let p = DMatrix::from_row_slice(n, n, t.covariance(i));
         let l = p.cholesky().expect("a table's priors are checked").unpack();
@@ -73,7 +75,7 @@ pub fn reduce(t: &Tables) -> Result<(Vec<Predicted>, Vec<SensorTable>)> {
         chol.push(l);
     }
     // Every entry's W (kept for the reduction below), and each object's
-    // basis Q_i (n × 2) from Σ Wᵀ W over every entry.
+    // basis Q_i (n × k) from Σ Wᵀ W over every entry.
     let mut gram = vec![DMatrix::<f64>::zeros(n, n); big];
     let mut white: Vec<Vec<Option<DMatrix<f64>>>> = Vec::with_capacity(t.n_sensors());
     for j in 0..t.n_sensors() {
@@ -91,42 +93,64 @@ pub fn reduce(t: &Tables) -> Result<(Vec<Predicted>, Vec<SensorTable>)> {
         }
         white.push(of_sensor);
     }
-    let basis: Vec<DMatrix<f64>> = gram
+    // Each object's eigenvectors of Σ Wᵀ W, largest eigenvalue first (n < 3:
+    // the missing directions are zero columns).
+    let eigen: Vec<DMatrix<f64>> = gram
         .into_iter()
         .map(|g| {
             let eig = nalgebra::SymmetricEigen::new(g);
             let mut order: Vec<usize> = (0..n).collect();
             order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
-            // n = 1: the second direction is absent, its column zero.
-            DMatrix::from_fn(n, 2, |r, k| order.get(k).map_or(0.0, |&o| eig.eigenvectors[(r, o)]))
+            DMatrix::from_fn(n, MAX_DIMENSIONS, |r, k| order.get(k).map_or(0.0, |&o| eig.eigenvectors[(r, o)]))
         })
         .collect();
+    // The problem's k: 2 when every entry lies in its object's two leading
+    // directions (the 2 × 2 kernels), else 3.
+    let dims = if first_outside(&white, &eigen, 2).is_none() { 2 } else { 3 };
+    let basis: Vec<DMatrix<f64>> = eigen.iter().map(|q| q.columns(0, dims).into_owned()).collect();
+    if dims == 3 {
+        // The 4×4 path's prior of a 3-D object: I₄, the whitened identity
+        // on the object's three dimensions (its `ln det P⁻¹` kept as a
+        // number, which the generic path adds: `e^{ln det P⁻¹}` itself may
+        // overflow).
+        for o in &mut objects {
+            o.info = Matrix4::identity();
+            o.cov = [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]];
+        }
+    }
+    if let Some((j, c, i, residual)) = first_outside(&white, &eigen, MAX_DIMENSIONS) {
+        let s = t.sensor(j);
+        return Err(Error::invalid(
+            format!("sensors[{j}].H[{c}][{i}]"),
+            format!(
+                "object {i}'s entries span more than {MAX_DIMENSIONS} dimensions of its whitened state (this one \
+                 leaves {residual:.3e} outside the {MAX_DIMENSIONS} largest, of {} candidates); tables of up to \
+                 {MAX_DIMENSIONS} are supported so far",
+                s.candidates
+            ),
+        ));
+    }
     let cfg = t.score().config(1);
     let mut sensors = Vec::with_capacity(t.n_sensors());
     for j in 0..t.n_sensors() {
         let s = t.sensor(j);
         let m = s.m;
         let mut entries = vec![ObjectEntry::default(); s.candidates * big];
+        let mut wide = if dims == 3 { vec![[0.0; 6]; s.candidates * big] } else { Vec::new() };
         let mut d_min = Vec::with_capacity(s.candidates);
         for c in 0..s.candidates {
             for i in 0..big {
                 let out = &mut entries[c * big + i];
                 out.w = Some([0.0; 2]);
                 let Some(w) = white[j][c * big + i].take() else { continue };
+                // Vᵀ V packed (V = W Q), each sum over the m rows in order.
                 let v = &w * &basis[i];
-                let residual = (&w - &v * basis[i].transpose()).norm_squared();
-                if !(residual <= RESIDUAL * w.norm_squared().max(1.0)) {
-                    return Err(Error::invalid(
-                        format!("sensors[{j}].H[{c}][{i}]"),
-                        format!(
-                            "object {i}'s entries span more than two dimensions of its whitened state (this one \
-                             leaves {residual:.3e} outside the two largest); tables of up to two are supported so far"
-                        ),
-                    ));
+                let dot = |a: usize, b: usize| v.column(a).dot(&v.column(b));
+                if dims == 3 {
+                    wide[c * big + i] = [dot(0, 0), dot(1, 0), dot(1, 1), dot(2, 0), dot(2, 1), dot(2, 2)];
+                    continue;
                 }
-                // Vᵀ V packed, each sum over the m rows in order.
-                let (c0, c1) = (v.column(0), v.column(1));
-                let packed = [c0.dot(&c0), c0.dot(&c1), c1.dot(&c1)];
+                let packed = [dot(0, 0), dot(0, 1), dot(1, 1)];
                 out.white = packed;
                 out.info = packed;
                 out.w = (m == 1).then(|| [v[(0, 0)], v[(0, 1)]]);
@@ -134,9 +158,33 @@ pub fn reduce(t: &Tables) -> Result<(Vec<Predicted>, Vec<SensorTable>)> {
             d_min.push(min_distance(t, j, c));
         }
         let candidates = vec![Candidate { steps: [0; 3], joints: [0.0; 3] }; s.candidates];
-        sensors.push(SensorTable::assemble(candidates, entries, d_min, s.search.clone(), big, &cfg));
+        sensors.push(SensorTable::assemble(candidates, entries, wide, d_min, s.search.clone(), big, &cfg));
     }
     Ok((objects, sensors))
+}
+
+/// The most dimensions of an object's whitened state that a table's entries
+/// may span: the packed 2 × 2 kernels take two, the 3 × 3 ones three.
+pub const MAX_DIMENSIONS: usize = 3;
+
+/// The first entry `(sensor, candidate, object, residual)` of `white` that
+/// leaves more than rounding outside its object's `k` leading directions
+/// (`eigen`'s first `k` columns; [`RESIDUAL`]), if any.
+fn first_outside(
+    white: &[Vec<Option<DMatrix<f64>>>],
+    eigen: &[DMatrix<f64>],
+    k: usize,
+) -> Option<(usize, usize, usize, f64)> {
+    let big = eigen.len().max(1);
+    white.iter().enumerate().find_map(|(j, of_sensor)| {
+        of_sensor.iter().enumerate().find_map(|(q, w)| {
+            let w = w.as_ref()?;
+            let i = q % big;
+            let basis = eigen[i].columns(0, k);
+            let residual = (w - (w * basis) * basis.transpose()).norm_squared();
+            (!(residual <= RESIDUAL * w.norm_squared().max(1.0))).then_some((j, q / big, i, residual))
+        })
+    })
 }
 
 /// `D_j(c)` of SPEC 4.2 without the floor: the smallest `Δᵀ (S_a + S_b)⁻¹ Δ`

@@ -74,10 +74,16 @@ pub struct SensorTable {
     pub white_soa: Vec<f64>,
     /// Every candidate's terms of a placement side by side, in cache lines:
     /// [`SensorTable::row_values`]`[c·S ..(c + 1)·S] = [g_j(c), 1/D_j(c), w_0,
-    /// …, w_{N−1}, padding]` (each `w_i` the packed `w wᵀ` of object `i`, `S`
-    /// = [`row_stride`]): the layout of batch scoring, one aligned cache line
-    /// per candidate up to two objects.
+    /// …, w_{N−1}, padding]` (each `w_i` the packed `w wᵀ` of object `i`, or
+    /// a 3-D table's packed 3 × 3, `S` = [`row_stride`]): the layout of batch
+    /// scoring, one aligned cache line per candidate up to two objects.
     pub rows: Vec<CacheLine>,
+    /// A 3-D table's entries (SPEC 4 with an object of k = 3,
+    /// [`crate::tracking::reduce`]): `wide[c * N + i]` the packed 3 × 3
+    /// whitened information `Vᵀ V` ([`crate::model::packed::Packed3`]),
+    /// which then replaces `white` (zero), `white_soa` (empty) and the 2 × 2
+    /// parts of `rows` (six values per object). Empty for every other problem.
+    pub wide: Vec<[f64; 6]>,
 }
 
 impl SensorTable {
@@ -172,17 +178,19 @@ fn sensor_table(
     }
     let search = if scenario.search.is_empty() { None } else { Some(per_candidate.iter().map(|p| p.1).collect()) };
     let d_min = per_candidate.iter().map(|p| p.0).collect();
-    SensorTable::assemble(candidates, entries, d_min, search, n, &cfg)
+    SensorTable::assemble(candidates, entries, Vec::new(), d_min, search, n, &cfg)
 }
 
 impl SensorTable {
     /// A sensor's table from its entries (`k` candidates × `n` objects,
-    /// candidate-major), each candidate's unfloored `D_j` (SPEC 1.7) and
-    /// its search mass `v_j` when there are search targets: `1/D_j`, the
-    /// gain `g_j = −λ/D_j + μ v_j` and the loop-order copies of `w wᵀ`.
+    /// candidate-major; `wide` a 3-D table's packed 3 × 3 of each, else
+    /// empty), each candidate's unfloored `D_j` (SPEC 1.7) and its search
+    /// mass `v_j` when there are search targets: `1/D_j`, the gain
+    /// `g_j = −λ/D_j + μ v_j` and the loop-order copies of the information.
     pub(crate) fn assemble(
         candidates: Vec<Candidate>,
         entries: Vec<ObjectEntry>,
+        wide: Vec<[f64; 6]>,
         d_min: Vec<f64>,
         search: Option<Vec<f64>>,
         n: usize,
@@ -195,33 +203,42 @@ impl SensorTable {
         let lambda = if n > 1 { cfg.assoc_weight() } else { 0.0 };
         let gain: Vec<f64> =
             (0..k).map(|c| -lambda * inv_d[c] + search.get(c).map_or(0.0, |&v| cfg.search_weight * v)).collect();
-        let mut white_soa = vec![0.0; n * 3 * k];
-        for (c, e) in entries.chunks(rows_per).enumerate() {
-            for (i, e) in e.iter().enumerate() {
-                for t in 0..3 {
-                    white_soa[(i * 3 + t) * k + c] = e.white[t];
+        let per = if wide.is_empty() { 3 } else { 6 };
+        let mut white_soa = vec![0.0; if wide.is_empty() { n * 3 * k } else { 0 }];
+        if wide.is_empty() {
+            for (c, e) in entries.chunks(rows_per).enumerate() {
+                for (i, e) in e.iter().enumerate() {
+                    for t in 0..3 {
+                        white_soa[(i * 3 + t) * k + c] = e.white[t];
+                    }
                 }
             }
         }
-        let stride = row_stride(n);
+        let stride = row_stride(n, per);
         let mut rows = vec![CacheLine::default(); stride * k / 8];
         let flat: &mut [f64] = bytemuck::cast_slice_mut(&mut rows);
-        for (c, (row, e)) in flat.chunks_mut(stride).zip(entries.chunks(rows_per)).enumerate() {
+        for (c, row) in flat.chunks_mut(stride).enumerate() {
             row[0] = gain[c];
             row[1] = inv_d[c];
-            for (i, e) in e.iter().enumerate() {
-                row[2 + 3 * i..5 + 3 * i].copy_from_slice(&e.white);
+            for i in 0..n {
+                let at = &mut row[2 + per * i..2 + per * (i + 1)];
+                if wide.is_empty() {
+                    at.copy_from_slice(&entries[c * rows_per + i].white);
+                } else {
+                    at.copy_from_slice(&wide[c * rows_per + i]);
+                }
             }
         }
-        SensorTable { candidates, entries, inv_d, d_min, search, gain, white_soa, rows }
+        SensorTable { candidates, entries, inv_d, d_min, search, gain, white_soa, rows, wide }
     }
 }
 
-/// Values per candidate in [`SensorTable::rows`] with `n` objects: the
-/// `2 + 3n` terms, padded to whole cache lines (8 values), so that a
-/// candidate's row spans as few lines as it can.
-pub fn row_stride(n: usize) -> usize {
-    (2 + 3 * n).div_ceil(8) * 8
+/// Values per candidate in [`SensorTable::rows`] with `n` objects of `per`
+/// packed values each (3, or 6 for a 3-D table): the `2 + per · n` terms,
+/// padded to whole cache lines (8 values), so that a candidate's row spans
+/// as few lines as it can.
+pub fn row_stride(n: usize, per: usize) -> usize {
+    (2 + per * n).div_ceil(8) * 8
 }
 
 /// One cache line of [`SensorTable::rows`] (64 bytes, aligned to 64).

@@ -541,6 +541,16 @@ fn export_and_plan_a_placement_table() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// `t` written as a table file in a fresh directory of its own (`name`
+/// and the process id): the directory and the file.
+fn table_file(name: &str, t: &activesense::placement::Tables) -> (std::path::PathBuf, std::path::PathBuf) {
+    let dir = std::env::temp_dir().join(format!("activesense-cli-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join(format!("{name}.json"));
+    std::fs::write(&path, activesense::placement::file::to_json(t).to_string()).unwrap();
+    (dir, path)
+}
+
 /// A table of range-bearing radars (m = 2, entries of rank two) written as
 /// a file and planned by the CLI: exact search on cpu is the library's
 /// plan to the bit and certified; on the gpu (where an adapter opens) its
@@ -548,11 +558,8 @@ fn export_and_plan_a_placement_table() {
 #[test]
 fn plan_a_radar_table_file_on_every_backend() {
     use activesense::{BackendChoice, Engine, Search};
-    let dir = std::env::temp_dir().join(format!("activesense-cli-radar-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
     let t = activesense::placement::stations::radar_tables(3, 2, 2, 7).unwrap();
-    let path = dir.join("radars.json");
-    std::fs::write(&path, activesense::placement::file::to_json(&t).to_string()).unwrap();
+    let (dir, path) = table_file("radars", &t);
     let want = Engine::from_tables(t, BackendChoice::Cpu).unwrap().plan(Search::Exact).unwrap();
     let plan = |backend: &str| {
         let out = activesense(&["plan", path.to_str().unwrap(), "--search", "exact", "--backend", backend, "--json"]);
@@ -571,6 +578,35 @@ fn plan_a_radar_table_file_on_every_backend() {
         let gpu = plan("gpu");
         let got = gpu["score"].as_f64().unwrap();
         assert!(crate::common::within_gpu(got, want.scores.score), "gpu {got} vs cpu {}", want.scores.score);
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// A table of pan-tilt cameras over objects in 3-D (n = 6, m = 2, k = 3)
+/// written as a file: the CLI's exact plan on cpu is the library's to the
+/// bit and certified; `--backend gpu` is refused with the cause (the
+/// device's kernels are 2 × 2), never scored wrong.
+#[test]
+fn plan_a_pan_tilt_table_file() {
+    use activesense::{BackendChoice, Engine, Search};
+    let t = activesense::placement::stations::pan_tilt_tables(3, 2, 2, 7).unwrap();
+    let (dir, path) = table_file("pan-tilt", &t);
+    let engine = Engine::from_tables(t, BackendChoice::Cpu).unwrap();
+    assert!(engine.problem().wide());
+    let want = engine.plan(Search::Exact).unwrap();
+    let out = activesense(&["plan", path.to_str().unwrap(), "--search", "exact", "--backend", "cpu", "--json"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let cpu: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let cands: Vec<u64> =
+        cpu["placement"].as_array().unwrap().iter().map(|p| p["candidate"].as_u64().unwrap()).collect();
+    assert_eq!(cands, want.placement.iter().map(|c| c.candidate as u64).collect::<Vec<_>>());
+    assert_eq!(cpu["score"].as_f64().unwrap(), want.scores.score);
+    assert!(cpu["optimal"].as_bool().unwrap() && cpu["upper_bound"].as_f64().unwrap() >= want.scores.score);
+    if crate::common::gpu().is_some() {
+        let out = activesense(&["plan", path.to_str().unwrap(), "--backend", "gpu"]);
+        assert!(!out.status.success());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("3-D table") && err.contains("cpu and reference"), "{err}");
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -63,26 +63,29 @@ proptest! {
         node_bounds_hold(&p, thorough, pareto)?;
     }
 
-    /// [`node_bounds_cover_every_completion`] on random placement tables
-    /// whose sensors measure two or three components (entries of rank two,
-    /// SPEC 4), of 6–14 candidates.
+    /// [`node_bounds_cover_every_completion`] on random placement tables of
+    /// 6–14 candidates: span 2, sensors of two or three components (entries
+    /// of rank two, SPEC 4); span 3, entries spanning three dimensions (the
+    /// relaxations of the 3 × 3 gains and the last sensor's boxes of terms).
     #[test]
-    fn node_bounds_of_rank_two_tables_cover_every_completion(seed in any::<u64>(), sensors in 3usize..=4,
-                                                             objects in 1usize..=3, form in forms(),
-                                                             thorough in any::<bool>(), pareto in any::<bool>()) {
+    fn node_bounds_of_tables_cover_every_completion(seed in any::<u64>(), sensors in 3usize..=4,
+                                                    objects in 1usize..=3, form in forms(), span in 2usize..=3,
+                                                    thorough in any::<bool>(), pareto in any::<bool>()) {
         use rand_core::SeedableRng;
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
         let most = if sensors == 4 { 8 } else { 14 };
         let shape = crate::table_problems::Shape {
-            n: 2 + (seed % 5) as usize,
+            n: span + (seed % (7 - span as u64)) as usize,
             objects,
-            m: (0..sensors).map(|j| 2 + (j + seed as usize) % 2).collect(),
+            m: (0..sensors).map(|j| if span == 2 { 2 + (j + seed as usize) % 2 } else { 1 + (j + seed as usize) % 3 }).collect(),
             candidates: (0..sensors).map(|j| 6 + (seed as usize / 7 + 3 * j) % (most - 5)).collect(),
             weights: seed % 2 == 0,
             form,
+            span,
         };
         let p = Problem::from_tables(crate::table_problems::random_table(&mut rng, &shape)).unwrap();
-        prop_assert!(p.rank_two());
+        let reduced = if span == 2 { p.rank_two() } else { p.wide() };
+        prop_assert!(reduced, "span {} reduced as neither", span);
         node_bounds_hold(&p, thorough, pareto)?;
     }
 
@@ -286,10 +289,14 @@ fn node_bounds_hold(p: &Problem, thorough: bool, pareto: bool) -> Result<(), Tes
         let root = b.root();
         for (node, prefix) in [(root.clone(), vec![]), (b.child(&root, c0), vec![c0])] {
             let relax = b.relax(&node, thorough);
-            if node.depth + 2 == sensors {
+            // (A 3-D table has no box tree: its leaves' parents are bounded
+            // by the relaxations alone.)
+            let leaf = b.leaf_relax(&node);
+            prop_assert_eq!(leaf.is_some(), node.depth + 2 == sensors && !p.wide());
+            if let Some(light) = &leaf {
                 // The leaf screen only drops children whose best completion is
                 // below its threshold (here: each child's best in turn).
-                let light = b.leaf_relax(&node).expect("a box tree");
+                let light = light.clone();
                 let allowed = p.allowed(node.depth);
                 let best_of_child = |c: u32| {
                     let mut fixed = prefix.clone();
@@ -313,11 +320,10 @@ fn node_bounds_hold(p: &Problem, thorough: bool, pareto: bool) -> Result<(), Tes
                 fixed.push(c);
                 let best = best_of.get(&fixed).copied().unwrap_or(f64::NEG_INFINITY);
                 prop_assert!(bound >= best - 1e-9 * best.abs(), "prefix {fixed:?}: bound {bound} < best {best}");
-                if node.depth + 2 == sensors {
+                if let Some(light) = &leaf {
                     // The box tree never proves a leaf child below its own best
                     // completion, and what it proves is a bound.
-                    let light = b.leaf_relax(&node).expect("a box tree");
-                    for r in [&light, &relax] {
+                    for r in [light, &relax] {
                         let at_best = b.leaf_bound(&node, r, c, best);
                         prop_assert!(at_best.is_err(), "prefix {fixed:?} pruned at its best {best}");
                         let whole = at_best.unwrap_err();

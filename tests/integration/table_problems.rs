@@ -34,14 +34,18 @@ pub(crate) struct Shape {
     pub(crate) candidates: Vec<usize>,
     pub(crate) weights: bool,
     pub(crate) form: ScoreForm,
+    /// The dimensions of each object's state that its Jacobians span (2 as
+    /// a planar sensor's; 3 as a camera's in 3-D; more is refused).
+    pub(crate) span: usize,
 }
 
-/// A random table whose every object's Jacobians span two dimensions of
-/// its state (`H = A Bᵢᵀ`, `Bᵢ` fixed per object), as a planar radar's or
-/// camera's do: the reduction keeps all of it.
+/// A random table whose every object's Jacobians span `shape.span`
+/// dimensions of its state (`H = A Bᵢᵀ`, `Bᵢ` (n × span) fixed per object),
+/// as a planar radar's or camera's do (2) or a camera's in 3-D (3): the
+/// reduction keeps all of it.
 pub(crate) fn random_table(rng: &mut ChaCha8Rng, shape: &Shape) -> Tables {
-    let (n, big) = (shape.n, shape.objects);
-    let basis: Vec<Vec<f64>> = (0..big).map(|_| (0..n * 2).map(|_| uniform(rng) - 0.5).collect()).collect();
+    let (n, big, span) = (shape.n, shape.objects, shape.span);
+    let basis: Vec<Vec<f64>> = (0..big).map(|_| (0..n * span).map(|_| uniform(rng) - 0.5).collect()).collect();
     let covariances = (0..big).map(|_| spd(rng, n, 0.05)).collect();
     let sensors = shape
         .m
@@ -62,10 +66,10 @@ pub(crate) fn random_table(rng: &mut ChaCha8Rng, shape: &Shape) -> Tables {
             };
             for k in 0..e {
                 let b = &basis[k % big];
-                let a: Vec<f64> = (0..m * 2).map(|_| 3.0 * (uniform(rng) - 0.5)).collect();
+                let a: Vec<f64> = (0..m * span).map(|_| 3.0 * (uniform(rng) - 0.5)).collect();
                 for r in 0..m {
                     for col in 0..n {
-                        s.jacobian.push(a[r * 2] * b[col * 2] + a[r * 2 + 1] * b[col * 2 + 1]);
+                        s.jacobian.push((0..span).map(|t| a[r * span + t] * b[col * span + t]).sum());
                     }
                 }
                 s.noise.extend(spd(rng, m, 0.1));
@@ -77,23 +81,31 @@ pub(crate) fn random_table(rng: &mut ChaCha8Rng, shape: &Shape) -> Tables {
     Tables::new(n, covariances, sensors, score).unwrap()
 }
 
-/// Random shapes: every form, one to four sensors (four for the bound's
-/// Cauchy–Binet terms and hulls), the even cases of one-component sensors
-/// (rank-one entries, as a camera's), the odd ones of 1–3 components
-/// (rank two where m > 1, as a range-bearing radar's).
-fn shapes(rng: &mut ChaCha8Rng) -> Vec<Shape> {
+/// Random shapes whose entries span `span` dimensions of each object's
+/// state: every form, one to four sensors (four for the bound's Cauchy–Binet
+/// terms and hulls), detection weights in a third of them. Span 2: states
+/// of 1–6, one to four objects, the even cases of one-component sensors
+/// (rank-one entries, as a camera's), the odd ones of 1–3 components (rank
+/// two where m > 1, as a range-bearing radar's). Span 3 (SPEC 4 with
+/// k = 3): states of 3–6, sensors of 1–3 components, one to five objects
+/// (five past the fused loops' four).
+fn shapes(rng: &mut ChaCha8Rng, span: usize) -> Vec<Shape> {
     let forms = [ScoreForm::Paper, ScoreForm::Log, ScoreForm::Constrained];
-    (0..16)
+    let wide = span == 3;
+    (0..if wide { 15 } else { 16 })
         .map(|k| {
             let sensors = 1 + k % 4;
             let most = if sensors == 4 { 6.0 } else { 14.0 };
             Shape {
-                n: 1 + k % 6,
-                objects: 1 + k % 4,
-                m: (0..sensors).map(|_| if k % 2 == 0 { 1 } else { 1 + (uniform(rng) * 3.0) as usize }).collect(),
+                n: if wide { 3 + k % 4 } else { 1 + k % 6 },
+                objects: 1 + k % if wide { 5 } else { 4 },
+                m: (0..sensors)
+                    .map(|_| if k % 2 == 0 && !wide { 1 } else { 1 + (uniform(rng) * 3.0) as usize })
+                    .collect(),
                 candidates: (0..sensors).map(|_| 2 + (uniform(rng) * most) as usize).collect(),
                 weights: k % 3 == 1,
                 form: forms[k % 3],
+                span,
             }
         })
         .collect()
@@ -110,9 +122,14 @@ fn table_problems_score_as_the_table_oracle() {
         activesense::backend::cpu::Cpu { kernel: activesense::backend::cpu::Kernel::Lemma },
         activesense::backend::cpu::Cpu { kernel: activesense::backend::cpu::Kernel::Factor },
     ];
-    for (case, shape) in shapes(&mut rng).into_iter().enumerate() {
+    let all: Vec<Shape> = shapes(&mut rng, 2).into_iter().chain(shapes(&mut rng, 3)).collect();
+    let mut wide = 0;
+    for (case, shape) in all.into_iter().enumerate() {
         let t = random_table(&mut rng, &shape);
         let p = Problem::from_tables(t.clone()).unwrap();
+        // (A 3-D shape of few entries may span only two dimensions.)
+        assert!(shape.span == 3 || !p.wide(), "seed {seed} case {case}");
+        wide += p.wide() as usize;
         for width in 1..=t.n_sensors() {
             let counts = t.candidate_counts();
             let flat: Vec<u32> =
@@ -133,6 +150,7 @@ fn table_problems_score_as_the_table_oracle() {
             }
         }
     }
+    assert!(wide >= 10, "seed {seed}: {wide} of 15 3-D shapes reduced to three dimensions");
 }
 
 /// Exhaustive and exact search on table problems are the brute force's
@@ -142,7 +160,8 @@ fn table_problems_score_as_the_table_oracle() {
 fn table_problems_search_as_the_brute_force() {
     let seed = common::fresh_seed("table_problems_search_as_the_brute_force");
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    for (case, shape) in shapes(&mut rng).into_iter().enumerate() {
+    let all: Vec<Shape> = shapes(&mut rng, 2).into_iter().chain(shapes(&mut rng, 3)).collect();
+    for (case, shape) in all.into_iter().enumerate() {
         let t = random_table(&mut rng, &shape);
         for choice in [BackendChoice::Cpu, BackendChoice::Reference] {
             let engine = Engine::from_tables(t.clone(), choice).unwrap();
@@ -169,7 +188,7 @@ fn table_problems_on_the_gpu() {
     let seed = common::fresh_seed("table_problems_on_the_gpu");
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut ranks = [0; 2];
-    for (case, shape) in shapes(&mut rng).into_iter().enumerate() {
+    for (case, shape) in shapes(&mut rng, 2).into_iter().enumerate() {
         let t = random_table(&mut rng, &shape);
         let p = Problem::from_tables(t.clone()).unwrap();
         let width = t.n_sensors();
@@ -235,7 +254,7 @@ fn rank_two_radars_search_as_the_brute_force() {
     for (case, (objects, form)) in
         [(1, ScoreForm::Log), (2, ScoreForm::Paper), (3, ScoreForm::Constrained)].into_iter().enumerate()
     {
-        let shape = Shape { n: 4, objects, m: vec![2, 2], candidates: vec![90, 70], weights: case == 1, form };
+        let shape = Shape { n: 4, objects, m: vec![2, 2], candidates: vec![90, 70], weights: case == 1, form, span: 2 };
         let t = random_table(&mut rng, &shape);
         let engine = Engine::from_tables(t.clone(), BackendChoice::Cpu).unwrap();
         assert!(engine.problem().rank_two());
@@ -243,27 +262,95 @@ fn rank_two_radars_search_as_the_brute_force() {
     }
 }
 
+/// Pan-tilt cameras over objects in 3-D (SPEC 4 with n = 6, m = 2, k = 3)
+/// with many candidates, and random 3-D tables of three and four sensors:
+/// the 3 × 3 kernel's inner loops, greedy's stages and exact search's
+/// relaxations of the gains, searched as the brute force says.
+#[test]
+fn three_dimensional_tables_search_as_the_brute_force() {
+    let seed = common::fresh_seed("three_dimensional_tables_search_as_the_brute_force");
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    for (case, (objects, form)) in
+        [(1, ScoreForm::Log), (2, ScoreForm::Paper), (3, ScoreForm::Constrained)].into_iter().enumerate()
+    {
+        let t = activesense::placement::stations::pan_tilt_tables(seed ^ case as u64, 2, objects, 9).unwrap();
+        let t = t.clone().with_score(TableScore { form, ..*t.score() }).unwrap();
+        let engine = Engine::from_tables(t, BackendChoice::Cpu).unwrap();
+        assert!(engine.problem().wide(), "case {case}: the stations' views span three dimensions");
+        assert_brute_force(&engine, &format!("seed {seed} pan-tilt case {case}"));
+        let shape = Shape {
+            n: 6,
+            objects,
+            m: vec![2, 1, 3, 2][..3 + case % 2].to_vec(),
+            candidates: vec![5, 7, 6, 4][..3 + case % 2].to_vec(),
+            weights: case == 1,
+            form,
+            span: 3,
+        };
+        let engine = Engine::from_tables(random_table(&mut rng, &shape), BackendChoice::Cpu).unwrap();
+        assert_brute_force(&engine, &format!("seed {seed} 3-D case {case}"));
+    }
+    // Three pan-tilt cameras of 25 stations (15 625 placements, past what
+    // exact search scores whole): the walk and its pruning by the gains'
+    // relaxations, against exhaustive search.
+    for form in [ScoreForm::Log, ScoreForm::Paper] {
+        let t = activesense::placement::stations::pan_tilt_tables(seed, 3, 2, 5).unwrap();
+        let t = t.clone().with_score(TableScore { form, ..*t.score() }).unwrap();
+        let p = Problem::from_tables(t).unwrap();
+        let cpu = activesense::backend::cpu::Cpu::default();
+        let brute = activesense::tracking::search::exhaustive(&cpu, &p, 3, &NoProgress).unwrap();
+        let (exact, stats) = activesense::tracking::search::branch_and_bound(
+            &cpu,
+            &p,
+            3,
+            f64::NEG_INFINITY,
+            activesense::tracking::search::Deadline::NONE,
+            &NoProgress,
+        )
+        .unwrap();
+        let placements = |b: &activesense::tracking::scorer::Best| {
+            b.ranked.iter().map(|r| (r.placement.clone(), r.scores.score.to_bits())).collect::<Vec<_>>()
+        };
+        assert_eq!(placements(&exact), placements(&brute), "seed {seed} {form:?}");
+        assert!(stats.pruned > 0 && stats.evaluated < brute.evaluated, "seed {seed} {form:?}: {stats:?}");
+        assert!(p.upper_bound() >= brute.ranked[0].scores.score, "seed {seed} {form:?}");
+    }
+}
+
 /// What the core does not take yet is refused with an error naming the
-/// field, never scored wrong: an object whose entries span three
-/// dimensions of its whitened state (k > 2). The oracle scores it.
+/// field, never scored wrong: an object whose entries span four
+/// dimensions of its whitened state (k > 3), and a 3-D table on the
+/// device, whose kernels are 2 × 2. The oracle scores both.
 #[test]
 fn tables_past_the_core_are_refused() {
     let mut rng = ChaCha8Rng::seed_from_u64(7);
-    let sensors = (0..3)
-        .map(|axis| TableSensor {
-            m: 1,
-            candidates: 2,
-            visible: vec![true; 2],
-            jacobian: (0..6).map(|k| if k % 3 == axis { 1.0 } else { 0.0 }).collect(),
-            noise: vec![1.0; 2],
-            measurement: vec![0.0; 2],
-            weight: None,
-            angular: vec![false],
-            search: None,
-        })
-        .collect();
-    let t = Tables::new(3, vec![spd(&mut rng, 3, 0.1)], sensors, TableScore::default()).unwrap();
+    let sensors = |axes: usize| {
+        (0..axes)
+            .map(|axis| TableSensor {
+                m: 1,
+                candidates: 2,
+                visible: vec![true; 2],
+                jacobian: (0..2 * axes).map(|k| if k % axes == axis { 1.0 } else { 0.0 }).collect(),
+                noise: vec![1.0; 2],
+                measurement: vec![0.0; 2],
+                weight: None,
+                angular: vec![false],
+                search: None,
+            })
+            .collect()
+    };
+    let t = Tables::new(4, vec![spd(&mut rng, 4, 0.1)], sensors(4), TableScore::default()).unwrap();
     let err = Problem::from_tables(t.clone()).unwrap_err().to_string();
-    assert!(err.contains("entries span more than two dimensions"), "{err}");
-    assert!(Reference::score_tables(&t, &[1, 0, 1]).unwrap().score.is_finite());
+    assert!(err.starts_with("sensors[") && err.contains("entries span more than 3 dimensions"), "{err}");
+    assert!(Reference::score_tables(&t, &[1, 0, 1, 1]).unwrap().score.is_finite());
+    let t = Tables::new(3, vec![spd(&mut rng, 3, 0.1)], sensors(3), TableScore::default()).unwrap();
+    let p = Problem::from_tables(t.clone()).unwrap();
+    assert!(p.wide());
+    #[cfg(feature = "gpu")]
+    if let Some(g) = common::gpu_device() {
+        let err = g.score_batch(&p, Batch::new(3, &[1, 0, 1])).unwrap_err().to_string();
+        assert!(err.contains("3-D table") && err.contains("cpu and reference"), "{err}");
+        let err = activesense::tracking::search::exhaustive(g, &p, 1, &NoProgress).unwrap_err().to_string();
+        assert!(err.contains("3-D table"), "{err}");
+    }
 }

@@ -11,6 +11,15 @@ import pytest
 import activesense
 
 
+def random_priors(rng, objects, n):
+    """`objects` random n × n priors, A Aᵀ + 0.01 I with A of scale 0.05."""
+    covs = []
+    for _ in range(objects):
+        a = rng.normal(size=(n, n)) * 0.05
+        covs.append(a @ a.T + 0.01 * np.eye(n))
+    return covs
+
+
 def bearing_table(candidates=12, objects=3, seed=3, radar=False):
     """Two bearing-only sensors (m = 1, angular) on platforms that can move
     to `candidates` stations each, tracking planar objects with state
@@ -21,10 +30,7 @@ def bearing_table(candidates=12, objects=3, seed=3, radar=False):
     m = 2 if radar else 1
     rng = np.random.default_rng(seed)
     means = rng.uniform(0.2, 0.8, size=(objects, 2))
-    covs = []
-    for _ in range(objects):
-        a = rng.normal(size=(4, 4)) * 0.05
-        covs.append(a @ a.T + 0.01 * np.eye(4))
+    covs = random_priors(rng, objects, 4)
     sensors = []
     for base in ([0.0, 0.0], [1.0, 0.0]):
         stations = np.array(base) + rng.uniform(-0.3, 0.3, size=(candidates, 2))
@@ -86,6 +92,69 @@ def test_a_numpy_table_plans_as_its_brute_force(search, radar):
         return
     # The device's choice scores the optimum to SPEC 3's tolerance (1e-4).
     assert gpu.plan(search)["score"] >= score - 1e-4 * max(1.0, abs(score))
+
+
+def pan_tilt_table(candidates=9, objects=2, seed=5):
+    """Two pan-tilt cameras over objects in 3-D, state [x, vx, y, vy, z, vz]
+    (n = 6): each measures azimuth atan2(dy, dx) and elevation
+    atan2(dz, √(dx² + dy²)) (m = 2, both angular, R = 0.01² I). Stations
+    at different heights see the objects from different directions, so
+    each object's entries span its three position dimensions (k = 3)."""
+    rng = np.random.default_rng(seed)
+    means = rng.uniform(0.2, 0.8, size=(objects, 3))
+    covs = random_priors(rng, objects, 6)
+    sensors = []
+    for base in ([0.0, 0.0, 0.2], [1.0, 0.0, 0.8]):
+        stations = np.array(base) + rng.uniform(-0.3, 0.3, size=(candidates, 3))
+        h = np.zeros((candidates, objects, 2))
+        jac = np.zeros((candidates, objects, 2, 6))
+        for c, s in enumerate(stations):
+            for i, o in enumerate(means):
+                dx, dy, dz = o - s
+                r2 = dx * dx + dy * dy
+                r, big2 = np.sqrt(r2), r2 + dz * dz
+                h[c, i] = [np.arctan2(dy, dx), np.arctan2(dz, r)]
+                jac[c, i, 0] = [-dy / r2, 0, dx / r2, 0, 0, 0]
+                jac[c, i, 1] = [-dz * dx / (r * big2), 0, -dz * dy / (r * big2), 0, r / big2, 0]
+        sensors.append({
+            "m": 2,
+            "visible": np.ones((candidates, objects), dtype=bool),
+            "H": jac,
+            "R": np.broadcast_to(1e-4 * np.eye(2), (candidates, objects, 2, 2)).copy(),
+            "h": h,
+            "angular": [True, True],
+        })
+    return {
+        "version": 1,
+        "kind": "tables",
+        "n": 6,
+        "objects": [{"covariance": p} for p in covs],
+        "sensors": sensors,
+        "score": {"form": "log", "lambda": 0.1},
+    }
+
+
+@pytest.mark.parametrize("search", ["exhaustive", "exact", "greedy"])
+def test_a_numpy_3d_table_plans_as_its_brute_force(search):
+    table = pan_tilt_table()
+    engine = activesense.Engine(table, backend="cpu")
+    plan = engine.plan(search)
+    placement, score = brute_force(engine, [9, 9])
+    assert plan["upper_bound"] >= score
+    if search == "greedy":
+        assert plan["score"] <= score
+        return
+    assert [p["candidate"] for p in plan["placement"]] == placement
+    assert plan["score"] == score and plan["optimal"]
+    reference = activesense.Engine(table, backend="reference").score_batch(np.array([placement], dtype=np.uint32))
+    assert abs(reference[0] - score) <= 1e-10 * max(1.0, abs(score))
+    try:
+        gpu = activesense.Engine(table, backend="gpu")
+    except Exception as e:  # no adapter here: the cpu half stands
+        print(f"SKIPPED (gpu half): {e}")
+        return
+    with pytest.raises(Exception, match="3-D table"):
+        gpu.plan(search)
 
 
 def test_an_exported_table_plans_as_its_scenario(root, tmp_path):

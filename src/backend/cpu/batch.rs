@@ -110,16 +110,18 @@ fn block<const N: usize, const W: usize, S: Sink>(
     first: usize,
     out: S,
 ) -> std::result::Result<(), usize> {
-    if g.arith.fused {
-        block_as::<N, W, true, S>(g, batch, first, out)
-    } else {
-        block_as::<N, W, false, S>(g, batch, first, out)
+    match (g.arith.fused, g.arith.wide) {
+        (true, false) => block_as::<N, W, true, 3, S>(g, batch, first, out),
+        (false, false) => block_as::<N, W, false, 3, S>(g, batch, first, out),
+        (true, true) => block_as::<N, W, true, 6, S>(g, batch, first, out),
+        (false, true) => block_as::<N, W, false, 6, S>(g, batch, first, out),
     }
 }
 
-/// [`block`] with the fraction's form ([`Arith::ratio_as`]) decided outside its loop.
+/// [`block`] with the fraction's form ([`Arith::ratio_as`]) and the packed
+/// values per object (`P`: 3, or 6 for a 3-D table) decided outside its loop.
 #[inline(always)]
-fn block_as<const N: usize, const W: usize, const FUSED: bool, S: Sink>(
+fn block_as<const N: usize, const W: usize, const FUSED: bool, const P: usize, S: Sink>(
     g: &Gather<'_>,
     batch: Batch<'_>,
     first: usize,
@@ -127,10 +129,10 @@ fn block_as<const N: usize, const W: usize, const FUSED: bool, S: Sink>(
 ) -> std::result::Result<(), usize> {
     let n = if N > 0 { N } else { g.arith.weight.len() };
     let width = if W > 0 { W } else { batch.width };
-    let stride = row_stride(n);
+    let stride = row_stride(n, P);
     let (mut r, mut gain, mut inv_d) = ([0.0; LANES], [0.0; LANES], [0.0; LANES]);
     // A placement's row sum: on the stack up to four objects.
-    let mut acc_stack = [0.0; 16];
+    let mut acc_stack = [0.0; 32];
     let mut acc_heap = vec![0.0; if N > 0 && N <= 4 { 0 } else { stride }];
     let (a, len) = (&g.arith, out.len());
     for base in (0..len).step_by(LANES) {
@@ -139,7 +141,7 @@ fn block_as<const N: usize, const W: usize, const FUSED: bool, S: Sink>(
             let k = first + base + q;
             let acc: &mut [f64] = if N > 0 && N <= 4 { &mut acc_stack[..stride] } else { &mut acc_heap };
             sum_rows(&g.rows, &batch.indices[k * width..(k + 1) * width], stride, acc).ok_or(k)?;
-            r[q] = a.ratio_as::<FUSED>(n, |i| Arith::det(&[acc[2 + 3 * i], acc[3 + 3 * i], acc[4 + 3 * i]]));
+            r[q] = a.ratio_as::<FUSED>(n, |i| Arith::det_of::<P>(&acc[2 + P * i..2 + P * (i + 1)]));
             (gain[q], inv_d[q]) = (acc[0], acc[1]);
         }
         out.put_lanes(base, a, &r[..lanes], &gain[..lanes], &inv_d[..lanes]);

@@ -6,7 +6,7 @@
 //!
 //! In the whitened 2×2 form of eq. 23 (see [`super::tracking`]), with `W_i`
 //! the sum of the placement's `w_ij w_ijᵀ` in sensor order and
-//! `d_i = det(I + W_i)`, the shifted estimate term is
+//! `d_i = det(I + W_i)` (a 3-D table's 3 × 3, by its pivots), the shifted estimate term is
 //! `r = e^−shift E_all = 1 / Σ_i weight_i / d_i`. Up to four objects whose
 //! gains keep `Π_i d_i` below `e^600` ([`super::inner::product_safe`]) it is
 //! one running fraction, `r = Π_i d_i / Σ_i weight_i Π_{l≠i} d_l`: one
@@ -35,6 +35,8 @@ pub(super) struct Arith {
     assoc: bool,
     /// `r` as one running fraction.
     pub(super) fused: bool,
+    /// A 3-D table's packed 3 × 3 information ([`Problem::wide`]).
+    pub(super) wide: bool,
 }
 
 impl Arith {
@@ -47,6 +49,7 @@ impl Arith {
             log: problem.score().log_space(),
             assoc: problem.n_objects() > 1,
             fused: product_safe(problem),
+            wide: problem.wide(),
         }
     }
 
@@ -54,6 +57,18 @@ impl Arith {
     #[inline(always)]
     pub(super) fn det(w: &[f64; 3]) -> f64 {
         (1.0 + w[0]) * (1.0 + w[2]) - w[1] * w[1]
+    }
+
+    /// `d_i = det(I + W_i)` of `P` packed values: a 2 × 2 (`P = 3`,
+    /// [`Self::det`]) or a 3-D table's 3 × 3 (`P = 6`,
+    /// [`crate::model::packed::det3_plus_identity`]).
+    #[inline(always)]
+    pub(super) fn det_of<const P: usize>(w: &[f64]) -> f64 {
+        if P == 6 {
+            crate::model::packed::det3_plus_identity(&[w[0], w[1], w[2], w[3], w[4], w[5]])
+        } else {
+            Arith::det(&[w[0], w[1], w[2]])
+        }
     }
 
     /// `r` of the `n` objects' `d_i` (in object order; `n` the object
@@ -142,32 +157,40 @@ impl Arith {
 
     /// The scores of `placement` (sensors `0..len`, indices in range).
     pub(super) fn of(&self, problem: &Problem, placement: &[u32]) -> Scores {
+        if self.wide { self.of_as::<6>(problem, placement) } else { self.of_as::<3>(problem, placement) }
+    }
+
+    /// [`Self::of`] with `P` packed values per object (3, or 6 when wide).
+    fn of_as<const P: usize>(&self, problem: &Problem, placement: &[u32]) -> Scores {
         let n = self.weight.len();
-        let mut stack = [[0.0; 3]; 8];
+        let mut stack = [[0.0; P]; 8];
         let mut heap = Vec::new();
-        let w: &mut [[f64; 3]] = if n <= stack.len() {
+        let w: &mut [[f64; P]] = if n <= stack.len() {
             &mut stack[..n]
         } else {
-            heap.resize(n, [0.0; 3]);
+            heap.resize(n, [0.0; P]);
             &mut heap
         };
         let (mut gain, mut inv_d) = (empty_sum(), empty_sum());
         for (j, &c) in placement.iter().enumerate() {
             add_row(problem.sensor(j).row(c as usize), w, &mut gain, &mut inv_d);
         }
-        self.scores(self.ratio(w.len(), |i| Arith::det(&w[i])), gain, inv_d)
+        self.scores(self.ratio(w.len(), |i| Arith::det_of::<P>(&w[i])), gain, inv_d)
     }
 }
 
 /// Adds one candidate's stage-1 row (`[g, 1/D, w_0, …]`,
-/// [`crate::tracking::stage1::SensorTable::rows`]) to a placement's running
-/// sums: every path adds a placement's sensors this way, in sensor order.
+/// [`crate::tracking::stage1::SensorTable::rows`], `P` values per object)
+/// to a placement's running sums: every path adds a placement's sensors
+/// this way, in sensor order.
 #[inline(always)]
-pub(super) fn add_row(row: &[f64], w: &mut [[f64; 3]], gain: &mut f64, inv_d: &mut f64) {
+pub(super) fn add_row<const P: usize>(row: &[f64], w: &mut [[f64; P]], gain: &mut f64, inv_d: &mut f64) {
     *gain += row[0];
     *inv_d += row[1];
     for (i, wi) in w.iter_mut().enumerate() {
-        let e = &row[2 + 3 * i..5 + 3 * i];
-        *wi = [wi[0] + e[0], wi[1] + e[1], wi[2] + e[2]];
+        let e = &row[2 + P * i..2 + P * (i + 1)];
+        for (a, &b) in wi.iter_mut().zip(e) {
+            *a += b;
+        }
     }
 }

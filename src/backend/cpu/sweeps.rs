@@ -27,13 +27,15 @@ use crate::tracking::stage1::SensorTable;
 use crate::tracking::sweeps::Sweeps;
 use crate::tracking::topk::TopK;
 
-/// [`Sweeps`] on running sums (see the module docs).
-pub(super) struct LemmaSweeps<'a> {
+/// [`Sweeps`] on running sums (see the module docs), `P` packed values per
+/// object: 3 (the 2 × 2 `w wᵀ`), or 6 for a 3-D table's 3 × 3
+/// ([`Problem::wide`]).
+pub(super) struct LemmaSweeps<'a, const P: usize> {
     problem: &'a Problem,
     arith: Arith,
     placement: Vec<u32>,
     /// `Σ_j w_ij` of the held sensors, per object, in sensor order.
-    white: Vec<[f64; 3]>,
+    white: Vec<[f64; P]>,
     /// `Σ_j g_j(c_j)` and `Σ_j 1/D_j` of the held sensors, in sensor order.
     gain: f64,
     inv_d: f64,
@@ -43,13 +45,13 @@ pub(super) struct LemmaSweeps<'a> {
     evaluated: u64,
 }
 
-impl<'a> LemmaSweeps<'a> {
-    pub(super) fn new(problem: &'a Problem, placement: &[u32]) -> LemmaSweeps<'a> {
+impl<'a, const P: usize> LemmaSweeps<'a, P> {
+    pub(super) fn new(problem: &'a Problem, placement: &[u32]) -> LemmaSweeps<'a, P> {
         let mut s = LemmaSweeps {
             problem,
             arith: Arith::new(problem),
             placement: placement.to_vec(),
-            white: vec![[0.0; 3]; problem.n_objects()],
+            white: vec![[0.0; P]; problem.n_objects()],
             gain: empty_sum(),
             inv_d: empty_sum(),
             r: Vec::new(),
@@ -63,7 +65,7 @@ impl<'a> LemmaSweeps<'a> {
     /// The sums of the held placement, from scratch in sensor order.
     fn resum(&mut self) {
         let p = self.problem;
-        self.white.iter_mut().for_each(|w| *w = [0.0; 3]);
+        self.white.iter_mut().for_each(|w| *w = [0.0; P]);
         (self.gain, self.inv_d) = (empty_sum(), empty_sum());
         for (j, &c) in self.placement.iter().enumerate() {
             add_row(p.sensor(j).row(c as usize), &mut self.white, &mut self.gain, &mut self.inv_d);
@@ -72,7 +74,7 @@ impl<'a> LemmaSweeps<'a> {
 
     /// `r` of candidate `c` of sensor `j` on top of the per-object sums `base`.
     #[inline]
-    fn r_with(&self, base: &[[f64; 3]], j: usize, c: u32) -> f64 {
+    fn r_with(&self, base: &[[f64; P]], j: usize, c: u32) -> f64 {
         r_of(&self.arith, base, self.problem.sensor(j).row(c as usize))
     }
 }
@@ -80,10 +82,11 @@ impl<'a> LemmaSweeps<'a> {
 /// `r` of `base_i + w_i` with `w_i` the objects' terms of one stage-1 row
 /// (the batch score's additions: each sum, then the objects in order).
 #[inline(always)]
-fn r_of(arith: &Arith, base: &[[f64; 3]], row: &[f64]) -> f64 {
+fn r_of<const P: usize>(arith: &Arith, base: &[[f64; P]], row: &[f64]) -> f64 {
     arith.ratio(base.len(), |i| {
-        let (b, e) = (&base[i], &row[2 + 3 * i..5 + 3 * i]);
-        Arith::det(&[b[0] + e[0], b[1] + e[1], b[2] + e[2]])
+        let (b, e) = (&base[i], &row[2 + P * i..2 + P * (i + 1)]);
+        let sum: [f64; P] = std::array::from_fn(|t| b[t] + e[t]);
+        Arith::det_of::<P>(&sum)
     })
 }
 
@@ -96,9 +99,9 @@ fn r_of(arith: &Arith, base: &[[f64; 3]], row: &[f64]) -> f64 {
     "x86_64+avx+avx2+avx512f+avx512vl+avx512dq+avx512bw+avx512cd+fma+bmi1+bmi2+lzcnt+popcnt",
     "x86_64+avx+avx2+fma+bmi1+bmi2+lzcnt+popcnt"
 ))]
-fn stage_r(
+fn stage_r<const P: usize>(
     arith: &Arith,
-    base: &[[f64; 3]],
+    base: &[[f64; P]],
     table: &SensorTable,
     allowed: &[u32],
     r: &mut Vec<f64>,
@@ -106,7 +109,7 @@ fn stage_r(
 ) {
     let k = table.candidates.len();
     r.clear();
-    if allowed.len() != k {
+    if allowed.len() != k || P != 3 {
         r.extend(allowed.iter().map(|&c| r_of(arith, base, table.row(c as usize))));
         return;
     }
@@ -116,12 +119,12 @@ fn stage_r(
     let col = |i: usize, t: usize| &table.white_soa[(i * 3 + t) * k..(i * 3 + t + 1) * k];
     let d = |i: usize, q: usize| {
         let b = &base[i];
-        Arith::det(&[b[0] + col(i, 0)[q], b[1] + col(i, 1)[q], b[2] + col(i, 2)[q]])
+        Arith::det_of::<3>(&[b[0] + col(i, 0)[q], b[1] + col(i, 1)[q], b[2] + col(i, 2)[q]])
     };
     arith.ratio_lanes(base.len(), d, r, num);
 }
 
-impl Sweeps for LemmaSweeps<'_> {
+impl<const P: usize> Sweeps for LemmaSweeps<'_, P> {
     fn placement(&self) -> &[u32] {
         &self.placement
     }
@@ -160,15 +163,9 @@ impl Sweeps for LemmaSweeps<'_> {
         let p = self.problem;
         let (allowed, table, held) = (p.allowed(j), p.sensor(j), self.placement[j]);
         // The sums without sensor j (rounded: used to rank only).
-        let others: Vec<[f64; 3]> = self
-            .white
-            .iter()
-            .enumerate()
-            .map(|(i, w)| {
-                let e = p.entry(j, held as usize, i).white;
-                [w[0] - e[0], w[1] - e[1], w[2] - e[2]]
-            })
-            .collect();
+        let row = table.row(held as usize);
+        let others: Vec<[f64; P]> =
+            self.white.iter().enumerate().map(|(i, w)| std::array::from_fn(|t| w[t] - row[2 + P * i + t])).collect();
         let gain = self.gain - table.gain[held as usize];
         let rank = |c: u32| self.arith.score(self.r_with(&others, j, c), gain + table.gain[c as usize]);
         let mut best: Option<(f64, u32)> = None;

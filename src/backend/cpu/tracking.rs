@@ -11,6 +11,9 @@
 //!   With every sensor but the innermost fixed to `M₀ = I₂ + Σ w wᵀ`, the
 //!   matrix determinant lemma makes the innermost candidate's determinant
 //!   `det M₀ + wᵀ adj(M₀) w`: three multiply-adds on the packed `w wᵀ`.
+//!   A 3-D table's objects (SPEC 4 with k = 3, [`Problem::wide`]) take the
+//!   same loop with the mixed expansion of `det(M₀ + W)` for 3 × 3
+//!   matrices in place of the lemma (`inner::WideKernel`).
 //! * [`Kernel::Factor`], the generic accumulate-and-factor path: add the
 //!   packed 4×4 `A_ij` to the prior information and take a 4×4 Cholesky.
 //!   It assumes nothing about rank; tests check the two against each other
@@ -20,7 +23,7 @@
 //! number, the outer sensors in parallel chunks and the innermost sensor as a
 //! vectorised loop; each thread keeps its own top-k, merged at the end.
 
-use super::inner::{FactorKernel, Hits, InnerKernel, LemmaKernel, information, offer_decided};
+use super::inner::{FactorKernel, Hits, InnerKernel, LemmaKernel, WideKernel, information, offer_decided};
 use super::placement::Arith;
 use super::sweeps::LemmaSweeps;
 use super::{Cpu, Kernel};
@@ -60,7 +63,7 @@ pub(super) fn factor_scores(problem: &Problem, placement: &[u32]) -> Scores {
             j_i = j_i.add(&information(problem, j, c as usize, i));
         }
         // A valid prior makes J_i positive definite (SPEC 1.4).
-        *out = j_i.ln_det().unwrap_or(f64::NEG_INFINITY);
+        *out = super::inner::prior_ln_det(problem, i) + j_i.ln_det().unwrap_or(f64::NEG_INFINITY);
     }
     let inv_d = placement.iter().enumerate().map(|(j, &c)| problem.sensor(j).inv_d[c as usize]);
     let s = scores(ln_det, inv_d, 0.0, problem.score());
@@ -270,7 +273,7 @@ fn seed<K: InnerKernel>(
 /// The cpu backend's [`Leaves`]: the lemma kernel's loop over the last
 /// sensor, in f64.
 pub struct CpuLeaves<'a> {
-    kernel: LemmaKernel<'a>,
+    kernel: Box<dyn InnerKernel + 'a>,
     space: SearchSpace,
     top_k: usize,
 }
@@ -278,24 +281,29 @@ pub struct CpuLeaves<'a> {
 impl<'a> CpuLeaves<'a> {
     /// The last sensor's loop over all its candidates.
     pub fn new(problem: &'a Problem, space: &'a SearchSpace, top_k: usize) -> CpuLeaves<'a> {
-        CpuLeaves { kernel: LemmaKernel::new(problem, space, None), space: space.clone(), top_k }
+        let kernel: Box<dyn InnerKernel + 'a> = if problem.wide() {
+            Box::new(WideKernel::new(problem, space, None))
+        } else {
+            Box::new(LemmaKernel::new(problem, space, None))
+        };
+        CpuLeaves { kernel, space: space.clone(), top_k }
     }
 }
 
 impl Leaves for CpuLeaves<'_> {
     fn len(&self) -> usize {
-        self.kernel.c.inner.len()
+        self.kernel.space().inner.len()
     }
 
     fn offer(&self, outer: &[u32], outer_key: u64, top: &mut TopK, floor: f64, buf: &mut Vec<f64>) {
         buf.resize(self.len(), 0.0);
         let key = outer_key * self.len() as u64;
         let need = if top.len() < self.top_k { floor } else { top.threshold().max(floor) };
-        offer_decided(&self.kernel, outer, key, top, need, &mut Hits::default(), buf, &mut Vec::new());
+        offer_decided(&*self.kernel, outer, key, top, need, &mut Hits::default(), buf, &mut Vec::new());
     }
 
     fn ranked(&self, top: &TopK) -> Vec<Ranked> {
-        ranked(&self.space, top, Cpu::default().scorer(self.kernel.c.problem))
+        ranked(&self.space, top, Cpu::default().scorer(self.kernel.space().problem))
     }
 }
 
@@ -385,11 +393,17 @@ impl Backend for Cpu {
             let m = space.sensors.len();
             let order: Vec<usize> = (0..m).filter(|&l| l != j).chain(std::iter::once(j)).collect();
             let permuted = SearchSpace { sensors: order.iter().map(|&l| space.sensors[l].clone()).collect() };
-            let kernel = LemmaKernel::new(problem, &permuted, Some(&order));
-            let top = enumerate(&kernel, &permuted, top_k, total, progress);
+            let top = if problem.wide() {
+                enumerate(&WideKernel::new(problem, &permuted, Some(&order)), &permuted, top_k, total, progress)
+            } else {
+                enumerate(&LemmaKernel::new(problem, &permuted, Some(&order)), &permuted, top_k, total, progress)
+            };
             return Ok(Best { ranked: ranked(space, &top, self.scorer(problem)), evaluated: total });
         }
         let top = match self.kernel {
+            Kernel::Lemma if problem.wide() => {
+                enumerate(&WideKernel::new(problem, space, None), space, top_k, total, progress)
+            }
             Kernel::Lemma => enumerate(&LemmaKernel::new(problem, space, None), space, top_k, total, progress),
             Kernel::Factor => enumerate(&FactorKernel::new(problem, space), space, top_k, total, progress),
         };
@@ -412,7 +426,11 @@ impl Backend for Cpu {
 /// The lemma kernel's [`Sweeps`] (greedy stages on running sums), which the
 /// gpu backend lends past its own stages' size.
 pub fn lemma_sweeps<'a>(problem: &'a Problem, placement: &[u32]) -> Box<dyn Sweeps + 'a> {
-    Box::new(LemmaSweeps::new(problem, placement))
+    if problem.wide() {
+        Box::new(LemmaSweeps::<6>::new(problem, placement))
+    } else {
+        Box::new(LemmaSweeps::<3>::new(problem, placement))
+    }
 }
 
 #[cfg(test)]

@@ -44,6 +44,13 @@ impl Gpu {
         if let Some(p) = cache.as_ref().filter(|p| p.problem_id == problem.id()) {
             return Ok(p.clone());
         }
+        if problem.wide() {
+            return Err(backend_error(
+                "a 3-D table (an object whose entries span three whitened dimensions) is scored by the cpu and \
+                 reference backends; the device's kernels are 2 × 2"
+                    .to_string(),
+            ));
+        }
         let n = problem.n_objects();
         // The table the device scores is the host's stage 1 (SPEC 4.5: the
         // tracking problem as its placement table), each value computed in
@@ -202,7 +209,8 @@ impl Backend for Gpu {
     /// stage uploads and sums every held sensor again, so greedy on the
     /// device would cost `O(M²)`.
     fn sweeps<'a>(&'a self, problem: &'a Problem, placement: &[u32]) -> Option<Box<dyn Sweeps + 'a>> {
-        (problem.n_sensors() > HOST_SWEEPS_FROM)
+        // (A 3-D table is refused by the device's stages, as by its searches.)
+        (problem.n_sensors() > HOST_SWEEPS_FROM && !problem.wide())
             .then(|| crate::backend::cpu::tracking::lemma_sweeps(problem, placement))
     }
 

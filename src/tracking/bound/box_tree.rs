@@ -132,6 +132,7 @@ impl<'a> Bounder<'a> {
             alpha_const: 0.0,
             alpha_e_rest: 0.0,
             lin: Vec::new(),
+            ln_mid: Vec::new(),
             e_assoc: 0.0,
             pareto: Vec::new(),
             pareto_max: Vec::new(),

@@ -74,25 +74,9 @@ pub(super) fn axes(w: &[f64; 3]) -> ([f64; 3], [f64; 3]) {
 /// see, each group with its per-object hull vertices and its largest `e`.
 pub(super) fn groups(problem: &Problem, j: usize, e: &[f64]) -> Vec<Group> {
     let n = problem.n_objects();
-    let sees = |c: u32, i: usize| {
-        let w = problem.entry(j, c as usize, i).white;
-        w[0] + w[2] > 0.0
-    };
-    let mut members: Vec<(Vec<bool>, Vec<u32>)> = Vec::new();
-    for &c in problem.allowed(j) {
-        let pattern: Vec<bool> = (0..n).map(|i| sees(c, i)).collect();
-        match members.iter_mut().find(|(p, _)| *p == pattern) {
-            Some((_, list)) => list.push(c),
-            None => members.push((pattern, vec![c])),
-        }
-    }
-    if members.len() > MAX_GROUPS {
-        let all = problem.allowed(j).to_vec();
-        members = vec![(vec![true; n], all)];
-    }
-    members
+    patterns(problem, j)
         .into_iter()
-        .map(|(_, list)| Group {
+        .map(|list| Group {
             hull: (0..n)
                 .map(|i| {
                     let white: Vec<[f64; 3]> = list.iter().map(|&c| problem.entry(j, c as usize, i).white).collect();
@@ -102,6 +86,25 @@ pub(super) fn groups(problem: &Problem, j: usize, e: &[f64]) -> Vec<Group> {
             e_max: list.iter().map(|&c| e[c as usize]).fold(f64::NEG_INFINITY, f64::max),
         })
         .collect()
+}
+
+/// Sensor `j`'s allowed candidates grouped by the set of objects they see
+/// (`tr W > 0`), in order of first appearance; one group of all of them
+/// past [`MAX_GROUPS`] patterns.
+pub(super) fn patterns(problem: &Problem, j: usize) -> Vec<Vec<u32>> {
+    let n = problem.n_objects();
+    let mut members: Vec<(Vec<bool>, Vec<u32>)> = Vec::new();
+    for &c in problem.allowed(j) {
+        let pattern: Vec<bool> = (0..n).map(|i| problem.entry_trace(j, c as usize, i) > 0.0).collect();
+        match members.iter_mut().find(|(p, _)| *p == pattern) {
+            Some((_, list)) => list.push(c),
+            None => members.push((pattern, vec![c])),
+        }
+    }
+    if members.len() > MAX_GROUPS {
+        return vec![problem.allowed(j).to_vec()];
+    }
+    members.into_iter().map(|(_, list)| list).collect()
 }
 
 /// The indices of the packed `w wᵀ` in `white` whose `±w` are vertices of

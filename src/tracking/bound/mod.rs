@@ -75,13 +75,16 @@
 mod box_tree;
 mod hull;
 mod relaxation;
+mod wide;
 
+use crate::model::packed::{Packed3, det3_spd};
 use crate::tracking::problem::Problem;
 use box_tree::BoxTree;
 pub(crate) use box_tree::{median_split, widest_feature};
-use hull::{Hull, groups, pareto_front};
+use hull::{Hull, groups, pareto_front, patterns};
 #[cfg(test)]
 use hull::{axes, hull_vertices};
+use wide::{WideGroup, wide_groups};
 
 /// Relative safety margin applied before pruning: a bound computed in f64
 /// may sit a few ulps below the true value of the best completion.
@@ -124,8 +127,12 @@ struct Group {
 /// The fixed sensors of a branch-and-bound node.
 #[derive(Debug, Clone)]
 pub struct Node {
-    /// Packed `M⁰_i = I + Σ_fixed W_ij`, `[m00, m01, m11]`, per object.
+    /// Packed `M⁰_i = I + Σ_fixed W_ij`, `[m00, m01, m11]`, per object
+    /// (the identity, unused, for a 3-D table).
     pub m: Vec<[f64; 3]>,
+    /// A 3-D table's packed 3 × 3 `M⁰_i` per object ([`Problem::wide`];
+    /// empty otherwise).
+    pub wide: Vec<crate::model::packed::Packed3>,
     /// `ln det J_i` of the fixed sensors: `ln det P_i⁻¹ + ln det M⁰_i`.
     pub ln_e: Vec<f64>,
     /// `Σ_fixed e_j` (`e_j = −1/D_j`; 0 with one object).
@@ -147,6 +154,9 @@ pub struct Relaxation {
     /// `Σ_j max_c â_ij(c)` over the free sensors strictly between the next
     /// one and the last, per object (`â = wᵀ M⁰⁻¹ w = e^g − 1`).
     lin: Vec<f64>,
+    /// `Σ_j max_c g_ij(c)` over the same sensors, per object (a 3-D
+    /// table's product bound).
+    ln_mid: Vec<f64>,
     /// `Σ_j max_c e_j(c)` over the same sensors.
     e_assoc: f64,
     /// The last sensor's Pareto points, `N + 1` numbers each: `â_0..â_{N−1}`
@@ -201,6 +211,9 @@ pub struct Bounder<'a> {
     pair_cross: Vec<Vec<f64>>,
     /// `e_suffix[j] = Σ_{k ≥ j} max_c e_k(c)`.
     e_suffix: Vec<f64>,
+    /// A 3-D table's last sensor by visibility pattern, with the boxes of
+    /// its mixed terms ([`wide`]); empty otherwise.
+    wide_last: Vec<WideGroup>,
 }
 
 /// Up to this many sensors the bound takes every pair of sensors' largest
@@ -222,6 +235,18 @@ fn det2(m: &[f64; 3]) -> f64 {
     m[0] * m[2] - m[1] * m[1]
 }
 
+/// [`gain`] of a 3-D table: `ln(det(M + W) / det M)` for packed 3 × 3 `M`
+/// (`det` its determinant) and `W`, by the stable pivots of
+/// [`det3_spd`] (`M + W ⪰ M ≻ 0`). Submodularity (fact 1) holds in any
+/// dimension, so the Lagrangian and Pareto relaxations take these gains as
+/// they take the 2 × 2 ones.
+#[inline(always)]
+fn gain3(m: &Packed3, det: f64, w: &Packed3) -> f64 {
+    let mut sum = *m;
+    sum.iter_mut().zip(w).for_each(|(a, b)| *a += b);
+    (det3_spd(&sum) / det).ln().max(0.0)
+}
+
 impl<'a> Bounder<'a> {
     /// Prepares the per-candidate association terms.
     pub fn new(problem: &'a Problem) -> Bounder<'a> {
@@ -241,16 +266,23 @@ impl<'a> Bounder<'a> {
                     .allowed(j)
                     .iter()
                     .map(|&c| {
-                        let w = problem.entry(j, c as usize, i).white;
-                        w[0] + w[2]
+                        if problem.wide() {
+                            crate::model::packed::trace3(&problem.sensor(j).wide[c as usize * n + i])
+                        } else {
+                            let w = problem.entry(j, c as usize, i).white;
+                            w[0] + w[2]
+                        }
                     })
                     .fold(0.0, f64::max);
                 abs_suffix[j][i] = abs_suffix[j + 1][i] + best;
             }
         }
-        let last = if m >= 2 { groups(problem, m - 1, &e[m - 1]) } else { Vec::new() };
-        let tree = if m >= 2 { BoxTree::new(problem, m - 1, &e[m - 1]) } else { BoxTree::default() };
-        let screen_white = if m >= 2 {
+        // A 3-D table is bounded by the relaxations of its gains alone (the
+        // groups, box tree, hulls and cross terms below are 2 × 2 algebra).
+        let flat = !problem.wide();
+        let last = if m >= 2 && flat { groups(problem, m - 1, &e[m - 1]) } else { Vec::new() };
+        let tree = if m >= 2 && flat { BoxTree::new(problem, m - 1, &e[m - 1]) } else { BoxTree::default() };
+        let screen_white = if m >= 2 && flat {
             (0..n)
                 .map(|i| {
                     let col = |t: usize| {
@@ -267,7 +299,7 @@ impl<'a> Bounder<'a> {
         // but the last two's groups: sensors 1..M when M ≥ 4.
         let hulls: Vec<Vec<Hull>> = (0..m)
             .map(|j| {
-                (0..if m >= 4 && j >= 1 { n } else { 0 })
+                (0..if m >= 4 && j >= 1 && flat { n } else { 0 })
                     .map(|i| {
                         let white: Vec<[f64; 3]> =
                             problem.allowed(j).iter().map(|&c| problem.entry(j, c as usize, i).white).collect();
@@ -292,7 +324,7 @@ impl<'a> Bounder<'a> {
                 }
             }
         }
-        for a in (1..if m >= 4 { m } else { 0 }).rev() {
+        for a in (1..if m >= 4 && flat { m } else { 0 }).rev() {
             for i in 0..n {
                 let with_a: f64 = if pairwise {
                     (a + 1..m)
@@ -306,7 +338,8 @@ impl<'a> Bounder<'a> {
                 cross_suffix[a][i] = cross_suffix[a + 1][i] + with_a;
             }
         }
-        let penultimate = if m >= 3 { groups(problem, m - 2, &e[m - 2]) } else { Vec::new() };
+        let wide_last = if m >= 2 && !flat { wide_groups(problem, m - 1, &e[m - 1]) } else { Vec::new() };
+        let penultimate = if m >= 3 && flat { groups(problem, m - 2, &e[m - 2]) } else { Vec::new() };
         let pair_cross = penultimate
             .iter()
             .flat_map(|g| last.iter().map(move |h| (g, h)))
@@ -332,6 +365,7 @@ impl<'a> Bounder<'a> {
             penultimate,
             pair_cross,
             e_suffix,
+            wide_last,
         }
     }
 
@@ -340,11 +374,34 @@ impl<'a> Bounder<'a> {
         self.problem
     }
 
+    /// A 3-D table's packed 3 × 3 entry of sensor `j`, candidate `c`, object `i`.
+    #[inline(always)]
+    fn wide_entry(&self, j: usize, c: u32, i: usize) -> &'a Packed3 {
+        &self.problem.sensor(j).wide[c as usize * self.problem.n_objects() + i]
+    }
+
+    /// The gain of sensor `j` at candidate `c` for object `i` against the
+    /// node's `M⁰` (`det` its determinant), in either algebra.
+    #[inline(always)]
+    fn node_gain(&self, node: &Node, det: f64, j: usize, c: u32, i: usize) -> f64 {
+        if self.problem.wide() {
+            gain3(&node.wide[i], det, self.wide_entry(j, c, i))
+        } else {
+            gain(&node.m[i], det, &self.problem.entry(j, c as usize, i).white, self.problem.rank_two())
+        }
+    }
+
+    /// `det M⁰_i` of every object of `node`, in either algebra.
+    fn node_dets(&self, node: &Node) -> Vec<f64> {
+        if self.problem.wide() { node.wide.iter().map(det3_spd).collect() } else { node.m.iter().map(det2).collect() }
+    }
+
     /// The node with no sensor fixed.
     pub fn root(&self) -> Node {
         let n = self.problem.n_objects();
         Node {
             m: vec![[1.0, 0.0, 1.0]; n],
+            wide: if self.problem.wide() { vec![[1.0, 0.0, 1.0, 0.0, 0.0, 1.0]; n] } else { Vec::new() },
             ln_e: self.problem.objects().iter().map(|o| o.ln_det_info).collect(),
             e_assoc: 0.0,
             depth: 0,
@@ -355,6 +412,16 @@ impl<'a> Bounder<'a> {
     pub fn child(&self, node: &Node, c: u32) -> Node {
         let j = node.depth;
         let mut out = node.clone();
+        if self.problem.wide() {
+            for (i, (m, ln_e)) in out.wide.iter_mut().zip(out.ln_e.iter_mut()).enumerate() {
+                let w = self.wide_entry(j, c, i);
+                *ln_e += gain3(m, det3_spd(m), w);
+                m.iter_mut().zip(w).for_each(|(a, b)| *a += b);
+            }
+            out.e_assoc += self.e[j][c as usize];
+            out.depth += 1;
+            return out;
+        }
         for (i, (m, ln_e)) in out.m.iter_mut().zip(out.ln_e.iter_mut()).enumerate() {
             let w = self.problem.entry(j, c as usize, i).white;
             let det = det2(m);

@@ -15,7 +15,7 @@ impl<'a> Bounder<'a> {
         let p = self.problem;
         let (n, m) = (p.n_objects(), p.n_sensors());
         let dim = n + 1;
-        let dets: Vec<f64> = node.m.iter().map(det2).collect();
+        let dets = self.node_dets(node);
         // Every free sensor's candidate vectors (g_0..g_{N−1}, e), flat.
         let flat: Vec<Vec<f64>> = (node.depth..m)
             .map(|j| {
@@ -25,7 +25,7 @@ impl<'a> Bounder<'a> {
                 let mut v = vec![0.0; allowed.len() * dim];
                 for (out, &c) in v.chunks_exact_mut(dim).zip(allowed) {
                     for i in 0..n {
-                        out[i] = gain(&node.m[i], dets[i], &p.entry(j, c as usize, i).white, p.rank_two());
+                        out[i] = self.node_gain(node, dets[i], j, c, i);
                     }
                     out[n] = self.e[j][c as usize];
                 }
@@ -43,6 +43,7 @@ impl<'a> Bounder<'a> {
             alpha_const: 0.0,
             alpha_e_rest: 0.0,
             lin: vec![0.0; n],
+            ln_mid: vec![0.0; n],
             e_assoc: 0.0,
             pareto: Vec::new(),
             pareto_max: Vec::new(),
@@ -59,6 +60,7 @@ impl<'a> Bounder<'a> {
         for best in maxima.iter().take(maxima.len().saturating_sub(1)).skip(1) {
             for i in 0..n {
                 relax.lin[i] += best[i].exp_m1();
+                relax.ln_mid[i] += best[i];
             }
             relax.e_assoc += best[n];
         }
@@ -172,12 +174,15 @@ impl<'a> Bounder<'a> {
         let (scratch, extra) = rest.split_at_mut(n);
         let mut lagrange = relax.alpha_const;
         for i in 0..n {
-            let w = p.entry(j, c as usize, i).white;
-            let m = &node.m[i];
-            let det = det2(m);
-            let g = gain(m, det, &w, p.rank_two());
+            let g = if p.wide() {
+                self.node_gain(node, det3_spd(&node.wide[i]), j, c, i)
+            } else {
+                let w = p.entry(j, c as usize, i).white;
+                let m = &node.m[i];
+                det_child[i] = det2(&[m[0] + w[0], m[1] + w[1], m[2] + w[2]]);
+                gain(m, det2(m), &w, p.rank_two())
+            };
             ln_e[i] = node.ln_e[i] + g;
-            det_child[i] = det2(&[m[0] + w[0], m[1] + w[1], m[2] + w[2]]);
             lagrange += relax.alpha[i] * g;
         }
         let e_fixed = if with_assoc { node.e_assoc + self.e[j][c as usize] } else { 0.0 };
@@ -192,6 +197,28 @@ impl<'a> Bounder<'a> {
         };
         if self.prunes(lagrange, threshold) {
             return lagrange;
+        }
+        if p.wide() && j + 2 == p.n_sensors() {
+            // 2'. Only the last sensor is free: its boxes of mixed terms
+            //    against the child's own M' (module docs of `wide`).
+            return self.wide_last_bound(node, c, ln_e, e_fixed, scratch).min(lagrange);
+        }
+        if p.wide() {
+            // 3. A 3-D table: the free sensors by their best gains against
+            //    the node's M⁰ (fact 1), the last one's over its Pareto set
+            //    (or its one point).
+            let eval = |point: &[f64], scratch: &mut [f64]| {
+                for i in 0..n {
+                    scratch[i] = ln_e[i] + relax.ln_mid[i] + point[i].ln_1p();
+                }
+                self.score(scratch, if with_assoc { e_fixed + relax.e_assoc + point[n] } else { 0.0 })
+            };
+            let loose = eval(&relax.pareto_max, scratch).min(lagrange);
+            if !pareto || relax.pareto.len() == n + 1 || self.prunes(loose, threshold) {
+                return loose;
+            }
+            let all = relax.pareto.chunks_exact(n + 1).map(|v| eval(v, scratch));
+            return all.fold(f64::NEG_INFINITY, f64::max).min(loose);
         }
         if j + 2 == p.n_sensors() && !self.last.is_empty() {
             // 2'. Only the last sensor is free (and the box tree, above, did

@@ -103,10 +103,7 @@ pub fn refine_until(
     evaluated += e;
     let mut starts: Vec<u32> = Vec::new();
     for i in 0..problem.n_objects() {
-        let gain = |c: u32| {
-            let w = problem.entry(0, c as usize, i).white;
-            (1.0 + w[0]) * (1.0 + w[2]) - w[1] * w[1]
-        };
+        let gain = |c: u32| problem.entry_det(0, c as usize, i);
         let allowed = problem.allowed(0);
         let c = allowed.iter().fold(allowed[0], |b, &c| if gain(c) > gain(b) { c } else { b });
         if c != first.placement[0] && !starts.contains(&c) && gain(c) > 1.0 {

@@ -44,8 +44,9 @@ impl InnerKernel for FactorKernel<'_> {
             for (&j, &c) in self.c.outer_sensors.iter().zip(outer) {
                 pre = pre.add(&information(p, j, c as usize, i));
             }
+            let base = prior_ln_det(p, i);
             for k in 0..len {
-                ln_det[i * len + k] = pre.add(&self.info[i * len + k]).ln_det().unwrap_or(f64::NEG_INFINITY);
+                ln_det[i * len + k] = base + pre.add(&self.info[i * len + k]).ln_det().unwrap_or(f64::NEG_INFINITY);
             }
         }
         let ea0 = self.c.prefix_assoc(outer);

@@ -484,29 +484,6 @@ impl InnerKernel for LemmaKernel<'_> {
             (true, true, 4) => fused::<4, true>(self, outer, out),
             _ => general(self, outer, out),
         }
-        let ea0 = self.c.prefix_assoc(outer);
-        let lam = self.c.lambda;
-        match &self.bands {
-            None => {
-                let scale = self.prior.shift.exp();
-                for (o, &ea) in out.iter_mut().zip(&self.c.ea) {
-                    *o = scale * *o + lam * (ea0 + ea);
-                }
-                KernelValue::Score
-            }
-            Some(bands) if bands.members.len() == 1 => {
-                for (o, &e) in out.iter_mut().zip(&bands.e) {
-                    *o *= e;
-                }
-                KernelValue::LnPlus(self.prior.shift + (lam * ea0 + bands.top()))
-            }
-            Some(bands) => {
-                // The offer's score of each band (b + ln(den/num · e_k)).
-                for ((o, &e), &r) in out.iter_mut().zip(&bands.e).zip(&bands.r) {
-                    *o = self.prior.shift + (lam * ea0 + r) + (*o * e).ln();
-                }
-                KernelValue::Score
-            }
-        }
+        finish(&self.c, &self.prior, self.bands.as_ref(), outer, out)
     }
 }

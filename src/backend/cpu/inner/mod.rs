@@ -8,12 +8,14 @@ mod blocks;
 mod factor;
 mod fused;
 mod lemma;
+mod wide;
 
 pub(super) use self::offer as offer_decided;
 pub(super) use factor::FactorKernel;
 #[cfg(test)]
 pub(super) use lemma::INNER_BLOCK;
 pub(super) use lemma::LemmaKernel;
+pub(super) use wide::WideKernel;
 
 use crate::model::packed::Sym4;
 use crate::tracking::problem::Problem;
@@ -36,14 +38,27 @@ impl Prior {
 }
 
 /// Packed 4×4 `A_ij = Hᵀ H / R` of eq. 22 (zero when invisible; `p Hᵀ H / R`
-/// under SPEC 1.8).
+/// under SPEC 1.8); a 3-D table's packed 3 × 3 in its leading block.
 #[inline]
 pub(super) fn information(problem: &Problem, j: usize, c: usize, i: usize) -> Sym4 {
-    let [a00, a10, a11] = problem.entry(j, c, i).info;
     let mut a = Sym4::ZERO;
-    // Packed lower triangle, row-major: (0,0), (1,0), (1,1) are 0, 1, 2.
-    a.0[..3].copy_from_slice(&[a00, a10, a11]);
+    // Packed lower triangle, row-major: (0,0), (1,0), (1,1) are 0, 1, 2,
+    // and (2,0), (2,1), (2,2) are 3, 4, 5 (the order of `Packed3`).
+    if problem.wide() {
+        a.0[..6].copy_from_slice(&problem.sensor(j).wide[c * problem.n_objects() + i]);
+    } else {
+        a.0[..3].copy_from_slice(&problem.entry(j, c, i).info);
+    }
     a
+}
+
+/// What the 4×4 path adds to `ln det` of the information it factors: a
+/// 3-D table's objects carry `I₄` as their prior information in the
+/// reduced coordinates ([`crate::tracking::reduce`]) and `ln det P_i⁻¹` as
+/// a number; every other problem's prior information is the matrix itself.
+#[inline]
+pub(super) fn prior_ln_det(problem: &Problem, i: usize) -> f64 {
+    if problem.wide() { problem.objects()[i].ln_det_info } else { 0.0 }
 }
 
 /// How the values a kernel writes relate to the score `I`.
@@ -229,6 +244,45 @@ impl<'a> InnerSpace<'a> {
             return 0.0;
         }
         self.outer_sensors.iter().zip(outer).map(|(&j, &c)| self.problem.sensor(j).gain[c as usize]).sum::<f64>()
+    }
+}
+
+/// The last step of a kernel's [`InnerKernel::fill`]: `out[k]` holds `r =
+/// e^−shift E_all` of each inner candidate after `outer` (eq. 19), which
+/// becomes the paper form's score, or in the log forms a value whose
+/// logarithm plus the returned base is the score (one band of the
+/// association terms, [`LogBands`]) or the score itself (several).
+#[inline]
+pub(super) fn finish(
+    c: &InnerSpace<'_>,
+    prior: &Prior,
+    bands: Option<&blocks::LogBands>,
+    outer: &[u32],
+    out: &mut [f64],
+) -> KernelValue {
+    let ea0 = c.prefix_assoc(outer);
+    let lam = c.lambda;
+    match bands {
+        None => {
+            let scale = prior.shift.exp();
+            for (o, &ea) in out.iter_mut().zip(&c.ea) {
+                *o = scale * *o + lam * (ea0 + ea);
+            }
+            KernelValue::Score
+        }
+        Some(bands) if bands.members.len() == 1 => {
+            for (o, &e) in out.iter_mut().zip(&bands.e) {
+                *o *= e;
+            }
+            KernelValue::LnPlus(prior.shift + (lam * ea0 + bands.top()))
+        }
+        Some(bands) => {
+            // The offer's score of each band (b + ln(den/num · e_k)).
+            for ((o, &e), &r) in out.iter_mut().zip(&bands.e).zip(&bands.r) {
+                *o = prior.shift + (lam * ea0 + r) + (*o * e).ln();
+            }
+            KernelValue::Score
+        }
     }
 }
 
