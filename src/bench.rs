@@ -1,6 +1,8 @@
 //! The fixed benchmark suite of `activesense bench`: the paper scenario's
 //! exhaustive and greedy searches, a 3-sensor exhaustive search, batch
-//! scoring of 10⁶ placements and the dense box's contact selection, on
+//! scoring of 10⁶ placements, exhaustive search of two placement tables of
+//! sensors the paper does not have (range-bearing radars, pan-tilt cameras
+//! in 3-D) and the dense box's contact selection, on
 //! every available backend, reported as placements per second. The
 //! workloads ([`Workload`], [`Suite`]) are defined here once; the criterion
 //! harness (`benches/timings`) times the same calls with statistics.
@@ -121,6 +123,12 @@ pub enum Workload {
     ThreeExhaustive,
     /// Batch scoring of 10⁶ given placements of the paper scenario.
     Batch,
+    /// Exhaustive search of two range-bearing radars' table (SPEC 4: m = 2,
+    /// k = 2, 2 × 729 stations, the paper's score settings).
+    RadarTable,
+    /// Exhaustive search of two pan-tilt cameras' table over objects in 3-D
+    /// (n = 6, m = 2, k = 3: the 3 × 3 kernels; 2 × 729 stations).
+    PanTiltTable,
     /// Every contact site of the dense box scored once (k = 1).
     TactileSites,
     /// Every pair of the dense box's sites (k = 2), exhaustively.
@@ -129,11 +137,13 @@ pub enum Workload {
 
 impl Workload {
     /// Every workload, in the order the suite runs them.
-    pub const ALL: [Workload; 6] = [
+    pub const ALL: [Workload; 8] = [
         Workload::PaperExhaustive,
         Workload::PaperGreedy,
         Workload::ThreeExhaustive,
         Workload::Batch,
+        Workload::RadarTable,
+        Workload::PanTiltTable,
         Workload::TactileSites,
         Workload::TactilePairs,
     ];
@@ -145,6 +155,8 @@ impl Workload {
             Workload::PaperGreedy => "paper greedy (M=2)",
             Workload::ThreeExhaustive => "three-camera exhaustive (M=3)",
             Workload::Batch => "batch scoring (the scores)",
+            Workload::RadarTable => "radar table exhaustive (k=2)",
+            Workload::PanTiltTable => "pan-tilt 3-D exhaustive (k=3)",
             Workload::TactileSites => "tactile sites scored (k=1)",
             Workload::TactilePairs => "tactile pairs, exhaustive (k=2)",
         }
@@ -157,6 +169,8 @@ impl Workload {
             Workload::PaperGreedy => "paper_greedy_M2",
             Workload::ThreeExhaustive => "three_exhaustive_M3",
             Workload::Batch => "batch_1e6_M2",
+            Workload::RadarTable => "radar_table_exhaustive_M2",
+            Workload::PanTiltTable => "pan_tilt_table_exhaustive_M2",
             Workload::TactileSites => "tactile_sites_k1",
             Workload::TactilePairs => "tactile_pairs_k2",
         }
@@ -173,6 +187,11 @@ pub struct Suite {
     pub three: Problem,
     /// Pseudo-random full placements of the paper scenario (10⁶; `quick`: 10⁴).
     pub batch: Vec<u32>,
+    /// Two radars' table under the paper's score settings (2 × 729
+    /// stations; `quick`: 2 × 25).
+    pub radar: Problem,
+    /// Two pan-tilt cameras' 3-D table, likewise.
+    pub pan_tilt: Problem,
     /// The dense box's contact problem (10 012 sites; `quick`: 512).
     pub tactile: ContactProblem,
     quick: bool,
@@ -189,7 +208,13 @@ impl Suite {
         }
         let paper = Problem::new(&paper)?;
         let batch = batch_placements(&paper, if quick { 10_000 } else { 1_000_000 });
-        Ok(Suite { paper, three: Problem::new(&three)?, batch, tactile: tactile_problem(quick)?, quick })
+        let score = *paper.to_tables()?.score();
+        let side = if quick { 5 } else { 27 };
+        use crate::placement::stations::{pan_tilt_tables, radar_tables};
+        let radar = Problem::from_tables(radar_tables(1, 2, 2, side)?.with_score(score)?)?;
+        let pan_tilt = Problem::from_tables(pan_tilt_tables(1, 2, 2, side)?.with_score(score)?)?;
+        let (three, tactile) = (Problem::new(&three)?, tactile_problem(quick)?);
+        Ok(Suite { paper, three, batch, radar, pan_tilt, tactile, quick })
     }
 
     /// Placements (tactile: site subsets) one run of `workload` evaluates.
@@ -200,6 +225,8 @@ impl Suite {
             Workload::PaperGreedy => paper.iter().map(|&c| c as u64).sum(),
             Workload::ThreeExhaustive => three.iter().map(|&c| c as u64).product(),
             Workload::Batch => (self.batch.len() / 2) as u64,
+            Workload::RadarTable => self.radar.candidate_counts().iter().map(|&c| c as u64).product(),
+            Workload::PanTiltTable => self.pan_tilt.candidate_counts().iter().map(|&c| c as u64).product(),
             Workload::TactileSites => crate::tactile::problem::binomial(self.tactile.len(), 1),
             Workload::TactilePairs => crate::tactile::problem::binomial(self.tactile.len(), 2),
         }
@@ -207,9 +234,11 @@ impl Suite {
 
     /// Why `workload` is not run on the backend named `backend`, if it is
     /// not: the reference takes hours for 729³ placements and about a minute
-    /// for the dense box's pairs (full-size suite only).
+    /// for the dense box's pairs (full-size suite only), and the gpu refuses
+    /// 3-D tables.
     pub fn skip(&self, workload: Workload, backend: &str) -> Option<&'static str> {
         match (backend, workload, self.quick) {
+            ("gpu", Workload::PanTiltTable, _) => Some("3-D tables are refused by the device (2 × 2 kernels)"),
             ("reference", Workload::ThreeExhaustive, false) => Some("would take hours"),
             ("reference", Workload::TactilePairs, false) => Some("about a minute (faer at ~10⁶ subsets/s)"),
             _ => None,
@@ -223,6 +252,8 @@ impl Suite {
             Workload::PaperExhaustive => search::exhaustive(b, &self.paper, 1, &NoProgress).map(|_| ()),
             Workload::PaperGreedy => search::greedy(b, &self.paper, 1, &NoProgress).map(|_| ()),
             Workload::ThreeExhaustive => search::exhaustive(b, &self.three, 1, &NoProgress).map(|_| ()),
+            Workload::RadarTable => search::exhaustive(b, &self.radar, 1, &NoProgress).map(|_| ()),
+            Workload::PanTiltTable => search::exhaustive(b, &self.pan_tilt, 1, &NoProgress).map(|_| ()),
             Workload::Batch => {
                 // The scores alone, into a fresh column (what `Engine.score_batch` returns).
                 let mut score = vec![0.0; self.batch.len() / 2];

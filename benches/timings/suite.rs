@@ -28,13 +28,13 @@ fn backends() -> Vec<(&'static str, Box<dyn Scorer>)> {
 }
 
 /// Whether criterion times `workload` on `backend`: what the suite runs,
-/// less what ten samples would make take minutes (the reference's batch
-/// and pairs, the factor kernel's three cameras and pairs).
+/// less what ten samples would make take minutes (the reference's batch,
+/// pairs and tables, the factor kernel's three cameras and pairs).
 fn timed(suite: &Suite, workload: Workload, backend: &str) -> bool {
     suite.skip(workload, backend).is_none()
         && !matches!(
             (backend, workload),
-            ("reference", Workload::Batch | Workload::TactilePairs)
+            ("reference", Workload::Batch | Workload::TactilePairs | Workload::RadarTable | Workload::PanTiltTable)
                 | ("cpu-factor", Workload::ThreeExhaustive | Workload::TactileSites | Workload::TactilePairs)
         )
 }
