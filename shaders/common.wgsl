@@ -25,6 +25,28 @@ fn lemma_term(w: vec2<f32>, wj: vec2<f32>) -> f32 {
     return c * c;
 }
 
+// det(I + S) of a packed symmetric 3×3 S = [s00, s10, s11, s20, s21, s22] ⪰ 0
+// (a 3-D table's whitened information, SPEC 4 with k = 3), as three vec2
+// (s0 = (s00, s10), s1 = (s11, s20), s2 = (s21, s22)), by the L D Lᵀ pivots
+// of I + S, each at least 1 (the Schur complements of a matrix ⪰ I). Backward
+// stable as a Cholesky factor is: its relative error is a few ε (1 + tr S),
+// the cofactors' would be ε (1 + tr S)². The host's twin is
+// `model::packed::det3_spd`.
+fn det3_plus_identity(s0: vec2<f32>, s1: vec2<f32>, s2: vec2<f32>) -> f32 {
+    let a = 1.0 + s0.x;
+    let b = s0.y;
+    let c = 1.0 + s1.x;
+    let d = s1.y;
+    let e = s2.x;
+    let f = 1.0 + s2.y;
+    let l10 = b / a;
+    let l20 = d / a;
+    let p1 = c - l10 * b;
+    let t = e - l20 * b;
+    let p2 = f - l20 * d - t * t / p1;
+    return a * p1 * p2;
+}
+
 // ---- top-k lists -----------------------------------------------------------
 // An entry is (score, key) with key = (placement index within its chunk,
 // chunk number). "Better" is a higher score, then a smaller key (the

@@ -234,11 +234,9 @@ impl Suite {
 
     /// Why `workload` is not run on the backend named `backend`, if it is
     /// not: the reference takes hours for 729³ placements and about a minute
-    /// for the dense box's pairs (full-size suite only), and the gpu refuses
-    /// 3-D tables.
+    /// for the dense box's pairs (full-size suite only).
     pub fn skip(&self, workload: Workload, backend: &str) -> Option<&'static str> {
         match (backend, workload, self.quick) {
-            ("gpu", Workload::PanTiltTable, _) => Some("3-D tables are refused by the device (2 × 2 kernels)"),
             ("reference", Workload::ThreeExhaustive, false) => Some("would take hours"),
             ("reference", Workload::TactilePairs, false) => Some("about a minute (faer at ~10⁶ subsets/s)"),
             _ => None,

@@ -8,13 +8,14 @@ struct BatchParams {
     count: u32,       // placements in this chunk
     with_assoc: u32,
     row: u32,         // invocations per row of the 2-D grid
-    rank: u32,        // vectors per entry: 1 (w), or 2 (u, v: W = u uᵀ + v vᵀ, SPEC 4's m > 1)
+    rank: u32,        // vectors per entry: 1 (w), 2 (u, v: W = u uᵀ + v vᵀ, SPEC 4's m > 1), or 3 (a 3-D table's packed 3×3)
     _pad1: u32,
     _pad2: u32,
 }
 
 @group(0) @binding(0) var<uniform> B: BatchParams;
-// Per (row, object) `rank` vectors: w, or the eigen-axes u, v of a rank-two entry.
+// Per (row, object) `rank` vectors: w, the eigen-axes u, v of a rank-two entry,
+// or a 3-D table's packed 3×3 W as three vec2 (see `det3_plus_identity`).
 @group(0) @binding(1) var<storage, read> wtab: array<vec2<f32>>;
 @group(0) @binding(2) var<storage, read> invd: array<f32>;
 @group(0) @binding(3) var<storage, read> offsets: array<u32>;    // first table row of each sensor
@@ -34,6 +35,20 @@ fn batch(@builtin(global_invocation_id) gid: vec3<u32>) {
     let r = B.rank;
     var inv = 0.0;
     for (var i = 0u; i < n; i = i + 1u) {
+        if (r == 3u) {
+            // A 3-D table: det(I + Σ_j W_j) of the packed sum, by its pivots.
+            var s0 = vec2<f32>(0.0, 0.0);
+            var s1 = vec2<f32>(0.0, 0.0);
+            var s2 = vec2<f32>(0.0, 0.0);
+            for (var j = 0u; j < m; j = j + 1u) {
+                let e = ((offsets[j] + placements[first + j]) * n + i) * 3u;
+                s0 = s0 + wtab[e];
+                s1 = s1 + wtab[e + 1u];
+                s2 = s2 + wtab[e + 2u];
+            }
+            inv = inv + weight[i] / det3_plus_identity(s0, s1, s2);
+            continue;
+        }
         // det(I + Σ_j W_j) = 1 + Σ |x|² + Σ_{pairs} (x × y)² over every
         // vector x of the placement's entries (Cauchy–Binet).
         var d = 1.0;

@@ -24,7 +24,7 @@ struct SearchParams {
     chunk: u32,       // chunk number (second half of the key)
     row: u32,         // workgroups per row of the 2-D grid
     fused: u32,       // 1: E_all as one running fraction (products within f32, host-checked)
-    rank: u32,        // vectors per entry: 1 (w), or 2 (u, v: W = u uᵀ + v vᵀ, SPEC 4's m > 1)
+    rank: u32,        // vectors per entry: 1 (w), 2 (u, v: W = u uᵀ + v vᵀ, SPEC 4's m > 1), or 3 (a 3-D table's packed 3×3)
 }
 
 @group(0) @binding(0) var<uniform> S: SearchParams;
@@ -35,7 +35,9 @@ struct SearchParams {
 @group(0) @binding(5) var<storage, read> weight: array<f32>;
 // Per slot: base_i = 1 + Σ|w|² + Σ cross² of the outer sensors' vectors (N
 // floats), then their E_a, then their vectors (n_outer · N · rank vec2,
-// sensor-major). `wtab` holds `rank` vectors per (row, object).
+// sensor-major). `wtab` holds `rank` vectors per (row, object). A 3-D
+// table's (rank 3): per object the outer sensors' packed Σ W (6 floats),
+// then their E_a.
 @group(0) @binding(6) var<storage, read> prefix: array<f32>;
 @group(0) @binding(7) var<storage, read_write> results: array<vec4<u32>>;
 @group(0) @binding(8) var<storage, read_write> acc: array<vec4<u32>>;
@@ -52,6 +54,27 @@ fn loop_cut() {
     atomicOr(&status[0], 1u);
 }
 
+// det(I + S + W_b + W_a) of object i of a 3-D table's placement: the slot's
+// packed sum S of the outer sensors plus the inner candidates' entries.
+fn det_wide(base: u32, i: u32, ga: u32, gb: u32) -> f32 {
+    let n = S.n_objects;
+    let o = base + 6u * i;
+    var s0 = vec2<f32>(prefix[o], prefix[o + 1u]);
+    var s1 = vec2<f32>(prefix[o + 2u], prefix[o + 3u]);
+    var s2 = vec2<f32>(prefix[o + 4u], prefix[o + 5u]);
+    let eb = (gb * n + i) * 3u;
+    s0 = s0 + wtab[eb];
+    s1 = s1 + wtab[eb + 1u];
+    s2 = s2 + wtab[eb + 2u];
+    if (S.has_a == 1u) {
+        let ea = (ga * n + i) * 3u;
+        s0 = s0 + wtab[ea];
+        s1 = s1 + wtab[ea + 1u];
+        s2 = s2 + wtab[ea + 2u];
+    }
+    return det3_plus_identity(s0, s1, s2);
+}
+
 // The parts of the shifted score of placement (slot, a_pos, b_pos):
 // (den, num, E_a) with e^−shift E_all = den / num. With `fused`, den = Π_i d_i
 // and num = Σ_i weight_i Π_{l≠i} d_l, accumulated without dividing (d_i ≥ 1
@@ -65,43 +88,15 @@ fn score_parts(slot: u32, a_pos: u32, b_pos: u32) -> vec3<f32> {
         ga = list_a[a_pos];
     }
     let base = (slot - S.slot_base) * S.stride;
-    let wbase = base + n + 1u;
     var num = 0.0;
     var den = 1.0;
     var i = 0u;
-    let r = S.rank;
     for (; i < n; i = i + 1u) {
-        let eb = (gb * n + i) * r;
-        let wb = wtab[eb];
-        // det(I + Σ_j W_j), one rank-one term at a time (Cauchy–Binet): a
-        // rank-two entry is its two axes (vb, va, vj below; zero for rank one).
-        var d = prefix[base + i] + dot(wb, wb);
-        var vb = vec2<f32>(0.0, 0.0);
-        if (r == 2u) {
-            vb = wtab[eb + 1u];
-            d = d + dot(vb, vb) + lemma_term(wb, vb);
-        }
-        var wa = vec2<f32>(0.0, 0.0);
-        var va = vec2<f32>(0.0, 0.0);
-        if (S.has_a == 1u) {
-            let ea = (ga * n + i) * r;
-            wa = wtab[ea];
-            d = d + dot(wa, wa) + lemma_term(wb, wa);
-            if (r == 2u) {
-                va = wtab[ea + 1u];
-                d = d + dot(va, va) + lemma_term(wa, va) + lemma_term(wb, va) + lemma_term(vb, wa)
-                    + lemma_term(vb, va);
-            }
-        }
-        for (var j = 0u; j < S.n_outer; j = j + 1u) {
-            let o = wbase + (j * n + i) * r * 2u;
-            let wj = vec2<f32>(prefix[o], prefix[o + 1u]);
-            d = d + lemma_term(wb, wj) + lemma_term(wa, wj);
-            if (r == 2u) {
-                let vj = vec2<f32>(prefix[o + 2u], prefix[o + 3u]);
-                d = d + lemma_term(vb, wj) + lemma_term(va, wj) + lemma_term(wb, vj) + lemma_term(wa, vj)
-                    + lemma_term(vb, vj) + lemma_term(va, vj);
-            }
+        var d = 0.0;
+        if (S.rank == 3u) {
+            d = det_wide(base, i, ga, gb);
+        } else {
+            d = det_flat(base, i, ga, gb);
         }
         if (S.fused == 1u) {
             num = num * d + weight[i] * den;
@@ -115,12 +110,56 @@ fn score_parts(slot: u32, a_pos: u32, b_pos: u32) -> vec3<f32> {
     }
     var ea = 0.0;
     if (S.with_assoc == 1u) {
-        ea = prefix[base + n] - invd[gb];
+        ea = prefix[base + select(n, 6u * n, S.rank == 3u)] - invd[gb];
         if (S.has_a == 1u) {
             ea = ea - invd[ga];
         }
     }
     return vec3<f32>(den, num, ea);
+}
+
+// det(I + Σ_j W_j) of object i of the placement, one rank-one term at a time
+// (Cauchy–Binet): a rank-two entry is its two axes (vb, va, vj below; zero
+// for rank one); the slot holds the outer sensors' base and vectors.
+fn det_flat(base: u32, i: u32, ga: u32, gb: u32) -> f32 {
+    let n = S.n_objects;
+    let wbase = base + n + 1u;
+    let r = S.rank;
+    let eb = (gb * n + i) * r;
+    let wb = wtab[eb];
+    var d = prefix[base + i] + dot(wb, wb);
+    var vb = vec2<f32>(0.0, 0.0);
+    if (r == 2u) {
+        vb = wtab[eb + 1u];
+        d = d + dot(vb, vb) + lemma_term(wb, vb);
+    }
+    var wa = vec2<f32>(0.0, 0.0);
+    var va = vec2<f32>(0.0, 0.0);
+    if (S.has_a == 1u) {
+        let ea = (ga * n + i) * r;
+        wa = wtab[ea];
+        d = d + dot(wa, wa) + lemma_term(wb, wa);
+        if (r == 2u) {
+            va = wtab[ea + 1u];
+            d = d + dot(va, va) + lemma_term(wa, va) + lemma_term(wb, va) + lemma_term(vb, wa)
+                + lemma_term(vb, va);
+        }
+    }
+    var j = 0u;
+    for (; j < S.n_outer; j = j + 1u) {
+        let o = wbase + (j * n + i) * r * 2u;
+        let wj = vec2<f32>(prefix[o], prefix[o + 1u]);
+        d = d + lemma_term(wb, wj) + lemma_term(wa, wj);
+        if (r == 2u) {
+            let vj = vec2<f32>(prefix[o + 2u], prefix[o + 3u]);
+            d = d + lemma_term(vb, wj) + lemma_term(va, wj) + lemma_term(wb, vj) + lemma_term(wa, vj)
+                + lemma_term(vb, vj) + lemma_term(va, vj);
+        }
+    }
+    if (j != S.n_outer) {
+        loop_cut();
+    }
+    return d;
 }
 
 // The shifted score from its parts: for the log form ln E_all − shift + λ E_a,

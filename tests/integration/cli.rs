@@ -584,8 +584,8 @@ fn plan_a_radar_table_file_on_every_backend() {
 
 /// A table of pan-tilt cameras over objects in 3-D (n = 6, m = 2, k = 3)
 /// written as a file: the CLI's exact plan on cpu is the library's to the
-/// bit and certified; `--backend gpu` is refused with the cause (the
-/// device's kernels are 2 × 2), never scored wrong.
+/// bit and certified; on the gpu (where an adapter opens) its placement
+/// scores the optimum to SPEC 3's tolerance.
 #[test]
 fn plan_a_pan_tilt_table_file() {
     use activesense::{BackendChoice, Engine, Search};
@@ -603,10 +603,11 @@ fn plan_a_pan_tilt_table_file() {
     assert_eq!(cpu["score"].as_f64().unwrap(), want.scores.score);
     assert!(cpu["optimal"].as_bool().unwrap() && cpu["upper_bound"].as_f64().unwrap() >= want.scores.score);
     if crate::common::gpu().is_some() {
-        let out = activesense(&["plan", path.to_str().unwrap(), "--backend", "gpu"]);
-        assert!(!out.status.success());
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert!(err.contains("3-D table") && err.contains("cpu and reference"), "{err}");
+        let out = activesense(&["plan", path.to_str().unwrap(), "--search", "exact", "--backend", "gpu", "--json"]);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let gpu: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        let got = gpu["score"].as_f64().unwrap();
+        assert!(crate::common::within_gpu(got, want.scores.score), "gpu {got} vs cpu {}", want.scores.score);
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -187,8 +187,9 @@ fn table_problems_on_the_gpu() {
     let Some(g) = common::gpu_device() else { return };
     let seed = common::fresh_seed("table_problems_on_the_gpu");
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut ranks = [0; 2];
-    for (case, shape) in shapes(&mut rng, 2).into_iter().enumerate() {
+    let mut ranks = [0; 3];
+    let all: Vec<Shape> = shapes(&mut rng, 2).into_iter().chain(shapes(&mut rng, 3)).collect();
+    for (case, shape) in all.into_iter().enumerate() {
         let t = random_table(&mut rng, &shape);
         let p = Problem::from_tables(t.clone()).unwrap();
         let width = t.n_sensors();
@@ -200,7 +201,7 @@ fn table_problems_on_the_gpu() {
             let tol = common::GPU_TOL * b.ln_e_all.abs().max(1.0);
             assert!((a.ln_e_all - b.ln_e_all).abs() <= tol, "seed {seed} case {case} placement {k}: {a:?} vs {b:?}");
         }
-        ranks[p.rank_two() as usize] += 1;
+        ranks[if p.wide() { 2 } else { p.rank_two() as usize }] += 1;
         let cpu = activesense::backend::cpu::Cpu::default();
         // The top 16 (the device's most) rank by rank (each rescored in f64): a device score
         // that loses a term reorders them.
@@ -215,13 +216,19 @@ fn table_problems_on_the_gpu() {
             }
         }
     }
-    assert!(ranks[0] > 0 && ranks[1] > 0, "rank one and two both covered: {ranks:?}");
+    assert!(ranks.iter().all(|&r| r > 0), "rank one, two and 3-D tables all covered: {ranks:?}");
     // Four radars of strong measurements (whitened axes of 2–5, so every
     // cross term of the two axes of an entry and of the outer sensors' axes
     // moves the scores): the device's top 16 rank by rank, both forms.
     let cpu = activesense::backend::cpu::Cpu::default();
-    for form in [ScoreForm::Log, ScoreForm::Paper] {
-        let t = activesense::placement::stations::radar_tables(seed, 4, 3, 3).unwrap();
+    for (form, producer) in
+        [ScoreForm::Log, ScoreForm::Paper].into_iter().flat_map(|f| [(f, "radars"), (f, "pan-tilt")])
+    {
+        let t = if producer == "radars" {
+            activesense::placement::stations::radar_tables(seed, 4, 3, 3).unwrap()
+        } else {
+            activesense::placement::stations::pan_tilt_tables(seed, 4, 3, 3).unwrap()
+        };
         let t = t.clone().with_score(TableScore { form, ..*t.score() }).unwrap();
         let p = Problem::from_tables(t.clone()).unwrap();
         let flat: Vec<u32> = (0..4 * 200).map(|_| (uniform(&mut rng) * 9.0) as u32).collect();
@@ -231,7 +238,7 @@ fn table_problems_on_the_gpu() {
             let tol = common::GPU_TOL * b.ln_e_all.abs().max(1.0);
             assert!(
                 (a.ln_e_all - b.ln_e_all).abs() <= tol,
-                "seed {seed} radars {form:?} placement {k}: {a:?} vs {b:?}"
+                "seed {seed} {producer} {form:?} placement {k}: {a:?} vs {b:?}"
             );
         }
         let device = activesense::tracking::search::exhaustive(g, &p, 16, &NoProgress).unwrap();
@@ -239,7 +246,7 @@ fn table_problems_on_the_gpu() {
         for (r, (d, h)) in device.ranked.iter().zip(&host.ranked).enumerate() {
             let (a, b) = (d.scores.score, h.scores.score);
             let tol = common::GPU_TOL * b.abs().max(1.0);
-            assert!((a - b).abs() <= tol, "seed {seed} radars {form:?} rank {r}: device {a} vs host {b}");
+            assert!((a - b).abs() <= tol, "seed {seed} {producer} {form:?} rank {r}: device {a} vs host {b}");
         }
     }
 }
@@ -319,8 +326,7 @@ fn three_dimensional_tables_search_as_the_brute_force() {
 
 /// What the core does not take yet is refused with an error naming the
 /// field, never scored wrong: an object whose entries span four
-/// dimensions of its whitened state (k > 3), and a 3-D table on the
-/// device, whose kernels are 2 × 2. The oracle scores both.
+/// dimensions of its whitened state (k > 3). The oracle scores it.
 #[test]
 fn tables_past_the_core_are_refused() {
     let mut rng = ChaCha8Rng::seed_from_u64(7);
@@ -344,13 +350,5 @@ fn tables_past_the_core_are_refused() {
     assert!(err.starts_with("sensors[") && err.contains("entries span more than 3 dimensions"), "{err}");
     assert!(Reference::score_tables(&t, &[1, 0, 1, 1]).unwrap().score.is_finite());
     let t = Tables::new(3, vec![spd(&mut rng, 3, 0.1)], sensors(3), TableScore::default()).unwrap();
-    let p = Problem::from_tables(t.clone()).unwrap();
-    assert!(p.wide());
-    #[cfg(feature = "gpu")]
-    if let Some(g) = common::gpu_device() {
-        let err = g.score_batch(&p, Batch::new(3, &[1, 0, 1])).unwrap_err().to_string();
-        assert!(err.contains("3-D table") && err.contains("cpu and reference"), "{err}");
-        let err = activesense::tracking::search::exhaustive(g, &p, 1, &NoProgress).unwrap_err().to_string();
-        assert!(err.contains("3-D table"), "{err}");
-    }
+    assert!(Problem::from_tables(t).unwrap().wide());
 }

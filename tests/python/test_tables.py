@@ -153,8 +153,8 @@ def test_a_numpy_3d_table_plans_as_its_brute_force(search):
     except Exception as e:  # no adapter here: the cpu half stands
         print(f"SKIPPED (gpu half): {e}")
         return
-    with pytest.raises(Exception, match="3-D table"):
-        gpu.plan(search)
+    # The device's choice scores the optimum to SPEC 3's tolerance (1e-4).
+    assert gpu.plan(search)["score"] >= score - 1e-4 * max(1.0, abs(score))
 
 
 def test_an_exported_table_plans_as_its_scenario(root, tmp_path):

@@ -22,7 +22,8 @@ pub struct BatchParams {
     pub with_assoc: u32,
     /// Invocations per row of the 2-D grid.
     pub row: u32,
-    /// Vectors per table entry: 1, or 2 for rank-two entries (SPEC 4, m > 1).
+    /// Vectors per table entry: 1, 2 for rank-two entries (SPEC 4, m > 1), or
+    /// 3 for a 3-D table's packed 3 × 3 (three vec2).
     pub rank: u32,
     /// Padding.
     pub _pad1: u32,
@@ -74,7 +75,8 @@ pub struct SearchParams {
     /// 1: `E_all` as one running fraction, compared without dividing (the
     /// host has shown that its products stay within f32).
     pub fused: u32,
-    /// Vectors per table entry: 1, or 2 for rank-two entries (SPEC 4, m > 1).
+    /// Vectors per table entry: 1, 2 for rank-two entries (SPEC 4, m > 1), or
+    /// 3 for a 3-D table's packed 3 × 3 (three vec2).
     pub rank: u32,
 }
 

@@ -6,7 +6,9 @@
 //!   each row's gain `−λ/D_j + μ v_j`, rounded once to f32 and uploaded once
 //!   per problem. It stays on the device. (The geometry is not redone in
 //!   f32: `src/backend/gpu/tracking.rs` says why.) A placement table's
-//!   entry of rank two (SPEC 4, m > 1) goes as its two eigen-axes.
+//!   entry of rank two (SPEC 4, m > 1) goes as its two eigen-axes, a 3-D
+//!   table's entry (k = 3) as its packed 3 × 3 (`det(I₃ + Σ W)` by its
+//!   pivots, `det3_plus_identity` in `shaders/common.wgsl`).
 //! * **Stage 2, search** (`shaders/tracking/search.wgsl`): the placements of a search
 //!   space in chunks; `det(I₂ + Σ w wᵀ)` (over every axis of the entries) in the cancellation-free
 //!   Cauchy–Binet form (see `shaders/common.wgsl`), the score, and a top-k

@@ -16,8 +16,9 @@ use crate::tracking::topk::TopK;
 pub(super) struct Prepared {
     problem_id: u64,
     pub(super) n_objects: usize,
-    /// Vectors per (row, object) in `wtab`: 1, or 2 where the problem has
-    /// rank-two entries ([`Problem::rank_two`]: their eigen-axes).
+    /// Vectors per (row, object) in `wtab`: 1, 2 where the problem has
+    /// rank-two entries ([`Problem::rank_two`]: their eigen-axes), or 3 for
+    /// a 3-D table ([`Problem::wide`]: the packed 3 × 3 as three vec2).
     pub(super) rank: usize,
     /// First table row of each sensor.
     offsets: Vec<u32>,
@@ -44,13 +45,6 @@ impl Gpu {
         if let Some(p) = cache.as_ref().filter(|p| p.problem_id == problem.id()) {
             return Ok(p.clone());
         }
-        if problem.wide() {
-            return Err(backend_error(
-                "a 3-D table (an object whose entries span three whitened dimensions) is scored by the cpu and \
-                 reference backends; the device's kernels are 2 × 2"
-                    .to_string(),
-            ));
-        }
         let n = problem.n_objects();
         // The table the device scores is the host's stage 1 (SPEC 4.5: the
         // tracking problem as its placement table), each value computed in
@@ -68,14 +62,28 @@ impl Gpu {
         // A table's rank-two entry (SPEC 4, m > 1) goes as its two eigen-axes
         // u, v (W = u uᵀ + v vᵀ, `eigen_axes`), 16 bytes, and the shaders add
         // their Cauchy–Binet terms (`rank` = 2): with rank-one entries only,
-        // one vector each and the same arithmetic as before.
-        let rank = if problem.rank_two() { 2 } else { 1 };
+        // one vector each and the same arithmetic as before. A 3-D table's
+        // entry (`Problem::wide`) goes as its packed 3 × 3, three vec2
+        // (`rank` = 3), and the shaders take det(I + Σ W) by its pivots.
+        let rank = if problem.wide() {
+            3
+        } else if problem.rank_two() {
+            2
+        } else {
+            1
+        };
         let mut offsets = Vec::with_capacity(problem.n_sensors());
         let mut wtab_host: Vec<[f32; 2]> = Vec::new();
         let f32s = |w: [f64; 2]| w.map(|v| v as f32);
         for j in 0..problem.n_sensors() {
             let table = problem.sensor(j);
             offsets.push((wtab_host.len() / (n.max(1) * rank)) as u32);
+            if rank == 3 {
+                for w in &table.wide {
+                    wtab_host.extend([f32s([w[0], w[1]]), f32s([w[2], w[3]]), f32s([w[4], w[5]])]);
+                }
+                continue;
+            }
             for row in table.entries.chunks(n.max(1)).take(table.candidates.len()) {
                 for e in row {
                     match (rank, e.w) {
@@ -209,8 +217,7 @@ impl Backend for Gpu {
     /// stage uploads and sums every held sensor again, so greedy on the
     /// device would cost `O(M²)`.
     fn sweeps<'a>(&'a self, problem: &'a Problem, placement: &[u32]) -> Option<Box<dyn Sweeps + 'a>> {
-        // (A 3-D table is refused by the device's stages, as by its searches.)
-        (problem.n_sensors() > HOST_SWEEPS_FROM && !problem.wide())
+        (problem.n_sensors() > HOST_SWEEPS_FROM)
             .then(|| crate::backend::cpu::tracking::lemma_sweeps(problem, placement))
     }
 
@@ -369,7 +376,8 @@ impl Gpu {
         let list_b = list(b_sensor);
         let list_a = a_sensor.map(list).unwrap_or_else(|| vec![0]);
         let inner = list_b.len() as u64 * a_sensor.map_or(1, |j| space.sensors[j].len() as u64);
-        let stride = n + 1 + 2 * n_outer * n * p.rank;
+        // (A 3-D table's slot: per object the outer sensors' packed Σ W, then E_a.)
+        let stride = if p.rank == 3 { 6 * n + 1 } else { n + 1 + 2 * n_outer * n * p.rank };
         let max_groups = self.max_groups.unwrap_or(if self.adapter.software {
             MAX_SEARCH_GROUPS_SOFTWARE
         } else {
@@ -475,7 +483,8 @@ impl Gpu {
 /// device's own f32 table, rounded once: per object the Cauchy–Binet base
 /// `1 + Σ |x|² + Σ_{pairs} (x × y)²` over the outer sensors' vectors (one per
 /// entry, or a rank-two entry's two axes), then `−Σ_j 1/D_j`, then the outer
-/// sensors' vectors.
+/// sensors' vectors; a 3-D table's: per object the outer sensors' packed
+/// `Σ W` (six values), then `−Σ_j 1/D_j`.
 fn prefix_data(p: &Prepared, plan: &SearchPlan, slots: std::ops::RangeInclusive<u64>, outer: &mut [u32]) -> Vec<f32> {
     let (n, n_outer, rank) = (p.n_objects, plan.n_outer, p.rank);
     let mut prefix = Vec::with_capacity((slots.end() - slots.start() + 1) as usize * plan.stride);
@@ -483,8 +492,21 @@ fn prefix_data(p: &Prepared, plan: &SearchPlan, slots: std::ops::RangeInclusive<
         plan.outer_space.decode_into(slot, outer);
         // Vector q of object i: entry q / rank's axis q % rank.
         let first = |j: usize, i: usize| ((p.offsets[j] + outer[j]) as usize * n + i) * rank;
+        if rank == 3 {
+            // A 3-D table: per object the outer sensors' packed Σ W.
+            for i in 0..n {
+                let mut sum = [0.0f64; 6];
+                for j in 0..n_outer {
+                    let e = &p.wtab_host[first(j, i)..first(j, i) + 3];
+                    for (t, v) in e.iter().flatten().enumerate() {
+                        sum[t] += *v as f64;
+                    }
+                }
+                prefix.extend(sum.iter().map(|&v| v as f32));
+            }
+        }
         let vector = |q: usize, i: usize| p.wtab_host[first(q / rank, i) + q % rank].map(|v| v as f64);
-        let mut base = vec![1.0f64; n];
+        let mut base = vec![1.0f64; if rank == 3 { 0 } else { n }];
         for (i, b) in base.iter_mut().enumerate() {
             for q in 0..n_outer * rank {
                 let w = vector(q, i);
@@ -503,7 +525,7 @@ fn prefix_data(p: &Prepared, plan: &SearchPlan, slots: std::ops::RangeInclusive<
             0.0
         };
         prefix.push(ea as f32);
-        for j in 0..n_outer {
+        for j in 0..if rank == 3 { 0 } else { n_outer } {
             for i in 0..n {
                 prefix.extend(p.wtab_host[first(j, i)..first(j, i) + rank].iter().flatten());
             }
