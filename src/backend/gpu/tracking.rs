@@ -46,6 +46,18 @@ impl Gpu {
             return Ok(p.clone());
         }
         let n = problem.n_objects();
+        if problem.wide() {
+            // A 3-D table's det(I + Σ W) is a product of three pivots on the
+            // device, each up to 1 + tr W: past e^MAX_F32_LN_DET it could
+            // leave f32 (the 2 × 2 Cauchy–Binet sums stay far inside it).
+            if let Some(i) = (0..n).find(|&i| problem.ln_gain_upper_bound(i) > MAX_F32_LN_DET) {
+                return Err(backend_error(format!(
+                    "objects[{i}]: this 3-D table's det(I + Σ W) can reach e^{:.0}, past what the device's f32 \
+                     holds (e^{MAX_F32_LN_DET:.0}); use --backend cpu",
+                    problem.ln_gain_upper_bound(i)
+                )));
+            }
+        }
         // The table the device scores is the host's stage 1 (SPEC 4.5: the
         // tracking problem as its placement table), each value computed in
         // f64 and rounded once to f32: w = √p Lᵀ ∂h/∂o / σ per (row,
@@ -122,6 +134,11 @@ impl Gpu {
         Ok(prepared)
     }
 }
+
+/// The largest `ln det(I + Σ W)` of an object that a 3-D table may reach
+/// on the device: `e^85 ≈ 8·10³⁶`, inside f32's `3.4·10³⁸` with the
+/// rounding of three pivots to spare.
+const MAX_F32_LN_DET: f64 = 85.0;
 
 /// Placements beyond the top-k that each batch of exact search's leaves
 /// brings back from the device to be rescored in f64.
