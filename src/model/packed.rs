@@ -231,9 +231,10 @@ pub fn trace3(m: &Packed3) -> f64 {
 /// `det(M + W) = det M + tr(adj(M) W) + tr(M adj(W)) + det W` exactly (the
 /// expansion of `det(M + tW)` in `t`, evaluated at 1), so with `M` fixed
 /// (a prefix of sensors) each candidate costs one 13-term dot product.
-/// Returns `(det M, [adj M, M, 1])`, off-diagonal coefficients doubled.
+/// Returns `[adj M, M, 1]`, off-diagonal coefficients doubled (the
+/// constant `det M` is the caller's: [`det3_spd`] for a positive definite `M`).
 #[inline(always)]
-pub fn mixed_coefficients(m: &Packed3) -> (f64, [f64; 13]) {
+pub fn mixed_coefficients(m: &Packed3) -> [f64; 13] {
     let adj = adj3(m);
     let twice = |x: &Packed3| [x[0], 2.0 * x[1], x[2], 2.0 * x[3], 2.0 * x[4], x[5]];
     let (a, b) = (twice(&adj), twice(m));
@@ -241,7 +242,7 @@ pub fn mixed_coefficients(m: &Packed3) -> (f64, [f64; 13]) {
     c[..6].copy_from_slice(&a);
     c[6..12].copy_from_slice(&b);
     c[12] = 1.0;
-    (det3(m), c)
+    c
 }
 
 /// A candidate's side of [`mixed_coefficients`]: `[W, adj W, det W]`.
@@ -334,7 +335,7 @@ mod tests {
             }
             assert!((dot3(&m, &w) - (&fm * &fw).diagonal().column_vector().sum()).abs() <= 1e-12 * 30.0);
             let sum = (&fm + &fw).determinant();
-            let (d0, coef) = mixed_coefficients(&m);
+            let (d0, coef) = (det3(&m), mixed_coefficients(&m));
             let x = mixed_terms(&w);
             let affine = d0 + coef.iter().zip(&x).map(|(a, b)| a * b).sum::<f64>();
             assert!((affine - sum).abs() <= 1e-11 * (1.0 + sum.abs()), "seed {seed} trial {trial}: {affine} vs {sum}");

@@ -106,7 +106,12 @@ pub fn reduce(t: &Tables) -> Result<(Vec<Predicted>, Vec<SensorTable>)> {
         .collect();
     // The problem's k: 2 when every entry lies in its object's two leading
     // directions (the 2 × 2 kernels), else 3.
-    let dims = if first_outside(&white, &eigen, 2).is_none() { 2 } else { 3 };
+    // (What lies in two directions lies in three: the second pass only
+    // where the first finds an entry outside.)
+    let (dims, outside) = match first_outside(&white, &eigen, 2) {
+        None => (2, None),
+        Some(_) => (3, first_outside(&white, &eigen, MAX_DIMENSIONS)),
+    };
     let basis: Vec<DMatrix<f64>> = eigen.iter().map(|q| q.columns(0, dims).into_owned()).collect();
     if dims == 3 {
         // The 4×4 path's prior of a 3-D object: I₄, the whitened identity
@@ -118,7 +123,7 @@ pub fn reduce(t: &Tables) -> Result<(Vec<Predicted>, Vec<SensorTable>)> {
             o.cov = [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]];
         }
     }
-    if let Some((j, c, i, residual)) = first_outside(&white, &eigen, MAX_DIMENSIONS) {
+    if let Some((j, c, i, residual)) = outside {
         let s = t.sensor(j);
         return Err(Error::invalid(
             format!("sensors[{j}].H[{c}][{i}]"),

@@ -85,12 +85,17 @@ def test_a_numpy_table_plans_as_its_brute_force(search, radar):
     assert all("joints" not in p for p in plan["placement"])
     greedy = activesense.plan(table, search="greedy", backend="reference")
     assert greedy["score"] <= score + 1e-9 * abs(score)
+    assert_gpu_plans_near(table, search, score)
+
+
+def assert_gpu_plans_near(table, search, score):
+    """The device's choice by `search` scores the optimum `score` to SPEC 3's
+    tolerance (1e-4); a note, not a failure, where no adapter opens."""
     try:
         gpu = activesense.Engine(table, backend="gpu")
     except Exception as e:  # no adapter here: the cpu half stands
         print(f"SKIPPED (gpu half): {e}")
         return
-    # The device's choice scores the optimum to SPEC 3's tolerance (1e-4).
     assert gpu.plan(search)["score"] >= score - 1e-4 * max(1.0, abs(score))
 
 
@@ -148,13 +153,7 @@ def test_a_numpy_3d_table_plans_as_its_brute_force(search):
     assert plan["score"] == score and plan["optimal"]
     reference = activesense.Engine(table, backend="reference").score_batch(np.array([placement], dtype=np.uint32))
     assert abs(reference[0] - score) <= 1e-10 * max(1.0, abs(score))
-    try:
-        gpu = activesense.Engine(table, backend="gpu")
-    except Exception as e:  # no adapter here: the cpu half stands
-        print(f"SKIPPED (gpu half): {e}")
-        return
-    # The device's choice scores the optimum to SPEC 3's tolerance (1e-4).
-    assert gpu.plan(search)["score"] >= score - 1e-4 * max(1.0, abs(score))
+    assert_gpu_plans_near(table, search, score)
 
 
 def test_an_exported_table_plans_as_its_scenario(root, tmp_path):

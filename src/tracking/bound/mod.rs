@@ -262,18 +262,8 @@ impl<'a> Bounder<'a> {
         let mut abs_suffix = vec![vec![0.0; n]; m + 1];
         for j in (0..m).rev() {
             for i in 0..n {
-                let best = problem
-                    .allowed(j)
-                    .iter()
-                    .map(|&c| {
-                        if problem.wide() {
-                            crate::model::packed::trace3(&problem.sensor(j).wide[c as usize * n + i])
-                        } else {
-                            let w = problem.entry(j, c as usize, i).white;
-                            w[0] + w[2]
-                        }
-                    })
-                    .fold(0.0, f64::max);
+                let best =
+                    problem.allowed(j).iter().map(|&c| problem.entry_trace(j, c as usize, i)).fold(0.0, f64::max);
                 abs_suffix[j][i] = abs_suffix[j + 1][i] + best;
             }
         }

@@ -61,8 +61,7 @@ impl Bounder<'_> {
         for i in 0..n {
             let mut m = node.wide[i];
             m.iter_mut().zip(self.wide_entry(node.depth, c, i)).for_each(|(a, b)| *a += b);
-            let (_, a) = mixed_coefficients(&m);
-            coef.push((det3_spd(&m), a));
+            coef.push((det3_spd(&m), mixed_coefficients(&m)));
         }
         for group in &self.wide_last {
             for (i, (det, a)) in coef.iter().enumerate() {

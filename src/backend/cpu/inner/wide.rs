@@ -143,7 +143,7 @@ impl<'a> WideKernel<'a> {
         (0..self.c.problem.n_objects())
             .map(|i| {
                 let m = self.prefix(outer, i);
-                (det3_spd(&m), mixed_coefficients(&m).1)
+                (det3_spd(&m), mixed_coefficients(&m))
             })
             .collect()
     }
@@ -152,14 +152,23 @@ impl<'a> WideKernel<'a> {
     /// after `outer`, by the mixed expansion.
     #[inline(always)]
     fn dets(&self, coef: &Coefficients, d: &mut [f64], len: usize) {
-        for (i, (det0, a)) in coef.iter().enumerate() {
-            let out = &mut d[i * len..(i + 1) * len];
-            out.fill(*det0);
-            for (t, &a) in a.iter().enumerate() {
-                let col = &self.terms[(i * TERMS + t) * len..(i * TERMS + t + 1) * len];
-                for (o, &x) in out.iter_mut().zip(col) {
-                    *o += a * x;
-                }
+        for i in 0..coef.len() {
+            self.accumulate(coef, i, 0, &mut d[i * len..(i + 1) * len]);
+        }
+    }
+
+    /// `d[q] = det(M₀ᵢ + W)` of object `i` and inner candidates
+    /// `base..base + d.len()`: `det M₀` plus the terms, one vectorised
+    /// multiply-add per term over the contiguous candidates.
+    #[inline(always)]
+    fn accumulate(&self, coef: &Coefficients, i: usize, base: usize, d: &mut [f64]) {
+        let (len, lanes) = (self.c.inner.len(), d.len());
+        let (det0, a) = &coef[i];
+        d.fill(*det0);
+        for (t, &a) in a.iter().enumerate() {
+            let at = (i * TERMS + t) * len + base;
+            for (x, &v) in d.iter_mut().zip(&self.terms[at..at + lanes]) {
+                *x += a * v;
             }
         }
     }
@@ -171,18 +180,10 @@ impl<'a> WideKernel<'a> {
     /// [`Arith::ratio_as`] in its order, one division per candidate.
     #[inline(always)]
     fn run<const N: usize>(&self, coef: &Coefficients, base: usize, out: &mut [f64]) {
-        let (len, lanes) = (self.c.inner.len(), out.len());
+        let lanes = out.len();
         let mut d = [[0.0; BLOCK]; N];
         for (i, d) in d.iter_mut().enumerate() {
-            let d = &mut d[..lanes];
-            let (det0, a) = &coef[i];
-            d.fill(*det0);
-            for (t, &a) in a.iter().enumerate() {
-                let at = (i * TERMS + t) * len + base;
-                for (x, &v) in d.iter_mut().zip(&self.terms[at..at + lanes]) {
-                    *x += a * v;
-                }
-            }
+            self.accumulate(coef, i, base, &mut d[..lanes]);
         }
         let wt = &self.prior.weight;
         for (q, o) in out.iter_mut().enumerate() {
