@@ -47,6 +47,36 @@ fn det3_plus_identity(s0: vec2<f32>, s1: vec2<f32>, s2: vec2<f32>) -> f32 {
     return a * p1 * p2;
 }
 
+// det(I + S) of a packed symmetric k×k S ⪰ 0, k = 4 to 6 (a table reduced to
+// k whitened dimensions, SPEC 4: a planar radar with range rate is k = 4), its
+// packed lower triangle row by row in s[0 .. k(k+1)/2], by the L D Lᵀ pivots
+// of I + S as `det3_plus_identity` takes k = 3: u_rc = m_rc − Σ_{q<c} l_rq u_cq,
+// l_rc = u_rc / d_c, d_r = m_rr − Σ_{q<r} l_rq u_rq, every pivot at least 1.
+// The host's twin is `model::packed::det_spd_plus_identity`.
+fn det_plus_identity(s: ptr<function, array<f32, 22>>, k: u32) -> f32 {
+    var l: array<f32, 21>;
+    var u: array<f32, 21>;
+    var d: array<f32, 6>;
+    var det = 1.0;
+    for (var r = 0u; r < k; r = r + 1u) {
+        for (var c = 0u; c < r; c = c + 1u) {
+            var x = (*s)[packed(r, c)];
+            for (var q = 0u; q < c; q = q + 1u) {
+                x = x - l[packed(r, q)] * u[packed(c, q)];
+            }
+            u[packed(r, c)] = x;
+            l[packed(r, c)] = x / d[c];
+        }
+        var x = 1.0 + (*s)[packed(r, r)];
+        for (var q = 0u; q < r; q = q + 1u) {
+            x = x - l[packed(r, q)] * u[packed(r, q)];
+        }
+        d[r] = x;
+        det = det * x;
+    }
+    return det;
+}
+
 // ---- top-k lists -----------------------------------------------------------
 // An entry is (score, key) with key = (placement index within its chunk,
 // chunk number). "Better" is a higher score, then a smaller key (the

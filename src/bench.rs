@@ -129,6 +129,10 @@ pub enum Workload {
     /// Exhaustive search of two pan-tilt cameras' table over objects in 3-D
     /// (n = 6, m = 2, k = 3: the 3 × 3 kernels; 2 × 729 stations).
     PanTiltTable,
+    /// Exhaustive search of two Doppler radars' table (n = 4, m = 3:
+    /// range, bearing and range rate, k = 4: the order-k pivots; 2 × 729
+    /// stations).
+    DopplerTable,
     /// Every contact site of the dense box scored once (k = 1).
     TactileSites,
     /// Every pair of the dense box's sites (k = 2), exhaustively.
@@ -137,13 +141,14 @@ pub enum Workload {
 
 impl Workload {
     /// Every workload, in the order the suite runs them.
-    pub const ALL: [Workload; 8] = [
+    pub const ALL: [Workload; 9] = [
         Workload::PaperExhaustive,
         Workload::PaperGreedy,
         Workload::ThreeExhaustive,
         Workload::Batch,
         Workload::RadarTable,
         Workload::PanTiltTable,
+        Workload::DopplerTable,
         Workload::TactileSites,
         Workload::TactilePairs,
     ];
@@ -157,6 +162,7 @@ impl Workload {
             Workload::Batch => "batch scoring (the scores)",
             Workload::RadarTable => "radar table exhaustive (k=2)",
             Workload::PanTiltTable => "pan-tilt 3-D exhaustive (k=3)",
+            Workload::DopplerTable => "Doppler radar exhaustive (k=4)",
             Workload::TactileSites => "tactile sites scored (k=1)",
             Workload::TactilePairs => "tactile pairs, exhaustive (k=2)",
         }
@@ -171,6 +177,7 @@ impl Workload {
             Workload::Batch => "batch_1e6_M2",
             Workload::RadarTable => "radar_table_exhaustive_M2",
             Workload::PanTiltTable => "pan_tilt_table_exhaustive_M2",
+            Workload::DopplerTable => "doppler_table_exhaustive_M2",
             Workload::TactileSites => "tactile_sites_k1",
             Workload::TactilePairs => "tactile_pairs_k2",
         }
@@ -192,6 +199,8 @@ pub struct Suite {
     pub radar: Problem,
     /// Two pan-tilt cameras' 3-D table, likewise.
     pub pan_tilt: Problem,
+    /// Two Doppler radars' table (k = 4), likewise.
+    pub doppler: Problem,
     /// The dense box's contact problem (10 012 sites; `quick`: 512).
     pub tactile: ContactProblem,
     quick: bool,
@@ -210,11 +219,12 @@ impl Suite {
         let batch = batch_placements(&paper, if quick { 10_000 } else { 1_000_000 });
         let score = *paper.to_tables()?.score();
         let side = if quick { 5 } else { 27 };
-        use crate::placement::stations::{pan_tilt_tables, radar_tables};
+        use crate::placement::stations::{doppler_tables, pan_tilt_tables, radar_tables};
         let radar = Problem::from_tables(radar_tables(1, 2, 2, side)?.with_score(score)?)?;
         let pan_tilt = Problem::from_tables(pan_tilt_tables(1, 2, 2, side)?.with_score(score)?)?;
+        let doppler = Problem::from_tables(doppler_tables(1, 2, 2, side)?.with_score(score)?)?;
         let (three, tactile) = (Problem::new(&three)?, tactile_problem(quick)?);
-        Ok(Suite { paper, three, batch, radar, pan_tilt, tactile, quick })
+        Ok(Suite { paper, three, batch, radar, pan_tilt, doppler, tactile, quick })
     }
 
     /// Placements (tactile: site subsets) one run of `workload` evaluates.
@@ -227,6 +237,7 @@ impl Suite {
             Workload::Batch => (self.batch.len() / 2) as u64,
             Workload::RadarTable => self.radar.candidate_counts().iter().map(|&c| c as u64).product(),
             Workload::PanTiltTable => self.pan_tilt.candidate_counts().iter().map(|&c| c as u64).product(),
+            Workload::DopplerTable => self.doppler.candidate_counts().iter().map(|&c| c as u64).product(),
             Workload::TactileSites => crate::tactile::problem::binomial(self.tactile.len(), 1),
             Workload::TactilePairs => crate::tactile::problem::binomial(self.tactile.len(), 2),
         }
@@ -252,6 +263,7 @@ impl Suite {
             Workload::ThreeExhaustive => search::exhaustive(b, &self.three, 1, &NoProgress).map(|_| ()),
             Workload::RadarTable => search::exhaustive(b, &self.radar, 1, &NoProgress).map(|_| ()),
             Workload::PanTiltTable => search::exhaustive(b, &self.pan_tilt, 1, &NoProgress).map(|_| ()),
+            Workload::DopplerTable => search::exhaustive(b, &self.doppler, 1, &NoProgress).map(|_| ()),
             Workload::Batch => {
                 // The scores alone, into a fresh column (what `Engine.score_batch` returns).
                 let mut score = vec![0.0; self.batch.len() / 2];

@@ -34,8 +34,14 @@ fn timed(suite: &Suite, workload: Workload, backend: &str) -> bool {
     suite.skip(workload, backend).is_none()
         && !matches!(
             (backend, workload),
-            ("reference", Workload::Batch | Workload::TactilePairs | Workload::RadarTable | Workload::PanTiltTable)
-                | ("cpu-factor", Workload::ThreeExhaustive | Workload::TactileSites | Workload::TactilePairs)
+            (
+                "reference",
+                Workload::Batch
+                    | Workload::TactilePairs
+                    | Workload::RadarTable
+                    | Workload::PanTiltTable
+                    | Workload::DopplerTable,
+            ) | ("cpu-factor", Workload::ThreeExhaustive | Workload::TactileSites | Workload::TactilePairs)
         )
 }
 

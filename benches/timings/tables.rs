@@ -4,7 +4,8 @@
 //! the paper does not have (bearing-only, 2 × 729 stations), and of two
 //! range-bearing radars (m = 2: entries of rank two, 2 × 729 stations, two
 //! objects and the score settings of the paper's), and of two pan-tilt
-//! cameras over objects in 3-D (n = 6, m = 2, k = 3: the 3 × 3 kernels).
+//! cameras over objects in 3-D (n = 6, m = 2, k = 3: the 3 × 3 kernels),
+//! and of two Doppler radars (n = 4, m = 3, k = 4: the order-k pivots).
 
 use activesense::backend::cpu::Cpu;
 use activesense::placement::TableScore;
@@ -21,7 +22,7 @@ pub fn tables(c: &mut Criterion) {
     let paper = Problem::new(&s).unwrap();
     let exported = paper.to_tables().unwrap();
     let table = Problem::from_tables(exported.clone()).unwrap();
-    use activesense::placement::stations::{bearing_tables, pan_tilt_tables, radar_tables};
+    use activesense::placement::stations::{bearing_tables, doppler_tables, pan_tilt_tables, radar_tables};
     let bearing = Problem::from_tables(bearing_tables(1, 2, 3, 27).unwrap()).unwrap();
     // The radars under the paper's score settings (its form and λ), so that
     // the two differ in their sensors only.
@@ -36,6 +37,9 @@ pub fn tables(c: &mut Criterion) {
         Problem::from_tables(pan_tilt_tables(1, 2, 2, 27).unwrap().with_score(*exported.score()).unwrap()).unwrap();
     let pan_tilt_log = Problem::from_tables(pan_tilt_tables(1, 2, 2, 27).unwrap().with_score(log).unwrap()).unwrap();
     assert!(pan_tilt.wide() && pan_tilt_log.wide());
+    let doppler =
+        Problem::from_tables(doppler_tables(1, 2, 2, 27).unwrap().with_score(*exported.score()).unwrap()).unwrap();
+    assert_eq!(doppler.dims(), 4);
     let cpu = Cpu::default();
     let mut g = c.benchmark_group("tables_M2");
     g.sample_size(10).measurement_time(Duration::from_secs(4));
@@ -48,6 +52,7 @@ pub fn tables(c: &mut Criterion) {
         ("radar_table_log", &radar_log),
         ("pan_tilt_table", &pan_tilt),
         ("pan_tilt_table_log", &pan_tilt_log),
+        ("doppler_table", &doppler),
     ] {
         g.bench_function(format!("{name}/exhaustive"), |b| {
             b.iter(|| search::exhaustive(&cpu, black_box(p), 1, &NoProgress).unwrap())

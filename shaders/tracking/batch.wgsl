@@ -8,14 +8,21 @@ struct BatchParams {
     count: u32,       // placements in this chunk
     with_assoc: u32,
     row: u32,         // invocations per row of the 2-D grid
-    rank: u32,        // vectors per entry: 1 (w), 2 (u, v: W = u uᵀ + v vᵀ, SPEC 4's m > 1), or 3 (a 3-D table's packed 3×3)
+    rank: u32,        // vectors per entry: 1 (w), 2 (u, v: W = u uᵀ + v vᵀ, SPEC 4's m > 1), or 3, 5, 8, 11 (a reduced table's packed k×k, k = 3..6)
     _pad1: u32,
     _pad2: u32,
 }
 
+// The order k of a table reduced to k > 3 whitened dimensions (4 to 6) whose
+// pipeline this is, 0 for every other problem (a pipeline-overridable
+// constant: the host builds one pipeline per order, src/backend/gpu/mod.rs's
+// `Pipelines`, so that each holds only its own branch).
+override ORDER: u32 = 0u;
+
 @group(0) @binding(0) var<uniform> B: BatchParams;
 // Per (row, object) `rank` vectors: w, the eigen-axes u, v of a rank-two entry,
-// or a 3-D table's packed 3×3 W as three vec2 (see `det3_plus_identity`).
+// or a reduced table's packed k×k W as `rank` vec2 (see `det3_plus_identity`
+// and `det_plus_identity`).
 @group(0) @binding(1) var<storage, read> wtab: array<vec2<f32>>;
 @group(0) @binding(2) var<storage, read> invd: array<f32>;
 @group(0) @binding(3) var<storage, read> offsets: array<u32>;    // first table row of each sensor
@@ -47,6 +54,20 @@ fn batch(@builtin(global_invocation_id) gid: vec3<u32>) {
                 s2 = s2 + wtab[e + 2u];
             }
             inv = inv + weight[i] / det3_plus_identity(s0, s1, s2);
+            continue;
+        }
+        if (ORDER > 0u) {
+            // A table of k > 3: the packed sum, then its pivots.
+            var s: array<f32, 22>;
+            for (var j = 0u; j < m; j = j + 1u) {
+                let e = ((offsets[j] + placements[first + j]) * n + i) * r;
+                for (var q = 0u; q < r; q = q + 1u) {
+                    let v = wtab[e + q];
+                    s[2u * q] = s[2u * q] + v.x;
+                    s[2u * q + 1u] = s[2u * q + 1u] + v.y;
+                }
+            }
+            inv = inv + weight[i] / det_plus_identity(&s, ORDER);
             continue;
         }
         // det(I + Σ_j W_j) = 1 + Σ |x|² + Σ_{pairs} (x × y)² over every

@@ -24,8 +24,14 @@ struct SearchParams {
     chunk: u32,       // chunk number (second half of the key)
     row: u32,         // workgroups per row of the 2-D grid
     fused: u32,       // 1: E_all as one running fraction (products within f32, host-checked)
-    rank: u32,        // vectors per entry: 1 (w), 2 (u, v: W = u uᵀ + v vᵀ, SPEC 4's m > 1), or 3 (a 3-D table's packed 3×3)
+    rank: u32,        // vectors per entry: 1 (w), 2 (u, v: W = u uᵀ + v vᵀ, SPEC 4's m > 1), or 3, 5, 8, 11 (a reduced table's packed k×k, k = 3..6)
 }
+
+// The order k of a table reduced to k > 3 whitened dimensions (4 to 6) whose
+// pipeline this is, 0 for every other problem (a pipeline-overridable
+// constant: the host builds one pipeline per order, src/backend/gpu/mod.rs's
+// `Pipelines`, so that each holds only its own branch).
+override ORDER: u32 = 0u;
 
 @group(0) @binding(0) var<uniform> S: SearchParams;
 @group(0) @binding(1) var<storage, read> wtab: array<vec2<f32>>;
@@ -35,9 +41,9 @@ struct SearchParams {
 @group(0) @binding(5) var<storage, read> weight: array<f32>;
 // Per slot: base_i = 1 + Σ|w|² + Σ cross² of the outer sensors' vectors (N
 // floats), then their E_a, then their vectors (n_outer · N · rank vec2,
-// sensor-major). `wtab` holds `rank` vectors per (row, object). A 3-D
-// table's (rank 3): per object the outer sensors' packed Σ W (6 floats),
-// then their E_a.
+// sensor-major). `wtab` holds `rank` vectors per (row, object). A reduced
+// table's (rank ≥ 3): per object the outer sensors' packed Σ W (2·rank
+// floats, zero-padded), then their E_a.
 @group(0) @binding(6) var<storage, read> prefix: array<f32>;
 @group(0) @binding(7) var<storage, read_write> results: array<vec4<u32>>;
 @group(0) @binding(8) var<storage, read_write> acc: array<vec4<u32>>;
@@ -54,20 +60,33 @@ fn loop_cut() {
     atomicOr(&status[0], 1u);
 }
 
-// det(I + S + W_b + W_a) of object i of a 3-D table's placement: the slot's
-// packed sum S of the outer sensors plus the inner candidates' entries.
+// det(I + S + W_b + W_a) of object i of a reduced table's placement: the
+// slot's packed sum S of the outer sensors plus the inner candidates' entries.
 fn det_wide(base: u32, i: u32, ga: u32, gb: u32) -> f32 {
     let n = S.n_objects;
-    let o = base + 6u * i;
+    let r = S.rank;
+    let o = base + 2u * r * i;
+    let eb = (gb * n + i) * r;
+    let ea = (ga * n + i) * r;
+    if (ORDER > 0u) {
+        var s: array<f32, 22>;
+        for (var q = 0u; q < r; q = q + 1u) {
+            var v = vec2<f32>(prefix[o + 2u * q], prefix[o + 2u * q + 1u]) + wtab[eb + q];
+            if (S.has_a == 1u) {
+                v = v + wtab[ea + q];
+            }
+            s[2u * q] = v.x;
+            s[2u * q + 1u] = v.y;
+        }
+        return det_plus_identity(&s, ORDER);
+    }
     var s0 = vec2<f32>(prefix[o], prefix[o + 1u]);
     var s1 = vec2<f32>(prefix[o + 2u], prefix[o + 3u]);
     var s2 = vec2<f32>(prefix[o + 4u], prefix[o + 5u]);
-    let eb = (gb * n + i) * 3u;
     s0 = s0 + wtab[eb];
     s1 = s1 + wtab[eb + 1u];
     s2 = s2 + wtab[eb + 2u];
     if (S.has_a == 1u) {
-        let ea = (ga * n + i) * 3u;
         s0 = s0 + wtab[ea];
         s1 = s1 + wtab[ea + 1u];
         s2 = s2 + wtab[ea + 2u];
@@ -93,7 +112,7 @@ fn score_parts(slot: u32, a_pos: u32, b_pos: u32) -> vec3<f32> {
     var i = 0u;
     for (; i < n; i = i + 1u) {
         var d = 0.0;
-        if (S.rank == 3u) {
+        if (S.rank >= 3u) {
             d = det_wide(base, i, ga, gb);
         } else {
             d = det_flat(base, i, ga, gb);
@@ -110,7 +129,7 @@ fn score_parts(slot: u32, a_pos: u32, b_pos: u32) -> vec3<f32> {
     }
     var ea = 0.0;
     if (S.with_assoc == 1u) {
-        ea = prefix[base + select(n, 6u * n, S.rank == 3u)] - invd[gb];
+        ea = prefix[base + select(n, 2u * S.rank * n, S.rank >= 3u)] - invd[gb];
         if (S.has_a == 1u) {
             ea = ea - invd[ga];
         }

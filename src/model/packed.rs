@@ -178,6 +178,13 @@ pub fn eigen_axes(w: &[f64; 3]) -> ([f64; 2], [f64; 2]) {
 /// dimensions (SPEC 4, a camera in 3-D).
 pub type Packed3 = [f64; 6];
 
+/// A reduced table's packed entry of order 3 as a [`Packed3`] (its
+/// [`packed_len`]`(3)` values).
+#[inline(always)]
+pub fn as_packed3(m: &[f64]) -> &Packed3 {
+    m.try_into().expect("a packed 3 × 3 has six values")
+}
+
 /// `det M` of a packed 3×3 (cofactor expansion along the first row).
 #[inline(always)]
 pub fn det3(m: &Packed3) -> f64 {
@@ -186,24 +193,127 @@ pub fn det3(m: &Packed3) -> f64 {
 }
 
 /// `det M` of a packed symmetric positive definite 3×3 as the product of
-/// its `L D Lᵀ` pivots. Backward stable (as Cholesky is), so its relative
-/// error is a few `ε κ(M)`, where [`det3`]'s cofactors lose `ε κ(M)²` to
-/// cancellation (for `M = I + λ u uᵀ` the 2 × 2 minors cancel `λ²` down to
-/// `λ`): the arithmetic that decides a 3-D table's scores.
+/// its `L D Lᵀ` pivots ([`det_spd`] of order 3). Backward stable (as
+/// Cholesky is), so its relative error is a few `ε κ(M)`, where [`det3`]'s
+/// cofactors lose `ε κ(M)²` to cancellation (for `M = I + λ u uᵀ` the 2 × 2
+/// minors cancel `λ²` down to `λ`): the arithmetic that decides a 3-D
+/// table's scores.
 #[inline(always)]
 pub fn det3_spd(m: &Packed3) -> f64 {
-    let [a, b, c, d, e, f] = *m;
-    let (l10, l20) = (b / a, d / a);
-    let p1 = c - l10 * b;
-    let l21 = (e - l20 * b) / p1;
-    let p2 = f - l20 * d - l21 * (e - l20 * b);
-    a * p1 * p2
+    det_spd(m)
+}
+
+/// Values of a packed symmetric `k × k`: `k (k + 1) / 2`.
+#[inline(always)]
+pub const fn packed_len(k: usize) -> usize {
+    k * (k + 1) / 2
+}
+
+/// The order `k` of a packed symmetric matrix of `len` values (the `k`
+/// with [`packed_len`]`(k) = len`, `len` ≤ 21; 0 for any other length).
+#[inline(always)]
+pub const fn order_of(len: usize) -> usize {
+    match len {
+        1 => 1,
+        3 => 2,
+        6 => 3,
+        10 => 4,
+        15 => 5,
+        21 => 6,
+        _ => 0,
+    }
+}
+
+/// `det M` of a packed symmetric positive definite `k × k` (`k` ≤ 6,
+/// [`order_of`] its length) as the product of its `L D Lᵀ` pivots, row by
+/// row: `u_rc = m_rc − Σ_{q<c} l_rq u_cq`, `l_rc = u_rc / d_c`,
+/// `d_r = m_rr − Σ_{q<r} l_rq u_rq`. Without pivoting, which a positive
+/// definite matrix does not need: the factorisation is Cholesky's with
+/// `D` the squares of its diagonal, backward stable, so the determinant's
+/// relative error is about `k² ε κ(M)` where cofactor expansions lose
+/// `ε κ(M)²` and more. For `M = I + W`, `W ⪰ 0`, every pivot is at least 1
+/// (a Schur complement of a matrix ⪰ I) and `κ(M) ≤ 1 + tr W`. Written
+/// once for every order: inlined on a fixed-size array, `k` is a constant
+/// and the loops unroll. Order 3 is [`det3_spd`], the same operations in
+/// the same order.
+#[inline(always)]
+pub fn det_spd(m: &[f64]) -> f64 {
+    let k = order_of(m.len());
+    let (mut l, mut u, mut d) = ([0.0; 21], [0.0; 21], [0.0; 6]);
+    let mut det = 1.0;
+    for r in 0..k {
+        for c in 0..r {
+            let mut s = m[packed_index(r, c)];
+            for q in 0..c {
+                s -= l[packed_index(r, q)] * u[packed_index(c, q)];
+            }
+            u[packed_index(r, c)] = s;
+            l[packed_index(r, c)] = s / d[c];
+        }
+        let mut s = m[packed_index(r, r)];
+        for q in 0..r {
+            s -= l[packed_index(r, q)] * u[packed_index(r, q)];
+        }
+        d[r] = s;
+        det *= s;
+    }
+    det
+}
+
+/// `det(I + W)` of a packed positive semidefinite `k × k` `W` ([`det_spd`]).
+#[inline(always)]
+pub fn det_spd_plus_identity(w: &[f64]) -> f64 {
+    let mut m = [0.0; 21];
+    let m = &mut m[..w.len()];
+    m.copy_from_slice(w);
+    for r in 0..order_of(w.len()) {
+        m[packed_index(r, r)] += 1.0;
+    }
+    det_spd(m)
+}
+
+/// `tr M` of a packed symmetric `k × k`.
+#[inline(always)]
+pub fn trace_packed(m: &[f64]) -> f64 {
+    (0..order_of(m.len())).map(|r| m[packed_index(r, r)]).sum()
+}
+
+/// `ln det M` of a packed symmetric `k × k` (`k` ≤ 6) through its Cholesky
+/// factor, `2 Σ ln L_rr = Σ ln L_rr²`; `None` when it is not positive definite (or
+/// holds a non-finite value). The order-`k` counterpart of
+/// [`Sym4::ln_det`], for the factor kernel of a table reduced to `k`
+/// dimensions.
+#[inline(always)]
+pub fn ln_det_cholesky(a: &[f64]) -> Option<f64> {
+    let k = order_of(a.len());
+    let mut l = [0.0; 21];
+    let mut ln_det = 0.0;
+    for r in 0..k {
+        for c in 0..=r {
+            let mut s = a[packed_index(r, c)];
+            for q in 0..c {
+                s -= l[packed_index(r, q)] * l[packed_index(c, q)];
+            }
+            if r == c {
+                if !(s > 0.0) || !s.is_finite() {
+                    return None;
+                }
+                l[packed_index(r, r)] = s.sqrt();
+                // (A sum of logarithms: the product of six pivots of
+                // I + W may leave f64 where its logarithm does not.)
+                ln_det += s.ln();
+            } else {
+                l[packed_index(r, c)] = s / l[packed_index(c, c)];
+            }
+        }
+    }
+    Some(ln_det)
 }
 
 /// `det(I + W)` of a packed positive semidefinite 3×3 `W` ([`det3_spd`]).
 #[inline(always)]
 pub fn det3_plus_identity(w: &Packed3) -> f64 {
-    det3_spd(&[1.0 + w[0], w[1], 1.0 + w[2], w[3], w[4], 1.0 + w[5]])
+    det_spd_plus_identity(w)
 }
 
 /// The adjugate (transposed cofactors, symmetric here) of a packed 3×3:
@@ -358,5 +468,48 @@ mod tests {
             assert!((plus - want).abs() <= 1e-12 * want, "seed {seed} trial {trial}: {plus} vs {want}");
             assert_eq!(trace3(&w), w[0] + w[2] + w[5]);
         }
+    }
+
+    /// The order-k helpers (k = 1–6) against faer on random positive
+    /// semidefinite `W = B Bᵀ` of every rank up to k, weak to strong:
+    /// `det(I + W)` by the pivots, `ln det` by Cholesky, the trace; and
+    /// an indefinite or NaN matrix refused by the Cholesky.
+    #[test]
+    fn packed_order_k_determinants_match_faer() {
+        use rand::RngExt;
+        use rand_core::SeedableRng;
+        let seed = crate::generate::test_seed("packed_order_k_determinants_match_faer");
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        for trial in 0..600 {
+            let k = 1 + trial % 6;
+            let rank = 1 + (trial / 6) % k;
+            let scale = [1e-3, 1.0, 30.0, 1e4][(trial / 36) % 4];
+            let b = faer::Mat::<f64>::from_fn(k, rank, |_, _| scale * rng.random_range(-1.0..1.0));
+            let w = &b * b.transpose();
+            let packed: Vec<f64> = (0..packed_len(k))
+                .map(|q| {
+                    let r = (0..k).rfind(|&r| packed_index(r, 0) <= q).unwrap();
+                    w[(r, q - packed_index(r, 0))]
+                })
+                .collect();
+            assert_eq!(order_of(packed.len()), k);
+            let plus = faer::Mat::<f64>::identity(k, k) + &w;
+            let want = plus.determinant();
+            let got = det_spd_plus_identity(&packed);
+            // Backward stable: a few k² ε κ, κ ≤ 1 + tr W.
+            let tr: f64 = (0..k).map(|r| w[(r, r)]).sum();
+            let tol = 64.0 * (k * k) as f64 * f64::EPSILON * (1.0 + tr);
+            assert!((got - want).abs() <= tol * want, "seed {seed} trial {trial} k {k}: {got} vs {want}");
+            assert!((trace_packed(&packed) - tr).abs() <= 1e-15 * tr.max(1.0));
+            let mut plus_packed = packed.clone();
+            (0..k).for_each(|r| plus_packed[packed_index(r, r)] += 1.0);
+            let ln = ln_det_cholesky(&plus_packed).unwrap();
+            assert!((ln - want.ln()).abs() <= tol, "seed {seed} trial {trial} k {k}: {ln} vs {}", want.ln());
+            assert_eq!(det_spd(&plus_packed), got);
+        }
+        let mut bad = vec![1.0, 2.0, 1.0, 0.0, 0.0, 1.0];
+        assert!(ln_det_cholesky(&bad).is_none());
+        bad[1] = f64::NAN;
+        assert!(ln_det_cholesky(&bad).is_none());
     }
 }

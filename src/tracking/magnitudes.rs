@@ -10,16 +10,16 @@ use crate::tracking::stage1::SensorTable;
 
 /// See [`Problem::ln_gain_upper_bound`].
 /// `det(I_k + W) ≤ (1 + tr W / k)^k` (the arithmetic-geometric mean of
-/// the eigenvalues), `k` = 2, or 3 for a 3-D table.
+/// the eigenvalues), `k` = 2, or a reduced table's 3 to 6.
 pub(super) fn ln_gain_bound(sensors: &[SensorTable], n: usize, i: usize) -> f64 {
     let k = dimensions(sensors) as f64;
     k * (1.0 + trace_bound(sensors, n, i) / k).ln()
 }
 
-/// The whitened dimensions of every object's information: 2, or 3 for a
-/// 3-D table ([`SensorTable::wide`]).
+/// The whitened dimensions of every object's information: 2, or a reduced
+/// table's 3 to 6 ([`SensorTable::packed`]).
 fn dimensions(sensors: &[SensorTable]) -> usize {
-    if sensors.iter().any(|t| !t.wide.is_empty()) { 3 } else { 2 }
+    sensors.iter().map(|t| crate::model::packed::order_of(t.packed)).max().unwrap_or(2)
 }
 
 /// `Σ_j max_c tr(W_ij)`, a bound on `tr W_i` of every placement.
@@ -30,7 +30,11 @@ fn trace_bound(sensors: &[SensorTable], n: usize, i: usize) -> f64 {
             if t.wide.is_empty() {
                 t.entries.chunks(n).map(|e| e[i].white[0] + e[i].white[2]).fold(0.0, f64::max)
             } else {
-                t.wide.chunks(n).map(|e| crate::model::packed::trace3(&e[i])).fold(0.0, f64::max)
+                let p = t.packed;
+                t.wide
+                    .chunks(n * p)
+                    .map(|e| crate::model::packed::trace_packed(&e[i * p..(i + 1) * p]))
+                    .fold(0.0, f64::max)
             }
         })
         .sum()
@@ -75,7 +79,16 @@ impl Rounding {
         // A 3-D table's screens expand `det(M + W)` by cofactors (every
         // term up to `(1 + tr)³` against a determinant of at least
         // `1 + tr`), one power of `(1 + tr)` more than the 2 × 2 lemma.
-        let size = if dimensions(sensors) == 3 { (1.0 + tr) * (1.0 + tr) } else { 1.0 + tr };
+        // Past three dimensions every arithmetic takes `det(I + W)` by
+        // the pivots of a factorisation (L D Lᵀ, Cholesky), whose relative
+        // error is about `k² (k + 1) ε κ` with `κ ≤ 1 + tr` (backward error
+        // `γ_{k+1} |L| |D| |Lᵀ|`, entries at most `1 + tr`, against
+        // eigenvalues of at least 1): `k³` of them.
+        let size = match dimensions(sensors) {
+            2 => 1.0 + tr,
+            3 => (1.0 + tr) * (1.0 + tr),
+            k => (k * k * k) as f64 * (1.0 + tr),
+        };
         let delta = ROUNDING_ULPS * ops * f64::EPSILON * size;
         let gain = sensors.iter().map(|t| t.gain.iter().fold(0.0, |m: f64, g| m.max(g.abs()))).sum();
         let log_shift = log.then(|| objects.iter().map(|o| o.ln_det_info.abs()).fold(0.0, f64::max));

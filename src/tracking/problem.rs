@@ -125,8 +125,8 @@ pub struct Problem {
     has_gain: bool,
     /// [`Problem::rank_two`].
     rank_two: bool,
-    /// [`Problem::wide`].
-    wide: bool,
+    /// [`Problem::dims`].
+    dims: usize,
     /// Identity for backends that cache device data per problem.
     id: u64,
     /// [`Problem::upper_bound`], once computed (by a plan, or by exact
@@ -268,7 +268,8 @@ impl Problem {
         sensors: Vec<SensorTable>,
     ) -> Result<Problem> {
         let n = objects.len();
-        let wide = sensors.iter().any(|t| !t.wide.is_empty());
+        let dims = sensors.iter().map(|t| crate::model::packed::order_of(t.packed)).max().unwrap_or(2);
+        let wide = dims >= 3;
         let ln_gain_bounds = (0..n).map(|i| ln_gain_bound(&sensors, n, i)).collect();
         let rounding = Rounding::new(&sensors, n, &objects, cfg.log_space());
         let (allowed, unsafe_sensors) = allowed_candidates(&sensors, cfg.form, d_safe);
@@ -279,7 +280,7 @@ impl Problem {
         let problem = Problem {
             source,
             rank_two,
-            wide,
+            dims,
             score: cfg,
             objects,
             sensors,
@@ -417,19 +418,33 @@ impl Problem {
         self.rank_two
     }
 
-    /// Whether the problem is a 3-D table's (SPEC 4, an object whose
-    /// entries span three whitened dimensions, [`crate::tracking::reduce`]):
-    /// its information is the packed 3 × 3 of [`SensorTable::wide`], and
-    /// the 2 × 2 parts of its entries (`white`, `info`) are zero.
+    /// Whether the problem is a table's reduced to `k ≥ 3` dimensions
+    /// (SPEC 4, an object whose entries span three to six whitened
+    /// dimensions, [`crate::tracking::reduce`]): its information is the
+    /// packed `k × k` of [`SensorTable::wide`] ([`Problem::dims`]), and the
+    /// 2 × 2 parts of its entries (`white`, `info`) are zero.
     pub fn wide(&self) -> bool {
-        self.wide
+        self.dims >= 3
     }
 
-    /// `tr W` of one entry's whitened information (2 × 2, or 3 × 3 when
+    /// The whitened dimensions `k` of every object's information: 2 (the
+    /// arm cameras, planar tables), or 3 to 6 ([`Problem::wide`]).
+    pub fn dims(&self) -> usize {
+        self.dims
+    }
+
+    /// The packed `k × k` of sensor `j`, candidate `c`, object `i` of a
+    /// problem with [`Problem::wide`] (`k (k + 1) / 2` values).
+    #[inline]
+    pub fn wide_entry(&self, j: usize, c: usize, i: usize) -> &[f64] {
+        self.sensors[j].wide_entry(c, i, self.objects.len())
+    }
+
+    /// `tr W` of one entry's whitened information (2 × 2, or `k × k` when
     /// [`Problem::wide`]): positive exactly when the sensor sees the object.
     pub fn entry_trace(&self, j: usize, c: usize, i: usize) -> f64 {
-        if self.wide {
-            crate::model::packed::trace3(&self.sensors[j].wide[c * self.objects.len() + i])
+        if self.wide() {
+            crate::model::packed::trace_packed(self.wide_entry(j, c, i))
         } else {
             let w = self.entry(j, c, i).white;
             w[0] + w[2]
@@ -437,10 +452,10 @@ impl Problem {
     }
 
     /// `det(I + W)` of one entry's whitened information alone (2 × 2, or
-    /// 3 × 3 when [`Problem::wide`]).
+    /// `k × k` when [`Problem::wide`]).
     pub fn entry_det(&self, j: usize, c: usize, i: usize) -> f64 {
-        if self.wide {
-            crate::model::packed::det3_plus_identity(&self.sensors[j].wide[c * self.objects.len() + i])
+        if self.wide() {
+            crate::model::packed::det_spd_plus_identity(self.wide_entry(j, c, i))
         } else {
             let w = self.entry(j, c, i).white;
             (1.0 + w[0]) * (1.0 + w[2]) - w[1] * w[1]

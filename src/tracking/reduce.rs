@@ -14,15 +14,18 @@
 //! two, kept packed: the fast loops and the bound then keep the `det W`
 //! term of `det(M + W) = det M + tr(adj(M) W) + det W`
 //! ([`Problem::rank_two`], `ObjectEntry::w` is `None`); the GPU receives
-//! each entry's two eigen-axes. A table with an object of k = 3 (a camera
-//! or radar in 3-D) is reduced whole to packed 3 × 3 `Vᵀ V`
-//! ([`SensorTable::wide`], [`Problem::wide`]), scored by the 3 × 3 kernels;
-//! more than [`MAX_DIMENSIONS`] is refused with an error that says so.
+//! each entry's two eigen-axes. A table with an object of k ≥ 3 (a camera
+//! or radar in 3-D: 3; a planar radar with range rate on `[x, vx, y, vy]`:
+//! 4; up to the state's n ≤ 6) is reduced whole to the packed `k × k`
+//! `Vᵀ V` of the largest such k ([`SensorTable::wide`], [`Problem::wide`],
+//! [`Problem::dims`]), scored by the 3 × 3 kernels (k = 3) or the order-k
+//! ones. Nothing is refused for its dimensions: `k = n` keeps everything.
 //!
-//! `Q_i` is the leading eigenvectors of `Σ Wᵀ W`. An entry's residual
-//! `W − W Q Qᵀ` must vanish to rounding (squared norm at most
-//! [`RESIDUAL`] `· max(1, |W|²)`, where f64 leaves about `ε² |W|²`), so
-//! nothing of the table is dropped beyond its last bits.
+//! `Q_i` is the leading eigenvectors of `Σ Wᵀ W`. The problem's k is the
+//! smallest with which every entry's residual `W − W Q Qᵀ` vanishes to
+//! rounding (squared norm at most [`RESIDUAL`] `· max(1, |W|²)`, where f64
+//! leaves about `ε² |W|²`), so nothing of the table is dropped beyond its
+//! last bits.
 
 use crate::error::{Error, Result};
 use crate::model::motion::Predicted;
@@ -93,47 +96,33 @@ pub fn reduce(t: &Tables) -> Result<(Vec<Predicted>, Vec<SensorTable>)> {
         }
         white.push(of_sensor);
     }
-    // Each object's eigenvectors of Σ Wᵀ W, largest eigenvalue first (n < 3:
-    // the missing directions are zero columns).
+    // Each object's eigenvectors of Σ Wᵀ W, largest eigenvalue first (n < 2:
+    // the missing direction is a zero column).
+    let columns = n.max(2);
     let eigen: Vec<DMatrix<f64>> = gram
         .into_iter()
         .map(|g| {
             let eig = nalgebra::SymmetricEigen::new(g);
             let mut order: Vec<usize> = (0..n).collect();
             order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
-            DMatrix::from_fn(n, MAX_DIMENSIONS, |r, k| order.get(k).map_or(0.0, |&o| eig.eigenvectors[(r, o)]))
+            DMatrix::from_fn(n, columns, |r, k| order.get(k).map_or(0.0, |&o| eig.eigenvectors[(r, o)]))
         })
         .collect();
-    // The problem's k: 2 when every entry lies in its object's two leading
-    // directions (the 2 × 2 kernels), else 3.
-    // (What lies in two directions lies in three: the second pass only
-    // where the first finds an entry outside.)
-    let (dims, outside) = match first_outside(&white, &eigen, 2) {
-        None => (2, None),
-        Some(_) => (3, first_outside(&white, &eigen, MAX_DIMENSIONS)),
-    };
+    // The problem's k: the fewest leading directions of every object that
+    // hold every entry (2 for the 2 × 2 kernels, else 3 to n). What lies in
+    // k directions lies in k + 1, and n directions hold everything (up to
+    // the rounding of the eigenvectors, which `RESIDUAL` allows).
+    let dims = (2..columns).find(|&k| holds(&white, &eigen, k)).unwrap_or(columns);
     let basis: Vec<DMatrix<f64>> = eigen.iter().map(|q| q.columns(0, dims).into_owned()).collect();
-    if dims == 3 {
-        // The 4×4 path's prior of a 3-D object: I₄, the whitened identity
-        // on the object's three dimensions (its `ln det P⁻¹` kept as a
-        // number, which the generic path adds: `e^{ln det P⁻¹}` itself may
-        // overflow).
+    if dims >= 3 {
+        // The 4×4 path's prior of an object of k ≥ 3 dimensions: I₄, the
+        // whitened identity on its k dimensions (its `ln det P⁻¹` kept as
+        // a number, which the order-k paths add: `e^{ln det P⁻¹}` itself
+        // may overflow).
         for o in &mut objects {
             o.info = Matrix4::identity();
             o.cov = [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]];
         }
-    }
-    if let Some((j, c, i, residual)) = outside {
-        let s = t.sensor(j);
-        return Err(Error::invalid(
-            format!("sensors[{j}].H[{c}][{i}]"),
-            format!(
-                "object {i}'s entries span more than {MAX_DIMENSIONS} dimensions of its whitened state (this one \
-                 leaves {residual:.3e} outside the {MAX_DIMENSIONS} largest, of {} candidates); tables of up to \
-                 {MAX_DIMENSIONS} are supported so far",
-                s.candidates
-            ),
-        ));
     }
     let cfg = t.score().config(1);
     let mut sensors = Vec::with_capacity(t.n_sensors());
@@ -141,7 +130,8 @@ pub fn reduce(t: &Tables) -> Result<(Vec<Predicted>, Vec<SensorTable>)> {
         let s = t.sensor(j);
         let m = s.m;
         let mut entries = vec![ObjectEntry::default(); s.candidates * big];
-        let mut wide = if dims == 3 { vec![[0.0; 6]; s.candidates * big] } else { Vec::new() };
+        let per = crate::model::packed::packed_len(dims);
+        let mut wide = if dims >= 3 { vec![0.0; s.candidates * big * per] } else { Vec::new() };
         let mut d_min = Vec::with_capacity(s.candidates);
         for c in 0..s.candidates {
             for i in 0..big {
@@ -151,8 +141,14 @@ pub fn reduce(t: &Tables) -> Result<(Vec<Predicted>, Vec<SensorTable>)> {
                 // Vᵀ V packed (V = W Q), each sum over the m rows in order.
                 let v = &w * &basis[i];
                 let dot = |a: usize, b: usize| v.column(a).dot(&v.column(b));
-                if dims == 3 {
-                    wide[c * big + i] = [dot(0, 0), dot(1, 0), dot(1, 1), dot(2, 0), dot(2, 1), dot(2, 2)];
+                if dims >= 3 {
+                    // Row by row, the lower triangle: (0,0), (1,0), (1,1), (2,0), …
+                    let at = &mut wide[(c * big + i) * per..(c * big + i + 1) * per];
+                    for r in 0..dims {
+                        for q in 0..=r {
+                            at[crate::model::packed::packed_index(r, q)] = dot(r, q);
+                        }
+                    }
                     continue;
                 }
                 let packed = [dot(0, 0), dot(0, 1), dot(1, 1)];
@@ -163,32 +159,20 @@ pub fn reduce(t: &Tables) -> Result<(Vec<Predicted>, Vec<SensorTable>)> {
             d_min.push(min_distance(t, j, c));
         }
         let candidates = vec![Candidate { steps: [0; 3], joints: [0.0; 3] }; s.candidates];
-        sensors.push(SensorTable::assemble(candidates, entries, wide, d_min, s.search.clone(), big, &cfg));
+        sensors.push(SensorTable::assemble(candidates, entries, (wide, dims), d_min, s.search.clone(), big, &cfg));
     }
     Ok((objects, sensors))
 }
 
-/// The most dimensions of an object's whitened state that a table's entries
-/// may span: the packed 2 × 2 kernels take two, the 3 × 3 ones three.
-pub const MAX_DIMENSIONS: usize = 3;
-
-/// The first entry `(sensor, candidate, object, residual)` of `white` that
-/// leaves more than rounding outside its object's `k` leading directions
-/// (`eigen`'s first `k` columns; [`RESIDUAL`]), if any.
-fn first_outside(
-    white: &[Vec<Option<DMatrix<f64>>>],
-    eigen: &[DMatrix<f64>],
-    k: usize,
-) -> Option<(usize, usize, usize, f64)> {
+/// Whether every entry of `white` lies in its object's `k` leading
+/// directions (`eigen`'s first `k` columns) up to rounding ([`RESIDUAL`]).
+fn holds(white: &[Vec<Option<DMatrix<f64>>>], eigen: &[DMatrix<f64>], k: usize) -> bool {
     let big = eigen.len().max(1);
-    white.iter().enumerate().find_map(|(j, of_sensor)| {
-        of_sensor.iter().enumerate().find_map(|(q, w)| {
-            let w = w.as_ref()?;
-            let i = q % big;
-            let basis = eigen[i].columns(0, k);
-            let residual = (w - (w * basis) * basis.transpose()).norm_squared();
-            (!(residual <= RESIDUAL * w.norm_squared().max(1.0))).then_some((j, q / big, i, residual))
-        })
+    white.iter().flatten().enumerate().all(|(q, w)| {
+        let Some(w) = w else { return true };
+        let basis = eigen[q % big].columns(0, k);
+        let residual = (w - (w * basis) * basis.transpose()).norm_squared();
+        residual <= RESIDUAL * w.norm_squared().max(1.0)
     })
 }
 

@@ -75,15 +75,20 @@ pub struct SensorTable {
     /// Every candidate's terms of a placement side by side, in cache lines:
     /// [`SensorTable::row_values`]`[c·S ..(c + 1)·S] = [g_j(c), 1/D_j(c), w_0,
     /// …, w_{N−1}, padding]` (each `w_i` the packed `w wᵀ` of object `i`, or
-    /// a 3-D table's packed 3 × 3, `S` = [`row_stride`]): the layout of batch
+    /// a reduced table's packed `k × k`, `S` = [`row_stride`]): the layout of batch
     /// scoring, one aligned cache line per candidate up to two objects.
     pub rows: Vec<CacheLine>,
-    /// A 3-D table's entries (SPEC 4 with an object of k = 3,
-    /// [`crate::tracking::reduce`]): `wide[c * N + i]` the packed 3 × 3
-    /// whitened information `Vᵀ V` ([`crate::model::packed::Packed3`]),
-    /// which then replaces `white` (zero), `white_soa` (empty) and the 2 × 2
-    /// parts of `rows` (six values per object). Empty for every other problem.
-    pub wide: Vec<[f64; 6]>,
+    /// The entries of a table reduced to k ≥ 3 dimensions (SPEC 4 with an
+    /// object whose entries span three to six whitened dimensions,
+    /// [`crate::tracking::reduce`]): `wide[(c · N + i) · P ..][..P]` the
+    /// packed `k × k` whitened information `Vᵀ V` (lower triangle, row by
+    /// row, `P = k (k + 1) / 2` = [`SensorTable::packed`]), which then
+    /// replaces `white` (zero), `white_soa` (empty) and the 2 × 2 parts of
+    /// `rows` (`P` values per object). Empty for every other problem.
+    pub wide: Vec<f64>,
+    /// Values per object of the packed information: 3 (the 2 × 2 of every
+    /// problem of k ≤ 2), or `k (k + 1) / 2` of a table reduced to `k ≥ 3`.
+    pub packed: usize,
 }
 
 impl SensorTable {
@@ -91,6 +96,14 @@ impl SensorTable {
     #[inline]
     pub fn row_values(&self) -> &[f64] {
         bytemuck::cast_slice(&self.rows)
+    }
+
+    /// The packed `k × k` of candidate `c` and object `i` of a table reduced
+    /// to `k ≥ 3` dimensions ([`SensorTable::wide`], `n` objects).
+    #[inline]
+    pub fn wide_entry(&self, c: usize, i: usize, n: usize) -> &[f64] {
+        let p = self.packed;
+        &self.wide[(c * n + i) * p..(c * n + i + 1) * p]
     }
 
     /// Candidate `c`'s row ([`SensorTable::rows`], [`row_stride`] values).
@@ -178,19 +191,19 @@ fn sensor_table(
     }
     let search = if scenario.search.is_empty() { None } else { Some(per_candidate.iter().map(|p| p.1).collect()) };
     let d_min = per_candidate.iter().map(|p| p.0).collect();
-    SensorTable::assemble(candidates, entries, Vec::new(), d_min, search, n, &cfg)
+    SensorTable::assemble(candidates, entries, (Vec::new(), 2), d_min, search, n, &cfg)
 }
 
 impl SensorTable {
     /// A sensor's table from its entries (`k` candidates × `n` objects,
-    /// candidate-major; `wide` a 3-D table's packed 3 × 3 of each, else
-    /// empty), each candidate's unfloored `D_j` (SPEC 1.7) and its search
+    /// candidate-major; `wide` a table's packed `k × k` of each with its
+    /// `k` when it was reduced to `k ≥ 3` dimensions, else empty and 2), each candidate's unfloored `D_j` (SPEC 1.7) and its search
     /// mass `v_j` when there are search targets: `1/D_j`, the gain
     /// `g_j = −λ/D_j + μ v_j` and the loop-order copies of the information.
     pub(crate) fn assemble(
         candidates: Vec<Candidate>,
         entries: Vec<ObjectEntry>,
-        wide: Vec<[f64; 6]>,
+        (wide, dims): (Vec<f64>, usize),
         d_min: Vec<f64>,
         search: Option<Vec<f64>>,
         n: usize,
@@ -203,7 +216,7 @@ impl SensorTable {
         let lambda = if n > 1 { cfg.assoc_weight() } else { 0.0 };
         let gain: Vec<f64> =
             (0..k).map(|c| -lambda * inv_d[c] + search.get(c).map_or(0.0, |&v| cfg.search_weight * v)).collect();
-        let per = if wide.is_empty() { 3 } else { 6 };
+        let per = crate::model::packed::packed_len(dims.max(2));
         let mut white_soa = vec![0.0; if wide.is_empty() { n * 3 * k } else { 0 }];
         if wide.is_empty() {
             for (c, e) in entries.chunks(rows_per).enumerate() {
@@ -225,16 +238,17 @@ impl SensorTable {
                 if wide.is_empty() {
                     at.copy_from_slice(&entries[c * rows_per + i].white);
                 } else {
-                    at.copy_from_slice(&wide[c * rows_per + i]);
+                    at.copy_from_slice(&wide[(c * rows_per + i) * per..(c * rows_per + i + 1) * per]);
                 }
             }
         }
-        SensorTable { candidates, entries, inv_d, d_min, search, gain, white_soa, rows, wide }
+        SensorTable { candidates, entries, inv_d, d_min, search, gain, white_soa, rows, wide, packed: per }
     }
 }
 
 /// Values per candidate in [`SensorTable::rows`] with `n` objects of `per`
-/// packed values each (3, or 6 for a 3-D table): the `2 + per · n` terms,
+/// packed values each (3, or `k (k + 1) / 2` for a table reduced to
+/// `k ≥ 3` dimensions): the `2 + per · n` terms,
 /// padded to whole cache lines (8 values), so that a candidate's row spans
 /// as few lines as it can.
 pub fn row_stride(n: usize, per: usize) -> usize {

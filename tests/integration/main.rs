@@ -11,6 +11,8 @@ mod batch;
 mod brute_force;
 #[cfg(feature = "cli")]
 mod cli;
+#[cfg(feature = "cli")]
+mod cli_tables;
 mod common;
 mod constrained;
 mod errors;

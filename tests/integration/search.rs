@@ -66,10 +66,11 @@ proptest! {
     /// [`node_bounds_cover_every_completion`] on random placement tables of
     /// 6–14 candidates: span 2, sensors of two or three components (entries
     /// of rank two, SPEC 4); span 3, entries spanning three dimensions (the
-    /// relaxations of the 3 × 3 gains and the last sensor's boxes of terms).
+    /// relaxations of the 3 × 3 gains and the last sensor's boxes of terms);
+    /// spans 4–6 (the relaxations of the order-k gains).
     #[test]
     fn node_bounds_of_tables_cover_every_completion(seed in any::<u64>(), sensors in 3usize..=4,
-                                                    objects in 1usize..=3, form in forms(), span in 2usize..=3,
+                                                    objects in 1usize..=3, form in forms(), span in 2usize..=6,
                                                     thorough in any::<bool>(), pareto in any::<bool>()) {
         use rand_core::SeedableRng;
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
@@ -77,15 +78,15 @@ proptest! {
         let shape = crate::table_problems::Shape {
             n: span + (seed % (7 - span as u64)) as usize,
             objects,
-            m: (0..sensors).map(|j| if span == 2 { 2 + (j + seed as usize) % 2 } else { 1 + (j + seed as usize) % 3 }).collect(),
+            m: (0..sensors).map(|j| if span == 3 { 1 + (j + seed as usize) % 3 } else { 2 + (j + seed as usize) % 2 }).collect(),
             candidates: (0..sensors).map(|j| 6 + (seed as usize / 7 + 3 * j) % (most - 5)).collect(),
             weights: seed % 2 == 0,
             form,
             span,
         };
         let p = Problem::from_tables(crate::table_problems::random_table(&mut rng, &shape)).unwrap();
-        let reduced = if span == 2 { p.rank_two() } else { p.wide() };
-        prop_assert!(reduced, "span {} reduced as neither", span);
+        let reduced = if span == 2 { p.rank_two() } else { p.dims() == span };
+        prop_assert!(reduced, "span {} reduced to {}", span, p.dims());
         node_bounds_hold(&p, thorough, pareto)?;
     }
 

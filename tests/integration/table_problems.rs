@@ -88,27 +88,39 @@ pub(crate) fn random_table(rng: &mut ChaCha8Rng, shape: &Shape) -> Tables {
 /// (rank-one entries, as a camera's), the odd ones of 1–3 components (rank
 /// two where m > 1, as a range-bearing radar's). Span 3 (SPEC 4 with
 /// k = 3): states of 3–6, sensors of 1–3 components, one to five objects
-/// (five past the fused loops' four).
+/// (five past the fused loops' four). Spans 4–6 (the order-k kernels):
+/// states of `span` to 6, sensors of 2–3 components (enough entries to
+/// span them), one to five objects.
 fn shapes(rng: &mut ChaCha8Rng, span: usize) -> Vec<Shape> {
     let forms = [ScoreForm::Paper, ScoreForm::Log, ScoreForm::Constrained];
-    let wide = span == 3;
-    (0..if wide { 15 } else { 16 })
+    let wide = span >= 3;
+    (0..[16, 15, 9, 8, 7][span.clamp(2, 6) - 2])
         .map(|k| {
             let sensors = 1 + k % 4;
             let most = if sensors == 4 { 6.0 } else { 14.0 };
+            let least = if span > 3 { 3 } else { 2 };
             Shape {
-                n: if wide { 3 + k % 4 } else { 1 + k % 6 },
+                n: if wide { span + k % (7 - span) } else { 1 + k % 6 },
                 objects: 1 + k % if wide { 5 } else { 4 },
                 m: (0..sensors)
-                    .map(|_| if k % 2 == 0 && !wide { 1 } else { 1 + (uniform(rng) * 3.0) as usize })
+                    .map(|_| match span {
+                        2 if k % 2 == 0 => 1,
+                        2 | 3 => 1 + (uniform(rng) * 3.0) as usize,
+                        _ => 2 + (uniform(rng) * 2.0) as usize,
+                    })
                     .collect(),
-                candidates: (0..sensors).map(|_| 2 + (uniform(rng) * most) as usize).collect(),
+                candidates: (0..sensors).map(|_| least + (uniform(rng) * most) as usize).collect(),
                 weights: k % 3 == 1,
                 form: forms[k % 3],
                 span,
             }
         })
         .collect()
+}
+
+/// Every span's shapes, 2 to 6.
+fn all_shapes(rng: &mut ChaCha8Rng) -> Vec<Shape> {
+    (2..=6).flat_map(|span| shapes(rng, span)).collect()
 }
 
 /// cpu (both kernels) and the reference on the reduced problem agree with
@@ -122,14 +134,13 @@ fn table_problems_score_as_the_table_oracle() {
         activesense::backend::cpu::Cpu { kernel: activesense::backend::cpu::Kernel::Lemma },
         activesense::backend::cpu::Cpu { kernel: activesense::backend::cpu::Kernel::Factor },
     ];
-    let all: Vec<Shape> = shapes(&mut rng, 2).into_iter().chain(shapes(&mut rng, 3)).collect();
-    let mut wide = 0;
-    for (case, shape) in all.into_iter().enumerate() {
+    let mut reached = [0; 7];
+    for (case, shape) in all_shapes(&mut rng).into_iter().enumerate() {
         let t = random_table(&mut rng, &shape);
         let p = Problem::from_tables(t.clone()).unwrap();
-        // (A 3-D shape of few entries may span only two dimensions.)
-        assert!(shape.span == 3 || !p.wide(), "seed {seed} case {case}");
-        wide += p.wide() as usize;
+        // (A shape of few entries may span fewer dimensions than it could.)
+        assert!(p.dims() <= shape.span.max(2), "seed {seed} case {case}: {} of span {}", p.dims(), shape.span);
+        reached[shape.span] += (p.dims() == shape.span) as usize;
         for width in 1..=t.n_sensors() {
             let counts = t.candidate_counts();
             let flat: Vec<u32> =
@@ -150,7 +161,8 @@ fn table_problems_score_as_the_table_oracle() {
             }
         }
     }
-    assert!(wide >= 10, "seed {seed}: {wide} of 15 3-D shapes reduced to three dimensions");
+    // Most shapes of each span reduce to all of it.
+    assert!(reached[3] >= 10 && reached[4..].iter().all(|&r| r >= 4), "seed {seed}: {reached:?}");
 }
 
 /// Exhaustive and exact search on table problems are the brute force's
@@ -160,8 +172,7 @@ fn table_problems_score_as_the_table_oracle() {
 fn table_problems_search_as_the_brute_force() {
     let seed = common::fresh_seed("table_problems_search_as_the_brute_force");
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let all: Vec<Shape> = shapes(&mut rng, 2).into_iter().chain(shapes(&mut rng, 3)).collect();
-    for (case, shape) in all.into_iter().enumerate() {
+    for (case, shape) in all_shapes(&mut rng).into_iter().enumerate() {
         let t = random_table(&mut rng, &shape);
         for choice in [BackendChoice::Cpu, BackendChoice::Reference] {
             let engine = Engine::from_tables(t.clone(), choice).unwrap();
@@ -187,9 +198,8 @@ fn table_problems_on_the_gpu() {
     let Some(g) = common::gpu_device() else { return };
     let seed = common::fresh_seed("table_problems_on_the_gpu");
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut ranks = [0; 3];
-    let all: Vec<Shape> = shapes(&mut rng, 2).into_iter().chain(shapes(&mut rng, 3)).collect();
-    for (case, shape) in all.into_iter().enumerate() {
+    let mut ranks = [0; 7];
+    for (case, shape) in all_shapes(&mut rng).into_iter().enumerate() {
         let t = random_table(&mut rng, &shape);
         let p = Problem::from_tables(t.clone()).unwrap();
         let width = t.n_sensors();
@@ -201,7 +211,7 @@ fn table_problems_on_the_gpu() {
             let tol = common::GPU_TOL * b.ln_e_all.abs().max(1.0);
             assert!((a.ln_e_all - b.ln_e_all).abs() <= tol, "seed {seed} case {case} placement {k}: {a:?} vs {b:?}");
         }
-        ranks[if p.wide() { 2 } else { p.rank_two() as usize }] += 1;
+        ranks[if p.wide() { p.dims() } else { p.rank_two() as usize }] += 1;
         let cpu = activesense::backend::cpu::Cpu::default();
         // The top 16 (the device's most) rank by rank (each rescored in f64): a device score
         // that loses a term reorders them.
@@ -216,18 +226,22 @@ fn table_problems_on_the_gpu() {
             }
         }
     }
-    assert!(ranks.iter().all(|&r| r > 0), "rank one, two and 3-D tables all covered: {ranks:?}");
+    assert!(
+        [0, 1, 3, 4, 5, 6].iter().all(|&r| ranks[r] > 0),
+        "rank one, two and tables of k = 3 to 6 all covered: {ranks:?}"
+    );
     // Four radars of strong measurements (whitened axes of 2–5, so every
     // cross term of the two axes of an entry and of the outer sensors' axes
     // moves the scores): the device's top 16 rank by rank, both forms.
     let cpu = activesense::backend::cpu::Cpu::default();
     for (form, producer) in
-        [ScoreForm::Log, ScoreForm::Paper].into_iter().flat_map(|f| [(f, "radars"), (f, "pan-tilt")])
+        [ScoreForm::Log, ScoreForm::Paper].into_iter().flat_map(|f| [(f, "radars"), (f, "pan-tilt"), (f, "doppler")])
     {
-        let t = if producer == "radars" {
-            activesense::placement::stations::radar_tables(seed, 4, 3, 3).unwrap()
-        } else {
-            activesense::placement::stations::pan_tilt_tables(seed, 4, 3, 3).unwrap()
+        use activesense::placement::stations::{doppler_tables, pan_tilt_tables, radar_tables};
+        let t = match producer {
+            "radars" => radar_tables(seed, 4, 3, 3).unwrap(),
+            "pan-tilt" => pan_tilt_tables(seed, 4, 3, 3).unwrap(),
+            _ => doppler_tables(seed, 4, 3, 3).unwrap(),
         };
         let t = t.clone().with_score(TableScore { form, ..*t.score() }).unwrap();
         let p = Problem::from_tables(t.clone()).unwrap();
@@ -324,12 +338,61 @@ fn three_dimensional_tables_search_as_the_brute_force() {
     }
 }
 
-/// What the core does not take yet is refused with an error naming the
-/// field, never scored wrong: an object whose entries span four
-/// dimensions of its whitened state (k > 3), and on the device a 3-D
-/// table whose determinants could leave f32. The oracle scores both.
+/// Doppler radars (SPEC 4 with n = 4, m = 3: range, bearing and range
+/// rate, k = 4) with many candidates: the order-k kernel's inner loops,
+/// greedy's stages and exact search's relaxations of the gains, searched
+/// as the brute force says; three radars of 25 stations (15 625
+/// placements) by exact search against exhaustive, to the bit.
 #[test]
-fn tables_past_the_core_are_refused() {
+fn doppler_radars_search_as_the_brute_force() {
+    let seed = common::fresh_seed("doppler_radars_search_as_the_brute_force");
+    use activesense::placement::stations::doppler_tables;
+    for (case, (objects, form)) in
+        [(1, ScoreForm::Log), (2, ScoreForm::Paper), (4, ScoreForm::Constrained)].into_iter().enumerate()
+    {
+        let t = doppler_tables(seed ^ case as u64, 2, objects, 9).unwrap();
+        let t = t.clone().with_score(TableScore { form, ..*t.score() }).unwrap();
+        for choice in [BackendChoice::Cpu, BackendChoice::Reference] {
+            let engine = Engine::from_tables(t.clone(), choice).unwrap();
+            assert_eq!(engine.problem().dims(), 4, "case {case}: range rate spans the velocities");
+            assert_brute_force(&engine, &format!("seed {seed} Doppler case {case} {choice:?}"));
+        }
+    }
+    // (The pruning is asserted on one fixed geometry, where it happens; the
+    // walk's agreement with exhaustive search on a fresh one too.)
+    for (tables_seed, form) in
+        [(seed, ScoreForm::Log), (seed, ScoreForm::Paper), (1, ScoreForm::Log), (1, ScoreForm::Paper)]
+    {
+        let t = doppler_tables(tables_seed, 3, 2, 5).unwrap();
+        let t = t.clone().with_score(TableScore { form, ..*t.score() }).unwrap();
+        let p = Problem::from_tables(t).unwrap();
+        let cpu = activesense::backend::cpu::Cpu::default();
+        let brute = activesense::tracking::search::exhaustive(&cpu, &p, 3, &NoProgress).unwrap();
+        let (exact, stats) = activesense::tracking::search::branch_and_bound(
+            &cpu,
+            &p,
+            3,
+            f64::NEG_INFINITY,
+            activesense::tracking::search::Deadline::NONE,
+            &NoProgress,
+        )
+        .unwrap();
+        let placements = |b: &activesense::tracking::scorer::Best| {
+            b.ranked.iter().map(|r| (r.placement.clone(), r.scores.score.to_bits())).collect::<Vec<_>>()
+        };
+        assert_eq!(placements(&exact), placements(&brute), "seed {tables_seed} {form:?}");
+        let pruned = stats.pruned > 0 && stats.evaluated < brute.evaluated;
+        assert!(pruned || tables_seed != 1, "seed {tables_seed} {form:?}: {stats:?}");
+        assert!(p.upper_bound() >= brute.ranked[0].scores.score, "seed {tables_seed} {form:?}");
+    }
+}
+
+/// An object whose entries span every dimension of its state (four to
+/// six) is reduced to all of them and scored as the oracle scores it; what
+/// the device cannot hold, a 3-D table whose determinants could leave f32,
+/// is refused there with an error naming the object, never scored wrong.
+#[test]
+fn tables_of_every_dimension_plan_and_f32_overflow_is_refused() {
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let sensors = |axes: usize| {
         (0..axes)
@@ -346,12 +409,15 @@ fn tables_past_the_core_are_refused() {
             })
             .collect()
     };
-    let t = Tables::new(4, vec![spd(&mut rng, 4, 0.1)], sensors(4), TableScore::default()).unwrap();
-    let err = Problem::from_tables(t.clone()).unwrap_err().to_string();
-    assert!(err.starts_with("sensors[") && err.contains("entries span more than 3 dimensions"), "{err}");
-    assert!(Reference::score_tables(&t, &[1, 0, 1, 1]).unwrap().score.is_finite());
-    let t = Tables::new(3, vec![spd(&mut rng, 3, 0.1)], sensors(3), TableScore::default()).unwrap();
-    assert!(Problem::from_tables(t).unwrap().wide());
+    for axes in 3..=6 {
+        let t = Tables::new(axes, vec![spd(&mut rng, axes, 0.1)], sensors(axes), TableScore::default()).unwrap();
+        let p = Problem::from_tables(t.clone()).unwrap();
+        assert_eq!(p.dims(), axes);
+        let placement: Vec<u32> = (0..axes as u32).map(|j| (j + 1) % 2).collect();
+        let want = Reference::score_tables(&t, &placement).unwrap();
+        let got = activesense::backend::cpu::Cpu::default().score(&p, &placement);
+        common::assert_scores_close(&got, &want, &format!("{axes} axes"));
+    }
     // Forty strong sensors on the three axes of one 3-D object (8.1·10¹¹ of
     // information each): det(I + Σ W) ≈ 10³⁹, past f32. The cpu scores it
     // as the oracle does; the device refuses it with the cause.

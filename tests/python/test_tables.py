@@ -156,6 +156,66 @@ def test_a_numpy_3d_table_plans_as_its_brute_force(search):
     assert_gpu_plans_near(table, search, score)
 
 
+def doppler_table(candidates=8, objects=2, seed=7):
+    """Two Doppler radars on platforms that can move, tracking planar
+    objects with state [x, vx, y, vy] (n = 4) that move: each measures range
+    |d|, bearing atan2(dy, dx) and range rate (dx vx + dy vy) / |d| (m = 3,
+    R = diag(0.01², 0.02², 0.05²)). The range rate's Jacobian touches the
+    velocities, so each object's entries span all four dimensions (k = 4)."""
+    rng = np.random.default_rng(seed)
+    states = np.column_stack([rng.uniform(0.2, 0.8, objects), rng.uniform(-0.5, 0.5, objects),
+                              rng.uniform(0.2, 0.8, objects), rng.uniform(-0.5, 0.5, objects)])
+    covs = random_priors(rng, objects, 4)
+    sensors = []
+    for base in ([0.0, 0.0], [1.0, 0.0]):
+        stations = np.array(base) + rng.uniform(-0.3, 0.3, size=(candidates, 2))
+        h = np.zeros((candidates, objects, 3))
+        jac = np.zeros((candidates, objects, 3, 4))
+        for c, s in enumerate(stations):
+            for i, (x, vx, y, vy) in enumerate(states):
+                dx, dy = x - s[0], y - s[1]
+                r2 = dx * dx + dy * dy
+                r = np.sqrt(r2)
+                rate = (dx * vx + dy * vy) / r
+                h[c, i] = [r, np.arctan2(dy, dx), rate]
+                jac[c, i, 0] = [dx / r, 0, dy / r, 0]
+                jac[c, i, 1] = [-dy / r2, 0, dx / r2, 0]
+                jac[c, i, 2] = [(vx - rate * dx / r) / r, dx / r, (vy - rate * dy / r) / r, dy / r]
+        sensors.append({
+            "m": 3,
+            "visible": np.ones((candidates, objects), dtype=bool),
+            "H": jac,
+            "R": np.broadcast_to(np.diag([0.01 ** 2, 0.02 ** 2, 0.05 ** 2]), (candidates, objects, 3, 3)).copy(),
+            "h": h,
+            "angular": [False, True, False],
+        })
+    return {
+        "version": 1,
+        "kind": "tables",
+        "n": 4,
+        "objects": [{"covariance": p} for p in covs],
+        "sensors": sensors,
+        "score": {"form": "log", "lambda": 0.1},
+    }
+
+
+@pytest.mark.parametrize("search", ["exhaustive", "exact", "greedy"])
+def test_a_numpy_doppler_table_plans_as_its_brute_force(search):
+    table = doppler_table()
+    engine = activesense.Engine(table, backend="cpu")
+    plan = engine.plan(search)
+    placement, score = brute_force(engine, [8, 8])
+    assert plan["upper_bound"] >= score
+    if search == "greedy":
+        assert plan["score"] <= score
+        return
+    assert [p["candidate"] for p in plan["placement"]] == placement
+    assert plan["score"] == score and plan["optimal"]
+    reference = activesense.Engine(table, backend="reference").score_batch(np.array([placement], dtype=np.uint32))
+    assert abs(reference[0] - score) <= 1e-10 * max(1.0, abs(score))
+    assert_gpu_plans_near(table, search, score)
+
+
 def test_an_exported_table_plans_as_its_scenario(root, tmp_path):
     import os
     import subprocess

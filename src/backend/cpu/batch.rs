@@ -110,16 +110,31 @@ fn block<const N: usize, const W: usize, S: Sink>(
     first: usize,
     out: S,
 ) -> std::result::Result<(), usize> {
-    match (g.arith.fused, g.arith.wide) {
-        (true, false) => block_as::<N, W, true, 3, S>(g, batch, first, out),
-        (false, false) => block_as::<N, W, false, 3, S>(g, batch, first, out),
-        (true, true) => block_as::<N, W, true, 6, S>(g, batch, first, out),
-        (false, true) => block_as::<N, W, false, 6, S>(g, batch, first, out),
+    match (g.arith.fused, g.arith.packed) {
+        (true, 3) => block_as::<N, W, true, 3, S>(g, batch, first, out),
+        (false, 3) => block_as::<N, W, false, 3, S>(g, batch, first, out),
+        (true, 6) => block_as::<N, W, true, 6, S>(g, batch, first, out),
+        (false, 6) => block_as::<N, W, false, 6, S>(g, batch, first, out),
+        _ => unreachable!("tables of k > 3 dimensions are scored by `ordered`"),
+    }
+}
+
+/// [`block`] of a table reduced to `k > 3` dimensions (`P` of 10, 15 or
+/// 21 packed values per object), its object and sensor counts at run time.
+fn ordered<S: Sink>(g: &Gather<'_>, batch: Batch<'_>, first: usize, out: S) -> std::result::Result<(), usize> {
+    match (g.arith.fused, g.arith.packed) {
+        (true, 10) => block_as::<0, 0, true, 10, S>(g, batch, first, out),
+        (false, 10) => block_as::<0, 0, false, 10, S>(g, batch, first, out),
+        (true, 15) => block_as::<0, 0, true, 15, S>(g, batch, first, out),
+        (false, 15) => block_as::<0, 0, false, 15, S>(g, batch, first, out),
+        (true, _) => block_as::<0, 0, true, 21, S>(g, batch, first, out),
+        (false, _) => block_as::<0, 0, false, 21, S>(g, batch, first, out),
     }
 }
 
 /// [`block`] with the fraction's form ([`Arith::ratio_as`]) and the packed
-/// values per object (`P`: 3, or 6 for a 3-D table) decided outside its loop.
+/// values per object (`P`: 3, or a reduced table's `k (k + 1) / 2`)
+/// decided outside its loop.
 #[inline(always)]
 fn block_as<const N: usize, const W: usize, const FUSED: bool, const P: usize, S: Sink>(
     g: &Gather<'_>,
@@ -156,6 +171,9 @@ fn block_as<const N: usize, const W: usize, const FUSED: bool, const P: usize, S
     "x86_64+avx+avx2+fma+bmi1+bmi2+lzcnt+popcnt"
 ))]
 fn dispatched<S: Sink>(g: &Gather<'_>, batch: Batch<'_>, first: usize, out: S) -> std::result::Result<(), usize> {
+    if g.arith.packed > 6 {
+        return ordered(g, batch, first, out);
+    }
     match (g.arith.weight.len(), batch.width) {
         (1, 2) => block::<1, 2, S>(g, batch, first, out),
         (2, 2) => block::<2, 2, S>(g, batch, first, out),

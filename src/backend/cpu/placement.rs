@@ -6,7 +6,7 @@
 //!
 //! In the whitened 2×2 form of eq. 23 (see [`super::tracking`]), with `W_i`
 //! the sum of the placement's `w_ij w_ijᵀ` in sensor order and
-//! `d_i = det(I + W_i)` (a 3-D table's 3 × 3, by its pivots), the shifted estimate term is
+//! `d_i = det(I + W_i)` (a reduced table's `k × k`, by its pivots), the shifted estimate term is
 //! `r = e^−shift E_all = 1 / Σ_i weight_i / d_i`. Up to four objects whose
 //! gains keep `Π_i d_i` below `e^600` ([`super::inner::product_safe`]) it is
 //! one running fraction, `r = Π_i d_i / Σ_i weight_i Π_{l≠i} d_l`: one
@@ -35,8 +35,9 @@ pub(super) struct Arith {
     assoc: bool,
     /// `r` as one running fraction.
     pub(super) fused: bool,
-    /// A 3-D table's packed 3 × 3 information ([`Problem::wide`]).
-    pub(super) wide: bool,
+    /// Packed values per object: 3 (2 × 2), or a reduced table's
+    /// `k (k + 1) / 2` ([`Problem::wide`]).
+    pub(super) packed: usize,
 }
 
 impl Arith {
@@ -49,7 +50,7 @@ impl Arith {
             log: problem.score().log_space(),
             assoc: problem.n_objects() > 1,
             fused: product_safe(problem),
-            wide: problem.wide(),
+            packed: crate::model::packed::packed_len(problem.dims()),
         }
     }
 
@@ -60,14 +61,15 @@ impl Arith {
     }
 
     /// `d_i = det(I + W_i)` of `P` packed values: a 2 × 2 (`P = 3`,
-    /// [`Self::det`]) or a 3-D table's 3 × 3 (`P = 6`,
-    /// [`crate::model::packed::det3_plus_identity`]).
+    /// [`Self::det`]) or a reduced table's `k × k` (`P = k (k + 1) / 2`,
+    /// [`crate::model::packed::det_spd_plus_identity`]).
     #[inline(always)]
     pub(super) fn det_of<const P: usize>(w: &[f64]) -> f64 {
-        if P == 6 {
-            crate::model::packed::det3_plus_identity(&[w[0], w[1], w[2], w[3], w[4], w[5]])
-        } else {
+        if P == 3 {
             Arith::det(&[w[0], w[1], w[2]])
+        } else {
+            let w: &[f64; P] = w[..P].try_into().expect("P packed values");
+            crate::model::packed::det_spd_plus_identity(w)
         }
     }
 
@@ -157,10 +159,16 @@ impl Arith {
 
     /// The scores of `placement` (sensors `0..len`, indices in range).
     pub(super) fn of(&self, problem: &Problem, placement: &[u32]) -> Scores {
-        if self.wide { self.of_as::<6>(problem, placement) } else { self.of_as::<3>(problem, placement) }
+        match self.packed {
+            3 => self.of_as::<3>(problem, placement),
+            6 => self.of_as::<6>(problem, placement),
+            10 => self.of_as::<10>(problem, placement),
+            15 => self.of_as::<15>(problem, placement),
+            _ => self.of_as::<21>(problem, placement),
+        }
     }
 
-    /// [`Self::of`] with `P` packed values per object (3, or 6 when wide).
+    /// [`Self::of`] with `P` packed values per object ([`Arith::packed`]).
     fn of_as<const P: usize>(&self, problem: &Problem, placement: &[u32]) -> Scores {
         let n = self.weight.len();
         let mut stack = [[0.0; P]; 8];

@@ -28,7 +28,7 @@ use crate::tracking::sweeps::Sweeps;
 use crate::tracking::topk::TopK;
 
 /// [`Sweeps`] on running sums (see the module docs), `P` packed values per
-/// object: 3 (the 2 × 2 `w wᵀ`), or 6 for a 3-D table's 3 × 3
+/// object: 3 (the 2 × 2 `w wᵀ`), or a reduced table's `k (k + 1) / 2`
 /// ([`Problem::wide`]).
 pub(super) struct LemmaSweeps<'a, const P: usize> {
     problem: &'a Problem,

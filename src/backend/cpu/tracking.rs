@@ -23,7 +23,7 @@
 //! number, the outer sensors in parallel chunks and the innermost sensor as a
 //! vectorised loop; each thread keeps its own top-k, merged at the end.
 
-use super::inner::{FactorKernel, Hits, InnerKernel, LemmaKernel, WideKernel, information, offer_decided};
+use super::inner::{FactorKernel, Hits, InnerKernel, LemmaKernel, information, offer_decided, wide_kernel};
 use super::placement::Arith;
 use super::sweeps::LemmaSweeps;
 use super::{Cpu, Kernel};
@@ -44,8 +44,8 @@ const PARALLEL_MIN_PLACEMENTS: u64 = 1 << 16;
 /// Outer prefixes per parallel work item.
 const OUTER_CHUNK: u64 = 16;
 
-/// Scores of one placement by accumulating packed 4×4 information and
-/// factoring it (the generic path).
+/// Scores of one placement by accumulating packed 4×4 information (or a
+/// reduced table's order-k sum) and factoring it (the generic path).
 pub(super) fn factor_scores(problem: &Problem, placement: &[u32]) -> Scores {
     let n = problem.n_objects();
     // No allocation for the common small N.
@@ -58,12 +58,20 @@ pub(super) fn factor_scores(problem: &Problem, placement: &[u32]) -> Scores {
         &mut heap[..]
     };
     for (i, out) in ln_det.iter_mut().enumerate() {
+        if problem.wide() {
+            let size = crate::model::packed::packed_len(problem.dims());
+            let mut sum = [0.0; 21];
+            let fixed = placement.iter().copied().enumerate();
+            super::inner::wide_sum(problem, i, fixed, &mut sum[..size]);
+            *out = super::inner::wide_ln_det(problem, i, &sum[..size]);
+            continue;
+        }
         let mut j_i = Sym4::from_matrix(&problem.objects()[i].info);
         for (j, &c) in placement.iter().enumerate() {
             j_i = j_i.add(&information(problem, j, c as usize, i));
         }
         // A valid prior makes J_i positive definite (SPEC 1.4).
-        *out = super::inner::prior_ln_det(problem, i) + j_i.ln_det().unwrap_or(f64::NEG_INFINITY);
+        *out = j_i.ln_det().unwrap_or(f64::NEG_INFINITY);
     }
     let inv_d = placement.iter().enumerate().map(|(j, &c)| problem.sensor(j).inv_d[c as usize]);
     let s = scores(ln_det, inv_d, 0.0, problem.score());
@@ -77,7 +85,7 @@ pub(super) fn factor_scores(problem: &Problem, placement: &[u32]) -> Scores {
 /// candidate.
 #[inline]
 #[allow(clippy::too_many_arguments)]
-fn offer_inner<K: InnerKernel>(
+fn offer_inner<K: InnerKernel + ?Sized>(
     kernel: &K,
     outer: &[u32],
     base_key: u64,
@@ -106,7 +114,7 @@ impl Scratch {
 }
 
 /// The streaming exhaustive enumeration shared by both kernels.
-fn enumerate<K: InnerKernel>(
+fn enumerate<K: InnerKernel + ?Sized>(
     kernel: &K,
     space: &SearchSpace,
     top_k: usize,
@@ -123,7 +131,7 @@ fn enumerate<K: InnerKernel>(
 
 /// [`enumerate`], visiting the prefixes highest bound first when there are
 /// at most `seed_sort` of them (tests force either order).
-fn enumerate_with<K: InnerKernel>(
+fn enumerate_with<K: InnerKernel + ?Sized>(
     kernel: &K,
     space: &SearchSpace,
     top_k: usize,
@@ -218,7 +226,7 @@ struct Seed {
 /// The [`Seed`] of an enumeration, from every prefix's
 /// [`InnerKernel::bound`] when the kernel has one and there are
 /// `2..=`[`SEED_SCAN`] prefixes (else none: floor −∞, natural order).
-fn seed<K: InnerKernel>(
+fn seed<K: InnerKernel + ?Sized>(
     kernel: &K,
     outer_space: &SearchSpace,
     n_outer: u64,
@@ -282,7 +290,7 @@ impl<'a> CpuLeaves<'a> {
     /// The last sensor's loop over all its candidates.
     pub fn new(problem: &'a Problem, space: &'a SearchSpace, top_k: usize) -> CpuLeaves<'a> {
         let kernel: Box<dyn InnerKernel + 'a> = if problem.wide() {
-            Box::new(WideKernel::new(problem, space, None))
+            wide_kernel(problem, space, None)
         } else {
             Box::new(LemmaKernel::new(problem, space, None))
         };
@@ -394,7 +402,7 @@ impl Backend for Cpu {
             let order: Vec<usize> = (0..m).filter(|&l| l != j).chain(std::iter::once(j)).collect();
             let permuted = SearchSpace { sensors: order.iter().map(|&l| space.sensors[l].clone()).collect() };
             let top = if problem.wide() {
-                enumerate(&WideKernel::new(problem, &permuted, Some(&order)), &permuted, top_k, total, progress)
+                enumerate(&*wide_kernel(problem, &permuted, Some(&order)), &permuted, top_k, total, progress)
             } else {
                 enumerate(&LemmaKernel::new(problem, &permuted, Some(&order)), &permuted, top_k, total, progress)
             };
@@ -402,7 +410,7 @@ impl Backend for Cpu {
         }
         let top = match self.kernel {
             Kernel::Lemma if problem.wide() => {
-                enumerate(&WideKernel::new(problem, space, None), space, top_k, total, progress)
+                enumerate(&*wide_kernel(problem, space, None), space, top_k, total, progress)
             }
             Kernel::Lemma => enumerate(&LemmaKernel::new(problem, space, None), space, top_k, total, progress),
             Kernel::Factor => enumerate(&FactorKernel::new(problem, space), space, top_k, total, progress),
@@ -426,10 +434,12 @@ impl Backend for Cpu {
 /// The lemma kernel's [`Sweeps`] (greedy stages on running sums), which the
 /// gpu backend lends past its own stages' size.
 pub fn lemma_sweeps<'a>(problem: &'a Problem, placement: &[u32]) -> Box<dyn Sweeps + 'a> {
-    if problem.wide() {
-        Box::new(LemmaSweeps::<6>::new(problem, placement))
-    } else {
-        Box::new(LemmaSweeps::<3>::new(problem, placement))
+    match crate::model::packed::packed_len(problem.dims()) {
+        3 => Box::new(LemmaSweeps::<3>::new(problem, placement)),
+        6 => Box::new(LemmaSweeps::<6>::new(problem, placement)),
+        10 => Box::new(LemmaSweeps::<10>::new(problem, placement)),
+        15 => Box::new(LemmaSweeps::<15>::new(problem, placement)),
+        _ => Box::new(LemmaSweeps::<21>::new(problem, placement)),
     }
 }
 

@@ -18,7 +18,8 @@ impl Gpu {
     pub(super) fn batch_into(&self, problem: &Problem, batch: Batch<'_>, mut out: Columns<'_>) -> Result<()> {
         batch.validate(problem)?;
         out.check(batch.len())?;
-        if batch_trips(problem.n_objects() as u64, batch.width as u64) > self.loop_budget - LOOP_MARGIN {
+        let rank = if problem.wide() { crate::model::packed::packed_len(problem.dims()).div_ceil(2) } else { 2 };
+        if batch_trips(problem.n_objects() as u64, batch.width as u64, rank as u64) > self.loop_budget - LOOP_MARGIN {
             // One placement overruns an invocation's loop budget (about 250
             // sensors of two objects): scored on the host, in f64.
             return self.host.score_into(problem, batch, out);
@@ -46,7 +47,7 @@ impl Gpu {
             let placements = self.storage("placements", cast_slice(chunk))?;
             let result = self.output("batch out", count as u64 * 8)?;
             let bind = self.bind(
-                &self.pipelines.batch,
+                &self.pipelines_of(p.order).batch,
                 &[
                     (0, &params),
                     (1, &p.wtab),
@@ -58,7 +59,7 @@ impl Gpu {
                 ],
             );
             let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("batch") });
-            self.pass(&mut enc, &self.pipelines.batch, &bind, grid);
+            self.pass(&mut enc, &self.pipelines_of(p.order).batch, &bind, grid);
             self.wait(self.submit(enc.finish()))?;
             self.read_with(&result, count as u64 * 8, |bytes| {
                 let values: &[[f32; 2]] = bytemuck::try_cast_slice(bytes)

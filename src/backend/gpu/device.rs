@@ -161,6 +161,15 @@ impl Gpu {
         })
     }
 
+    /// The tracking pipelines of `order` (the shaders' `ORDER`: 0, or a
+    /// reduced table's k of 4 to 6), built on first use past 0.
+    pub(super) fn pipelines_of(&self, order: u32) -> &Pipelines {
+        match order {
+            4..=6 => self.ordered[order as usize - 4].get_or_init(|| Pipelines::new(&self.device, order)),
+            _ => &self.pipelines,
+        }
+    }
+
     /// Compute pipelines of `entries` of one shader (with common.wgsl), for
     /// the stages built on first use.
     pub(super) fn lazy_pipeline(&self, label: &str, source: &str, entries: &[&str]) -> Vec<wgpu::ComputePipeline> {

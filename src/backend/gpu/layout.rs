@@ -23,7 +23,7 @@ pub struct BatchParams {
     /// Invocations per row of the 2-D grid.
     pub row: u32,
     /// Vectors per table entry: 1, 2 for rank-two entries (SPEC 4, m > 1), or
-    /// 3 for a 3-D table's packed 3 × 3 (three vec2).
+    /// a reduced table's packed `k × k` as 3, 5, 8 or 11 vec2 (k = 3 to 6).
     pub rank: u32,
     /// Padding.
     pub _pad1: u32,
@@ -76,7 +76,7 @@ pub struct SearchParams {
     /// host has shown that its products stay within f32).
     pub fused: u32,
     /// Vectors per table entry: 1, 2 for rank-two entries (SPEC 4, m > 1), or
-    /// 3 for a 3-D table's packed 3 × 3 (three vec2).
+    /// a reduced table's packed `k × k` as 3, 5, 8 or 11 vec2 (k = 3 to 6).
     pub rank: u32,
 }
 

@@ -6,9 +6,10 @@
 //!   each row's gain `−λ/D_j + μ v_j`, rounded once to f32 and uploaded once
 //!   per problem. It stays on the device. (The geometry is not redone in
 //!   f32: `src/backend/gpu/tracking.rs` says why.) A placement table's
-//!   entry of rank two (SPEC 4, m > 1) goes as its two eigen-axes, a 3-D
-//!   table's entry (k = 3) as its packed 3 × 3 (`det(I₃ + Σ W)` by its
-//!   pivots, `det3_plus_identity` in `shaders/common.wgsl`).
+//!   entry of rank two (SPEC 4, m > 1) goes as its two eigen-axes, a
+//!   reduced table's entry (k = 3 to 6) as its packed `k × k`
+//!   (`det(I + Σ W)` by its pivots, `det3_plus_identity` and
+//!   `det_plus_identity` in `shaders/common.wgsl`).
 //! * **Stage 2, search** (`shaders/tracking/search.wgsl`): the placements of a search
 //!   space in chunks; `det(I₂ + Σ w wᵀ)` (over every axis of the entries) in the cancellation-free
 //!   Cauchy–Binet form (see `shaders/common.wgsl`), the score, and a top-k
@@ -93,20 +94,39 @@ const LOOP_MARGIN: u64 = 1_024;
 
 /// Loop back-edges of one placement in `search.wgsl`, counting each loop's
 /// exit test as a trip: the walk (1), the object loop (N + 1), each object's
-/// loop over the outer sensors (n_outer + 1), and a top-k insertion (k + 1).
-fn search_trips(n_objects: u64, n_outer: u64, top_k: u64) -> u64 {
-    1 + (n_objects + 1) + n_objects * (n_outer + 1) + (top_k + 1)
+/// loop over the outer sensors (n_outer + 1), and a top-k insertion (k + 1);
+/// with a reduced table's entries of more than three vec2 (`rank` > 3),
+/// per object the three loads of the slot's and the two inner entries'
+/// vectors and the pivots ([`pivot_trips`]).
+fn search_trips(n_objects: u64, n_outer: u64, top_k: u64, rank: u64) -> u64 {
+    let wide = if rank > 3 { 3 * (rank + 1) + pivot_trips(rank) } else { 0 };
+    1 + (n_objects + 1) + n_objects * (n_outer + 1 + wide) + (top_k + 1)
 }
 
 /// Loop back-edges of one placement in `batch.wgsl`, counting each loop's
 /// exit test as a trip: per object the loop over the sensors and each
 /// sensor's loop over the earlier ones (Cauchy–Binet's pairs, `M(M+1)/2`),
-/// then the loop over the sensors' `1/D_j`. Past 254 sensors of two
+/// or a reduced table's loads of each sensor's `rank` vectors and the
+/// pivots, then the loop over the sensors' `1/D_j`. Past 254 sensors of two
 /// objects this overran [`LOOP_BUDGET`]: lavapipe cut the last loop short
 /// and `λ E_a + μ V` was lost, with no error.
-fn batch_trips(n_objects: u64, width: u64) -> u64 {
-    let per_object = (width + 1) + width * (width + 1) / 2;
+fn batch_trips(n_objects: u64, width: u64, rank: u64) -> u64 {
+    let wide = if rank > 3 { width * (rank + 1) + pivot_trips(rank) } else { 0 };
+    let per_object = (width + 1) + width * (width + 1) / 2 + wide;
     1 + n_objects.saturating_mul(per_object.saturating_add(1)) + (width + 1)
+}
+
+/// Loop back-edges of `det_plus_identity` (`common.wgsl`) of the order `k`
+/// whose packed values fill `rank` vec2 (0 for the loop-free 3 × 3): per
+/// row `r` its loop over the earlier columns (`r + 1`), each column's
+/// loop over the earlier pivots (`c + 1`), the diagonal's (`r + 1`), and
+/// the row loop's `k + 1`.
+fn pivot_trips(rank: u64) -> u64 {
+    if rank <= 3 {
+        return 0;
+    }
+    let k = (3..=6u64).find(|&k| (k * (k + 1) / 2).div_ceil(2) >= rank).unwrap_or(6);
+    (k + 1) + (0..k).map(|r| 2 * (r + 1) + r * (r + 1) / 2).sum::<u64>()
 }
 
 /// Workgroups of one search dispatch, at most (each thread loops over a run
@@ -150,11 +170,52 @@ pub fn adapters() -> Vec<AdapterReport> {
         .collect()
 }
 
-/// The compute pipelines, created once.
+/// The compute pipelines of the tracking stages for one value of the
+/// shaders' `ORDER` (0: every problem but a table reduced to k > 3
+/// dimensions, created with the device; 4 to 6: such a table's, on first
+/// use). `ORDER` is a pipeline-overridable constant, so a pipeline holds
+/// only its own branch: lavapipe runs the loops of a branch no lane takes
+/// once each (measured: 5–8 more loop trips per object and placement,
+/// which overran [`LOOP_BUDGET`] on the paper's problems), where a branch
+/// folded away at creation costs nothing.
 struct Pipelines {
     search: wgpu::ComputePipeline,
     merge: wgpu::ComputePipeline,
     batch: wgpu::ComputePipeline,
+}
+
+impl Pipelines {
+    fn new(device: &wgpu::Device, order: u32) -> Pipelines {
+        let [(_, search_src), (_, batch_src), _, _] = shader_sources();
+        let module = |label: &str, src: &str| {
+            device.create_shader_module(wgpu::ShaderModuleDescriptor {
+                label: Some(label),
+                source: wgpu::ShaderSource::Wgsl(std::borrow::Cow::Owned(src.to_string())),
+            })
+        };
+        let search_mod = module("search", &search_src);
+        let batch_mod = module("batch", &batch_src);
+        let constants = [("ORDER", order as f64)];
+        let pipeline = |m: &wgpu::ShaderModule, entry: &str| {
+            device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some(entry),
+                layout: None,
+                module: m,
+                entry_point: Some(entry),
+                compilation_options: wgpu::PipelineCompilationOptions {
+                    constants: &constants,
+                    // No shader relies on zeroed workgroup memory.
+                    zero_initialize_workgroup_memory: false,
+                },
+                cache: None,
+            })
+        };
+        Pipelines {
+            search: pipeline(&search_mod, "search"),
+            merge: pipeline(&search_mod, "merge"),
+            batch: pipeline(&batch_mod, "batch"),
+        }
+    }
 }
 
 /// The GPU backend.
@@ -164,6 +225,9 @@ pub struct Gpu {
     adapter: AdapterReport,
     limits: wgpu::Limits,
     pipelines: Pipelines,
+    /// The pipelines of tables reduced to k = 4, 5 and 6 dimensions, built
+    /// on first use ([`Pipelines`]).
+    ordered: [std::sync::OnceLock<Pipelines>; 3],
     chunk: u64,
     /// Loop back-edges per invocation ([`LOOP_BUDGET`]; smaller in tests).
     loop_budget: u64,
@@ -235,34 +299,7 @@ impl Gpu {
             s.get_or_insert_with(|| e.to_string());
         }));
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let [(_, search_src), (_, batch_src), _, _] = shader_sources();
-        let module = |label: &str, src: &str| {
-            device.create_shader_module(wgpu::ShaderModuleDescriptor {
-                label: Some(label),
-                source: wgpu::ShaderSource::Wgsl(std::borrow::Cow::Owned(src.to_string())),
-            })
-        };
-        let search_mod = module("search", &search_src);
-        let batch_mod = module("batch", &batch_src);
-        let pipeline = |m: &wgpu::ShaderModule, entry: &str| {
-            device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                label: Some(entry),
-                layout: None,
-                module: m,
-                entry_point: Some(entry),
-                compilation_options: wgpu::PipelineCompilationOptions {
-                    constants: &[],
-                    // No shader relies on zeroed workgroup memory.
-                    zero_initialize_workgroup_memory: false,
-                },
-                cache: None,
-            })
-        };
-        let pipelines = Pipelines {
-            search: pipeline(&search_mod, "search"),
-            merge: pipeline(&search_mod, "merge"),
-            batch: pipeline(&batch_mod, "batch"),
-        };
+        let pipelines = Pipelines::new(&device, 0);
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(backend_error(format!("pipeline creation failed on {}: {e}", info.name)));
         }
@@ -272,6 +309,7 @@ impl Gpu {
             adapter: AdapterReport::from_info(&info),
             limits: limits.clone(),
             pipelines,
+            ordered: Default::default(),
             chunk: DEFAULT_CHUNK,
             loop_budget: LOOP_BUDGET,
             max_binding: limits.max_storage_buffer_binding_size,

@@ -17,9 +17,13 @@ pub(super) struct Prepared {
     problem_id: u64,
     pub(super) n_objects: usize,
     /// Vectors per (row, object) in `wtab`: 1, 2 where the problem has
-    /// rank-two entries ([`Problem::rank_two`]: their eigen-axes), or 3 for
-    /// a 3-D table ([`Problem::wide`]: the packed 3 × 3 as three vec2).
+    /// rank-two entries ([`Problem::rank_two`]: their eigen-axes), or a
+    /// reduced table's packed `k × k` as `⌈k (k + 1) / 4⌉` vec2 (3, 5, 8 or
+    /// 11 for k = 3 to 6, [`Problem::wide`], zero-padded to whole vec2).
     pub(super) rank: usize,
+    /// The shaders' `ORDER` ([`super::Pipelines`]): a reduced table's k
+    /// past three, else 0.
+    pub(super) order: u32,
     /// First table row of each sensor.
     offsets: Vec<u32>,
     pub(super) wtab: wgpu::Buffer,
@@ -47,12 +51,12 @@ impl Gpu {
         }
         let n = problem.n_objects();
         if problem.wide() {
-            // A 3-D table's det(I + Σ W) is a product of three pivots on the
+            // A reduced table's det(I + Σ W) is a product of k pivots on the
             // device, each up to 1 + tr W: past e^MAX_F32_LN_DET it could
             // leave f32 (the 2 × 2 Cauchy–Binet sums stay far inside it).
             if let Some(i) = (0..n).find(|&i| problem.ln_gain_upper_bound(i) > MAX_F32_LN_DET) {
                 return Err(backend_error(format!(
-                    "objects[{i}]: this 3-D table's det(I + Σ W) can reach e^{:.0}, past what the device's f32 \
+                    "objects[{i}]: this table's det(I + Σ W) can reach e^{:.0}, past what the device's f32 \
                      holds (e^{MAX_F32_LN_DET:.0}); use --backend cpu",
                     problem.ln_gain_upper_bound(i)
                 )));
@@ -74,11 +78,13 @@ impl Gpu {
         // A table's rank-two entry (SPEC 4, m > 1) goes as its two eigen-axes
         // u, v (W = u uᵀ + v vᵀ, `eigen_axes`), 16 bytes, and the shaders add
         // their Cauchy–Binet terms (`rank` = 2): with rank-one entries only,
-        // one vector each and the same arithmetic as before. A 3-D table's
-        // entry (`Problem::wide`) goes as its packed 3 × 3, three vec2
-        // (`rank` = 3), and the shaders take det(I + Σ W) by its pivots.
+        // one vector each and the same arithmetic as before. A reduced
+        // table's entry (`Problem::wide`) goes as its packed k × k, three
+        // vec2 for k = 3 (`rank` = 3) and up to eleven for k = 6, and the
+        // shaders take det(I + Σ W) by its pivots.
+        let packed = crate::model::packed::packed_len(problem.dims());
         let rank = if problem.wide() {
-            3
+            packed.div_ceil(2)
         } else if problem.rank_two() {
             2
         } else {
@@ -90,9 +96,9 @@ impl Gpu {
         for j in 0..problem.n_sensors() {
             let table = problem.sensor(j);
             offsets.push((wtab_host.len() / (n.max(1) * rank)) as u32);
-            if rank == 3 {
-                for w in &table.wide {
-                    wtab_host.extend([f32s([w[0], w[1]]), f32s([w[2], w[3]]), f32s([w[4], w[5]])]);
+            if problem.wide() {
+                for w in table.wide.chunks(packed) {
+                    wtab_host.extend((0..rank).map(|q| f32s([w[2 * q], w.get(2 * q + 1).copied().unwrap_or(0.0)])));
                 }
                 continue;
             }
@@ -120,6 +126,7 @@ impl Gpu {
             problem_id: problem.id(),
             n_objects: n,
             rank,
+            order: if problem.dims() > 3 { problem.dims() as u32 } else { 0 },
             weight: self.storage("weight", cast_slice(&weights))?,
             offsets_buf: self.storage("offsets", cast_slice(&offsets))?,
             offsets,
@@ -289,7 +296,7 @@ impl Backend for Gpu {
         let status = self.storage("status", &[0u8; 16])?;
         let params = self.uniform("search params", &SearchParams::default())?;
         let search_bind = self.bind(
-            &self.pipelines.search,
+            &self.pipelines_of(p.order).search,
             &[
                 (0, &params),
                 (1, &p.wtab),
@@ -302,7 +309,7 @@ impl Backend for Gpu {
                 (9, &status),
             ],
         );
-        let merge_bind = self.bind(&self.pipelines.merge, &[(0, &params), (7, &results), (8, &acc)]);
+        let merge_bind = self.bind(&self.pipelines_of(p.order).merge, &[(0, &params), (7, &results), (8, &acc)]);
         let (chunk, inner) = (plan.chunk, plan.inner);
         let mut outer = vec![0u32; plan.n_outer];
         let mut last = None;
@@ -333,8 +340,8 @@ impl Backend for Gpu {
             self.queue.write_buffer(&params, 0, bytes_of(&params_now));
             self.queue.write_buffer(&prefix_buf, 0, cast_slice(&prefix));
             let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("search") });
-            self.pass(&mut enc, &self.pipelines.search, &search_bind, grid);
-            self.pass(&mut enc, &self.pipelines.merge, &merge_bind, (1, 1));
+            self.pass(&mut enc, &self.pipelines_of(p.order).search, &search_bind, grid);
+            self.pass(&mut enc, &self.pipelines_of(p.order).merge, &merge_bind, (1, 1));
             enc.copy_buffer_to_buffer(&status, 0, &acc, MAX_TOP_K as u64 * 16, 16);
             let idx = self.submit(enc.finish());
             // Bound the staging memory of queued writes.
@@ -393,8 +400,9 @@ impl Gpu {
         let list_b = list(b_sensor);
         let list_a = a_sensor.map(list).unwrap_or_else(|| vec![0]);
         let inner = list_b.len() as u64 * a_sensor.map_or(1, |j| space.sensors[j].len() as u64);
-        // (A 3-D table's slot: per object the outer sensors' packed Σ W, then E_a.)
-        let stride = if p.rank == 3 { 6 * n + 1 } else { n + 1 + 2 * n_outer * n * p.rank };
+        // (A reduced table's slot: per object the outer sensors' packed Σ W,
+        // zero-padded to whole vec2, then E_a.)
+        let stride = if p.rank >= 3 { 2 * p.rank * n + 1 } else { n + 1 + 2 * n_outer * n * p.rank };
         let max_groups = self.max_groups.unwrap_or(if self.adapter.software {
             MAX_SEARCH_GROUPS_SOFTWARE
         } else {
@@ -402,7 +410,8 @@ impl Gpu {
         });
         // A thread's run stays within the loop budget, so a chunk holds at
         // most max_groups · 256 such runs.
-        let per_thread_max = (self.loop_budget - LOOP_MARGIN) / search_trips(n as u64, n_outer as u64, top_k as u64);
+        let per_thread_max =
+            (self.loop_budget - LOOP_MARGIN) / search_trips(n as u64, n_outer as u64, top_k as u64, p.rank as u64);
         let per_thread_max = per_thread_max.min(u32::MAX as u64 / (256 * max_groups as u64));
         if per_thread_max == 0 {
             return Err(backend_error(format!(
@@ -500,8 +509,8 @@ impl Gpu {
 /// device's own f32 table, rounded once: per object the Cauchy–Binet base
 /// `1 + Σ |x|² + Σ_{pairs} (x × y)²` over the outer sensors' vectors (one per
 /// entry, or a rank-two entry's two axes), then `−Σ_j 1/D_j`, then the outer
-/// sensors' vectors; a 3-D table's: per object the outer sensors' packed
-/// `Σ W` (six values), then `−Σ_j 1/D_j`.
+/// sensors' vectors; a reduced table's: per object the outer sensors'
+/// packed `Σ W` (`2 · rank` values, zero-padded), then `−Σ_j 1/D_j`.
 fn prefix_data(p: &Prepared, plan: &SearchPlan, slots: std::ops::RangeInclusive<u64>, outer: &mut [u32]) -> Vec<f32> {
     let (n, n_outer, rank) = (p.n_objects, plan.n_outer, p.rank);
     let mut prefix = Vec::with_capacity((slots.end() - slots.start() + 1) as usize * plan.stride);
@@ -509,12 +518,14 @@ fn prefix_data(p: &Prepared, plan: &SearchPlan, slots: std::ops::RangeInclusive<
         plan.outer_space.decode_into(slot, outer);
         // Vector q of object i: entry q / rank's axis q % rank.
         let first = |j: usize, i: usize| ((p.offsets[j] + outer[j]) as usize * n + i) * rank;
-        if rank == 3 {
-            // A 3-D table: per object the outer sensors' packed Σ W.
+        let wide = rank >= 3;
+        if wide {
+            // A reduced table: per object the outer sensors' packed Σ W.
             for i in 0..n {
-                let mut sum = [0.0f64; 6];
+                let mut sum = [0.0f64; 22];
+                let sum = &mut sum[..2 * rank];
                 for j in 0..n_outer {
-                    let e = &p.wtab_host[first(j, i)..first(j, i) + 3];
+                    let e = &p.wtab_host[first(j, i)..first(j, i) + rank];
                     for (t, v) in e.iter().flatten().enumerate() {
                         sum[t] += *v as f64;
                     }
@@ -523,7 +534,7 @@ fn prefix_data(p: &Prepared, plan: &SearchPlan, slots: std::ops::RangeInclusive<
             }
         }
         let vector = |q: usize, i: usize| p.wtab_host[first(q / rank, i) + q % rank].map(|v| v as f64);
-        let mut base = vec![1.0f64; if rank == 3 { 0 } else { n }];
+        let mut base = vec![1.0f64; if wide { 0 } else { n }];
         for (i, b) in base.iter_mut().enumerate() {
             for q in 0..n_outer * rank {
                 let w = vector(q, i);
@@ -542,7 +553,7 @@ fn prefix_data(p: &Prepared, plan: &SearchPlan, slots: std::ops::RangeInclusive<
             0.0
         };
         prefix.push(ea as f32);
-        for j in 0..if rank == 3 { 0 } else { n_outer } {
+        for j in 0..if wide { 0 } else { n_outer } {
             for i in 0..n {
                 prefix.extend(p.wtab_host[first(j, i)..first(j, i) + rank].iter().flatten());
             }

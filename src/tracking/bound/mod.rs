@@ -74,16 +74,18 @@
 
 mod box_tree;
 mod hull;
+mod node;
 mod relaxation;
 mod wide;
 
-use crate::model::packed::{Packed3, det3_spd};
 use crate::tracking::problem::Problem;
 use box_tree::BoxTree;
 pub(crate) use box_tree::{median_split, widest_feature};
 use hull::{Hull, groups, pareto_front, patterns};
 #[cfg(test)]
 use hull::{axes, hull_vertices};
+pub use node::Node;
+use node::{det2, gain};
 use wide::{WideGroup, wide_groups};
 
 /// Relative safety margin applied before pruning: a bound computed in f64
@@ -122,23 +124,6 @@ struct Group {
     hull: Vec<Hull>,
     /// The group's largest `e_j(c)`.
     e_max: f64,
-}
-
-/// The fixed sensors of a branch-and-bound node.
-#[derive(Debug, Clone)]
-pub struct Node {
-    /// Packed `M⁰_i = I + Σ_fixed W_ij`, `[m00, m01, m11]`, per object
-    /// (the identity, unused, for a 3-D table).
-    pub m: Vec<[f64; 3]>,
-    /// A 3-D table's packed 3 × 3 `M⁰_i` per object ([`Problem::wide`];
-    /// empty otherwise).
-    pub wide: Vec<crate::model::packed::Packed3>,
-    /// `ln det J_i` of the fixed sensors: `ln det P_i⁻¹ + ln det M⁰_i`.
-    pub ln_e: Vec<f64>,
-    /// `Σ_fixed e_j` (`e_j = −1/D_j`; 0 with one object).
-    pub e_assoc: f64,
-    /// Number of fixed sensors (sensors `0..depth`).
-    pub depth: usize,
 }
 
 /// The relaxation of a node's free sensors after the next one
@@ -220,33 +205,6 @@ pub struct Bounder<'a> {
 /// cross term; beyond it, the product of their largest norms (linear in M).
 const PAIRWISE_SENSORS: usize = 512;
 
-/// `ln(det(M + W) / det M)` for packed `M` and packed `W` (for 2 × 2
-/// matrices `det(M + W) = det M + tr(adj(M) W) + det W`, and `det W = 0`
-/// for `W = w wᵀ`, the determinant lemma; `rank_two`: [`Problem::rank_two`]).
-#[inline(always)]
-fn gain(m: &[f64; 3], det: f64, w: &[f64; 3], rank_two: bool) -> f64 {
-    let lin = m[2] * w[0] - 2.0 * m[1] * w[1] + m[0] * w[2];
-    let lin = if rank_two { lin + det2(w).max(0.0) } else { lin };
-    (1.0 + lin / det).ln()
-}
-
-#[inline(always)]
-fn det2(m: &[f64; 3]) -> f64 {
-    m[0] * m[2] - m[1] * m[1]
-}
-
-/// [`gain`] of a 3-D table: `ln(det(M + W) / det M)` for packed 3 × 3 `M`
-/// (`det` its determinant) and `W`, by the stable pivots of
-/// [`det3_spd`] (`M + W ⪰ M ≻ 0`). Submodularity (fact 1) holds in any
-/// dimension, so the Lagrangian and Pareto relaxations take these gains as
-/// they take the 2 × 2 ones.
-#[inline(always)]
-fn gain3(m: &Packed3, det: f64, w: &Packed3) -> f64 {
-    let mut sum = *m;
-    sum.iter_mut().zip(w).for_each(|(a, b)| *a += b);
-    (det3_spd(&sum) / det).ln().max(0.0)
-}
-
 impl<'a> Bounder<'a> {
     /// Prepares the per-candidate association terms.
     pub fn new(problem: &'a Problem) -> Bounder<'a> {
@@ -267,8 +225,9 @@ impl<'a> Bounder<'a> {
                 abs_suffix[j][i] = abs_suffix[j + 1][i] + best;
             }
         }
-        // A 3-D table is bounded by the relaxations of its gains alone (the
-        // groups, box tree, hulls and cross terms below are 2 × 2 algebra).
+        // A reduced table is bounded by the relaxations of its gains alone
+        // (the groups, box tree, hulls and cross terms below are 2 × 2
+        // algebra), and for k = 3 by its last sensor's boxes of terms.
         let flat = !problem.wide();
         let last = if m >= 2 && flat { groups(problem, m - 1, &e[m - 1]) } else { Vec::new() };
         let tree = if m >= 2 && flat { BoxTree::new(problem, m - 1, &e[m - 1]) } else { BoxTree::default() };
@@ -328,7 +287,8 @@ impl<'a> Bounder<'a> {
                 cross_suffix[a][i] = cross_suffix[a + 1][i] + with_a;
             }
         }
-        let wide_last = if m >= 2 && !flat { wide_groups(problem, m - 1, &e[m - 1]) } else { Vec::new() };
+        // (The last sensor's boxes of mixed terms: 3 × 3 algebra.)
+        let wide_last = if m >= 2 && problem.dims() == 3 { wide_groups(problem, m - 1, &e[m - 1]) } else { Vec::new() };
         let penultimate = if m >= 3 && flat { groups(problem, m - 2, &e[m - 2]) } else { Vec::new() };
         let pair_cross = penultimate
             .iter()
@@ -362,65 +322,6 @@ impl<'a> Bounder<'a> {
     /// The problem bounded.
     pub fn problem(&self) -> &'a Problem {
         self.problem
-    }
-
-    /// A 3-D table's packed 3 × 3 entry of sensor `j`, candidate `c`, object `i`.
-    #[inline(always)]
-    fn wide_entry(&self, j: usize, c: u32, i: usize) -> &'a Packed3 {
-        &self.problem.sensor(j).wide[c as usize * self.problem.n_objects() + i]
-    }
-
-    /// The gain of sensor `j` at candidate `c` for object `i` against the
-    /// node's `M⁰` (`det` its determinant), in either algebra.
-    #[inline(always)]
-    fn node_gain(&self, node: &Node, det: f64, j: usize, c: u32, i: usize) -> f64 {
-        if self.problem.wide() {
-            gain3(&node.wide[i], det, self.wide_entry(j, c, i))
-        } else {
-            gain(&node.m[i], det, &self.problem.entry(j, c as usize, i).white, self.problem.rank_two())
-        }
-    }
-
-    /// `det M⁰_i` of every object of `node`, in either algebra.
-    fn node_dets(&self, node: &Node) -> Vec<f64> {
-        if self.problem.wide() { node.wide.iter().map(det3_spd).collect() } else { node.m.iter().map(det2).collect() }
-    }
-
-    /// The node with no sensor fixed.
-    pub fn root(&self) -> Node {
-        let n = self.problem.n_objects();
-        Node {
-            m: vec![[1.0, 0.0, 1.0]; n],
-            wide: if self.problem.wide() { vec![[1.0, 0.0, 1.0, 0.0, 0.0, 1.0]; n] } else { Vec::new() },
-            ln_e: self.problem.objects().iter().map(|o| o.ln_det_info).collect(),
-            e_assoc: 0.0,
-            depth: 0,
-        }
-    }
-
-    /// `node` with sensor `node.depth` fixed to candidate `c`.
-    pub fn child(&self, node: &Node, c: u32) -> Node {
-        let j = node.depth;
-        let mut out = node.clone();
-        if self.problem.wide() {
-            for (i, (m, ln_e)) in out.wide.iter_mut().zip(out.ln_e.iter_mut()).enumerate() {
-                let w = self.wide_entry(j, c, i);
-                *ln_e += gain3(m, det3_spd(m), w);
-                m.iter_mut().zip(w).for_each(|(a, b)| *a += b);
-            }
-            out.e_assoc += self.e[j][c as usize];
-            out.depth += 1;
-            return out;
-        }
-        for (i, (m, ln_e)) in out.m.iter_mut().zip(out.ln_e.iter_mut()).enumerate() {
-            let w = self.problem.entry(j, c as usize, i).white;
-            let det = det2(m);
-            *ln_e += gain(m, det, &w, self.problem.rank_two());
-            *m = [m[0] + w[0], m[1] + w[1], m[2] + w[2]];
-        }
-        out.e_assoc += self.e[j][c as usize];
-        out.depth += 1;
-        out
     }
 
     /// The score `I` of per-object `ln E_i` and a total `E_a` (eq. 19–20).

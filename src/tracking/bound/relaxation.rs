@@ -175,7 +175,7 @@ impl<'a> Bounder<'a> {
         let mut lagrange = relax.alpha_const;
         for i in 0..n {
             let g = if p.wide() {
-                self.node_gain(node, det3_spd(&node.wide[i]), j, c, i)
+                self.node_gain(node, self.node_det(node, i), j, c, i)
             } else {
                 let w = p.entry(j, c as usize, i).white;
                 let m = &node.m[i];
@@ -198,13 +198,13 @@ impl<'a> Bounder<'a> {
         if self.prunes(lagrange, threshold) {
             return lagrange;
         }
-        if p.wide() && j + 2 == p.n_sensors() {
+        if p.dims() == 3 && j + 2 == p.n_sensors() {
             // 2'. Only the last sensor is free: its boxes of mixed terms
             //    against the child's own M' (module docs of `wide`).
             return self.wide_last_bound(node, c, ln_e, e_fixed, scratch).min(lagrange);
         }
         if p.wide() {
-            // 3. A 3-D table: the free sensors by their best gains against
+            // 3. A reduced table: the free sensors by their best gains against
             //    the node's M⁰ (fact 1), the last one's over its Pareto set
             //    (or its one point).
             let eval = |point: &[f64], scratch: &mut [f64]| {

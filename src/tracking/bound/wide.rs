@@ -12,7 +12,7 @@
 //! The candidates are grouped by the objects they see, as the hulls are.
 
 use super::*;
-use crate::model::packed::{mixed_coefficients, mixed_terms};
+use crate::model::packed::{as_packed3, det3_spd, mixed_coefficients, mixed_terms};
 
 /// Terms of the mixed expansion per candidate and object.
 const TERMS: usize = 13;
@@ -36,7 +36,7 @@ pub(super) fn wide_groups(problem: &Problem, j: usize, e: &[f64]) -> Vec<WideGro
             let (mut lo, mut hi) = (vec![[f64::INFINITY; TERMS]; n], vec![[f64::NEG_INFINITY; TERMS]; n]);
             for &c in &list {
                 for i in 0..n {
-                    let x = mixed_terms(&problem.sensor(j).wide[c as usize * n + i]);
+                    let x = mixed_terms(as_packed3(problem.wide_entry(j, c as usize, i)));
                     for t in 0..TERMS {
                         lo[i][t] = lo[i][t].min(x[t]);
                         hi[i][t] = hi[i][t].max(x[t]);
@@ -59,7 +59,7 @@ impl Bounder<'_> {
         let mut best = f64::NEG_INFINITY;
         let mut coef = Vec::with_capacity(n);
         for i in 0..n {
-            let mut m = node.wide[i];
+            let mut m = *as_packed3(self.node_wide(node, i));
             m.iter_mut().zip(self.wide_entry(node.depth, c, i)).for_each(|(a, b)| *a += b);
             coef.push((det3_spd(&m), mixed_coefficients(&m)));
         }

@@ -1,20 +1,24 @@
 //! The inner loops of the cpu backend's tracking search: every candidate of
 //! the innermost sensor for a fixed prefix of the others, by the
-//! determinant lemma ([`LemmaKernel`], fused for up to four objects) or by
-//! accumulating and factoring the packed 4×4 information ([`FactorKernel`]).
-//! See [`super::tracking`] for the mathematics.
+//! determinant lemma ([`LemmaKernel`], fused for up to four objects), a
+//! reduced table's mixed expansion (k = 3, [`WideKernel`]) or pivots
+//! (k > 3, [`PivotKernel`]), or by accumulating and factoring the packed
+//! information ([`FactorKernel`]). See [`super::tracking`] for the
+//! mathematics.
 
 mod blocks;
 mod factor;
 mod fused;
 mod lemma;
+mod pivots;
 mod wide;
 
 pub(super) use self::offer as offer_decided;
-pub(super) use factor::FactorKernel;
+pub(super) use factor::{FactorKernel, wide_ln_det, wide_sum};
 #[cfg(test)]
 pub(super) use lemma::INNER_BLOCK;
 pub(super) use lemma::LemmaKernel;
+pub(super) use pivots::PivotKernel;
 pub(super) use wide::WideKernel;
 
 use crate::model::packed::Sym4;
@@ -38,27 +42,28 @@ impl Prior {
 }
 
 /// Packed 4×4 `A_ij = Hᵀ H / R` of eq. 22 (zero when invisible; `p Hᵀ H / R`
-/// under SPEC 1.8); a 3-D table's packed 3 × 3 in its leading block.
+/// under SPEC 1.8) of a problem of k ≤ 2 whitened dimensions.
 #[inline]
 pub(super) fn information(problem: &Problem, j: usize, c: usize, i: usize) -> Sym4 {
     let mut a = Sym4::ZERO;
-    // Packed lower triangle, row-major: (0,0), (1,0), (1,1) are 0, 1, 2,
-    // and (2,0), (2,1), (2,2) are 3, 4, 5 (the order of `Packed3`).
-    if problem.wide() {
-        a.0[..6].copy_from_slice(&problem.sensor(j).wide[c * problem.n_objects() + i]);
-    } else {
-        a.0[..3].copy_from_slice(&problem.entry(j, c, i).info);
-    }
+    // Packed lower triangle, row-major: (0,0), (1,0), (1,1) are 0, 1, 2.
+    a.0[..3].copy_from_slice(&problem.entry(j, c, i).info);
     a
 }
 
-/// What the 4×4 path adds to `ln det` of the information it factors: a
-/// 3-D table's objects carry `I₄` as their prior information in the
-/// reduced coordinates ([`crate::tracking::reduce`]) and `ln det P_i⁻¹` as
-/// a number; every other problem's prior information is the matrix itself.
-#[inline]
-pub(super) fn prior_ln_det(problem: &Problem, i: usize) -> f64 {
-    if problem.wide() { problem.objects()[i].ln_det_info } else { 0.0 }
+/// The lemma choice's kernel of a table reduced to `k ≥ 3` dimensions
+/// ([`Problem::wide`]): the mixed expansion for k = 3, the pivots past it.
+pub(super) fn wide_kernel<'a>(
+    problem: &'a Problem,
+    space: &'a SearchSpace,
+    order: Option<&[usize]>,
+) -> Box<dyn InnerKernel + 'a> {
+    match problem.dims() {
+        3 => Box::new(WideKernel::new(problem, space, order)),
+        4 => Box::new(PivotKernel::<10>::new(problem, space, order)),
+        5 => Box::new(PivotKernel::<15>::new(problem, space, order)),
+        _ => Box::new(PivotKernel::<21>::new(problem, space, order)),
+    }
 }
 
 /// How the values a kernel writes relate to the score `I`.

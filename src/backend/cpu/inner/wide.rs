@@ -23,7 +23,7 @@
 use super::blocks::{LogBands, max_of, min_of};
 use super::*;
 use crate::backend::cpu::placement::Arith;
-use crate::model::packed::{Packed3, det3_spd, mixed_coefficients, mixed_terms};
+use crate::model::packed::{Packed3, as_packed3, det3_spd, mixed_coefficients, mixed_terms};
 
 /// Terms per candidate and object of the mixed expansion.
 const TERMS: usize = 13;
@@ -93,7 +93,7 @@ impl<'a> WideKernel<'a> {
         let mut terms = vec![0.0; n * TERMS * len];
         for (k, &cand) in c.inner.iter().enumerate() {
             for i in 0..n {
-                let x = mixed_terms(&table.wide[cand as usize * n + i]);
+                let x = mixed_terms(as_packed3(table.wide_entry(cand as usize, i, n)));
                 for (t, &v) in x.iter().enumerate() {
                     terms[(i * TERMS + t) * len + k] = v;
                 }
@@ -127,10 +127,9 @@ impl<'a> WideKernel<'a> {
     #[inline(always)]
     fn prefix(&self, outer: &[u32], i: usize) -> Packed3 {
         let p = self.c.problem;
-        let n = p.n_objects();
         let mut m = [1.0, 0.0, 1.0, 0.0, 0.0, 1.0];
         for (&j, &c) in self.c.outer_sensors.iter().zip(outer) {
-            for (a, &b) in m.iter_mut().zip(&p.sensor(j).wide[c as usize * n + i]) {
+            for (a, &b) in m.iter_mut().zip(p.wide_entry(j, c as usize, i)) {
                 *a += b;
             }
         }
