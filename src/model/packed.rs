@@ -91,26 +91,9 @@ impl Sym4 {
     /// matrix is not positive definite (or holds a non-finite value).
     #[inline(always)]
     pub fn cholesky(&self) -> Option<[f64; 10]> {
-        let a = &self.0;
-        let mut l = [0.0; 10];
-        for r in 0..4 {
-            for c in 0..=r {
-                let mut s = a[packed_index(r, c)];
-                for k in 0..c {
-                    s -= l[packed_index(r, k)] * l[packed_index(c, k)];
-                }
-                if r == c {
-                    // `!(s > 0)` also rejects NaN.
-                    if !(s > 0.0) || !s.is_finite() {
-                        return None;
-                    }
-                    l[packed_index(r, r)] = s.sqrt();
-                } else {
-                    l[packed_index(r, c)] = s / l[packed_index(c, c)];
-                }
-            }
-        }
-        Some(l)
+        let mut l = [0.0; 21];
+        cholesky_packed(&self.0, &mut l)?;
+        Some(std::array::from_fn(|q| l[q]))
     }
 
     /// `ln det` through the Cholesky factor, `2 Σ ln L_kk` (SPEC 1.4).
@@ -279,35 +262,43 @@ pub fn trace_packed(m: &[f64]) -> f64 {
 }
 
 /// `ln det M` of a packed symmetric `k × k` (`k` ≤ 6) through its Cholesky
-/// factor, `2 Σ ln L_rr = Σ ln L_rr²`; `None` when it is not positive definite (or
+/// factor, `2 Σ ln L_rr`; `None` when it is not positive definite (or
 /// holds a non-finite value). The order-`k` counterpart of
 /// [`Sym4::ln_det`], for the factor kernel of a table reduced to `k`
 /// dimensions.
 #[inline(always)]
 pub fn ln_det_cholesky(a: &[f64]) -> Option<f64> {
-    let k = order_of(a.len());
     let mut l = [0.0; 21];
-    let mut ln_det = 0.0;
-    for r in 0..k {
+    cholesky_packed(a, &mut l)?;
+    // (A sum of logarithms: the product of six pivots of I + W may leave
+    // f64 where its logarithm does not.)
+    Some((0..order_of(a.len())).map(|r| 2.0 * l[packed_index(r, r)].ln()).sum())
+}
+
+/// The Cholesky factor `L` of a packed symmetric `k × k` (`k` ≤ 6, `a =
+/// L Lᵀ`) into `l`'s first `k (k + 1) / 2` values; `None` when it is not
+/// positive definite (or holds a non-finite value). Unrolled where `a` is
+/// a fixed-size array and this is inlined.
+#[inline(always)]
+pub fn cholesky_packed(a: &[f64], l: &mut [f64; 21]) -> Option<()> {
+    for r in 0..order_of(a.len()) {
         for c in 0..=r {
             let mut s = a[packed_index(r, c)];
             for q in 0..c {
                 s -= l[packed_index(r, q)] * l[packed_index(c, q)];
             }
             if r == c {
+                // `!(s > 0)` also rejects NaN.
                 if !(s > 0.0) || !s.is_finite() {
                     return None;
                 }
                 l[packed_index(r, r)] = s.sqrt();
-                // (A sum of logarithms: the product of six pivots of
-                // I + W may leave f64 where its logarithm does not.)
-                ln_det += s.ln();
             } else {
                 l[packed_index(r, c)] = s / l[packed_index(c, c)];
             }
         }
     }
-    Some(ln_det)
+    Some(())
 }
 
 /// `det(I + W)` of a packed positive semidefinite 3×3 `W` ([`det3_spd`]).

@@ -317,25 +317,31 @@ fn three_dimensional_tables_search_as_the_brute_force() {
     for form in [ScoreForm::Log, ScoreForm::Paper] {
         let t = activesense::placement::stations::pan_tilt_tables(seed, 3, 2, 5).unwrap();
         let t = t.clone().with_score(TableScore { form, ..*t.score() }).unwrap();
-        let p = Problem::from_tables(t).unwrap();
-        let cpu = activesense::backend::cpu::Cpu::default();
-        let brute = activesense::tracking::search::exhaustive(&cpu, &p, 3, &NoProgress).unwrap();
-        let (exact, stats) = activesense::tracking::search::branch_and_bound(
-            &cpu,
-            &p,
-            3,
-            f64::NEG_INFINITY,
-            activesense::tracking::search::Deadline::NONE,
-            &NoProgress,
-        )
-        .unwrap();
-        let placements = |b: &activesense::tracking::scorer::Best| {
-            b.ranked.iter().map(|r| (r.placement.clone(), r.scores.score.to_bits())).collect::<Vec<_>>()
-        };
-        assert_eq!(placements(&exact), placements(&brute), "seed {seed} {form:?}");
-        assert!(stats.pruned > 0 && stats.evaluated < brute.evaluated, "seed {seed} {form:?}: {stats:?}");
-        assert!(p.upper_bound() >= brute.ranked[0].scores.score, "seed {seed} {form:?}");
+        assert_exact_is_exhaustive(&Problem::from_tables(t).unwrap(), true, &format!("seed {seed} {form:?}"));
     }
+}
+
+/// Exact search's walk (branch and bound, top 3) returns exhaustive
+/// search's placements and scores to the bit, its bound above the optimum;
+/// with `prunes`, having pruned and scored fewer.
+fn assert_exact_is_exhaustive(p: &Problem, prunes: bool, what: &str) {
+    let cpu = activesense::backend::cpu::Cpu::default();
+    let brute = activesense::tracking::search::exhaustive(&cpu, p, 3, &NoProgress).unwrap();
+    let (exact, stats) = activesense::tracking::search::branch_and_bound(
+        &cpu,
+        p,
+        3,
+        f64::NEG_INFINITY,
+        activesense::tracking::search::Deadline::NONE,
+        &NoProgress,
+    )
+    .unwrap();
+    let placements = |b: &activesense::tracking::scorer::Best| {
+        b.ranked.iter().map(|r| (r.placement.clone(), r.scores.score.to_bits())).collect::<Vec<_>>()
+    };
+    assert_eq!(placements(&exact), placements(&brute), "{what}");
+    assert!(!prunes || (stats.pruned > 0 && stats.evaluated < brute.evaluated), "{what}: {stats:?}");
+    assert!(p.upper_bound() >= brute.ranked[0].scores.score, "{what}");
 }
 
 /// Doppler radars (SPEC 4 with n = 4, m = 3: range, bearing and range
@@ -365,25 +371,8 @@ fn doppler_radars_search_as_the_brute_force() {
     {
         let t = doppler_tables(tables_seed, 3, 2, 5).unwrap();
         let t = t.clone().with_score(TableScore { form, ..*t.score() }).unwrap();
-        let p = Problem::from_tables(t).unwrap();
-        let cpu = activesense::backend::cpu::Cpu::default();
-        let brute = activesense::tracking::search::exhaustive(&cpu, &p, 3, &NoProgress).unwrap();
-        let (exact, stats) = activesense::tracking::search::branch_and_bound(
-            &cpu,
-            &p,
-            3,
-            f64::NEG_INFINITY,
-            activesense::tracking::search::Deadline::NONE,
-            &NoProgress,
-        )
-        .unwrap();
-        let placements = |b: &activesense::tracking::scorer::Best| {
-            b.ranked.iter().map(|r| (r.placement.clone(), r.scores.score.to_bits())).collect::<Vec<_>>()
-        };
-        assert_eq!(placements(&exact), placements(&brute), "seed {tables_seed} {form:?}");
-        let pruned = stats.pruned > 0 && stats.evaluated < brute.evaluated;
-        assert!(pruned || tables_seed != 1, "seed {tables_seed} {form:?}: {stats:?}");
-        assert!(p.upper_bound() >= brute.ranked[0].scores.score, "seed {tables_seed} {form:?}");
+        let what = format!("seed {tables_seed} {form:?}");
+        assert_exact_is_exhaustive(&Problem::from_tables(t).unwrap(), tables_seed == 1, &what);
     }
 }
 

@@ -20,6 +20,32 @@ def random_priors(rng, objects, n):
     return covs
 
 
+def sensor_dict(m, jac, noise, h, angular):
+    """One sensor of a table (SPEC 4.6): every object visible from every
+    candidate, `noise` the R of every entry."""
+    candidates, objects = jac.shape[:2]
+    return {
+        "m": m,
+        "visible": np.ones((candidates, objects), dtype=bool),
+        "H": jac,
+        "R": np.broadcast_to(noise, (candidates, objects, m, m)).copy(),
+        "h": h,
+        "angular": angular,
+    }
+
+
+def table_dict(n, covs, sensors):
+    """A table (SPEC 4.6) of the priors `covs` and `sensors`, log form, λ 0.1."""
+    return {
+        "version": 1,
+        "kind": "tables",
+        "n": n,
+        "objects": [{"covariance": p} for p in covs],
+        "sensors": sensors,
+        "score": {"form": "log", "lambda": 0.1},
+    }
+
+
 def bearing_table(candidates=12, objects=3, seed=3, radar=False):
     """Two bearing-only sensors (m = 1, angular) on platforms that can move
     to `candidates` stations each, tracking planar objects with state
@@ -47,22 +73,8 @@ def bearing_table(candidates=12, objects=3, seed=3, radar=False):
                     h[c, i, 0] = r
                     jac[c, i, 0] = [dx / r, 0.0, dy / r, 0.0]
         noise = np.diag([0.01 ** 2, 0.02 ** 2]) if radar else np.array([[0.02 ** 2]])
-        sensors.append({
-            "m": m,
-            "visible": np.ones((candidates, objects), dtype=bool),
-            "H": jac,
-            "R": np.broadcast_to(noise, (candidates, objects, m, m)).copy(),
-            "h": h,
-            "angular": [False, True] if radar else [True],
-        })
-    return {
-        "version": 1,
-        "kind": "tables",
-        "n": 4,
-        "objects": [{"covariance": p} for p in covs],
-        "sensors": sensors,
-        "score": {"form": "log", "lambda": 0.1},
-    }
+        sensors.append(sensor_dict(m, jac, noise, h, [False, True] if radar else [True]))
+    return table_dict(4, covs, sensors)
 
 
 def brute_force(engine, counts):
@@ -121,30 +133,19 @@ def pan_tilt_table(candidates=9, objects=2, seed=5):
                 h[c, i] = [np.arctan2(dy, dx), np.arctan2(dz, r)]
                 jac[c, i, 0] = [-dy / r2, 0, dx / r2, 0, 0, 0]
                 jac[c, i, 1] = [-dz * dx / (r * big2), 0, -dz * dy / (r * big2), 0, r / big2, 0]
-        sensors.append({
-            "m": 2,
-            "visible": np.ones((candidates, objects), dtype=bool),
-            "H": jac,
-            "R": np.broadcast_to(1e-4 * np.eye(2), (candidates, objects, 2, 2)).copy(),
-            "h": h,
-            "angular": [True, True],
-        })
-    return {
-        "version": 1,
-        "kind": "tables",
-        "n": 6,
-        "objects": [{"covariance": p} for p in covs],
-        "sensors": sensors,
-        "score": {"form": "log", "lambda": 0.1},
-    }
+        sensors.append(sensor_dict(2, jac, 1e-4 * np.eye(2), h, [True, True]))
+    return table_dict(6, covs, sensors)
 
 
 @pytest.mark.parametrize("search", ["exhaustive", "exact", "greedy"])
-def test_a_numpy_3d_table_plans_as_its_brute_force(search):
-    table = pan_tilt_table()
+@pytest.mark.parametrize("producer", ["pan-tilt", "doppler"])
+def test_a_numpy_table_of_three_or_four_dimensions_plans_as_its_brute_force(search, producer):
+    """Pan-tilt cameras in 3-D (k = 3) and Doppler radars (k = 4), built in
+    numpy, plan as their brute force on cpu and near it on the gpu."""
+    table, counts = (pan_tilt_table(), [9, 9]) if producer == "pan-tilt" else (doppler_table(), [8, 8])
     engine = activesense.Engine(table, backend="cpu")
     plan = engine.plan(search)
-    placement, score = brute_force(engine, [9, 9])
+    placement, score = brute_force(engine, counts)
     assert plan["upper_bound"] >= score
     if search == "greedy":
         assert plan["score"] <= score
@@ -181,39 +182,8 @@ def doppler_table(candidates=8, objects=2, seed=7):
                 jac[c, i, 0] = [dx / r, 0, dy / r, 0]
                 jac[c, i, 1] = [-dy / r2, 0, dx / r2, 0]
                 jac[c, i, 2] = [(vx - rate * dx / r) / r, dx / r, (vy - rate * dy / r) / r, dy / r]
-        sensors.append({
-            "m": 3,
-            "visible": np.ones((candidates, objects), dtype=bool),
-            "H": jac,
-            "R": np.broadcast_to(np.diag([0.01 ** 2, 0.02 ** 2, 0.05 ** 2]), (candidates, objects, 3, 3)).copy(),
-            "h": h,
-            "angular": [False, True, False],
-        })
-    return {
-        "version": 1,
-        "kind": "tables",
-        "n": 4,
-        "objects": [{"covariance": p} for p in covs],
-        "sensors": sensors,
-        "score": {"form": "log", "lambda": 0.1},
-    }
-
-
-@pytest.mark.parametrize("search", ["exhaustive", "exact", "greedy"])
-def test_a_numpy_doppler_table_plans_as_its_brute_force(search):
-    table = doppler_table()
-    engine = activesense.Engine(table, backend="cpu")
-    plan = engine.plan(search)
-    placement, score = brute_force(engine, [8, 8])
-    assert plan["upper_bound"] >= score
-    if search == "greedy":
-        assert plan["score"] <= score
-        return
-    assert [p["candidate"] for p in plan["placement"]] == placement
-    assert plan["score"] == score and plan["optimal"]
-    reference = activesense.Engine(table, backend="reference").score_batch(np.array([placement], dtype=np.uint32))
-    assert abs(reference[0] - score) <= 1e-10 * max(1.0, abs(score))
-    assert_gpu_plans_near(table, search, score)
+        sensors.append(sensor_dict(3, jac, np.diag([0.01 ** 2, 0.02 ** 2, 0.05 ** 2]), h, [False, True, False]))
+    return table_dict(4, covs, sensors)
 
 
 def test_an_exported_table_plans_as_its_scenario(root, tmp_path):

@@ -135,9 +135,20 @@ impl<const P: usize> Sweeps for LemmaSweeps<'_, P> {
         let table = p.sensor(j);
         let (mut r, mut num) = (std::mem::take(&mut self.r), std::mem::take(&mut self.num));
         stage_r(&self.arith, &self.white, table, allowed, &mut r, &mut num);
+        // The stage's scores in one pass (`num` is free again), then the
+        // top-k offered only what reaches its threshold: a compare per
+        // candidate, where offering each one kept the score's round trip
+        // through the list in the loop's dependency chain.
+        num.clear();
+        num.extend(allowed.iter().zip(&r).map(|(&c, &v)| self.arith.score(v, self.gain + table.gain[c as usize])));
         let mut top = TopK::new(top_k);
-        for (pos, (&c, &v)) in allowed.iter().zip(&r).enumerate() {
-            top.offer(self.arith.score(v, self.gain + table.gain[c as usize]), pos as u64);
+        let mut floor = top.threshold();
+        for (pos, &s) in num.iter().enumerate() {
+            // (NaN fails the test, and the list would refuse it.)
+            if s >= floor {
+                top.offer(s, pos as u64);
+                floor = top.threshold();
+            }
         }
         let out = top
             .sorted()
