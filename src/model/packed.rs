@@ -301,6 +301,26 @@ pub fn cholesky_packed(a: &[f64], l: &mut [f64; 21]) -> Option<()> {
     Some(())
 }
 
+/// `L⁻¹` (packed lower triangular, order `k` ≤ 6) of a packed lower
+/// triangular factor `l` with a non-zero diagonal, by forward substitution
+/// column by column: row `r` of the result is the `u_r` with
+/// `u_rᵀ A u_r = (L⁻¹ A L⁻ᵀ)_rr` for any `A`.
+#[inline(always)]
+pub fn lower_inverse(l: &[f64; 21], k: usize) -> [f64; 21] {
+    let mut inv = [0.0; 21];
+    for c in 0..k {
+        inv[packed_index(c, c)] = 1.0 / l[packed_index(c, c)];
+        for r in c + 1..k {
+            let mut s = 0.0;
+            for q in c..r {
+                s -= l[packed_index(r, q)] * inv[packed_index(q, c)];
+            }
+            inv[packed_index(r, c)] = s / l[packed_index(r, r)];
+        }
+    }
+    inv
+}
+
 /// `det(I + W)` of a packed positive semidefinite 3×3 `W` ([`det3_spd`]).
 #[inline(always)]
 pub fn det3_plus_identity(w: &Packed3) -> f64 {
@@ -463,7 +483,8 @@ mod tests {
 
     /// The order-k helpers (k = 1–6) against faer on random positive
     /// semidefinite `W = B Bᵀ` of every rank up to k, weak to strong:
-    /// `det(I + W)` by the pivots, `ln det` by Cholesky, the trace; and
+    /// `det(I + W)` by the pivots, `ln det` by Cholesky, the trace, the
+    /// inverse factor; and
     /// an indefinite or NaN matrix refused by the Cholesky.
     #[test]
     fn packed_order_k_determinants_match_faer() {
@@ -497,6 +518,22 @@ mod tests {
             let ln = ln_det_cholesky(&plus_packed).unwrap();
             assert!((ln - want.ln()).abs() <= tol, "seed {seed} trial {trial} k {k}: {ln} vs {}", want.ln());
             assert_eq!(det_spd(&plus_packed), got);
+            // L⁻¹ (I + W) L⁻ᵀ = I.
+            let mut l = [0.0; 21];
+            cholesky_packed(&plus_packed, &mut l).unwrap();
+            let inv = lower_inverse(&l, k);
+            let lower = faer::Mat::<f64>::from_fn(k, k, |r, c| if r >= c { inv[packed_index(r, c)] } else { 0.0 });
+            let eye = &lower * &plus * lower.transpose();
+            for r in 0..k {
+                for c in 0..k {
+                    let want = if r == c { 1.0 } else { 0.0 };
+                    assert!(
+                        (eye[(r, c)] - want).abs() <= tol,
+                        "seed {seed} trial {trial} k {k}: ({r},{c}) {}",
+                        eye[(r, c)]
+                    );
+                }
+            }
         }
         let mut bad = vec![1.0, 2.0, 1.0, 0.0, 0.0, 1.0];
         assert!(ln_det_cholesky(&bad).is_none());

@@ -11,6 +11,7 @@ mod factor;
 mod fused;
 mod lemma;
 mod pivots;
+mod term_box;
 mod wide;
 
 pub(super) use self::offer as offer_decided;
@@ -399,6 +400,74 @@ mod tests {
         }
         assert_eq!(checked, 2 * 4 * 12 * 3 * 5 * 3);
         assert!(banded >= 2, "only {banded} cases with several bands");
+    }
+
+    /// The reduced tables' kernels (the 3 × 3 mixed expansion of pan-tilt
+    /// cameras, k = 3; the order-k pivots of Doppler radars, k = 4), with
+    /// their block and prefix bounds, offer exactly what scoring every
+    /// candidate by the placement arithmetic and filtering by `need` keeps:
+    /// same entries, same f64 scores, ties at `need` included, for 1–5
+    /// objects and the three forms.
+    #[test]
+    fn reduced_kernels_offer_what_divide_then_filter_keeps() {
+        use crate::placement::stations::{doppler_tables, pan_tilt_tables};
+        let seed = crate::generate::test_seed("reduced_kernels_offer_what_divide_then_filter_keeps");
+        let mut checked = 0;
+        for objects in 1..=5 {
+            for (f, form) in [ScoreForm::Paper, ScoreForm::Log, ScoreForm::Constrained].into_iter().enumerate() {
+                for (k, tables) in [
+                    (3, pan_tilt_tables(seed ^ f as u64, 2, objects, 9)),
+                    (4, doppler_tables(seed ^ f as u64, 2, objects, 9)),
+                ] {
+                    let t = tables.unwrap();
+                    let t = t.clone().with_score(crate::placement::TableScore { form, ..*t.score() }).unwrap();
+                    let p = Problem::from_tables(t).unwrap();
+                    assert_eq!(p.dims(), k);
+                    let space = SearchSpace::full(&p);
+                    let kernel = wide_kernel(&p, &space, None);
+                    let len = space.sensors[1].len();
+                    let mut buf = vec![0.0; len];
+                    let outers = &space.sensors[0];
+                    for outer in [outers[0], outers[outers.len() / 2], outers[outers.len() - 1]] {
+                        // (Positions in the allowed lists: the constrained form's may be fewer.)
+                        let all: Vec<f64> = space.sensors[1].iter().map(|&c| kernel.score(&[outer, c])).collect();
+                        let mut sorted = all.clone();
+                        sorted.sort_by(|a, b| b.total_cmp(a));
+                        assert!(kernel.bound(&[outer]).is_none_or(|b| b >= sorted[0]), "{k}: bound below the best");
+                        for need in
+                            [f64::NEG_INFINITY, sorted[0], sorted[3.min(len - 1)], sorted[len / 20], sorted[len / 2]]
+                        {
+                            for top_k in [1, 3, 40] {
+                                let mut want = TopK::new(top_k);
+                                for (c, &v) in all.iter().enumerate() {
+                                    if v >= need {
+                                        want.offer(v, c as u64);
+                                    }
+                                }
+                                let mut got = TopK::new(top_k);
+                                offer(
+                                    &*kernel,
+                                    &[outer],
+                                    0,
+                                    &mut got,
+                                    need,
+                                    &mut Hits::default(),
+                                    &mut buf,
+                                    &mut Vec::new(),
+                                );
+                                assert_eq!(
+                                    got.sorted(),
+                                    want.sorted(),
+                                    "seed {seed} k {k}, {objects} objects, {form:?}, need {need}"
+                                );
+                                checked += 1;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        assert_eq!(checked, 5 * 3 * 2 * 3 * 5 * 3);
     }
 
     /// The lane folds of the block boxes are the plain extremes, for every

@@ -20,7 +20,7 @@
 //! rounding (whose `delta` counts the cofactors' cancellation,
 //! [`Problem::rounding`]) and the placement arithmetic decides.
 
-use super::blocks::{LogBands, max_of, min_of};
+use super::blocks::LogBands;
 use super::*;
 use crate::backend::cpu::placement::Arith;
 use crate::model::packed::{Packed3, as_packed3, det3_spd, mixed_coefficients, mixed_terms};
@@ -37,28 +37,8 @@ const BLOCK: usize = 32;
 /// problem's rounding `delta` where that is more (as the lemma kernel's).
 const BLOCK_SLACK: f64 = 1e-9;
 
-/// The box of one block's terms: per object the smallest and largest of
-/// each term, and the block's largest gain `g_j`.
-#[derive(Debug, Clone)]
-struct TermBox {
-    lo: Vec<[f64; TERMS]>,
-    hi: Vec<[f64; TERMS]>,
-    ea_max: f64,
-}
-
-impl TermBox {
-    /// The box of candidates `range` (positions in the inner list).
-    fn of(terms: &[f64], ea: &[f64], n: usize, len: usize, range: std::ops::Range<usize>) -> TermBox {
-        let (mut lo, mut hi) = (vec![[0.0; TERMS]; n], vec![[0.0; TERMS]; n]);
-        for i in 0..n {
-            for t in 0..TERMS {
-                let col = &terms[(i * TERMS + t) * len + range.start..(i * TERMS + t) * len + range.end];
-                (lo[i][t], hi[i][t]) = (min_of(col), max_of(col));
-            }
-        }
-        TermBox { lo, hi, ea_max: max_of(&ea[range]) }
-    }
-}
+/// The box of one block's mixed terms.
+type TermBox = super::term_box::TermBox<TERMS>;
 
 /// The 3 × 3 kernel (see the module docs).
 pub(crate) struct WideKernel<'a> {
@@ -110,11 +90,7 @@ impl<'a> WideKernel<'a> {
     /// The blocks' boxes ([`Self::blocks`]), built on first use.
     fn blocks(&self) -> &[TermBox] {
         let (n, len) = (self.c.problem.n_objects(), self.c.inner.len());
-        self.blocks.get_or_init(|| {
-            (0..len.div_ceil(BLOCK))
-                .map(|b| TermBox::of(&self.terms, &self.lam_ea, n, len, b * BLOCK..((b + 1) * BLOCK).min(len)))
-                .collect()
-        })
+        self.blocks.get_or_init(|| TermBox::blocks(&self.terms, &self.lam_ea, n, len, BLOCK))
     }
 
     /// The box of every candidate, built on first use.
@@ -228,8 +204,7 @@ impl<'a> WideKernel<'a> {
     fn corner(&self, coef: &Coefficients, bx: &TermBox, ea0: f64) -> f64 {
         let d = |i: usize| {
             let (det0, a) = &coef[i];
-            let (lo, hi) = (&bx.lo[i], &bx.hi[i]);
-            det0 + (0..TERMS).map(|t| (a[t] * lo[t]).max(a[t] * hi[t])).sum::<f64>()
+            det0 + bx.max_linear(i, a)
         };
         let r = self.arith.ratio(coef.len(), d);
         let s = self.score_of(r, bx.ea_max, ea0);
