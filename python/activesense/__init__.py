@@ -95,7 +95,8 @@ def plan(
     ``ln_e_all``, ``e_assoc``, ``upper_bound`` (certified: no placement
     scores more), ``gap`` (``(upper_bound - score) / |upper_bound|``),
     ``optimal``, ``placement`` (a candidate index per sensor),
-    ``evaluated``, ``seconds``, ``unsafe_sensors`` (the sensors with no
+    ``evaluated`` (placements decided, by a bound or a score), ``scored``
+    (those whose score was computed), ``seconds``, ``unsafe_sensors`` (the sensors with no
     association-safe candidate under ``score.form: "constrained"``, SPEC
     1.7; empty otherwise) and, when ``top > 1``, ``top``.
 

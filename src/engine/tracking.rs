@@ -49,8 +49,15 @@ pub struct Plan {
     pub scores: Scores,
     /// The best placements found, best first (length = requested top-k).
     pub top: Vec<Ranked>,
-    /// Placements evaluated.
+    /// Placements evaluated: decided, by a bound or by their score.
     pub evaluated: u64,
+    /// Of those, the placements whose score was computed (in any of the
+    /// backend's arithmetics; the others a bound ruled out unscored): at
+    /// most `evaluated`, and equal to it on the reference and the gpu,
+    /// which score every placement of a space. A parallel search's count
+    /// varies from run to run (how many its bounds rule out depends on when
+    /// each thread's floor rises); its result does not.
+    pub scored: u64,
     /// A certified upper bound on the best full placement's score: no
     /// placement scores more, so `upper_bound − score` bounds what a better
     /// search could still gain. The smaller of
@@ -81,7 +88,7 @@ pub struct Plan {
 impl Plan {
     /// The JSON object of `activesense plan --json`:
     /// `{"search", "backend", "score", "ln_e_all", "e_assoc", "upper_bound", "gap", "optimal", "placement",
-    /// "evaluated", "seconds", "unsafe_sensors"}`,
+    /// "evaluated", "scored", "seconds", "unsafe_sensors"}`,
     /// plus `"top"` when more than one placement was requested and
     /// `"submits"` on the gpu.
     pub fn to_json(&self) -> serde_json::Value {
@@ -96,6 +103,7 @@ impl Plan {
             "optimal": self.optimal,
             "placement": self.placement,
             "evaluated": self.evaluated,
+            "scored": self.scored,
             "seconds": self.seconds,
             "unsafe_sensors": self.unsafe_sensors,
         });
@@ -291,6 +299,7 @@ impl Engine {
             scores: first.scores,
             top: best.ranked,
             evaluated: best.evaluated,
+            scored: best.scored,
             upper_bound,
             gap,
             optimal: outcome.optimal,

@@ -235,8 +235,12 @@ pub struct Ranked {
 pub struct Best {
     /// Best first; ties broken by the lexicographically smallest placement.
     pub ranked: Vec<Ranked>,
-    /// Placements evaluated.
+    /// Placements evaluated: decided, by a bound or by their score.
     pub evaluated: u64,
+    /// Of those, the placements whose score was computed (in any
+    /// arithmetic; the rest a bound decided without scoring them): at most
+    /// `evaluated`.
+    pub scored: u64,
 }
 
 /// A scoring backend.
@@ -316,9 +320,10 @@ pub trait Leaves: Sync {
     }
 
     /// Scores every last-sensor candidate after `outer` (all other sensors)
-    /// and offers those reaching `floor` to `top`. `outer_key` is the
-    /// mixed-radix key of `outer`; `buf` is scratch space.
-    fn offer(&self, outer: &[u32], outer_key: u64, top: &mut TopK, floor: f64, buf: &mut Vec<f64>);
+    /// that a bound does not rule out and offers those reaching `floor` to
+    /// `top`; returns how many were scored ([`Best::scored`]). `outer_key`
+    /// is the mixed-radix key of `outer`; `buf` is scratch space.
+    fn offer(&self, outer: &[u32], outer_key: u64, top: &mut TopK, floor: f64, buf: &mut Vec<f64>) -> u64;
 
     /// The ranked placements of `top`, rescored exactly.
     fn ranked(&self, top: &TopK) -> Vec<Ranked>;
@@ -336,8 +341,8 @@ pub trait Leaves: Sync {
     /// allowed list, candidate)` of the second-to-last sensor) of the node
     /// whose fixed sensors are `prefix` and whose key is `node_key`, and
     /// offers those reaching `floor` to `top`. `radix` is the number of
-    /// allowed candidates of the second-to-last sensor. By default one
-    /// [`Self::offer`] per child.
+    /// allowed candidates of the second-to-last sensor. Returns how many
+    /// placements were scored. By default one [`Self::offer`] per child.
     #[allow(clippy::too_many_arguments)]
     fn offer_children(
         &self,
@@ -348,13 +353,14 @@ pub trait Leaves: Sync {
         top: &mut TopK,
         floor: f64,
         buf: &mut Vec<f64>,
-    ) -> Result<()> {
+    ) -> Result<u64> {
+        let mut scored = 0;
         for &(pos, c) in children {
             prefix.push(c);
-            self.offer(prefix, node_key * radix + pos as u64, top, floor, buf);
+            scored += self.offer(prefix, node_key * radix + pos as u64, top, floor, buf);
             prefix.pop();
         }
-        Ok(())
+        Ok(scored)
     }
 }
 

@@ -82,6 +82,7 @@ fn plan_json_follows_the_contract() {
             "optimal",
             "placement",
             "score",
+            "scored",
             "search",
             "seconds",
             "unsafe_sensors",
@@ -95,6 +96,9 @@ fn plan_json_follows_the_contract() {
     assert_eq!(v["search"], "exhaustive");
     assert_eq!(v["backend"], "cpu");
     assert_eq!(v["evaluated"], 729 * 729);
+    // The cpu's block and prefix bounds leave most placements unscored.
+    let scored = v["scored"].as_u64().unwrap();
+    assert!(0 < scored && scored < 729 * 729 / 2, "{scored} scored");
     let placement = v["placement"].as_array().unwrap();
     assert_eq!(placement.len(), 2);
     for (j, p) in placement.iter().enumerate() {

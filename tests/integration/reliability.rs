@@ -215,7 +215,7 @@ fn a_search_with_no_finite_score_is_an_error_not_a_panic() {
             _: &dyn activesense::progress::Progress,
         ) -> activesense::Result<Best> {
             let evaluated = activesense::tracking::scorer::check_best_args(p, space, top_k)?;
-            Ok(Best { ranked: Vec::new(), evaluated })
+            Ok(Best { ranked: Vec::new(), evaluated, scored: evaluated })
         }
         fn leaves<'a>(&'a self, p: &'a Problem, space: &'a SearchSpace, top_k: usize) -> Box<dyn Leaves + 'a> {
             Box::new(activesense::backend::cpu::tracking::CpuLeaves::new(p, space, top_k))

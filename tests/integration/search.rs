@@ -346,3 +346,67 @@ fn node_bounds_hold(p: &Problem, thorough: bool, pareto: bool) -> Result<(), Tes
     }
     Ok(())
 }
+
+/// `scored` (the placements whose score a search computed) on every search
+/// and backend: at most `evaluated`; all of them on the reference, the
+/// factor kernel (which has no bounds) and the gpu; fewer on the lemma
+/// kernel's exhaustive search of the paper's two cameras, whose blocks and
+/// prefixes are bounded; and exact search's walk counts its leaves' scores
+/// within its evaluated ones. Random scenarios of one to three sensors and
+/// the three forms, and the shipped paper scenario.
+#[test]
+fn scored_counts_what_the_searches_score() {
+    use activesense::backend::cpu::Kernel;
+    let seed = common::fresh_seed("scored_counts_what_the_searches_score");
+    let factor = Cpu { kernel: Kernel::Factor };
+    let forms = [ScoreForm::Paper, ScoreForm::Log, ScoreForm::Constrained];
+    for case in 0..12u64 {
+        let Some(p) = problem(
+            seed.wrapping_add(case),
+            1 + (case % 3) as usize,
+            1 + (case % 4) as usize,
+            forms[(case % 3) as usize],
+            if case % 3 == 2 { 1 } else { 2 },
+        ) else {
+            continue;
+        };
+        for s in [search::Search::Greedy, search::Search::Refine, search::Search::Exhaustive, search::Search::Exact] {
+            // (The reference scores one placement at a time: two sensors at most.)
+            let reference = activesense::backend::reference::Reference;
+            let cpu = Cpu::default();
+            let backends: Vec<(&str, &dyn Backend)> =
+                if p.n_sensors() <= 2 { vec![("cpu", &cpu), ("reference", &reference)] } else { vec![("cpu", &cpu)] };
+            for &(name, b) in &backends {
+                let best = search::run(s, b, &p, 3, &NoProgress).unwrap();
+                assert!(
+                    best.scored <= best.evaluated && best.scored > 0,
+                    "seed {seed} case {case} {s:?} {name}: {} of {}",
+                    best.scored,
+                    best.evaluated
+                );
+                if name == "reference" {
+                    assert_eq!(best.scored, best.evaluated, "seed {seed} case {case} {s:?}");
+                }
+            }
+        }
+        let all = search::exhaustive(&factor, &p, 3, &NoProgress).unwrap();
+        assert_eq!(all.scored, all.evaluated, "seed {seed} case {case}: the factor kernel has no bounds");
+        if p.n_sensors() >= 3 {
+            let (best, stats) =
+                search::branch_and_bound(&Cpu::default(), &p, 2, f64::NEG_INFINITY, Deadline::NONE, &NoProgress)
+                    .unwrap();
+            assert!(
+                stats.scored <= stats.evaluated && best.scored == stats.scored,
+                "seed {seed} case {case}: {stats:?}"
+            );
+        }
+    }
+    let p = Problem::new(&activesense::Scenario::load("scenarios/paper_tracking.json").unwrap()).unwrap();
+    let best = search::exhaustive(&Cpu::default(), &p, 1, &NoProgress).unwrap();
+    assert!(best.scored < best.evaluated / 2, "{} of {} scored", best.scored, best.evaluated);
+    #[cfg(feature = "gpu")]
+    if let Some(g) = common::gpu_device() {
+        let on = search::exhaustive(g, &p, 1, &NoProgress).unwrap();
+        assert_eq!(on.scored, on.evaluated, "the device scores every placement");
+    }
+}

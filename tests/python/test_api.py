@@ -20,6 +20,9 @@ def same_plan(py, cli):
     assert set(py) == set(cli), (sorted(py), sorted(cli))
     assert py["placement"] == cli["placement"]
     assert py["evaluated"] == cli["evaluated"]
+    # (How many a parallel search's bounds leave unscored varies with when
+    # each thread's floor rises; never more than it evaluated.)
+    assert 0 < py["scored"] <= py["evaluated"] and 0 < cli["scored"] <= cli["evaluated"]
     assert py["search"] == cli["search"] and py["backend"] == cli["backend"]
     for k in ["score", "ln_e_all", "e_assoc", "upper_bound"]:
         assert close(py[k], cli[k]), (k, py[k], cli[k])

@@ -82,7 +82,7 @@ pub(super) fn factor_scores(problem: &Problem, placement: &[u32]) -> Scores {
 /// offers to `top` those that can enter it and reach `floor` (a score every
 /// placement worth keeping reaches; −∞ for none), decided by the kernel's
 /// [`InnerKernel::score`]. `base_key` is the key of the first inner
-/// candidate.
+/// candidate. Returns the candidates scored.
 #[inline]
 #[allow(clippy::too_many_arguments)]
 fn offer_inner<K: InnerKernel + ?Sized>(
@@ -93,9 +93,9 @@ fn offer_inner<K: InnerKernel + ?Sized>(
     top_k: usize,
     floor: f64,
     scratch: &mut Scratch,
-) {
+) -> u64 {
     let need = if top.len() < top_k { floor } else { top.threshold().max(floor) };
-    offer_decided(kernel, outer, base_key, top, need, &mut scratch.hits, &mut scratch.buf, &mut scratch.kernel);
+    offer_decided(kernel, outer, base_key, top, need, &mut scratch.hits, &mut scratch.buf, &mut scratch.kernel)
 }
 
 /// The reusable buffers of one thread's inner loops.
@@ -105,22 +105,26 @@ struct Scratch {
     /// The kernel's own.
     kernel: Vec<f64>,
     hits: Hits,
+    /// Placements scored so far ([`Best::scored`]).
+    scored: u64,
 }
 
 impl Scratch {
     fn new(inner_len: usize) -> Scratch {
-        Scratch { buf: vec![0.0; inner_len], kernel: Vec::new(), hits: Hits::default() }
+        Scratch { buf: vec![0.0; inner_len], kernel: Vec::new(), hits: Hits::default(), scored: 0 }
     }
 }
 
-/// The streaming exhaustive enumeration shared by both kernels.
+/// The streaming exhaustive enumeration shared by both kernels: its top k,
+/// and the placements it scored (each once: the seed's are not counted
+/// again when their prefixes are visited).
 fn enumerate<K: InnerKernel + ?Sized>(
     kernel: &K,
     space: &SearchSpace,
     top_k: usize,
     total: u64,
     progress: &dyn Progress,
-) -> TopK {
+) -> (TopK, u64) {
     if total < PARALLEL_MIN_PLACEMENTS {
         return enumerate_with(kernel, space, top_k, total, progress, SEED_SORT);
     }
@@ -138,7 +142,7 @@ fn enumerate_with<K: InnerKernel + ?Sized>(
     total: u64,
     progress: &dyn Progress,
     seed_sort: u64,
-) -> TopK {
+) -> (TopK, u64) {
     let m = space.sensors.len();
     let inner_len = space.sensors[m - 1].len();
     let outer_space = SearchSpace { sensors: space.sensors[..m - 1].to_vec() };
@@ -168,7 +172,10 @@ fn enumerate_with<K: InnerKernel + ?Sized>(
                 }
             }
             outer_space.decode_into(okey, &mut outer);
-            offer_inner(kernel, &outer, okey * inner_len as u64, top, top_k, shared.get(), scratch);
+            let scored = offer_inner(kernel, &outer, okey * inner_len as u64, top, top_k, shared.get(), scratch);
+            if !seed.seeded.contains(&okey) {
+                scratch.scored += scored;
+            }
             if top.len() == top_k {
                 shared.raise(top.threshold());
             }
@@ -179,10 +186,10 @@ fn enumerate_with<K: InnerKernel + ?Sized>(
         let (mut top, mut scratch) = fresh();
         run(0..n_visit, &mut top, &mut scratch);
         progress.advance(n_visit * inner_len as u64);
-        return top;
+        return (top, seed.scored + scratch.scored);
     }
     let chunks = n_visit.div_ceil(OUTER_CHUNK);
-    (0..chunks)
+    let (top, scored) = (0..chunks)
         .into_par_iter()
         .fold(fresh, |(mut top, mut scratch), ch| {
             let lo = ch * OUTER_CHUNK;
@@ -191,8 +198,9 @@ fn enumerate_with<K: InnerKernel + ?Sized>(
             progress.advance((hi - lo) * inner_len as u64);
             (top, scratch)
         })
-        .map(|(top, _)| top)
-        .reduce(|| TopK::new(top_k), TopK::merge)
+        .map(|(top, scratch)| (top, scratch.scored))
+        .reduce(|| (TopK::new(top_k), 0), |(a, x), (b, y)| (a.merge(b), x + y));
+    (top, seed.scored + scored)
 }
 
 /// Prefixes whose bounds [`seed`] computes at most.
@@ -221,6 +229,9 @@ struct Seed {
     /// Every prefix's [`InnerKernel::bound`], by prefix key: a prefix whose
     /// bound is below `need` is skipped before its inner loop is set up.
     bounds: Option<Vec<f64>>,
+    /// The prefixes the seed scored, and the placements it scored.
+    seeded: Vec<u64>,
+    scored: u64,
 }
 
 /// The [`Seed`] of an enumeration, from every prefix's
@@ -234,7 +245,7 @@ fn seed<K: InnerKernel + ?Sized>(
     top_k: usize,
     seed_sort: u64,
 ) -> Seed {
-    let none = Seed { floor: f64::NEG_INFINITY, order: None, bounds: None };
+    let none = Seed { floor: f64::NEG_INFINITY, order: None, bounds: None, seeded: Vec::new(), scored: 0 };
     if !(2..=SEED_SCAN).contains(&n_outer) {
         return none;
     }
@@ -263,9 +274,12 @@ fn seed<K: InnerKernel + ?Sized>(
     let s = SEED_PREFIXES.min(keyed.len());
     keyed.select_nth_unstable_by(s - 1, by_bound);
     let (mut top, mut scratch, mut outer) = (TopK::new(top_k), Scratch::new(inner_len), vec![0u32; m]);
-    for &(_, okey) in &keyed[..s] {
+    let seeded: Vec<u64> = keyed[..s].iter().map(|&(_, okey)| okey).collect();
+    let mut scored = 0;
+    for &okey in &seeded {
         outer_space.decode_into(okey, &mut outer);
-        offer_inner(kernel, &outer, okey * inner_len as u64, &mut top, top_k, f64::NEG_INFINITY, &mut scratch);
+        scored +=
+            offer_inner(kernel, &outer, okey * inner_len as u64, &mut top, top_k, f64::NEG_INFINITY, &mut scratch);
     }
     let floor = if top.len() < top_k { f64::NEG_INFINITY } else { top.threshold() };
     // Only a prefix whose bound reaches the floor can hold a placement the
@@ -275,7 +289,7 @@ fn seed<K: InnerKernel + ?Sized>(
         keyed.sort_unstable_by(by_bound);
         keyed.into_iter().map(|(_, k)| k).collect()
     });
-    Seed { floor, order, bounds: Some(bounds) }
+    Seed { floor, order, bounds: Some(bounds), seeded, scored }
 }
 
 /// The cpu backend's [`Leaves`]: the lemma kernel's loop over the last
@@ -303,11 +317,11 @@ impl Leaves for CpuLeaves<'_> {
         self.kernel.space().inner.len()
     }
 
-    fn offer(&self, outer: &[u32], outer_key: u64, top: &mut TopK, floor: f64, buf: &mut Vec<f64>) {
+    fn offer(&self, outer: &[u32], outer_key: u64, top: &mut TopK, floor: f64, buf: &mut Vec<f64>) -> u64 {
         buf.resize(self.len(), 0.0);
         let key = outer_key * self.len() as u64;
         let need = if top.len() < self.top_k { floor } else { top.threshold().max(floor) };
-        offer_decided(&*self.kernel, outer, key, top, need, &mut Hits::default(), buf, &mut Vec::new());
+        offer_decided(&*self.kernel, outer, key, top, need, &mut Hits::default(), buf, &mut Vec::new())
     }
 
     fn ranked(&self, top: &TopK) -> Vec<Ranked> {
@@ -401,21 +415,21 @@ impl Backend for Cpu {
             let m = space.sensors.len();
             let order: Vec<usize> = (0..m).filter(|&l| l != j).chain(std::iter::once(j)).collect();
             let permuted = SearchSpace { sensors: order.iter().map(|&l| space.sensors[l].clone()).collect() };
-            let top = if problem.wide() {
+            let (top, scored) = if problem.wide() {
                 enumerate(&*wide_kernel(problem, &permuted, Some(&order)), &permuted, top_k, total, progress)
             } else {
                 enumerate(&LemmaKernel::new(problem, &permuted, Some(&order)), &permuted, top_k, total, progress)
             };
-            return Ok(Best { ranked: ranked(space, &top, self.scorer(problem)), evaluated: total });
+            return Ok(Best { ranked: ranked(space, &top, self.scorer(problem)), evaluated: total, scored });
         }
-        let top = match self.kernel {
+        let (top, scored) = match self.kernel {
             Kernel::Lemma if problem.wide() => {
                 enumerate(&*wide_kernel(problem, space, None), space, top_k, total, progress)
             }
             Kernel::Lemma => enumerate(&LemmaKernel::new(problem, space, None), space, top_k, total, progress),
             Kernel::Factor => enumerate(&FactorKernel::new(problem, space), space, top_k, total, progress),
         };
-        Ok(Best { ranked: ranked(space, &top, self.scorer(problem)), evaluated: total })
+        Ok(Best { ranked: ranked(space, &top, self.scorer(problem)), evaluated: total, scored })
     }
 
     fn leaves<'a>(&'a self, problem: &'a Problem, space: &'a SearchSpace, top_k: usize) -> Box<dyn Leaves + 'a> {
@@ -485,7 +499,8 @@ mod tests {
                 }
                 for (block, sort) in [(INNER_BLOCK, 0), (INNER_BLOCK, u64::MAX), (3, u64::MAX), (3, 0)] {
                     let kernel = LemmaKernel::with_block_size(&p, &space, block);
-                    let got = enumerate_with(&kernel, &space, top_k, total, &NoProgress, sort);
+                    let (got, scored) = enumerate_with(&kernel, &space, top_k, total, &NoProgress, sort);
+                    assert!(scored <= total, "{scored} of {total} scored");
                     assert_eq!(
                         got.sorted(),
                         want.sorted(),

@@ -172,7 +172,7 @@ impl Leaves for GpuLeaves<'_> {
         self.cpu.len()
     }
 
-    fn offer(&self, outer: &[u32], outer_key: u64, top: &mut TopK, floor: f64, buf: &mut Vec<f64>) {
+    fn offer(&self, outer: &[u32], outer_key: u64, top: &mut TopK, floor: f64, buf: &mut Vec<f64>) -> u64 {
         self.cpu.offer(outer, outer_key, top, floor, buf)
     }
 
@@ -193,9 +193,9 @@ impl Leaves for GpuLeaves<'_> {
         top: &mut TopK,
         floor: f64,
         _buf: &mut Vec<f64>,
-    ) -> Result<()> {
+    ) -> Result<u64> {
         if children.is_empty() {
-            return Ok(());
+            return Ok(0);
         }
         let m = self.space.sensors.len();
         let mut sensors: Vec<Vec<u32>> = prefix.iter().map(|&c| vec![c]).collect();
@@ -218,7 +218,8 @@ impl Leaves for GpuLeaves<'_> {
                 top.offer(r.scores.score, (node_key * radix + mid) * last.len() as u64 + pos_last);
             }
         }
-        Ok(())
+        // (The device scored every placement of the batch.)
+        Ok(best.scored)
     }
 }
 
@@ -356,7 +357,8 @@ impl Backend for Gpu {
             self.wait(idx)?;
         }
         let ranked = self.read_top(&acc, problem, space, top_k, chunk)?;
-        Ok(Best { ranked, evaluated: total })
+        // The device scores every placement of the space.
+        Ok(Best { ranked, evaluated: total, scored: total })
     }
 }
 

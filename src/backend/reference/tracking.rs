@@ -174,7 +174,7 @@ impl Backend for Reference {
                 Ok(Ranked { scores: Self::score_one(problem, &priors, &placement)?, placement })
             })
             .collect::<Result<Vec<_>>>()?;
-        Ok(Best { ranked, evaluated: total })
+        Ok(Best { ranked, evaluated: total, scored: total })
     }
 
     /// Exact search on the reference scores its leaves one by one, in the
@@ -212,7 +212,7 @@ impl Leaves for ReferenceLeaves<'_> {
         self.space.sensors.last().map_or(0, Vec::len)
     }
 
-    fn offer(&self, outer: &[u32], outer_key: u64, top: &mut TopK, floor: f64, _buf: &mut Vec<f64>) {
+    fn offer(&self, outer: &[u32], outer_key: u64, top: &mut TopK, floor: f64, _buf: &mut Vec<f64>) -> u64 {
         let mut placement: Vec<u32> = outer.iter().copied().chain(std::iter::once(0)).collect();
         let last = placement.len() - 1;
         for (pos, &c) in self.space.sensors[last].iter().enumerate() {
@@ -223,6 +223,7 @@ impl Leaves for ReferenceLeaves<'_> {
                 top.offer(s, outer_key * self.len() as u64 + pos as u64);
             }
         }
+        self.len() as u64
     }
 
     fn ranked(&self, top: &TopK) -> Vec<Ranked> {

@@ -16,8 +16,10 @@ use serde::Serialize;
 /// What branch and bound did.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct ExactStats {
-    /// Full placements scored at the leaves.
+    /// Full placements decided at the leaves (by a block bound or a score).
     pub evaluated: u64,
+    /// Of those, the placements whose score was computed.
+    pub scored: u64,
     /// Subtrees bounded (one per child examined).
     pub bounded: u64,
     /// Subtrees pruned by their bound.
@@ -30,7 +32,7 @@ pub struct ExactStats {
 
 impl Default for ExactStats {
     fn default() -> ExactStats {
-        ExactStats { evaluated: 0, bounded: 0, pruned: 0, open_bound: f64::NEG_INFINITY }
+        ExactStats { evaluated: 0, scored: 0, bounded: 0, pruned: 0, open_bound: f64::NEG_INFINITY }
     }
 }
 
@@ -138,7 +140,7 @@ pub fn exact_until(
         // the incumbent is an f32 backend's rounding (the caller keeps the
         // incumbent's placement), unless no placement can reach it at all.
         let best = backend.best(problem, &space, top_k, progress)?;
-        let stats = ExactStats { evaluated: best.evaluated, ..ExactStats::default() };
+        let stats = ExactStats { evaluated: best.evaluated, scored: best.scored, ..ExactStats::default() };
         let found = best.ranked.first().map_or(f64::NEG_INFINITY, |r| r.scores.score);
         if found < incumbent && incumbent > problem.upper_bound() {
             return Err(crate::Error::SearchSpace(format!(
@@ -296,6 +298,7 @@ fn walk_all(
     for w in walks {
         top = top.merge(w.top);
         stats.evaluated += w.stats.evaluated;
+        stats.scored += w.stats.scored;
         stats.bounded += w.stats.bounded;
         stats.pruned += w.stats.pruned;
         stats.open_bound = stats.open_bound.max(w.stats.open_bound);
@@ -307,7 +310,7 @@ fn walk_all(
             "exact search found no placement reaching the incumbent {incumbent} among {total}"
         )));
     }
-    Ok((Best { ranked: leaves.ranked(&top), evaluated: stats.evaluated }, stats))
+    Ok((Best { ranked: leaves.ranked(&top), evaluated: stats.evaluated, scored: stats.scored }, stats))
 }
 
 /// The score a subtree must be able to reach to be worth visiting.
@@ -344,7 +347,7 @@ fn walk(ctx: &WalkContext<'_>, w: &mut Walker, node: &crate::tracking::bound::No
         // Only the last sensor is free: score its candidates exactly.
         let floor = threshold(&w.top, top_k, shared);
         let floor = floor - crate::tracking::bound::margin(bounder.problem(), floor);
-        ctx.leaves.offer(&w.prefix, key, &mut w.top, floor, &mut w.buf);
+        w.stats.scored += ctx.leaves.offer(&w.prefix, key, &mut w.top, floor, &mut w.buf);
         w.stats.evaluated += below[m - 1];
         ctx.progress.advance(below[m - 1]);
         if top_k == 1
@@ -462,15 +465,18 @@ fn walk_batched(
     let floor = thr - crate::tracking::bound::margin(bounder.problem(), thr);
     let offered =
         ctx.leaves.offer_children(&mut w.prefix, key, &children, allowed.len() as u64, &mut w.top, floor, &mut w.buf);
-    let scored = children.len() as u64 * below[m - 1];
+    let decided = children.len() as u64 * below[m - 1];
     w.children = children;
-    if let Err(e) = offered {
-        w.error = Some(e);
-        w.expired = true;
-        return f64::INFINITY;
+    match offered {
+        Ok(scored) => w.stats.scored += scored,
+        Err(e) => {
+            w.error = Some(e);
+            w.expired = true;
+            return f64::INFINITY;
+        }
     }
-    w.stats.evaluated += scored;
-    ctx.progress.advance(scored);
+    w.stats.evaluated += decided;
+    ctx.progress.advance(decided);
     if w.top_k == 1
         && let Some((s, _)) = w.top.best()
         && ctx.shared.raise(s)

@@ -43,7 +43,7 @@ pub(super) fn greedy_from(
         let last = j + 1 == m;
         let stage = held.extend(if last { top_k } else { 1 }, progress)?;
         if stage.is_empty() {
-            return super::nonempty(Best { ranked: Vec::new(), evaluated: held.evaluated() });
+            return super::nonempty(Best { ranked: Vec::new(), evaluated: held.evaluated(), scored: held.evaluated() });
         }
         if last {
             let ranked = stage
@@ -54,7 +54,8 @@ pub(super) fn greedy_from(
                     Ranked { placement, scores }
                 })
                 .collect();
-            return Ok(Best { ranked, evaluated: held.evaluated() });
+            // (A stage scores each of its candidates.)
+            return Ok(Best { ranked, evaluated: held.evaluated(), scored: held.evaluated() });
         }
         held.push(stage[0].0);
     }

@@ -158,13 +158,13 @@ pub fn run_until(
             let start = refine_until(backend, problem, top_k, deadline, progress)?;
             let incumbent = start.ranked[0].scores.score;
             let (best, stats) = exact_until(backend, problem, top_k, incumbent, deadline, progress)?;
-            let evaluated = best.evaluated + start.evaluated;
+            let (evaluated, scored) = (best.evaluated + start.evaluated, best.scored + start.scored);
             if stats.finished() {
                 // (Refine's placements are among the exact top k, with the
                 // same scores, on an f64 backend; an f32 one may have ranked
                 // one of them below what it kept.)
                 let ranked = merge_ranked(nonempty(best)?.ranked, start.ranked, top_k);
-                return Ok(certified(backend, problem, Best { ranked, evaluated }));
+                return Ok(certified(backend, problem, Best { ranked, evaluated, scored }));
             }
             // Stopped: pruned subtrees score below the incumbent or the best
             // found, the rest below their bounds (rounded outward as
@@ -174,7 +174,7 @@ pub fn run_until(
             debug_assert!(ranked[0].scores.score >= found.max(incumbent));
             let b = stats.open_bound.max(found).max(incumbent);
             let bound = Some(crate::tracking::bound::outward(problem, b));
-            Ok(Outcome { best: Best { ranked, evaluated }, bound, optimal: false })
+            Ok(Outcome { best: Best { ranked, evaluated, scored }, bound, optimal: false })
         }
     }
 }

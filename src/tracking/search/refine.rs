@@ -98,9 +98,10 @@ pub fn refine_until(
         return Ok(g);
     }
     let first = &g.ranked[0];
-    let mut evaluated = g.evaluated;
+    // (Every placement an ascent evaluates it scores.)
+    let (mut evaluated, mut scored) = (g.evaluated, g.scored);
     let (mut best, e) = coordinate_ascent_until(backend, problem, first.clone(), deadline, progress)?;
-    evaluated += e;
+    (evaluated, scored) = (evaluated + e, scored + e);
     let mut starts: Vec<u32> = Vec::new();
     for i in 0..problem.n_objects() {
         let gain = |c: u32| problem.entry_det(0, c as usize, i);
@@ -115,21 +116,21 @@ pub fn refine_until(
             break;
         }
         let start = greedy_from(backend, problem, vec![c], 1, progress)?;
-        evaluated += start.evaluated;
+        (evaluated, scored) = (evaluated + start.evaluated, scored + start.scored);
         let (local, e) = coordinate_ascent_until(backend, problem, start.ranked[0].clone(), deadline, progress)?;
-        evaluated += e;
+        (evaluated, scored) = (evaluated + e, scored + e);
         if local.scores.score > best.scores.score {
             best = local;
         }
     }
     if best.placement == first.placement {
-        return Ok(Best { ranked: g.ranked, evaluated });
+        return Ok(Best { ranked: g.ranked, evaluated, scored });
     }
     if top_k == 1 {
-        return Ok(Best { ranked: vec![best], evaluated });
+        return Ok(Best { ranked: vec![best], evaluated, scored });
     }
     let mut sensors: Vec<Vec<u32>> = best.placement.iter().map(|&c| vec![c]).collect();
     sensors[m - 1] = problem.allowed(m - 1).to_vec();
     let last = super::nonempty(backend.best(problem, &SearchSpace { sensors }, top_k, progress)?)?;
-    Ok(Best { ranked: last.ranked, evaluated: evaluated + last.evaluated })
+    Ok(Best { ranked: last.ranked, evaluated: evaluated + last.evaluated, scored: scored + last.scored })
 }

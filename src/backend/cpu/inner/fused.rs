@@ -106,6 +106,8 @@ impl<'s, const N: usize, const R2: bool> FusedPrefix<'s, N, R2> {
     /// whose sign is that of `score − floor`, counting the non-negative ones;
     /// then, only if there are any, their `score(k, den, num)` pushed to
     /// `hits` (with the candidate's position) when it reaches `floor`.
+    /// Returns the candidates whose margin was computed (those of the
+    /// blocks the box did not rule out).
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
     pub(super) fn sweep(
@@ -118,12 +120,12 @@ impl<'s, const N: usize, const R2: bool> FusedPrefix<'s, N, R2> {
         score: impl Fn(usize, f64, f64) -> f64,
         floor: f64,
         hits: &mut Vec<(f64, u32)>,
-    ) {
+    ) -> u64 {
         let len = buf.len();
         let root = blocks.root(N);
         let (den, num) = self.upper(root);
         if !(reach(root[4 * N], den, num) >= 0.0) {
-            return;
+            return 0;
         }
         let corner = self.corner(blocks);
         let factor = blocks.col(4 * N);
@@ -136,9 +138,11 @@ impl<'s, const N: usize, const R2: bool> FusedPrefix<'s, N, R2> {
         // (A NaN margin, from an overflowing threshold, skips the block:
         // nothing reaches such a `floor`.) Most blocks are skipped, so the
         // loop over them is the test alone.
+        let mut scored = 0;
         for b in (0..blocks.n_blocks).filter(|&b| screen[b] >= 0.0) {
             let lo = b * blocks.size;
             let hi = (lo + blocks.size).min(len);
+            scored += (hi - lo) as u64;
             let mut reached = 0usize;
             for (k, m) in buf[lo..hi].iter_mut().enumerate() {
                 let (den, num) = self.parts(lo + k);
@@ -156,5 +160,6 @@ impl<'s, const N: usize, const R2: bool> FusedPrefix<'s, N, R2> {
                 }
             }
         }
+        scored
     }
 }

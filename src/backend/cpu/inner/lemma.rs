@@ -237,7 +237,7 @@ impl<'a> LemmaKernel<'a> {
         hits: &mut Vec<(f64, u32)>,
         buf: &mut [f64],
         screen: &mut Vec<f64>,
-    ) {
+    ) -> u64 {
         let n_bands = self.blocks().expect("blocks exist with the margin").len();
         let first = self.band(0);
         let mut f = self.prepare::<N, R2>(outer, first.perm.len(), &first.white);
@@ -271,7 +271,7 @@ impl<'a> LemmaKernel<'a> {
                     |k, den, num| scale * (den / num) + lam * (ea0 + ea[k]),
                     floor,
                     hits,
-                );
+                )
             }
             CrossMultiplied::Log => {
                 // In band q: b + ln(den/num · e_k) ≥ need ⇔ den·e_k − e^(need − b)·num ≥ 0 with
@@ -282,6 +282,7 @@ impl<'a> LemmaKernel<'a> {
                 // (taken once, when needed); the bands come highest r first, so the
                 // first whose bound misses ends the prefix.
                 let mut corner = None;
+                let mut scored = 0;
                 let misses = |b: f64, l: f64| b + l + slack * (b.abs() + l.abs()) < floor_m;
                 for q in 0..n_bands {
                     let b = self.prior.shift + (lam * ea0 + self.band_r(q));
@@ -302,7 +303,7 @@ impl<'a> LemmaKernel<'a> {
                     let len = blocks.perm.len();
                     f.point(&blocks.white, len);
                     let e = &blocks.factor[..];
-                    f.sweep(
+                    scored += f.sweep(
                         &mut buf[..len],
                         screen,
                         blocks,
@@ -313,6 +314,7 @@ impl<'a> LemmaKernel<'a> {
                         hits,
                     );
                 }
+                scored
             }
         }
     }
@@ -392,7 +394,7 @@ fn screen_fused<const N: usize, const R2: bool>(
     hits: &mut Vec<(f64, u32)>,
     buf: &mut [f64],
     screen: &mut Vec<f64>,
-) {
+) -> u64 {
     kernel.screen_fused::<N, R2>(margin, outer, floor, hits, buf, screen)
 }
 
@@ -435,7 +437,14 @@ impl InnerKernel for LemmaKernel<'_> {
     }
 
     #[inline]
-    fn screen(&self, outer: &[u32], floor: f64, hits: &mut Vec<(f64, u32)>, buf: &mut [f64], scratch: &mut Vec<f64>) {
+    fn screen(
+        &self,
+        outer: &[u32],
+        floor: f64,
+        hits: &mut Vec<(f64, u32)>,
+        buf: &mut [f64],
+        scratch: &mut Vec<f64>,
+    ) -> u64 {
         // With nothing to compare against yet (the top-k not full) every
         // candidate is a hit: divide them all, vectorised.
         let Some(margin) = self.margin.as_ref().filter(|_| floor != f64::NEG_INFINITY) else {

@@ -114,10 +114,18 @@ pub(super) trait InnerKernel: Sync {
 
     /// Pushes to `hits` `(score in the kernel's arithmetic, position)` of
     /// every inner candidate after `outer` whose score reaches `floor` in
-    /// that arithmetic (−∞: every candidate). `buf` has one slot per inner
-    /// candidate. By default [`Self::fill`], then a filter.
+    /// that arithmetic (−∞: every candidate), and returns how many
+    /// candidates it scored (the rest a bound ruled out). `buf` has one slot
+    /// per inner candidate. By default [`Self::fill`], then a filter.
     #[inline]
-    fn screen(&self, outer: &[u32], floor: f64, hits: &mut Vec<(f64, u32)>, buf: &mut [f64], scratch: &mut Vec<f64>) {
+    fn screen(
+        &self,
+        outer: &[u32],
+        floor: f64,
+        hits: &mut Vec<(f64, u32)>,
+        buf: &mut [f64],
+        scratch: &mut Vec<f64>,
+    ) -> u64 {
         screen_filtered(self, outer, floor, hits, buf, scratch)
     }
 
@@ -141,7 +149,7 @@ fn screen_filtered<K: InnerKernel + ?Sized>(
     hits: &mut Vec<(f64, u32)>,
     buf: &mut [f64],
     scratch: &mut Vec<f64>,
-) {
+) -> u64 {
     let proxy = kernel.fill(outer, buf, scratch);
     // (The proxy's own threshold rounds too: one slack lower.)
     let lower = kernel.space().problem.rounding().lowered(floor);
@@ -151,6 +159,7 @@ fn screen_filtered<K: InnerKernel + ?Sized>(
             hits.push((proxy.score(v), k as u32));
         }
     }
+    buf.len() as u64
 }
 
 /// Reused buffers of [`offer`].
@@ -169,6 +178,7 @@ pub(super) struct Hits {
 /// hits than it keeps only those within three slacks of the `k`-th best
 /// screen score are scored (one outside is below all `k` of those by the
 /// decided scores too). `base_key` is the first inner candidate's key.
+/// Returns the candidates the screen scored ([`InnerKernel::screen`]).
 #[allow(clippy::too_many_arguments)]
 pub(super) fn offer<K: InnerKernel + ?Sized>(
     kernel: &K,
@@ -179,11 +189,11 @@ pub(super) fn offer<K: InnerKernel + ?Sized>(
     hits: &mut Hits,
     buf: &mut [f64],
     scratch: &mut Vec<f64>,
-) {
+) -> u64 {
     let space = kernel.space();
     let rounding = space.problem.rounding();
     hits.list.clear();
-    kernel.screen(outer, rounding.lowered(need), &mut hits.list, buf, scratch);
+    let scored = kernel.screen(outer, rounding.lowered(need), &mut hits.list, buf, scratch);
     let k = top.capacity();
     if top.len() < k && hits.list.len() > k && rounding.delta <= 1e-3 {
         hits.list.select_nth_unstable_by(k - 1, |a, b| b.0.total_cmp(&a.0));
@@ -205,6 +215,7 @@ pub(super) fn offer<K: InnerKernel + ?Sized>(
             top.offer(s, base_key + pos as u64);
         }
     }
+    scored
 }
 
 /// Per-search constants shared by both kernels.

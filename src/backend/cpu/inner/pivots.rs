@@ -197,19 +197,27 @@ impl<const P: usize> InnerKernel for PivotKernel<'_, P> {
 
     /// The blocks whose corner reaches `floor` (module docs), then their
     /// candidates' scores filtered at `floor` lowered by the rounding.
-    fn screen(&self, outer: &[u32], floor: f64, hits: &mut Vec<(f64, u32)>, buf: &mut [f64], scratch: &mut Vec<f64>) {
+    fn screen(
+        &self,
+        outer: &[u32],
+        floor: f64,
+        hits: &mut Vec<(f64, u32)>,
+        buf: &mut [f64],
+        scratch: &mut Vec<f64>,
+    ) -> u64 {
         if floor == f64::NEG_INFINITY {
             return screen_filtered(self, outer, floor, hits, buf, scratch);
         }
         let prefix = self.prefix(outer, true);
         let ea0 = self.c.prefix_assoc(outer);
         let floor_m = self.c.problem.rounding().lowered(floor);
-        let mut d = vec![[0.0; BLOCK]; prefix.sum.len()];
+        let (mut d, mut scored) = (vec![[0.0; BLOCK]; prefix.sum.len()], 0);
         for (b, bx) in self.blocks().iter().enumerate() {
             if self.corner(&prefix, bx, ea0) < floor_m {
                 continue;
             }
             let (lo, hi) = (b * BLOCK, ((b + 1) * BLOCK).min(buf.len()));
+            scored += (hi - lo) as u64;
             self.run(&prefix, lo, &mut buf[lo..hi], &mut d);
             for k in lo..hi {
                 let s = self.score_of(buf[k], self.c.ea[k], ea0);
@@ -218,6 +226,7 @@ impl<const P: usize> InnerKernel for PivotKernel<'_, P> {
                 }
             }
         }
+        scored
     }
 
     fn bound(&self, outer: &[u32]) -> Option<f64> {

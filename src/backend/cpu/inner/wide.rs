@@ -266,7 +266,14 @@ impl InnerKernel for WideKernel<'_> {
 
     /// The blocks whose corner reaches `floor` (module docs), then their
     /// candidates' scores filtered at `floor` lowered by the rounding.
-    fn screen(&self, outer: &[u32], floor: f64, hits: &mut Vec<(f64, u32)>, buf: &mut [f64], scratch: &mut Vec<f64>) {
+    fn screen(
+        &self,
+        outer: &[u32],
+        floor: f64,
+        hits: &mut Vec<(f64, u32)>,
+        buf: &mut [f64],
+        scratch: &mut Vec<f64>,
+    ) -> u64 {
         if floor == f64::NEG_INFINITY || !self.arith.fused {
             return screen_filtered(self, outer, floor, hits, buf, scratch);
         }
@@ -276,7 +283,7 @@ impl InnerKernel for WideKernel<'_> {
         let blocks = self.blocks();
         let keep: Vec<usize> = (0..blocks.len()).filter(|&b| self.corner(&coef, &blocks[b], ea0) >= floor_m).collect();
         if keep.is_empty() {
-            return;
+            return 0;
         }
         match coef.len() {
             1 => kept_runs::<1>(self, &coef, &keep, buf),
@@ -284,15 +291,18 @@ impl InnerKernel for WideKernel<'_> {
             3 => kept_runs::<3>(self, &coef, &keep, buf),
             _ => kept_runs::<4>(self, &coef, &keep, buf),
         }
-        let lam_ea = &self.lam_ea;
+        let (lam_ea, mut scored) = (&self.lam_ea, 0);
         for &b in &keep {
-            for k in b * BLOCK..((b + 1) * BLOCK).min(buf.len()) {
+            let run = b * BLOCK..((b + 1) * BLOCK).min(buf.len());
+            scored += run.len() as u64;
+            for k in run {
                 let s = self.score_of(buf[k], lam_ea[k], ea0);
                 if s >= floor_m || s.is_nan() {
                     hits.push((s, k as u32));
                 }
             }
         }
+        scored
     }
 
     fn bound(&self, outer: &[u32]) -> Option<f64> {

@@ -79,6 +79,7 @@ pub(crate) fn print_table(engine: &Engine, plan: &Plan) {
         println!("bound      {:.6e}   (no placement scores more; gap {:.3} %)", plan.upper_bound, 100.0 * plan.gap);
     }
     println!("evaluated  {} placements in {:.3} ms ({rate:.3e} placements/s)", plan.evaluated, plan.seconds * 1e3);
+    println!("scored     {} of them (the rest ruled out by bounds unscored)", plan.scored);
     println!();
     if engine.problem().scenario().is_some() {
         println!("sensor  candidate  pitches        joints [rad]");
