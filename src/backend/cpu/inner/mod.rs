@@ -321,6 +321,42 @@ mod tests {
     use crate::generate::{RandomSpec, random_scenario};
     use crate::scenario::ScoreForm;
 
+    /// Asserts that [`offer`] of every inner candidate after `outer` (the
+    /// space's first sensor; positions in the allowed lists, which the
+    /// constrained form's may shorten) keeps exactly what scoring each by
+    /// the kernel's decided arithmetic and filtering by `need` keeps: same
+    /// entries, same f64 scores, ties at `need` included, at `need` −∞,
+    /// exact ties with the best, the fourth and the 5 % quantile, and the
+    /// median, for k = 1, 3, 40. Returns the cases checked.
+    fn assert_offer_is_filter(
+        kernel: &dyn InnerKernel,
+        space: &SearchSpace,
+        outer: u32,
+        buf: &mut [f64],
+        what: &str,
+    ) -> usize {
+        let len = space.sensors[1].len();
+        let all: Vec<f64> = space.sensors[1].iter().map(|&c| kernel.score(&[outer, c])).collect();
+        let mut sorted = all.clone();
+        sorted.sort_by(|a, b| b.total_cmp(a));
+        let mut checked = 0;
+        for need in [f64::NEG_INFINITY, sorted[0], sorted[3.min(len - 1)], sorted[len / 20], sorted[len / 2]] {
+            for top_k in [1, 3, 40] {
+                let mut want = TopK::new(top_k);
+                for (c, &v) in all.iter().enumerate() {
+                    if v >= need {
+                        want.offer(v, 5000 + c as u64);
+                    }
+                }
+                let mut got = TopK::new(top_k);
+                offer(kernel, &[outer], 5000, &mut got, need, &mut Hits::default(), buf, &mut Vec::new());
+                assert_eq!(got.sorted(), want.sorted(), "{what}, need {need}, k {top_k}");
+                checked += 1;
+            }
+        }
+        checked
+    }
+
     /// The division-free offer, with its block bounds, keeps exactly what
     /// scoring every candidate by the placement arithmetic and filtering by
     /// `need` keeps: same entries, same f64 scores, ties at `need` included,
@@ -371,40 +407,8 @@ mod tests {
                     let outers = space.sensors[0].len() as u32;
                     for outer in [0u32, (s_i as u32 * 97) % outers, outers - 1] {
                         let outer = [space.sensors[0][outer as usize % space.sensors[0].len()]];
-                        // The decided scores: the placement arithmetic's.
-                        let all: Vec<f64> = space.sensors[1].iter().map(|&c| k.score(&[outer[0], c])).collect();
-                        let mut sorted = all.clone();
-                        sorted.sort_by(|a, b| b.total_cmp(a));
-                        // −∞, exact ties with the best, the fourth and the 5 % quantile, and the median.
-                        for need in
-                            [f64::NEG_INFINITY, sorted[0], sorted[3.min(len - 1)], sorted[len / 20], sorted[len / 2]]
-                        {
-                            for top_k in [1, 3, 40] {
-                                let mut want = TopK::new(top_k);
-                                for (c, &v) in all.iter().enumerate() {
-                                    if v >= need {
-                                        want.offer(v, 5000 + c as u64);
-                                    }
-                                }
-                                let mut got = TopK::new(top_k);
-                                offer(
-                                    &k,
-                                    &outer,
-                                    5000,
-                                    &mut got,
-                                    need,
-                                    &mut Hits::default(),
-                                    &mut buf,
-                                    &mut Vec::new(),
-                                );
-                                assert_eq!(
-                                    got.sorted(),
-                                    want.sorted(),
-                                    "{objects} objects, {form:?}, need {need}, k {top_k}"
-                                );
-                                checked += 1;
-                            }
-                        }
+                        let what = format!("{objects} objects, {form:?}");
+                        checked += assert_offer_is_filter(&k, &space, outer[0], &mut buf, &what);
                     }
                 }
             }
@@ -440,40 +444,13 @@ mod tests {
                     let mut buf = vec![0.0; len];
                     let outers = &space.sensors[0];
                     for outer in [outers[0], outers[outers.len() / 2], outers[outers.len() - 1]] {
-                        // (Positions in the allowed lists: the constrained form's may be fewer.)
-                        let all: Vec<f64> = space.sensors[1].iter().map(|&c| kernel.score(&[outer, c])).collect();
-                        let mut sorted = all.clone();
-                        sorted.sort_by(|a, b| b.total_cmp(a));
-                        assert!(kernel.bound(&[outer]).is_none_or(|b| b >= sorted[0]), "{k}: bound below the best");
-                        for need in
-                            [f64::NEG_INFINITY, sorted[0], sorted[3.min(len - 1)], sorted[len / 20], sorted[len / 2]]
-                        {
-                            for top_k in [1, 3, 40] {
-                                let mut want = TopK::new(top_k);
-                                for (c, &v) in all.iter().enumerate() {
-                                    if v >= need {
-                                        want.offer(v, c as u64);
-                                    }
-                                }
-                                let mut got = TopK::new(top_k);
-                                offer(
-                                    &*kernel,
-                                    &[outer],
-                                    0,
-                                    &mut got,
-                                    need,
-                                    &mut Hits::default(),
-                                    &mut buf,
-                                    &mut Vec::new(),
-                                );
-                                assert_eq!(
-                                    got.sorted(),
-                                    want.sorted(),
-                                    "seed {seed} k {k}, {objects} objects, {form:?}, need {need}"
-                                );
-                                checked += 1;
-                            }
-                        }
+                        let best = space.sensors[1]
+                            .iter()
+                            .map(|&c| kernel.score(&[outer, c]))
+                            .fold(f64::NEG_INFINITY, f64::max);
+                        assert!(kernel.bound(&[outer]).is_none_or(|b| b >= best), "{k}: bound below the best");
+                        let what = format!("seed {seed} k {k}, {objects} objects, {form:?}");
+                        checked += assert_offer_is_filter(&*kernel, &space, outer, &mut buf, &what);
                     }
                 }
             }
