@@ -18,7 +18,7 @@ pub(super) fn ln_gain_bound(sensors: &[SensorTable], n: usize, i: usize) -> f64 
 
 /// The whitened dimensions of every object's information: 2, or a reduced
 /// table's 3 to 6 ([`SensorTable::packed`]).
-fn dimensions(sensors: &[SensorTable]) -> usize {
+pub(super) fn dimensions(sensors: &[SensorTable]) -> usize {
     sensors.iter().map(|t| crate::model::packed::order_of(t.packed)).max().unwrap_or(2)
 }
 

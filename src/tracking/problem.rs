@@ -268,7 +268,7 @@ impl Problem {
         sensors: Vec<SensorTable>,
     ) -> Result<Problem> {
         let n = objects.len();
-        let dims = sensors.iter().map(|t| crate::model::packed::order_of(t.packed)).max().unwrap_or(2);
+        let dims = crate::tracking::magnitudes::dimensions(&sensors);
         let wide = dims >= 3;
         let ln_gain_bounds = (0..n).map(|i| ln_gain_bound(&sensors, n, i)).collect();
         let rounding = Rounding::new(&sensors, n, &objects, cfg.log_space());
@@ -431,6 +431,12 @@ impl Problem {
     /// arm cameras, planar tables), or 3 to 6 ([`Problem::wide`]).
     pub fn dims(&self) -> usize {
         self.dims
+    }
+
+    /// Packed values per object of its information: 3 (the 2 × 2), or
+    /// `k (k + 1) / 2` when [`Problem::wide`].
+    pub fn packed(&self) -> usize {
+        crate::model::packed::packed_len(self.dims)
     }
 
     /// The packed `k × k` of sensor `j`, candidate `c`, object `i` of a

@@ -50,7 +50,7 @@ impl Arith {
             log: problem.score().log_space(),
             assoc: problem.n_objects() > 1,
             fused: product_safe(problem),
-            packed: crate::model::packed::packed_len(problem.dims()),
+            packed: problem.packed(),
         }
     }
 

@@ -59,7 +59,7 @@ pub(super) fn factor_scores(problem: &Problem, placement: &[u32]) -> Scores {
     };
     for (i, out) in ln_det.iter_mut().enumerate() {
         if problem.wide() {
-            let size = crate::model::packed::packed_len(problem.dims());
+            let size = problem.packed();
             let mut sum = [0.0; 21];
             let fixed = placement.iter().copied().enumerate();
             super::inner::wide_sum(problem, i, fixed, &mut sum[..size]);
@@ -448,7 +448,7 @@ impl Backend for Cpu {
 /// The lemma kernel's [`Sweeps`] (greedy stages on running sums), which the
 /// gpu backend lends past its own stages' size.
 pub fn lemma_sweeps<'a>(problem: &'a Problem, placement: &[u32]) -> Box<dyn Sweeps + 'a> {
-    match crate::model::packed::packed_len(problem.dims()) {
+    match problem.packed() {
         3 => Box::new(LemmaSweeps::<3>::new(problem, placement)),
         6 => Box::new(LemmaSweeps::<6>::new(problem, placement)),
         10 => Box::new(LemmaSweeps::<10>::new(problem, placement)),

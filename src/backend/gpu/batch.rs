@@ -18,7 +18,7 @@ impl Gpu {
     pub(super) fn batch_into(&self, problem: &Problem, batch: Batch<'_>, mut out: Columns<'_>) -> Result<()> {
         batch.validate(problem)?;
         out.check(batch.len())?;
-        let rank = if problem.wide() { crate::model::packed::packed_len(problem.dims()).div_ceil(2) } else { 2 };
+        let rank = super::tracking::entry_vectors(problem);
         if batch_trips(problem.n_objects() as u64, batch.width as u64, rank as u64) > self.loop_budget - LOOP_MARGIN {
             // One placement overruns an invocation's loop budget (about 250
             // sensors of two objects): scored on the host, in f64.

@@ -82,14 +82,7 @@ impl Gpu {
         // table's entry (`Problem::wide`) goes as its packed k × k, three
         // vec2 for k = 3 (`rank` = 3) and up to eleven for k = 6, and the
         // shaders take det(I + Σ W) by its pivots.
-        let packed = crate::model::packed::packed_len(problem.dims());
-        let rank = if problem.wide() {
-            packed.div_ceil(2)
-        } else if problem.rank_two() {
-            2
-        } else {
-            1
-        };
+        let (packed, rank) = (problem.packed(), entry_vectors(problem));
         let mut offsets = Vec::with_capacity(problem.n_sensors());
         let mut wtab_host: Vec<[f32; 2]> = Vec::new();
         let f32s = |w: [f64; 2]| w.map(|v| v as f32);
@@ -139,6 +132,19 @@ impl Gpu {
         });
         *cache = Some(prepared.clone());
         Ok(prepared)
+    }
+}
+
+/// The vec2 per (row, object) of `problem`'s table on the device
+/// ([`Prepared::rank`]): 1, 2 with rank-two entries, or a reduced table's
+/// packed `k × k` in whole vec2.
+pub(super) fn entry_vectors(problem: &Problem) -> usize {
+    if problem.wide() {
+        problem.packed().div_ceil(2)
+    } else if problem.rank_two() {
+        2
+    } else {
+        1
     }
 }
 

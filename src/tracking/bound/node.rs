@@ -66,7 +66,7 @@ impl<'a> Bounder<'a> {
     /// A reduced table's packed `M⁰_i` of object `i` of `node`.
     #[inline(always)]
     pub(super) fn node_wide<'n>(&self, node: &'n Node, i: usize) -> &'n [f64] {
-        let p = packed_len(self.problem.dims());
+        let p = self.problem.packed();
         &node.wide[i * p..(i + 1) * p]
     }
 
@@ -117,7 +117,7 @@ impl<'a> Bounder<'a> {
         let j = node.depth;
         let mut out = node.clone();
         if self.problem.wide() {
-            let p = packed_len(self.problem.dims());
+            let p = self.problem.packed();
             for (i, (m, ln_e)) in out.wide.chunks_mut(p).zip(out.ln_e.iter_mut()).enumerate() {
                 let w = self.wide_entry(j, c, i);
                 *ln_e += gain_wide(m, det_spd(m), w);

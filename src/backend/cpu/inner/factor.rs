@@ -57,7 +57,7 @@ impl<'a> FactorKernel<'a> {
         for i in 0..p.n_objects() {
             let out = &mut ln_det[i * len..(i + 1) * len];
             if p.wide() {
-                let size = crate::model::packed::packed_len(p.dims());
+                let size = p.packed();
                 let (mut pre, mut sum) = ([0.0; 21], [0.0; 21]);
                 wide_sum(p, i, prefix(), &mut pre[..size]);
                 for (o, &cand) in out.iter_mut().zip(self.c.inner) {
