@@ -241,7 +241,7 @@ def simulate(
     steps: int = 200,
     seed: int = 1,
     backend: str = "auto",
-    association: str = "global",
+    association: str = "jpda",
     reacquire: bool = True,
     miss_steps: int = 2,
     coverage_radius: float = 0.05,
@@ -256,8 +256,11 @@ def simulate(
     ``gospa_cutoff``) with ``gospa_parts`` and ``gospa_by_quarter``,
     ``declared_losses``, ``reacquisitions``, ``object_losses`` and
     ``identity_switches``. The tracker matches detections to tracks by
-    ``association``: ``global`` (least total Mahalanobis distance, the
-    default) or ``nearest`` (smallest distance first). With ``reacquire``
+    ``association``: ``jpda`` (joint probabilistic data association: each
+    track hedged between the detections in its gate, the default),
+    ``global`` (least total Mahalanobis distance), ``nearest`` (smallest
+    distance first) or ``truth`` (each detection to its own object's track,
+    a bound for studies). With ``reacquire``
     (the default) it declares a track lost after ``miss_steps`` steps
     predicted in view without a detection, and searches for it;
     ``reacquire=False`` is the paper's loop of Fig. 2."""

@@ -11,6 +11,7 @@
 //! * [`search`] — greedy, refine, exact (branch and bound) and exhaustive;
 //! * [`bound`] — the certified upper bound of every plan;
 //! * [`tracker`] — EKF tracks and gated (global) nearest-neighbour association;
+//! * [`jpda`] — joint probabilistic data association: tracks that hedge between close detections;
 //! * [`simulate`] — the closed tracking loop and its truth simulator;
 //! * [`losses`] — when and why the closed loop loses a track;
 //! * [`reacquire`] — the tracker's own loss test, search densities and re-initialisation;
@@ -20,6 +21,7 @@
 
 pub mod bound;
 pub mod export;
+pub mod jpda;
 pub mod losses;
 pub mod magnitudes;
 pub mod problem;

@@ -34,18 +34,63 @@ impl Track {
     /// innovation is `z − h0 − H (x̂ − at)`, so a sequence of these at the
     /// same `at` equals the fused update of eq. 32. Joseph form.
     pub fn update_scalar(&mut self, z: f64, h0: f64, grad: [f64; 2], r: f64, at: &[f64; 4]) {
+        let g = self.gain(h0, grad, r, at);
+        self.mean = (Vector4::from(self.mean) + g.k * (z - g.predicted)).into();
+        self.cov = symmetric_rows4(&g.certain);
+    }
+
+    /// What one scalar measurement linearised at `at` gives this track: the
+    /// predicted measurement `h0 + H (x̂ − at)`, the gain `K = P Hᵀ / S`
+    /// (`S = H P Hᵀ + r`) and the posterior covariance of a certain
+    /// detection in Joseph form, `(I − K H) P (I − K H)ᵀ + K r Kᵀ`.
+    fn gain(&self, h0: f64, grad: [f64; 2], r: f64, at: &[f64; 4]) -> Gain {
         let h = Vector4::new(grad[0], grad[1], 0.0, 0.0);
         let p = matrix4(&self.cov);
         let ph = p * h;
         let s = h.dot(&ph) + r;
         let k = ph / s;
         let predicted = h0 + grad[0] * (self.mean[0] - at[0]) + grad[1] * (self.mean[1] - at[1]);
-        let mean = Vector4::from(self.mean) + k * (z - predicted);
-        self.mean = mean.into();
-        // Joseph form: P = (I − K H) P (I − K H)ᵀ + K R Kᵀ
         let a = Matrix4::identity() - k * h.transpose();
-        self.cov = symmetric_rows4(&(a * p * a.transpose() + k * r * k.transpose()));
+        Gain { p, k, predicted, certain: a * p * a.transpose() + k * r * k.transpose() }
     }
+
+    /// The hedged scalar update of [`crate::tracking::jpda`]: detections
+    /// `z[k]`, each the track's object's with probability `beta[k]` (and
+    /// none with `β_0 = 1 − Σ β_k`), linearised as [`Track::update_scalar`].
+    /// With innovations `ν_k = z_k − h0 − H (x̂ − at)`, `ν̄ = Σ β_k ν_k`, the
+    /// gain `K` and the plain posterior `P_c` (Joseph form) of one detection,
+    ///
+    /// `x̂ ← x̂ + K ν̄`, `P ← β_0 P + (1 − β_0) P_c + K (Σ β_k ν_k² − ν̄²) Kᵀ`,
+    ///
+    /// the moment-matched mixture of the hypotheses' posteriors. `P` stays
+    /// positive definite: a convex combination of `P` and `P_c` plus a
+    /// multiple of `K Kᵀ` that is not negative, since `ν̄² ≤ (Σ β_k) Σ β_k ν_k²
+    /// ≤ Σ β_k ν_k²` (Cauchy–Schwarz); rounding's negative residue is dropped.
+    /// A certain detection (`beta = [1]`) is exactly [`Track::update_scalar`].
+    pub fn update_hedged(&mut self, z: &[f64], beta: &[f64], h0: f64, grad: [f64; 2], r: f64, at: &[f64; 4]) {
+        let b: f64 = beta.iter().sum();
+        if b <= 0.0 {
+            return;
+        }
+        let Gain { p, k, predicted, certain } = self.gain(h0, grad, r, at);
+        let nu: f64 = z.iter().zip(beta).map(|(z, b)| b * (z - predicted)).sum();
+        let nu2: f64 = z.iter().zip(beta).map(|(z, b)| b * (z - predicted) * (z - predicted)).sum();
+        self.mean = (Vector4::from(self.mean) + k * nu).into();
+        let spread = (nu2 - nu * nu).max(0.0);
+        self.cov = symmetric_rows4(&(p * (1.0 - b) + certain * b + k * k.transpose() * spread));
+    }
+}
+
+/// [`Track::gain`]'s parts.
+struct Gain {
+    /// The track's covariance `P`.
+    p: Matrix4<f64>,
+    /// `K = P Hᵀ / S`.
+    k: Vector4<f64>,
+    /// The predicted measurement `h0 + H (x̂ − at)`.
+    predicted: f64,
+    /// The posterior covariance of a certain detection (Joseph form, not yet symmetrised).
+    certain: Matrix4<f64>,
 }
 
 /// One detection's association: `Some(object)` or `None` when gated out.
@@ -94,13 +139,26 @@ pub enum Association {
     /// nearest neighbour.
     Nearest,
     /// Global nearest neighbour ([`associate_global`]): the matching of least
-    /// total cost, an unmatched detection costing the gate. The default
-    /// (README, "Global association": lower mean error than [`Nearest`]
-    /// under every score form, on two seeds).
+    /// total cost, an unmatched detection costing the gate (README, "Global
+    /// association": lower mean error than [`Nearest`] under every score
+    /// form, on two seeds).
     ///
     /// [`Nearest`]: Association::Nearest
-    #[default]
     Global,
+    /// Joint probabilistic data association ([`crate::tracking::jpda`]):
+    /// each track updated with every gated detection by the probability
+    /// that it is its object's, its covariance grown by their spread. The
+    /// default (docs/results/identity: fewer identity switches, more
+    /// coverage and lower GOSPA than [`Global`] on every geometry of the study).
+    ///
+    /// [`Global`]: Association::Global
+    #[default]
+    Jpda,
+    /// Each detection to its own object's track, when that track is healthy
+    /// and the detection within its gate: the simulator's truth, which no
+    /// tracker has. Not a tracker but a bound for studies: what the loop
+    /// does when association makes no mistake.
+    Truth,
 }
 
 impl Association {
@@ -109,15 +167,24 @@ impl Association {
         match self {
             Association::Nearest => "nearest",
             Association::Global => "global",
+            Association::Jpda => "jpda",
+            Association::Truth => "truth",
         }
     }
 
+    /// Every rule, in the order the errors list them.
+    pub const ALL: [Association; 4] =
+        [Association::Jpda, Association::Global, Association::Nearest, Association::Truth];
+
     /// The matching of detections `z` to the tracks `predicted` (see
-    /// [`associate`]) by this rule.
+    /// [`associate`]) by this rule; `jpda` gives its most probable
+    /// assignment (for a camera of half width 1) and `truth`, which needs
+    /// the detections' origins, the global nearest neighbour's.
     pub fn associate(self, z: &[f64], predicted: &[Option<(f64, f64)>], gate: f64) -> Vec<Assignment> {
         match self {
             Association::Nearest => associate(z, predicted, gate),
-            Association::Global => associate_global(z, predicted, gate),
+            Association::Global | Association::Truth => associate_global(z, predicted, gate),
+            Association::Jpda => crate::tracking::jpda::associate(z, predicted, gate, 1.0).map,
         }
     }
 }
@@ -125,8 +192,8 @@ impl Association {
 impl std::str::FromStr for Association {
     type Err = crate::Error;
     fn from_str(s: &str) -> crate::Result<Association> {
-        [Association::Nearest, Association::Global].into_iter().find(|a| a.name() == s).ok_or_else(|| {
-            crate::Error::invalid("association", format!("unknown rule {s:?}; expected global or nearest"))
+        Association::ALL.into_iter().find(|a| a.name() == s).ok_or_else(|| {
+            crate::Error::invalid("association", format!("unknown rule {s:?}; expected jpda, global, nearest or truth"))
         })
     }
 }
@@ -372,6 +439,10 @@ mod tests {
         assert_eq!(associate_global(&[0.3], &[], GATE_CHI2_99), vec![None]);
         assert_eq!("global".parse::<Association>().unwrap(), Association::Global);
         assert!("hungarian".parse::<Association>().unwrap_err().to_string().contains("association"));
+        for a in Association::ALL {
+            assert_eq!(a.name().parse::<Association>().unwrap(), a);
+        }
+        assert_eq!(Association::default(), Association::Jpda);
     }
 
     #[test]

@@ -288,15 +288,17 @@ fn deadlines_on_plan_and_simulate() {
     let out = sim(&["--policy", "greedy", "--json"]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    assert_eq!(v["association"], "global", "{v}");
-    let out = sim(&["--policy", "greedy", "--association", "nearest", "--json"]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    assert_eq!(v["association"], "nearest", "{v}");
+    assert_eq!(v["association"], "jpda", "{v}");
+    for rule in ["global", "nearest", "truth"] {
+        let out = sim(&["--policy", "greedy", "--association", rule, "--json"]);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        assert_eq!(v["association"], rule, "{v}");
+    }
     let out = sim(&["--policy", "greedy", "--association", "hungarian"]);
     assert_eq!(
         String::from_utf8_lossy(&out.stderr).trim(),
-        "error: association: unknown rule \"hungarian\"; expected global or nearest"
+        "error: association: unknown rule \"hungarian\"; expected jpda, global, nearest or truth"
     );
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -104,11 +104,14 @@ fn summary(s: &Scenario, settings: &Settings, runs: usize) -> simulate::PolicySu
 }
 
 /// Over 1000 steps the tracker declares losses, finds the objects again and
-/// covers them far more than the paper's loop, whose tracks stay lost.
+/// covers them far more than the paper's loop, whose tracks stay lost. With
+/// global association, under which the paper's loop loses tracks in these
+/// four runs (JPDA's paper loop loses few: 0.96 coverage to the full loop's
+/// 0.98 here, docs/results/identity).
 #[test]
 fn lost_tracks_are_found_again_over_a_thousand_steps() {
     let s = paper();
-    let on = Settings { steps: 1000, ..Settings::default() };
+    let on = Settings { steps: 1000, association: simulate::Association::Global, ..Settings::default() };
     let off = Settings { reacquire: simulate::Reacquire { enabled: false, ..Default::default() }, ..on };
     let (a, b) = (summary(&s, &on, 4), summary(&s, &off, 4));
     assert!(a.declared_losses > 0 && a.reacquisitions > 0, "{a:?}");

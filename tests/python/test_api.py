@@ -122,11 +122,12 @@ def test_simulate_matches_the_cli(root, cli, tmp_path):
     c = cli("simulate", path, "--policy", "all", "--runs", "2", "--steps", "20", "--seed", "3", "--backend", "cpu",
             "--out", str(tmp_path), "--quiet")
     assert py == c
-    assert py["association"] == "global"
-    py = activesense.simulate(path, policy="greedy", runs=2, steps=20, seed=3, backend="cpu", association="nearest")
-    c = cli("simulate", path, "--policy", "greedy", "--runs", "2", "--steps", "20", "--seed", "3", "--backend",
-            "cpu", "--association", "nearest", "--out", str(tmp_path), "--quiet")
-    assert py == c and py["association"] == "nearest"
+    assert py["association"] == "jpda"
+    for rule in ("global", "nearest", "truth"):
+        py = activesense.simulate(path, policy="greedy", runs=2, steps=20, seed=3, backend="cpu", association=rule)
+        c = cli("simulate", path, "--policy", "greedy", "--runs", "2", "--steps", "20", "--seed", "3", "--backend",
+                "cpu", "--association", rule, "--out", str(tmp_path), "--quiet")
+        assert py == c and py["association"] == rule
     with pytest.raises(ValueError, match="association"):
         activesense.simulate(path, association="hungarian")
 

@@ -71,9 +71,11 @@ enum Command {
         /// Seconds the `exact` policy may plan each step (anytime search).
         #[arg(long, value_name = "SECONDS")]
         deadline_per_step: Option<f64>,
-        /// How the tracker matches detections to tracks: global (least
-        /// total μ, the default) or nearest (smallest μ first).
-        #[arg(long, default_value = "global", value_name = "RULE")]
+        /// How the tracker matches detections to tracks: jpda (each track
+        /// hedged between the detections in its gate, the default), global
+        /// (least total μ), nearest (smallest μ first) or truth (each
+        /// detection to its own object's track: a bound for studies).
+        #[arg(long, default_value = "jpda", value_name = "RULE")]
         association: String,
         /// The paper's loop (Fig. 2): no loss test, no search for lost tracks.
         #[arg(long)]

@@ -10,12 +10,13 @@ use crate::model::arm::camera_pose;
 use crate::model::camera::project;
 use crate::progress::{ChecksOnly, Progress};
 use crate::scenario::{Scenario, SearchTarget};
+use crate::tracking::jpda;
 use crate::tracking::losses::StepEvents;
 use crate::tracking::problem::Problem;
 use crate::tracking::reacquire::{Changes, Health, Seen, health_step};
 use crate::tracking::scorer::Backend;
 use crate::tracking::search;
-use crate::tracking::tracker::Track;
+use crate::tracking::tracker::{Association, Track};
 use rand_chacha::ChaCha8Rng;
 
 /// Simulates one run of `policy`; `backend` scores the placements and
@@ -265,7 +266,10 @@ pub(super) fn track(
 /// linearised there, so the sequence of them is exactly the fused eq. 32
 /// whatever the sensor order. (Linearising a later sensor at the mean an
 /// earlier one had already moved, while the update's innovation still
-/// counted the move from the prediction, took that move twice.)
+/// counted the move from the prediction, took that move twice.) Under
+/// `jpda` each sensor's update is the hedged one ([`Track::update_hedged`]),
+/// linearised there too, in sensor order: a mixture's moments do not
+/// commute, so that order matters unless every detection is certain.
 pub(super) fn track_healthy(
     scenario: &Scenario,
     settings: &Settings,
@@ -298,7 +302,30 @@ pub(super) fn track_healthy(
         let z: Vec<f64> = detections[j].iter().map(|d| d.0).collect();
         seen[j] = detections[j].iter().map(|d| d.1).collect();
         seen[j].sort_unstable();
-        for (k, a) in settings.association.associate(&z, &predicted, settings.gate).into_iter().enumerate() {
+        let (assignment, beta) = match settings.association {
+            Association::Jpda => {
+                let joint = jpda::associate(&z, &predicted, settings.gate, sensor.camera.half_width);
+                (joint.map, Some(joint.beta))
+            }
+            Association::Truth => {
+                let own = |k: usize| {
+                    let i = detections[j][k].1;
+                    predicted[i].filter(|&(h, s)| (z[k] - h) * (z[k] - h) / s <= settings.gate).map(|_| i)
+                };
+                ((0..z.len()).map(own).collect(), None)
+            }
+            rule => (rule.associate(&z, &predicted, settings.gate), None),
+        };
+        if let Some(beta) = &beta {
+            // Every track with a detection in its gate, hedged between them.
+            for (i, track) in tracks.iter_mut().enumerate() {
+                let column: Vec<f64> = beta.iter().map(|row| row[i]).collect();
+                if let (Some(o), true) = (lin[i], column.iter().any(|&b| b > 0.0)) {
+                    track.update_hedged(&z, &column, o.h, o.grad, o.variance, &prediction[i].mean);
+                }
+            }
+        }
+        for (k, a) in assignment.into_iter().enumerate() {
             let origin = detections[j][k].1;
             events[origin].detected();
             let Some(i) = a else {
@@ -313,8 +340,10 @@ pub(super) fn track_healthy(
                 events[i].confused();
                 events[origin].confused();
             }
-            let o = lin[i].expect("associated tracks are in front of the camera");
-            tracks[i].update_scalar(z[k], o.h, o.grad, o.variance, &prediction[i].mean);
+            if beta.is_none() {
+                let o = lin[i].expect("associated tracks are in front of the camera");
+                tracks[i].update_scalar(z[k], o.h, o.grad, o.variance, &prediction[i].mean);
+            }
             updated[i] = true;
         }
     }

@@ -167,7 +167,7 @@ impl Default for Settings {
             gate: GATE_CHI2_99,
             lost_distance: 0.1,
             deadline_per_step: None,
-            association: Association::Global,
+            association: Association::default(),
             reacquire: Reacquire::default(),
             coverage_radius: 0.05,
             gospa_cutoff: 0.1,
@@ -186,7 +186,7 @@ mod tests {
     use crate::progress::NoProgress;
     use crate::scenario::Scenario;
     use crate::tracking::problem::Problem;
-    use crate::tracking::tracker::Track;
+    use crate::tracking::tracker::{Association, Track};
 
     /// A lost track's estimate far outside the walls, or racing away, still
     /// gives the planner a valid scenario; one within reach is untouched.
@@ -319,7 +319,10 @@ mod tests {
             let det: Vec<_> = order.iter().map(|&j| detections[j].clone()).collect();
             let jt: Vec<_> = order.iter().map(|&j| joints[j]).collect();
             let mut tracks = vec![start];
-            let (seen, errors, _) = track(&o, &Settings::default(), &mut tracks, &jt, &det);
+            // A certain detection per camera: the hard rules' update (JPDA's
+            // hedges against a miss, the test below).
+            let settings = Settings { association: Association::Global, ..Settings::default() };
+            let (seen, errors, _) = track(&o, &settings, &mut tracks, &jt, &det);
             assert_eq!((seen, errors), (vec![vec![0], vec![0]], 0));
             for r in 0..4 {
                 assert!(
@@ -334,5 +337,43 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// Two tracks predicted on one spot, each camera seeing two detections
+    /// beside it (4 and 8 thousandths either side in x): the hard rule gives
+    /// each track one detection and the tracks split; JPDA moves both to the
+    /// same hedged point, between the prediction and the farther detection
+    /// (the pairings are equally likely), with a covariance between the
+    /// prediction's and the hard update's (the spread of the innovations
+    /// kept). `truth` gives each track its own.
+    #[test]
+    fn jpda_hedges_where_two_tracks_overlap_and_truth_takes_the_origins() {
+        let s = paper();
+        let joints: Vec<[f64; 3]> = s.sensors.iter().map(|x| x.joints).collect();
+        let start = Track { mean: [0.5, 0.5, 0.0, 0.0], cov: s.objects[0].covariance };
+        let mut pred = start;
+        pred.predict(s.dt, &s.motion, &s.walls);
+        let h =
+            |j: usize, o: [f64; 2]| project(&s.sensors[j].camera, &camera_pose(&s.sensors[j], joints[j]), o).unwrap().h;
+        let (a, b) = ([pred.mean[0] - 0.004, pred.mean[1]], [pred.mean[0] + 0.008, pred.mean[1]]);
+        let detections: Vec<Vec<(f64, usize)>> = (0..2).map(|j| vec![(h(j, a), 0), (h(j, b), 1)]).collect();
+        let step = |rule: Association| {
+            let mut tracks = vec![start, start];
+            let settings = Settings { association: rule, ..Settings::default() };
+            track(&s, &settings, &mut tracks, &joints, &detections);
+            tracks
+        };
+        let hedged = step(Association::Jpda);
+        assert_eq!(hedged[0].mean, hedged[1].mean, "same prediction, same data: same estimate");
+        let moved = hedged[0].mean[0] - pred.mean[0];
+        assert!(moved > 0.0 && moved < 0.008, "towards the detections' middle, onto neither: {moved}");
+        let hard = step(Association::Global);
+        let split = (hard[0].mean[0] - hard[1].mean[0]).abs();
+        assert!(split > 0.006, "the hard rule splits the tracks: {split}");
+        let var = |t: &Track| t.cov[0][0];
+        assert!(var(&hard[0]) < var(&hedged[0]) && var(&hedged[0]) < var(&pred), "{:?}", hedged[0].cov);
+        let own = step(Association::Truth);
+        assert!((own[0].mean[0] - a[0]).abs() < (own[0].mean[0] - b[0]).abs());
+        assert!((own[1].mean[0] - b[0]).abs() < (own[1].mean[0] - a[0]).abs());
     }
 }

@@ -8,7 +8,7 @@ pub(crate) struct LoopArgs {
     pub(crate) seed: u64,
     pub(crate) runs: usize,
     pub(crate) deadline_per_step: Option<f64>,
-    /// The tracker's association rule, as given (`nearest` or `global`).
+    /// The tracker's association rule, as given (`jpda`, `global`, `nearest` or `truth`).
     pub(crate) association: String,
     /// The loss test and search for lost tracks.
     pub(crate) reacquire: bool,
