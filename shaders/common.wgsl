@@ -1,5 +1,5 @@
 // Shared code of every activesense shader: prepended to each stage at load
-// time (src/backend/gpu.rs), so the small-matrix algebra and the top-k
+// time (src/backend/gpu/mod.rs), so the small-matrix algebra and the top-k
 // reduction are written once.
 
 // The most entries of an on-device top-k list.
@@ -15,7 +15,7 @@ fn cross2(a: vec2<f32>, b: vec2<f32>) -> f32 {
 }
 
 // Rank-one determinant update in cancellation-free form. For the 2×2
-// whitened information W = Σ_j w_j w_jᵀ (see src/problem.rs),
+// whitened information W = Σ_j w_j w_jᵀ (see src/tracking/problem.rs),
 // Cauchy–Binet gives det(I + W) = 1 + Σ_j |w_j|² + Σ_{j<k} (w_j × w_k)²:
 // adding one more rank-one term w wᵀ to I + W (the matrix determinant lemma)
 // adds |w|² + Σ_j (w_j × w)². Every term is non-negative, so f32 loses no
@@ -165,7 +165,7 @@ fn workgroup_merge(lid: u32, t: ptr<function, TopK>, k: u32) {
 
 // ---- packed symmetric matrices -------------------------------------------
 // Element (r, c), r ≥ c, of a symmetric matrix in packed lower-triangular
-// storage (the layout of src/linalg.rs). Order ≤ 6: 21 entries.
+// storage (the layout of src/model/packed.rs). Order ≤ 6: 21 entries.
 
 fn packed(r: u32, c: u32) -> u32 {
     return r * (r + 1u) / 2u + c;

@@ -18,7 +18,7 @@
 // Invocation g of a dispatch (g = offset + global index) handles outer item
 // o = g / blocks and the block q = g % blocks of last sites c ∈ [q·block,
 // (q+1)·block), so that its loop trips stay within the driver's loop budget
-// (`LOOP_BUDGET` in src/backend/gpu.rs; a loop that still ends early raises
+// (`LOOP_BUDGET` in src/backend/gpu/mod.rs; a loop that still ends early raises
 // `status`, and the host reports an error):
 //   k = 1: the site o (blocks = 1);
 //   k = 2: the pairs (o, c), c > o;

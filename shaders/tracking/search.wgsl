@@ -53,7 +53,7 @@ override ORDER: u32 = 0u;
 // Some drivers end every loop of an invocation once it has taken a fixed
 // number of back-edges in all (Mesa's llvmpipe/lavapipe: 65 535, counted over
 // nested loops too), silently. The host sizes each invocation's run within
-// that budget (`LOOP_BUDGET` in src/backend/gpu.rs); a loop that still ends
+// that budget (`LOOP_BUDGET` in src/backend/gpu/mod.rs); a loop that still ends
 // before its own exit condition raises this flag, and the host turns it into
 // an error rather than return a score that lost some of its terms.
 fn loop_cut() {

@@ -128,8 +128,12 @@ fn lost_tracks_are_found_again_over_a_thousand_steps() {
     assert!(a.gospa_growth <= 1.5, "GOSPA grows {}×", a.gospa_growth);
 }
 
-/// The truth policy plans on the true state; it runs, and its objects at
-/// the truth make its plan differ from greedy's on the same run.
+/// The truth policy plans on the true state. The truth and greedy runs share
+/// everything until their plans first differ (the same streams, so the same
+/// truth, detections and tracks while the joints agree); at that step the
+/// truth run's joints are greedy's plan on the previous step's truth and
+/// greedy's are its plan on the estimates, each recomputed here from the
+/// record: a loop that did not pass the truth in would plan as greedy does.
 #[test]
 fn the_truth_policy_plans_on_the_true_state() {
     let s = paper();
@@ -137,7 +141,17 @@ fn the_truth_policy_plans_on_the_true_state() {
     let g = simulate::run(&s, Policy::Greedy, 0, 9, &st, &Cpu::default(), &NoProgress).unwrap();
     let t = simulate::run(&s, Policy::Truth, 0, 9, &st, &Cpu::default(), &NoProgress).unwrap();
     assert_eq!(g.steps[1].truth, t.steps[1].truth, "the same truth");
-    assert!(g.steps.iter().zip(&t.steps).any(|(a, b)| a.joints != b.joints), "the plans differ");
+    let k = (1..t.steps.len()).find(|&k| g.steps[k].joints != t.steps[k].joints).expect("the plans differ");
+    let before = &t.steps[k - 1];
+    assert_eq!(before.estimate, g.steps[k - 1].estimate, "the same tracks until then");
+    assert!(before.lost.iter().all(|l| !l), "no track lost before step {k}");
+    let plan_on = |truth: Option<&[[f64; 4]]>| {
+        let p = Problem::new(&simulate::plan_scenario(&s, before, &[], truth)).unwrap();
+        let best = search::greedy(&Cpu::default(), &p, 1, &NoProgress).unwrap().ranked[0].placement.clone();
+        best.iter().enumerate().map(|(j, &c)| p.sensor(j).candidates[c as usize].joints).collect::<Vec<_>>()
+    };
+    assert_eq!(t.steps[k].joints, plan_on(Some(&before.truth)), "step {k}: the truth policy's plan");
+    assert_eq!(g.steps[k].joints, plan_on(None), "step {k}: greedy's plan");
     let planned = simulate::plan_scenario(&s, &t.steps[3], &[], Some(&t.steps[3].truth));
     for (o, truth) in planned.objects.iter().zip(&t.steps[3].truth) {
         assert_eq!([o.mean[0], o.mean[1]], [truth[0], truth[1]]);

@@ -1,6 +1,6 @@
 //! The test-only kernel of the GPU backend: the shared packed Cholesky
 //! log-determinant of `common.wgsl` (`shaders/linalg_check.wgsl`), checked
-//! against faer in `tests/gpu.rs`.
+//! against faer in `tests/integration/gpu/`.
 
 use super::*;
 

@@ -2,7 +2,7 @@
 //! shaders: one `#[repr(C)]` [`Pod`] struct per WGSL struct, field for field
 //! in the same order, so buffers are filled with `bytemuck::bytes_of` /
 //! `cast_slice` and read back with `pod_collect_to_vec`, with no hand-packed
-//! word arrays and no `unsafe`. `tests/gpu.rs::host_structs_match_the_wgsl_layouts`
+//! word arrays and no `unsafe`. `tests/integration/gpu/mod.rs::host_structs_match_the_wgsl_layouts`
 //! checks each one's size and field offsets against naga's layout of the
 //! shader source.
 
