@@ -4,10 +4,12 @@
 //!
 //! ```text
 //! cargo run --release --example ablation -- [--runs 30] [--steps 200] [--out docs/results/ablation/ablation.json]
-//!     [--geometry NAME] [--d-safe D] [--association global|nearest]
+//!     [--geometry NAME] [--d-safe D] [--association global|nearest|jpda|truth]
 //! ```
 //!
-//! Prints the README's markdown table and writes every number as JSON.
+//! Prints the README's markdown table and writes every number as JSON. Its
+//! association is `global` unless told (the tracker's default when the
+//! ablation was measured; the tracker's default is now `jpda`).
 
 use activesense::backend::cpu::Cpu;
 use activesense::tracking::runs::{RunsSettings, run_all};

@@ -169,6 +169,9 @@ fn bad_loop_settings_and_search_targets_name_the_field() {
     bad(Settings { coverage_radius: 0.0, ..d }, "coverage_radius");
     bad(Settings { coverage_radius: f64::NAN, ..d }, "coverage_radius");
     bad(Settings { gospa_cutoff: -1.0, ..d }, "gospa_cutoff");
+    for gate in [0.0, -1.0, f64::INFINITY, f64::NAN] {
+        bad(Settings { gate, ..d }, "gate");
+    }
     bad(Settings { reacquire: simulate::Reacquire { miss_steps: 0, ..Default::default() }, ..d }, "miss_steps");
     let text = std::fs::read_to_string("scenarios/paper_tracking.json").unwrap();
     let with = |search: &str| text.replacen("\"candidates\"", &format!("\"search\": {search}, \"candidates\""), 1);

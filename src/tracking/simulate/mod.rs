@@ -144,8 +144,10 @@ impl Settings {
             ));
         }
         positive("lost_distance", self.lost_distance)?;
-        if !(self.gate > 0.0) {
-            return Err(Error::invalid("gate", format!("must be positive, got {}", self.gate)));
+        // An infinite gate would admit every pair: the association's costs
+        // (the gate per unmatched detection, JPDA's clusters) need it finite.
+        if !(self.gate > 0.0 && self.gate.is_finite()) {
+            return Err(Error::invalid("gate", format!("must be positive and finite, got {}", self.gate)));
         }
         if self.reacquire.miss_steps == 0 {
             return Err(Error::invalid("miss_steps", "must be at least 1 (steps without a detection before a loss)"));
