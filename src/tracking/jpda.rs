@@ -33,7 +33,7 @@
 use crate::tracking::reacquire::DETECTION_PROBABILITY;
 #[cfg(doc)]
 use crate::tracking::tracker::Track;
-use crate::tracking::tracker::{Assignment, associate_global};
+use crate::tracking::tracker::{Assignment, associate_global, gated_mu};
 
 /// Assignments one cluster may have before it is associated by the global
 /// nearest neighbour instead (6 detections against 6 tracks have 13 327).
@@ -71,9 +71,9 @@ pub fn associate(z: &[f64], predicted: &[Option<(f64, f64)>], gate: f64, half_wi
         .map(|k| {
             (0..n)
                 .map(|i| {
-                    let (h, s) = predicted[i]?;
-                    let mu = (z[k] - h) * (z[k] - h) / s;
-                    (mu <= gate).then(|| mu + (std::f64::consts::TAU * s).ln() - 2.0 * DETECTION_PROBABILITY.ln())
+                    let (_, s) = predicted[i]?;
+                    gated_mu(z[k], predicted[i], gate)
+                        .map(|mu| mu + (std::f64::consts::TAU * s).ln() - 2.0 * DETECTION_PROBABILITY.ln())
                 })
                 .collect()
         })

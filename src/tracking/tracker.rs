@@ -125,7 +125,7 @@ pub fn associate(z: &[f64], predicted: &[Option<(f64, f64)>], gate: f64) -> Vec<
 /// `μ = (z − h)² / S` of eq. 13 for detection `z` and a track's predicted
 /// `(h, S)`, or `None` when the track is behind the camera or `μ > gate`.
 #[inline]
-fn gated_mu(z: f64, predicted: Option<(f64, f64)>, gate: f64) -> Option<f64> {
+pub(crate) fn gated_mu(z: f64, predicted: Option<(f64, f64)>, gate: f64) -> Option<f64> {
     predicted.map(|(h, s)| (z - h) * (z - h) / s).filter(|&mu| mu <= gate)
 }
 

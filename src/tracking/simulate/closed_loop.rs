@@ -16,7 +16,7 @@ use crate::tracking::problem::Problem;
 use crate::tracking::reacquire::{Changes, Health, Seen, health_step};
 use crate::tracking::scorer::Backend;
 use crate::tracking::search;
-use crate::tracking::tracker::{Association, Track};
+use crate::tracking::tracker::{Association, Track, gated_mu};
 use rand_chacha::ChaCha8Rng;
 
 /// Simulates one run of `policy`; `backend` scores the placements and
@@ -310,7 +310,7 @@ pub(super) fn track_healthy(
             Association::Truth => {
                 let own = |k: usize| {
                     let i = detections[j][k].1;
-                    predicted[i].filter(|&(h, s)| (z[k] - h) * (z[k] - h) / s <= settings.gate).map(|_| i)
+                    gated_mu(z[k], predicted[i], settings.gate).map(|_| i)
                 };
                 ((0..z.len()).map(own).collect(), None)
             }
